@@ -1,0 +1,1 @@
+"""HeroDB ingest worker: sources -> fusion -> floors -> rooms -> objects -> navigation -> commit."""
