@@ -1,0 +1,454 @@
+"""LanceDB vector index: one table per embedding space (model id + dimension).
+
+Rows are keyed by (scene_id, version, layer, node_id) and carry floor/room ids for filtering
+and a `text` column (label + caption) for full-text search. The DuckDB store owns visibility:
+it writes vector rows before committing a scene version and calls `retain` on open, so rows of
+crashed writes are purged; every query is pinned to one committed (scene_id, version).
+
+Filters are built with `lancedb.expr` (typed column/literal nodes), never by formatting
+caller strings into SQL: ids are checked to be integers and layers to be one of `LAYERS`.
+
+Search is exact (flat cosine over the prefiltered rows) until a table holds `ann_min_rows`
+rows; `optimize()` then trains an IVF-PQ index, and queries re-rank `REFINE_FACTOR * k`
+candidates by exact distance so returned scores stay exact cosine similarities.
+"""
+from __future__ import annotations
+
+import hashlib
+import operator
+import re
+import threading
+import warnings
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from contextlib import contextmanager
+from datetime import timedelta
+from pathlib import Path
+
+import lancedb
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+from lancedb.expr import Expr, col, lit
+from lancedb.index import FTS, BTree, Bitmap, IvfPq
+from lancedb.query import MatchQuery
+from lancedb.rerankers import RRFReranker
+
+from herodb.errors import InvalidArgument, NotFound
+
+LAYERS = ("building", "floor", "room", "object", "navnode", "frame")
+
+# Exact search below this many rows per table; IVF-PQ at and above. Flat cosine over 100k
+# 512-d rows is a few tens of ms on one core, and a prefilter on one scene version usually
+# leaves far fewer rows, so ANN only pays off beyond this.
+ANN_MIN_ROWS = 100_000
+ROWS_PER_PARTITION = 4096  # IVF partitions ~ rows / 4096 (LanceDB's default target size)
+REFINE_FACTOR = 10
+MAX_K = 10_000
+
+_META_MODEL = b"herodb.model_id"
+_META_DIM = b"herodb.dim"
+_RESULT_COLUMNS = ["node_id", "layer", "floor_id", "room_id", "label"]
+_BTREE_COLUMNS = ("node_id", "floor_id", "room_id")
+_BITMAP_COLUMNS = ("scene_id", "version", "layer")
+
+
+def row_schema(dim: int) -> pa.Schema:
+    """The Arrow schema `add` expects (extra columns are refused, int widths are cast)."""
+    return pa.schema([
+        pa.field("scene_id", pa.int64(), nullable=False),
+        pa.field("version", pa.int64(), nullable=False),
+        pa.field("layer", pa.string(), nullable=False),
+        pa.field("node_id", pa.int64(), nullable=False),
+        pa.field("floor_id", pa.int64()),
+        pa.field("room_id", pa.int64()),
+        pa.field("label", pa.string(), nullable=False),
+        pa.field("text", pa.string(), nullable=False),
+        pa.field("vector", pa.list_(pa.float32(), dim), nullable=False),
+    ])
+
+
+def table_name(model_id: str, dim: int) -> str:
+    """A filesystem-safe, collision-resistant table name for one embedding space."""
+    slug = re.sub(r"[^a-z0-9]+", "_", model_id.lower()).strip("_")[:40] or "space"
+    digest = hashlib.sha1(f"{model_id}\0{dim}".encode()).hexdigest()[:10]
+    return f"{slug}_d{dim}_{digest}"
+
+
+def _as_int(value: object, field: str) -> int:
+    if isinstance(value, bool):
+        raise InvalidArgument(f"expected an integer, got {value!r}", field=field)
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise InvalidArgument(f"expected an integer, got {value!r}", field=field) from None
+
+
+def _as_layer(value: object) -> str:
+    if value not in LAYERS:
+        raise InvalidArgument(f"unknown layer {value!r}; expected one of {', '.join(LAYERS)}",
+                              field="layer")
+    return str(value)
+
+
+def _as_k(k: object) -> int:
+    k = _as_int(k, "k")
+    if not 1 <= k <= MAX_K:
+        raise InvalidArgument(f"k must be in 1..{MAX_K}, got {k}", field="k")
+    return k
+
+
+def _query_vector(vector: object) -> np.ndarray:
+    v = np.asarray(vector, dtype=np.float32)
+    if v.ndim != 1 or v.size == 0:
+        raise InvalidArgument(f"expected a 1-d vector, got shape {v.shape}", field="vector")
+    if not np.isfinite(v).all():
+        raise InvalidArgument("query vector has NaN or infinite entries", field="vector")
+    norm = float(np.linalg.norm(v))
+    if norm == 0.0:
+        raise InvalidArgument("query vector is all zeros", field="vector")
+    return v / norm
+
+
+def _filter(scene_id: int, version: int, layer: str | None, floor_id: int | None,
+            room_id: int | None, node_ids: Iterable[int] | None) -> Expr:
+    expr = (col("scene_id") == lit(_as_int(scene_id, "scene_id"))) & (
+        col("version") == lit(_as_int(version, "version")))
+    if layer is not None:
+        expr = expr & (col("layer") == lit(_as_layer(layer)))
+    if floor_id is not None:
+        expr = expr & (col("floor_id") == lit(_as_int(floor_id, "floor_id")))
+    if room_id is not None:
+        expr = expr & (col("room_id") == lit(_as_int(room_id, "room_id")))
+    if node_ids is not None:
+        ids = sorted({_as_int(n, "node_ids") for n in node_ids})
+        if not ids:
+            return expr & lit(False)
+        expr = expr & col("node_id").isin([lit(n) for n in ids])
+    return expr
+
+
+def _result(table: pa.Table, score: pa.Array) -> pa.Table:
+    out = table.select(_RESULT_COLUMNS).append_column("score", pc.cast(score, pa.float32()))
+    return out.sort_by([("score", "descending"), ("node_id", "ascending")])
+
+
+def _empty_result() -> pa.Table:
+    return row_schema(1).empty_table().select(_RESULT_COLUMNS).append_column(
+        "score", pa.array([], pa.float32()))
+
+
+class VectorIndex:
+    """The vector/text index of one HeroDB database, stored under `root` (`<db>/vectors/`)."""
+
+    def __init__(self, root: Path, *, ann_min_rows: int = ANN_MIN_ROWS) -> None:
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+        self.ann_min_rows = ann_min_rows
+        # Check for commits by other processes on every read: the store may be written by
+        # a CLI process while a server process searches.
+        self._db = lancedb.connect(self.root, read_consistency_interval=timedelta(0))
+        self._tables: dict[str, lancedb.table.Table] = {}
+        self._lock = threading.Lock()
+        self._prune_lock = _SharedExclusiveLock()
+
+    # ---- spaces -------------------------------------------------------------------------
+
+    def spaces(self) -> list[dict]:
+        """One entry per embedding space: model_id, dim, table (name) and rows (count)."""
+        out = []
+        for name in sorted(self._db.list_tables().tables):
+            table = self._open(name)
+            meta = table.schema.metadata or {}
+            if _META_MODEL not in meta:
+                continue  # not a HeroDB space table
+            out.append({"model_id": meta[_META_MODEL].decode(), "dim": int(meta[_META_DIM]),
+                        "table": name, "rows": table.count_rows()})
+        return out
+
+    def _open(self, name: str):
+        with self._lock:
+            if name not in self._tables:
+                self._tables[name] = self._db.open_table(name)
+            return self._tables[name]
+
+    def _space(self, model_id: str, dim: int):
+        """The table of (model_id, dim); NotFound if no such space, InvalidArgument naming
+        `vector` if the model exists with another dimension."""
+        name = table_name(model_id, dim)
+        if name in self._tables or name in self._db.list_tables().tables:
+            return self._open(name)
+        dims = [s["dim"] for s in self.spaces() if s["model_id"] == model_id]
+        if dims:
+            raise InvalidArgument(f"embedding space {model_id!r} has dimension "
+                                  f"{', '.join(map(str, dims))}, got a vector of {dim}",
+                                  field="vector")
+        raise NotFound(f"no embedding space {model_id!r} (dim {dim}) in {self.root}")
+
+    def _space_by_model(self, model_id: str):
+        matches = [s for s in self.spaces() if s["model_id"] == model_id]
+        if not matches:
+            raise NotFound(f"no embedding space {model_id!r} in {self.root}")
+        if len(matches) > 1:
+            raise InvalidArgument(f"model {model_id!r} has several dimensions; "
+                                  "search it by vector", field="model_id")
+        return self._open(matches[0]["table"])
+
+    # ---- writes -------------------------------------------------------------------------
+
+    def add(self, model_id: str, dim: int, rows: pa.Table) -> int:
+        """Validate `rows` against `row_schema(dim)` and append them; returns rows added.
+        The space's table is created on first use."""
+        if not isinstance(model_id, str) or not model_id:
+            raise InvalidArgument("model_id must be a non-empty string", field="model_id")
+        dim = _as_int(dim, "dim")
+        if dim < 1:
+            raise InvalidArgument(f"dim must be positive, got {dim}", field="dim")
+        data = self._validate(rows, dim)
+        if data.num_rows == 0:
+            return 0
+        name = table_name(model_id, dim)
+        schema = row_schema(dim).with_metadata({_META_MODEL: model_id.encode(),
+                                                _META_DIM: str(dim).encode()})
+        with self._lock:
+            if name not in self._tables:
+                self._tables[name] = self._db.create_table(name, schema=schema, exist_ok=True)
+            table = self._tables[name]
+        table.add(data)
+        return data.num_rows
+
+    def _validate(self, rows: pa.Table, dim: int) -> pa.Table:
+        if not isinstance(rows, pa.Table):
+            raise InvalidArgument(f"rows must be a pyarrow.Table, got {type(rows).__name__}")
+        schema = row_schema(dim)
+        extra = set(rows.column_names) - set(schema.names)
+        if extra:
+            raise InvalidArgument(f"unexpected columns {sorted(extra)}", field=sorted(extra)[0])
+        columns = []
+        for field in schema:
+            if field.name not in rows.column_names:
+                if field.nullable:
+                    columns.append(pa.nulls(rows.num_rows, field.type))
+                    continue
+                if field.name == "text" and "label" in rows.column_names:
+                    columns.append(rows["label"])  # no caption: search the label alone
+                    continue
+                raise InvalidArgument("missing column", field=field.name)
+            columns.append(self._column(rows[field.name], field, dim))
+        data = pa.table(columns, schema=schema)
+        bad = pc.invert(pc.is_in(data["layer"], value_set=pa.array(LAYERS)))
+        if pc.any(bad).as_py():
+            row = pc.index(bad, True).as_py()
+            _as_layer(data["layer"][row].as_py())
+        return data
+
+    @staticmethod
+    def _column(column: pa.ChunkedArray, field: pa.Field, dim: int) -> pa.ChunkedArray:
+        if not field.nullable and column.null_count:
+            row = pc.index(pc.is_null(column), True).as_py()
+            raise InvalidArgument("null value", row=row, field=field.name)
+        if field.name != "vector":
+            try:
+                return column.cast(field.type)
+            except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as e:
+                raise InvalidArgument(f"cannot read {column.type} as {field.type}: {e}",
+                                      field=field.name) from None
+        if not (pa.types.is_list(column.type) or pa.types.is_large_list(column.type)
+                or pa.types.is_fixed_size_list(column.type)):
+            raise InvalidArgument(f"expected a list of floats, got {column.type}",
+                                  field="vector")
+        lengths = pc.list_value_length(column).to_numpy(zero_copy_only=False)
+        wrong = np.flatnonzero(lengths != dim)
+        if wrong.size:
+            raise InvalidArgument(f"expected {dim} values, got {lengths[wrong[0]]}",
+                                  row=int(wrong[0]), field="vector")
+        flat = pc.list_flatten(column).to_numpy(zero_copy_only=False).astype(np.float32)
+        matrix = flat.reshape(-1, dim)
+        finite = np.isfinite(matrix).all(axis=1)
+        if not finite.all():
+            raise InvalidArgument("NaN or infinite value", row=int(np.argmin(finite)),
+                                  field="vector")
+        norms = np.linalg.norm(matrix, axis=1)
+        if (norms == 0).any():
+            raise InvalidArgument("all-zero vector has no direction", row=int(np.argmin(norms)),
+                                  field="vector")
+        unit = (matrix / norms[:, None]).astype(np.float32)
+        return pa.chunked_array([pa.FixedSizeListArray.from_arrays(pa.array(unit.ravel()), dim)])
+
+    def delete(self, scene_id: int, version: int | None = None) -> int:
+        """Delete the rows of a scene (or one version of it) in every space and reclaim
+        their disk space; returns rows deleted."""
+        expr = col("scene_id") == lit(_as_int(scene_id, "scene_id"))
+        if version is not None:
+            expr = expr & (col("version") == lit(_as_int(version, "version")))
+        return self._delete_where(expr)
+
+    def retain(self, committed: set[tuple[int, int]]) -> int:
+        """Delete the rows of every (scene_id, version) not in `committed` (rows of writes
+        that never committed); returns rows deleted."""
+        by_scene: dict[int, set[int]] = defaultdict(set)
+        for scene_id, version in committed:
+            by_scene[_as_int(scene_id, "scene_id")].add(_as_int(version, "version"))
+        keep: Expr = lit(False)
+        for scene_id, versions in sorted(by_scene.items()):
+            keep = keep | ((col("scene_id") == lit(scene_id))
+                           & col("version").isin([lit(v) for v in sorted(versions)]))
+        return self._delete_where(~keep)
+
+    def _delete_where(self, expr: Expr) -> int:
+        deleted = 0
+        for space in self.spaces():
+            table = self._open(space["table"])
+            n = table.count_rows(expr.to_sql())
+            if n:
+                table.delete(expr)
+                self._optimize_table(table)
+                deleted += n
+        return deleted
+
+    def optimize(self) -> None:
+        """Compact small fragments, bring indexes up to date (creating them as the table
+        grows) and drop old table versions so deleted rows free their disk space."""
+        for space in self.spaces():
+            self._optimize_table(self._open(space["table"]))
+
+    def _optimize_table(self, table) -> None:
+        self._ensure_indexes(table)
+        # Old versions are pruned at once (no grace period) so deletes free disk space now.
+        # In-process searches hold the shared side of `_prune_lock`, so none is reading a
+        # file being removed; the store lets one process write a database at a time.
+        with self._prune_lock.exclusive(), warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "optimize.cleanup_older_than=0", UserWarning)
+            table.optimize(cleanup_older_than=timedelta(0))
+
+    def _ensure_indexes(self, table) -> None:
+        rows = table.count_rows()
+        if rows == 0:
+            return
+        present = {c for index in table.list_indices() for c in index.columns}
+        for column in _BITMAP_COLUMNS:
+            if column not in present:
+                table.create_index(column, config=Bitmap())
+        for column in _BTREE_COLUMNS:
+            if column not in present:
+                table.create_index(column, config=BTree())
+        if "text" not in present:
+            table.create_index("text", config=FTS(with_position=False))
+        if "vector" not in present and rows >= self.ann_min_rows:
+            dim = table.schema.field("vector").type.list_size
+            table.create_index("vector", config=IvfPq(
+                distance_type="cosine",
+                num_partitions=max(1, rows // ROWS_PER_PARTITION),
+                num_sub_vectors=_sub_vectors(dim)))
+
+    # ---- queries ------------------------------------------------------------------------
+
+    def search(self, model_id: str, vector: Sequence[float] | np.ndarray, *, scene_id: int,
+               version: int, k: int = 10, layer: str | None = None,
+               floor_id: int | None = None, room_id: int | None = None,
+               node_ids: Iterable[int] | None = None) -> pa.Table:
+        """Nearest rows of one scene version by cosine similarity (`score`, higher is better)."""
+        v = _query_vector(vector)
+        where = _filter(scene_id, version, layer, floor_id, room_id, node_ids)
+        table = self._space(model_id, v.size)
+        k = _as_k(k)
+        query = (table.search(v).distance_type("cosine").where(where, prefilter=True)
+                 .limit(k).select(_RESULT_COLUMNS + ["_distance"]))
+        if self._has_vector_index(table):
+            query = query.refine_factor(REFINE_FACTOR)
+        with self._prune_lock.shared():
+            hits = query.to_arrow()
+        return _result(hits, pc.subtract(1.0, hits["_distance"]))
+
+    def text_search(self, model_id: str, query: str, *, scene_id: int, version: int,
+                    k: int = 10, layer: str | None = None, floor_id: int | None = None,
+                    room_id: int | None = None, node_ids: Iterable[int] | None = None
+                    ) -> pa.Table:
+        """BM25 full-text search over label + caption (`score` is the BM25 score)."""
+        text = self._text(query)
+        where = _filter(scene_id, version, layer, floor_id, room_id, node_ids)
+        table = self._space_by_model(model_id)
+        k = _as_k(k)
+        if not text:
+            return _empty_result()
+        query = (table.search(MatchQuery(text, "text"), query_type="fts")
+                 .where(where, prefilter=True).limit(k).select(_RESULT_COLUMNS + ["_score"]))
+        with self._prune_lock.shared():
+            hits = query.to_arrow()
+        return _result(hits, hits["_score"])
+
+    def hybrid_search(self, model_id: str, vector: Sequence[float] | np.ndarray, query: str,
+                      *, scene_id: int, version: int, k: int = 10, layer: str | None = None,
+                      floor_id: int | None = None, room_id: int | None = None,
+                      node_ids: Iterable[int] | None = None) -> pa.Table:
+        """Vector and full-text results fused by reciprocal rank (`score` is the RRF score)."""
+        text = self._text(query)
+        if not text:
+            return self.search(model_id, vector, scene_id=scene_id, version=version, k=k,
+                               layer=layer, floor_id=floor_id, room_id=room_id,
+                               node_ids=node_ids)
+        v = _query_vector(vector)
+        where = _filter(scene_id, version, layer, floor_id, room_id, node_ids)
+        table = self._space(model_id, v.size)
+        k = _as_k(k)
+        query = (table.search(query_type="hybrid").vector(v).text(MatchQuery(text, "text"))
+                 .distance_type("cosine").where(where, prefilter=True).limit(k)
+                 .rerank(RRFReranker()).select(_RESULT_COLUMNS))
+        if self._has_vector_index(table):
+            query = query.refine_factor(REFINE_FACTOR)
+        with self._prune_lock.shared():
+            hits = query.to_arrow()
+        return _result(hits, hits["_relevance_score"])
+
+    @staticmethod
+    def _text(query: object) -> str:
+        if not isinstance(query, str):
+            raise InvalidArgument(f"expected a string, got {type(query).__name__}",
+                                  field="query")
+        return query.strip()
+
+    @staticmethod
+    def _has_vector_index(table) -> bool:
+        return any("vector" in index.columns for index in table.list_indices())
+
+    def stats(self, model_id: str, dim: int) -> dict:
+        """LanceDB's table statistics (bytes, rows, fragments) of one space."""
+        return self._space(model_id, dim).stats()
+
+
+class _SharedExclusiveLock:
+    """Many holders of `shared()` or one of `exclusive()`; writers wait for readers."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._readers = 0
+        self._writer = False
+
+    @contextmanager
+    def shared(self):
+        with self._cond:
+            self._cond.wait_for(lambda: not self._writer)
+            self._readers += 1
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._readers -= 1
+                self._cond.notify_all()
+
+    @contextmanager
+    def exclusive(self):
+        with self._cond:
+            self._cond.wait_for(lambda: not self._writer and self._readers == 0)
+            self._writer = True
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._writer = False
+                self._cond.notify_all()
+
+
+def _sub_vectors(dim: int) -> int:
+    """PQ sub-vectors: about 8 dimensions each, and a divisor of `dim`."""
+    return max(d for d in range(1, max(1, dim // 8) + 1) if dim % d == 0)

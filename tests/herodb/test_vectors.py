@@ -1,0 +1,229 @@
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from herodb.errors import InvalidArgument, NotFound
+from herodb.vectors import LAYERS, VectorIndex, table_name
+
+MODEL = "test:space"
+DIM = 16
+CAPTIONS = ["a wooden chair next to the desk", "a double bed with white pillows",
+            "a grey fabric sofa", "a steel refrigerator", "a bathroom sink with a mirror"]
+
+
+def make_rows(n: int, *, scene_id: int = 1, version: int = 1, seed: int = 0, dim: int = DIM,
+              node_start: int = 0) -> tuple[pa.Table, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    vectors = rng.normal(size=(n, dim)).astype(np.float32)
+    ids = np.arange(node_start, node_start + n)
+    floors = [None if i % 7 == 0 else int(i % 2) for i in ids]
+    labels = [CAPTIONS[i % len(CAPTIONS)].split()[-1] for i in ids]
+    table = pa.table({
+        "scene_id": pa.array(np.full(n, scene_id), pa.int64()),
+        "version": pa.array(np.full(n, version), pa.int64()),
+        "layer": [LAYERS[i % len(LAYERS)] for i in ids],
+        "node_id": pa.array(ids, pa.int64()),
+        "floor_id": pa.array(floors, pa.int64()),
+        "room_id": pa.array(ids % 4, pa.int64()),
+        "label": labels,
+        "text": [CAPTIONS[i % len(CAPTIONS)] for i in ids],
+        "vector": pa.FixedSizeListArray.from_arrays(pa.array(vectors.ravel()), dim),
+    })
+    return table, vectors
+
+
+def brute_force(rows: pa.Table, vectors: np.ndarray, query: np.ndarray, k: int,
+                mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    unit = vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
+    scores = unit @ (query / np.linalg.norm(query))
+    idx = np.flatnonzero(mask)
+    order = idx[np.argsort(-scores[idx], kind="stable")][:k]
+    return rows["node_id"].to_numpy()[order], scores[order]
+
+
+def disk_bytes(root: Path) -> int:
+    return sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
+
+
+@pytest.fixture
+def index(tmp_path: Path) -> VectorIndex:
+    return VectorIndex(tmp_path / "vectors")
+
+
+def test_search_matches_numpy_brute_force_with_filters(index: VectorIndex) -> None:
+    rows, vectors = make_rows(300)
+    other, _ = make_rows(100, scene_id=2, seed=1)
+    newer, _ = make_rows(100, version=2, seed=2)
+    for table in (rows, other, newer):
+        index.add(MODEL, DIM, table)
+    query = np.random.default_rng(9).normal(size=DIM).astype(np.float32)
+    layer = np.array(rows["layer"].to_pylist())
+    floor = np.array([-1 if f is None else f for f in rows["floor_id"].to_pylist()])
+    room = rows["room_id"].to_numpy()
+    node = rows["node_id"].to_numpy()
+    cases = [({}, np.ones(len(node), bool)),
+             ({"layer": "object"}, layer == "object"),
+             ({"floor_id": 1}, floor == 1),
+             ({"room_id": 2, "layer": "room"}, (room == 2) & (layer == "room")),
+             ({"node_ids": [3, 5, 8, 13, 21, 34, 999]}, np.isin(node, [3, 5, 8, 13, 21, 34]))]
+    for filters, mask in cases:
+        got = index.search(MODEL, query, scene_id=1, version=1, k=10, **filters)
+        ids, scores = brute_force(rows, vectors, query, 10, mask)
+        assert got.column_names == ["node_id", "layer", "floor_id", "room_id", "label", "score"]
+        assert got["node_id"].to_pylist() == ids.tolist(), filters
+        np.testing.assert_allclose(got["score"].to_numpy(), scores, atol=1e-5)
+    sub = index.search(MODEL, query, scene_id=1, version=1, k=400, layer="object")
+    assert set(sub["layer"].to_pylist()) == {"object"} and sub.num_rows == (layer == "object").sum()
+
+
+def test_ann_index_keeps_recall_and_exact_scores(tmp_path: Path) -> None:
+    index = VectorIndex(tmp_path / "vectors", ann_min_rows=2000)
+    rows, vectors = make_rows(3000, dim=32)
+    index.add(MODEL, 32, rows)
+    index.optimize()
+    table = index._space(MODEL, 32)
+    assert any(i.index_type == "IvfPq" for i in table.list_indices())
+    rng = np.random.default_rng(3)
+    recalls = []
+    for _ in range(10):
+        query = rng.normal(size=32).astype(np.float32)
+        got = index.search(MODEL, query, scene_id=1, version=1, k=10)
+        ids, _ = brute_force(rows, vectors, query, 10, np.ones(3000, bool))
+        recalls.append(len(set(ids) & set(got["node_id"].to_pylist())) / 10)
+        node = got["node_id"].to_numpy()
+        exact = vectors[node] @ query / np.linalg.norm(vectors[node], axis=1) / np.linalg.norm(query)
+        np.testing.assert_allclose(got["score"].to_numpy(), exact, atol=1e-4)
+    assert np.mean(recalls) >= 0.9
+
+
+def test_spaces_and_errors(index: VectorIndex) -> None:
+    rows, _ = make_rows(10)
+    assert index.add(MODEL, DIM, rows) == 10
+    assert index.spaces() == [{"model_id": MODEL, "dim": DIM, "table": table_name(MODEL, DIM),
+                               "rows": 10}]
+    with pytest.raises(NotFound):
+        index.search("other:model", np.ones(DIM), scene_id=1, version=1)
+    with pytest.raises(InvalidArgument, match="'vector'"):
+        index.search(MODEL, np.ones(DIM + 1), scene_id=1, version=1)
+    with pytest.raises(InvalidArgument, match="'vector'"):
+        index.search(MODEL, np.full(DIM, np.nan), scene_id=1, version=1)
+    with pytest.raises(InvalidArgument, match="row 3, field 'vector'"):
+        bad = make_rows(5, dim=DIM + 1)[0]
+        wrong = pa.array([[0.5] * DIM] * 3 + [[0.5] * (DIM + 1)] + [[0.5] * DIM], pa.list_(pa.float32()))
+        index.add(MODEL, DIM, bad.set_column(8, "vector", wrong))
+    nan = make_rows(3)[0]
+    vec = np.ones((3, DIM), np.float32)
+    vec[1, 4] = np.inf
+    with pytest.raises(InvalidArgument, match="row 1, field 'vector'"):
+        index.add(MODEL, DIM, nan.set_column(8, "vector", pa.FixedSizeListArray.from_arrays(
+            pa.array(vec.ravel()), DIM)))
+    with pytest.raises(InvalidArgument, match="layer"):
+        index.add(MODEL, DIM, rows.set_column(2, "layer", pa.array(["attic"] * 10)))
+    assert index.spaces()[0]["rows"] == 10  # nothing half-written
+
+
+@pytest.mark.parametrize("filters", [{"layer": "object' OR '1'='1"}, {"scene_id": "1 OR 1=1"},
+                                     {"room_id": 1.5}, {"floor_id": True},
+                                     {"node_ids": ["1) OR (1=1"]}])
+def test_filters_refuse_non_integer_ids_and_unknown_layers(index: VectorIndex,
+                                                           filters: dict) -> None:
+    index.add(MODEL, DIM, make_rows(10)[0])
+    args = {"scene_id": 1, "version": 1} | filters
+    with pytest.raises(InvalidArgument):
+        index.search(MODEL, np.ones(DIM), **args)
+
+
+def test_retain_purges_uncommitted_versions(index: VectorIndex) -> None:
+    index.add(MODEL, DIM, make_rows(20, version=1)[0])
+    index.add(MODEL, DIM, make_rows(20, version=2)[0])
+    index.add(MODEL, DIM, make_rows(20, scene_id=2, version=1)[0])
+    index.add("test:other", 8, make_rows(5, version=3, dim=8)[0])
+    assert index.retain({(1, 1), (2, 1)}) == 25
+    assert index.search(MODEL, np.ones(DIM), scene_id=1, version=2).num_rows == 0
+    assert index.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=100).num_rows == 20
+    assert index.search(MODEL, np.ones(DIM), scene_id=2, version=1, k=100).num_rows == 20
+    assert {s["model_id"]: s["rows"] for s in index.spaces()} == {MODEL: 40, "test:other": 0}
+    assert index.retain(set()) == 40
+
+
+def test_delete_reclaims_rows_and_disk(index: VectorIndex) -> None:
+    for version in (1, 2):
+        for part in range(3):
+            index.add(MODEL, DIM, make_rows(2000, version=version, seed=part,
+                                            node_start=part * 2000)[0])
+    index.optimize()
+    before = disk_bytes(index.root)
+    assert index.delete(1, version=1) == 6000
+    assert index.spaces()[0]["rows"] == 6000
+    assert index.search(MODEL, np.ones(DIM), scene_id=1, version=1).num_rows == 0
+    assert index.search(MODEL, np.ones(DIM), scene_id=1, version=2).num_rows == 10
+    middle = disk_bytes(index.root)
+    assert middle < 0.7 * before
+    assert index.delete(1) == 6000
+    assert disk_bytes(index.root) < 0.5 * middle
+
+
+def test_text_search_finds_captions(index: VectorIndex) -> None:
+    rows, _ = make_rows(50)
+    index.add(MODEL, DIM, rows)
+    index.add(MODEL, DIM, make_rows(50, version=2)[0])
+    index.optimize()
+    got = index.text_search(MODEL, "pillows", scene_id=1, version=1, k=50)
+    texts = dict(zip(rows["node_id"].to_pylist(), rows["text"].to_pylist()))
+    assert got.num_rows == 10
+    assert all("pillows" in texts[n] for n in got["node_id"].to_pylist())
+    rooms = index.text_search(MODEL, "refrigerator", scene_id=1, version=1, k=50, room_id=3)
+    assert rooms.num_rows > 0 and set(rooms["room_id"].to_pylist()) == {3}
+    # Words absent from every caption, and query syntax, match nothing rather than erroring.
+    assert index.text_search(MODEL, "piano", scene_id=1, version=1).num_rows == 0
+    assert index.text_search(MODEL, "\" OR ( AND '", scene_id=1, version=1).num_rows == 0
+    # Rows appended after the FTS index was built are searched too.
+    index.add(MODEL, DIM, make_rows(5, version=3, node_start=1)[0])
+    assert index.text_search(MODEL, "pillows", scene_id=1, version=3).num_rows == 1
+
+
+def test_hybrid_search_fuses_vector_and_text(index: VectorIndex) -> None:
+    rows, vectors = make_rows(50)
+    index.add(MODEL, DIM, rows)
+    index.optimize()
+    # The query vector is node 1's, a bed; the text asks for beds too. Node 1 leads both
+    # lists, the other beds come in through the text side, the nearest non-beds through the
+    # vector side.
+    got = index.hybrid_search(MODEL, vectors[1], "bed pillows", scene_id=1, version=1, k=20)
+    ids = got["node_id"].to_pylist()
+    assert ids[0] == 1
+    assert {n for n in range(50) if n % 5 == 1} <= set(ids)
+    vector_side = index.search(MODEL, vectors[1], scene_id=1, version=1, k=5)["node_id"]
+    non_beds = [n for n in vector_side.to_pylist() if n % 5 != 1][:2]
+    assert non_beds and set(non_beds) <= set(ids)
+    assert np.all(np.diff(got["score"].to_numpy()) <= 0)
+    filtered = index.hybrid_search(MODEL, vectors[3], "bed", scene_id=1, version=1, k=20,
+                                   layer="floor")
+    assert set(filtered["layer"].to_pylist()) == {"floor"}
+
+
+def test_many_small_writes_compact_to_few_fragments(index: VectorIndex) -> None:
+    for i in range(40):
+        index.add(MODEL, DIM, make_rows(25, seed=i, node_start=25 * i)[0])
+    table = index._space(MODEL, DIM)
+    assert table.stats()["fragment_stats"]["num_fragments"] == 40
+    index.optimize()
+    assert table.stats()["fragment_stats"]["num_fragments"] <= 2
+    assert len(table.list_versions()) == 1
+    assert index.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=1000).num_rows == 1000
+
+
+def test_second_instance_sees_writes_of_the_first(tmp_path: Path) -> None:
+    writer = VectorIndex(tmp_path / "vectors")
+    reader = VectorIndex(tmp_path / "vectors")
+    writer.add(MODEL, DIM, make_rows(10)[0])
+    assert reader.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=50).num_rows == 10
+    writer.add(MODEL, DIM, make_rows(10, node_start=10)[0])
+    assert reader.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=50).num_rows == 20
+    writer.delete(1)
+    assert reader.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=50).num_rows == 0
