@@ -1,0 +1,86 @@
+"""Floors: height histogram, peaks, DBSCAN grouping of peaks into slabs, floor intervals
+(paper appendix 1).
+
+The histogram of point heights (bin 0.01 m, optionally only near-horizontal surfaces) is
+smoothed, its local maxima within +-0.2 m above `peak_ratio` of the strongest one are grouped by
+DBSCAN into slabs (one physical slab gives the ceiling below and the floor above), and the
+space between consecutive slabs at least `min_floor_height` apart is one floor. A scan without
+two such slabs (one room, ceiling unseen, sloped or noisy floor) is one floor spanning its points.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+from sklearn.cluster import DBSCAN
+
+from ingest.config import FloorsConfig
+from ingest.fusion import FusedCloud
+
+
+@dataclass
+class FloorInterval:
+    level: int          # 0 = lowest
+    z_floor: float
+    z_ceiling: float
+
+
+def detect_floors(cloud: FusedCloud, config: FloorsConfig | None = None) -> list[FloorInterval]:
+    cfg = config or FloorsConfig()
+    z = cloud.xyz[:, 2]
+    if cfg.horizontal_only and cloud.normals is not None:
+        flat = np.abs(cloud.normals[:, 2]) > 0.9
+        if flat.sum() > 0.05 * len(z):
+            z = z[flat]
+    hi = float(np.percentile(cloud.xyz[:, 2], 99.5))
+    hist, heights = _histogram(z, cfg)
+    slabs = _slabs(hist, heights, cfg)
+    floors = [(a[1], b[0]) for a, b in zip(slabs, slabs[1:]) if b[0] - a[1] >= cfg.min_floor_height]
+    if slabs and hi - slabs[-1][1] >= cfg.min_floor_height:   # top floor with its ceiling unseen
+        floors.append((slabs[-1][1], hi))
+    if not floors:
+        # one floor: its floor is the lowest clear horizontal maximum (a kitchen counter may be
+        # the strongest one when little floor is seen), else the lowest points
+        low = np.flatnonzero(_maxima(hist, cfg, cfg.single_floor_ratio))
+        floors = [(float(heights[low[0]]) if len(low) else float(np.percentile(z, 0.5)), hi)]
+    return [FloorInterval(i, float(a), float(b)) for i, (a, b) in enumerate(floors)]
+
+
+def _histogram(z: np.ndarray, cfg: FloorsConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothed point density per height bin, and the bin centres."""
+    edges = np.arange(z.min() - cfg.bin_size, z.max() + 2 * cfg.bin_size, cfg.bin_size)
+    hist, _ = np.histogram(z, bins=edges)
+    return gaussian_filter1d(hist.astype(np.float64), cfg.smooth / cfg.bin_size), edges[:-1] + cfg.bin_size / 2
+
+
+def _maxima(hist: np.ndarray, cfg: FloorsConfig, ratio: float) -> np.ndarray:
+    """Bins that are the maximum within +-peak_window and above `ratio` of the global maximum."""
+    window = 2 * int(round(cfg.peak_window / cfg.bin_size)) + 1
+    return (hist == maximum_filter1d(hist, window, mode="constant")) & \
+        (hist >= ratio * hist.max()) & (hist > 0)
+
+
+def _slabs(hist: np.ndarray, heights: np.ndarray, cfg: FloorsConfig) -> list[tuple[float, float]]:
+    """(lower, upper) heights of the horizontal slabs: the two densest maxima of each DBSCAN
+    group of strong histogram peaks (one maximum: lower = upper)."""
+    idx = np.flatnonzero(_maxima(hist, cfg, cfg.peak_ratio))
+    if len(idx) == 0:
+        return []
+    groups = DBSCAN(eps=cfg.slab_eps, min_samples=1).fit_predict(heights[idx, None])
+    slabs = []
+    for g in np.unique(groups):
+        members = idx[groups == g]
+        best = members[np.argsort(-hist[members])[:2]]
+        slabs.append((float(heights[best].min()), float(heights[best].max())))
+    return sorted(slabs)
+
+
+def assign_floors(z: np.ndarray, floors: list[FloorInterval]) -> np.ndarray:
+    """Floor index of each height: the floor whose interval holds it; below the lowest floor
+    counts as the lowest, above the top as the top, between two floors (in a slab) the nearer."""
+    if len(floors) == 1:
+        return np.zeros(len(z), dtype=np.int64)
+    # boundaries halfway between one floor's ceiling and the next floor's floor
+    cuts = np.array([(a.z_ceiling + b.z_floor) / 2 for a, b in zip(floors, floors[1:])])
+    return np.searchsorted(cuts, z).astype(np.int64)
