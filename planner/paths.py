@@ -1,0 +1,275 @@
+"""Interaction-aware shortest paths on a NavGraph.
+
+Cost model: a path costs the sum of its edge lengths plus, for every interactive node it passes
+(start and goal included), that obstacle's interaction cost times `cost_scale`. The cost of an
+interactive node is, first found: `interaction_costs[object_id]`, the node's own
+`interaction_cost`, the category default of `planner.costs`. `interactive=False` is the paper's
+static baseline: interactive nodes are removed. `max_interactions=K` searches the layered graph
+(node, obstacles moved so far <= K), so the answer is the cheapest path moving at most K.
+
+Search: A* over cached CSR arrays with a consistent Euclidean heuristic (`heuristic=True`;
+scaled down when some edge is shorter than the straight line between its ends), or scipy's C
+Dijkstra (`heuristic=False`; the deadline is then checked before and after the call only).
+
+Snapping: a point (x, y, z) picks the floor whose median node height is nearest its z, then the
+nearest (in x, y) free waypoint of that floor; the goal snaps to the nearest such waypoint that
+the start can reach (under the same options), so `goal_snap` says how close the agent can get.
+Snap distances are horizontal. An unreachable goal gives PathResult(reachable=False) with empty
+waypoints, infinite length and cost, and a message.
+"""
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Iterable
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+
+from .costs import category, interaction_cost
+from .errors import PlanDeadline, PlannerInputError
+from .navgraph import NavGraph
+
+_DEADLINE_EVERY = 512   # A* pops between deadline checks
+
+
+@dataclass
+class Interaction:
+    object_id: int
+    label: str
+    cost: float
+    node_id: int
+    position: np.ndarray
+
+
+@dataclass
+class PathResult:
+    reachable: bool
+    length: float
+    cost: float
+    waypoints: np.ndarray
+    node_ids: list[int]
+    interactions: list[Interaction]
+    start_snap: float
+    goal_snap: float
+    refined: bool = False
+    refine_failed: bool = False
+    message: str = ""
+    expanded: int = field(default=0, compare=False)   # search states popped (A*) or reached
+
+
+@dataclass
+class _Search:
+    """Directed search graph of one option set: weight(u->v) = length + cost(v)."""
+    indptr: list
+    indices: list
+    weights: list
+    csr: sparse.csr_matrix
+    n: int
+    layers: int
+    node_cost: np.ndarray
+    allowed: np.ndarray
+    labels: np.ndarray
+    h_factor: float
+    xyz: list
+
+
+def _node_costs(g: NavGraph, cost_scale: float, overrides: dict[int, float]) -> np.ndarray:
+    costs = np.zeros(len(g))
+    for i in np.flatnonzero(g.kind == "interactive"):
+        oid = int(g.object_id[i])
+        own = g.interaction_cost[i]
+        c = overrides.get(oid, None if np.isnan(own) else float(own))
+        costs[i] = cost_scale * interaction_cost(str(g.object_label[i]), c)
+    return costs
+
+
+def _h_factor(g: NavGraph) -> float:
+    """Largest f <= 1 with f * |xyz_u - xyz_v| <= length(u, v) on every edge (consistency)."""
+    if "h_factor" not in g._cache:
+        s, d = g.edge_index()
+        straight = np.linalg.norm(g.xyz[s] - g.xyz[d], axis=1)
+        pos = straight > 0
+        g._cache["h_factor"] = float(min(1.0, (g.edge_length[pos] / straight[pos]).min())) if pos.any() else 1.0
+    return g._cache["h_factor"]
+
+
+def _search_graph(g: NavGraph, interactive: bool, layers: int, forbidden: frozenset[str],
+                  cost_scale: float, overrides: dict[int, float]) -> _Search:
+    key = ("search", interactive, layers, forbidden, cost_scale, tuple(sorted(overrides.items())))
+    cached = g._cache.get(key)
+    if cached is not None:
+        return cached
+    n = len(g)
+    inter = g.kind == "interactive"
+    allowed = ~inter if not interactive else np.array(
+        [not k or category(str(lbl)) not in forbidden for k, lbl in zip(inter, g.object_label)], bool)
+    node_cost = _node_costs(g, cost_scale, overrides)
+    s, d = g.edge_index()
+    ok = allowed[s] & allowed[d]
+    src = np.concatenate([s[ok], d[ok]])
+    dst = np.concatenate([d[ok], s[ok]])
+    length = np.concatenate([g.edge_length[ok]] * 2)
+    w = length + node_cost[dst]
+    if layers > 1:   # state = node + n * moved; entering an interactive node moves one layer up
+        step = inter[dst].astype(np.int64)
+        rows, cols, ws = [], [], []
+        for k in range(layers):
+            fits = k + step < layers
+            rows.append(src[fits] + n * k)
+            cols.append(dst[fits] + n * (k + step[fits]))
+            ws.append(w[fits])
+        src, dst, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(ws)
+    m = n * layers
+    # scipy drops explicit zeros from sparse graphs: keep zero-length edges as tiny weights
+    csr = sparse.csr_matrix((np.maximum(w, 1e-12), (src, dst)), shape=(m, m))
+    csr.sum_duplicates()
+    sub = g.adjacency()[allowed][:, allowed]
+    labels = np.full(n, -1, np.int64)
+    if allowed.any():
+        labels[allowed] = csgraph.connected_components(sub, directed=False)[1]
+    out = _Search(csr.indptr.tolist(), csr.indices.tolist(), csr.data.tolist(), csr, n, layers,
+                  node_cost, allowed, labels, _h_factor(g), g.xyz.tolist())
+    if len([k for k in g._cache if isinstance(k, tuple)]) > 16:   # bound the per-graph cache
+        for k in [k for k in g._cache if isinstance(k, tuple)]:
+            del g._cache[k]
+    g._cache[key] = out
+    return out
+
+
+def _astar(sg: _Search, src: int, goal: int, deadline: float | None) -> tuple[int, list[int], int]:
+    """(reached goal state or -1, predecessor map as dict, popped count)."""
+    indptr, indices, weights, n = sg.indptr, sg.indices, sg.weights, sg.n
+    gx = sg.xyz[goal]
+    f = sg.h_factor
+    xyz = sg.xyz
+    dist_ = math.dist
+    best = {src: 0.0}
+    prev = {src: -1}
+    closed = set()
+    heap = [(f * dist_(xyz[src % n], gx), 0.0, src)]
+    popped = 0
+    while heap:
+        _, gu, u = heapq.heappop(heap)
+        if u in closed:
+            continue
+        if u % n == goal:
+            return u, prev, popped
+        closed.add(u)
+        popped += 1
+        if deadline is not None and popped % _DEADLINE_EVERY == 0 and time.monotonic() > deadline:
+            raise PlanDeadline(f"path search passed its deadline after {popped} expansions")
+        for k in range(indptr[u], indptr[u + 1]):
+            v = indices[k]
+            nv = gu + weights[k]
+            if nv < best.get(v, math.inf):
+                best[v] = nv
+                prev[v] = u
+                heapq.heappush(heap, (nv + f * dist_(xyz[v % n], gx), nv, v))
+    return -1, prev, popped
+
+
+def _dijkstra(sg: _Search, src: int, goal: int) -> tuple[int, Any, int]:
+    dist, pred = csgraph.dijkstra(sg.csr, directed=True, indices=src, return_predecessors=True)
+    states = goal + sg.n * np.arange(sg.layers)
+    best = states[int(np.argmin(dist[states]))]
+    return (int(best) if np.isfinite(dist[best]) else -1), pred, int(np.isfinite(dist).sum())
+
+
+def _resolve(g: NavGraph, value: Any, argument: str, among: np.ndarray | None) -> tuple[int, float]:
+    """Row index and snap distance of a node id or an (x, y, z) point."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return int(g.index_of(int(value), argument)), 0.0
+    try:
+        p = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise PlannerInputError(argument, f"expected a node id or an (x, y, z) point, got {value!r}") from None
+    if p.shape != (3,) or not np.isfinite(p).all():
+        raise PlannerInputError(argument, f"expected a node id or a finite (x, y, z) point, got {value!r}")
+    try:
+        nid, snap = g.nearest_node(p, reachable_only=True, among=among)
+    except PlannerInputError as exc:
+        raise PlannerInputError(argument, str(exc)) from None
+    return int(g.index_of(nid)), snap
+
+
+def _validate(cost_scale: float, max_interactions: int | None, forbidden: Iterable[str],
+              overrides: dict[int, float] | None) -> tuple[frozenset[str], dict[int, float]]:
+    if not (isinstance(cost_scale, (int, float)) and math.isfinite(cost_scale) and cost_scale >= 0):
+        raise PlannerInputError("cost_scale", f"must be a finite number >= 0, got {cost_scale!r}")
+    if max_interactions is not None and (not isinstance(max_interactions, (int, np.integer))
+                                         or isinstance(max_interactions, bool) or max_interactions < 0):
+        raise PlannerInputError("max_interactions", f"must be None or an int >= 0, got {max_interactions!r}")
+    if isinstance(forbidden, str):
+        raise PlannerInputError("forbidden_categories", "expected a collection of labels, not one string")
+    cats = frozenset(category(c) for c in forbidden)
+    out: dict[int, float] = {}
+    for oid, c in (overrides or {}).items():
+        if not isinstance(c, (int, float)) or not math.isfinite(c) or c < 0:
+            raise PlannerInputError("interaction_costs", f"object {oid}: cost must be finite and >= 0, got {c!r}")
+        out[int(oid)] = float(c)
+    return cats, out
+
+
+def plan(graph: NavGraph, start: Any, goal: Any, *, interactive: bool = True,
+         max_interactions: int | None = None, forbidden_categories: Iterable[str] = (),
+         cost_scale: float = 1.0, interaction_costs: dict[int, float] | None = None,
+         heuristic: bool = True, deadline: float | None = None) -> PathResult:
+    """Cheapest path from `start` to `goal` (node ids or (x, y, z) points); see the module doc."""
+    if not isinstance(graph, NavGraph):
+        raise PlannerInputError("graph", f"expected a NavGraph, got {type(graph).__name__}")
+    forbidden, overrides = _validate(cost_scale, max_interactions, forbidden_categories, interaction_costs)
+    if max_interactions == 0:
+        interactive = False
+    layers = 1 if max_interactions is None or not interactive else int(max_interactions) + 1
+    sg = _search_graph(graph, bool(interactive), layers, forbidden, float(cost_scale), overrides)
+    s, start_snap = _resolve(graph, start, "start", sg.allowed)
+    reach = (sg.labels == sg.labels[s]) if sg.allowed[s] else None
+    t, goal_snap = _resolve(graph, goal, "goal", reach)
+    if deadline is not None and time.monotonic() > deadline:
+        raise PlanDeadline("path search passed its deadline before it started")
+    unreachable = PathResult(False, math.inf, math.inf, np.zeros((0, 3)), [], [], start_snap, goal_snap)
+    if not (sg.allowed[s] and sg.allowed[t]) or sg.labels[s] != sg.labels[t]:
+        unreachable.message = "the goal is not connected to the start under these options"
+        return unreachable
+    first = s + sg.n if layers > 1 and graph.kind[s] == "interactive" else s
+    if heuristic:
+        end, prev, expanded = _astar(sg, first, t, deadline)
+        chain = [] if end < 0 else _walk(lambda u: prev[u], end)
+    else:
+        end, pred, expanded = _dijkstra(sg, first, t)
+        if deadline is not None and time.monotonic() > deadline:
+            raise PlanDeadline("path search passed its deadline")
+        chain = [] if end < 0 else _walk(lambda u: int(pred[u]) if pred[u] >= 0 else -1, end)
+    if end < 0:
+        unreachable.message = f"no path moving at most {max_interactions} obstacles"
+        unreachable.expanded = expanded
+        return unreachable
+    return _result(graph, sg, [u % sg.n for u in chain], start_snap, goal_snap, expanded)
+
+
+def _walk(prev: Any, end: int) -> list[int]:
+    chain = [end]
+    while (u := prev(chain[-1])) >= 0:
+        chain.append(u)
+    return chain[::-1]
+
+
+def _edge_length(g: NavGraph, u: int, v: int) -> float:
+    a = g.adjacency()
+    lo, hi = a.indptr[u], a.indptr[u + 1]
+    k = lo + int(np.flatnonzero(a.indices[lo:hi] == v)[0])
+    return float(a.data[k])
+
+
+def _result(g: NavGraph, sg: _Search, rows: list[int], start_snap: float, goal_snap: float,
+            expanded: int) -> PathResult:
+    length = float(sum(_edge_length(g, u, v) for u, v in zip(rows[:-1], rows[1:])))
+    inter = [Interaction(int(g.object_id[i]), str(g.object_label[i]), float(sg.node_cost[i]),
+                         int(g.ids[i]), g.xyz[i].copy())
+             for i in rows if g.kind[i] == "interactive"]
+    return PathResult(True, length, length + sum(x.cost for x in inter), g.xyz[rows].copy(),
+                      [int(g.ids[i]) for i in rows], inter, start_snap, goal_snap, expanded=expanded)
