@@ -80,7 +80,9 @@ class NavNode:
 class Edge:
     src: int
     dst: int
-    kind: str                            # nav | stairs | interacts | adjacent (contains is derived)
+    # nav | stairs between nav nodes; interacts: a nav edge to or from an interactive node,
+    # whose passage moves `via_object`; adjacent: room-room. `contains` edges are derived.
+    kind: str
     length: float | None = None
     cost: float | None = None
     via_object: int | None = None

@@ -1,0 +1,94 @@
+"""Room-then-object grounding of instructions like "find the bowl on the table in the kitchen".
+
+The instruction is split into a target phrase and a room phrase (the text after the last
+"in the"/"inside the"/"in a"); rooms are ranked by similarity to the room phrase, then objects
+inside the best rooms by similarity to the target phrase. An object's score is the product of
+its own similarity and its room's (both mapped from cosine to [0, 1]), so a good object in a
+doubtful room can still beat a poor object in the best room."""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from herodb.errors import InvalidArgument
+
+if TYPE_CHECKING:
+    from herodb.scene import Scene
+
+_LEAD = re.compile(r"^\s*(please\s+)?((go|walk|navigate|move|head)\s+(to|towards)|find|locate|"
+                   r"search\s+for|look\s+for|bring\s+me|fetch|get|where\s+is|show\s+me)\s+",
+                   re.IGNORECASE)
+_ROOM = re.compile(r"\s+(?:in|inside|within|of)\s+(?:the|a|an|my|our)\s+(?P<room>[^,.;]+?)\s*[.!?]?$",
+                   re.IGNORECASE)
+
+
+@dataclass
+class RoomHit:
+    room_id: int
+    label: str | None
+    score: float
+
+
+@dataclass
+class ObjectHit:
+    object_id: int
+    room_id: int | None
+    label: str | None
+    centroid: list[float]
+    score: float            # combined room x object score
+    object_score: float
+
+
+@dataclass
+class GroundResult:
+    target: str             # the object phrase
+    room_phrase: str | None
+    rooms: list[RoomHit] = field(default_factory=list)
+    objects: list[ObjectHit] = field(default_factory=list)
+
+
+def split_instruction(text: str) -> tuple[str, str | None]:
+    """("bowl on the dining table", "main hall") from "Find the bowl on the dining table in
+    the main hall"."""
+    body = _LEAD.sub("", text.strip())
+    m = _ROOM.search(body)
+    target, room = (body[:m.start()], m.group("room")) if m else (body, None)
+    target = re.sub(r"^(the|a|an)\s+", "", target.strip(), flags=re.IGNORECASE)
+    return target.strip(" .?!") or body, room
+
+
+def _unit(cos: float) -> float:
+    return (float(cos) + 1.0) / 2.0
+
+
+def ground(scene: "Scene", text: str, *, k_rooms: int = 3, k_objects: int = 5,
+           space: str | None = None) -> GroundResult:
+    if not text or not text.strip():
+        raise InvalidArgument("the instruction is empty", field="text")
+    target, room_phrase = split_instruction(text)
+    result = GroundResult(target, room_phrase)
+    objects = scene.table("objects").select(["object_id", "room_id", "label", "centroid"]
+                                            ).to_pylist()
+    by_id = {o["object_id"]: o for o in objects}
+    room_score: dict[int | None, float] = {}
+    if room_phrase:
+        hits = scene.search(room_phrase, layer="room", k=k_rooms, space=space)
+        for rid, label, s in zip(hits.column("node_id").to_pylist(),
+                                 hits.column("label").to_pylist(),
+                                 hits.column("score").to_pylist()):
+            result.rooms.append(RoomHit(rid, label, float(s)))
+            room_score[rid] = _unit(s)
+    candidates = [o["object_id"] for o in objects
+                  if not room_score or o["room_id"] in room_score]
+    if not candidates:
+        return result
+    scores = scene.similarity(target, candidates, space=space)
+    ranked = []
+    for oid, s in scores.items():
+        o = by_id[oid]
+        combined = _unit(s) * room_score.get(o["room_id"], 1.0)
+        ranked.append(ObjectHit(oid, o["room_id"], o["label"], o["centroid"], combined, float(s)))
+    ranked.sort(key=lambda h: -h.score)
+    result.objects = ranked[:k_objects]
+    return result

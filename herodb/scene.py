@@ -1,0 +1,186 @@
+"""One committed version of one scene: its tables, its nav graph, search, grounding, paths."""
+from __future__ import annotations
+
+import functools
+from typing import TYPE_CHECKING, Any, Sequence
+
+import numpy as np
+import pyarrow as pa
+
+from herodb.errors import FailedPrecondition, InvalidArgument, NotFound
+from herodb.model import (Building, Edge, EmbeddingSet, Floor, FloorMap, FrameRecord, NavNode,
+                          Object, Room, SceneGraph)
+from herodb.schema import TABLES
+
+if TYPE_CHECKING:
+    from herodb.store import Database
+
+SEARCH_LAYERS = ("building", "floor", "room", "object", "navnode", "frame")
+
+
+class Scene:
+    def __init__(self, db: "Database", scene_id: int, name: str, version: int, *,
+                 source: str | None, params: dict, stats: dict, embeddings: list[dict]) -> None:
+        self.db, self.scene_id, self.name, self.version = db, scene_id, name, version
+        self.source, self.params, self.stats = source, params, stats
+        self.embeddings = embeddings      # [{model_id, dim, rows}] in the order written
+
+    def __repr__(self) -> str:
+        return f"Scene({self.name!r}, version={self.version})"
+
+    # -- tables -----------------------------------------------------------------------------
+    def table(self, name: str) -> pa.Table:
+        """Rows of one store table for this version, without the scene/version keys."""
+        if name not in TABLES:
+            raise InvalidArgument(f"unknown table {name!r}; tables: {', '.join(TABLES)}",
+                                  field="table")
+        return self.db.cursor().sql(
+            f"SELECT * EXCLUDE (scene_id, version) FROM store.{name} WHERE scene_id = ? AND "
+            "version = ?", params=[self.scene_id, self.version]).to_arrow_table()
+
+    def counts(self) -> dict[str, int]:
+        cur = self.db.cursor()
+        return {t: cur.execute(f"SELECT count(*) FROM store.{t} WHERE scene_id = ? AND "
+                               "version = ?", [self.scene_id, self.version]).fetchall()[0][0]
+                for t in TABLES}
+
+    def graph(self) -> SceneGraph:
+        """The whole version as plain data (what `write_scene` would take to recreate it)."""
+        g = graph_from_tables({t: self.table(t) for t in TABLES}, source=self.source,
+                              params=self.params, stats=self.stats)
+        g.embeddings = [self.embedding_set(s["model_id"]) for s in self.embeddings]
+        return g
+
+    def embedding_set(self, model_id: str) -> EmbeddingSet:
+        t = self.db.vectors.rows(model_id, scene_id=self.scene_id, version=self.version)
+        vec = np.asarray(t.column("vector").to_pylist(), dtype=np.float32)
+        return EmbeddingSet(model_id, np.asarray(t.column("node_id").to_pylist(), np.int64),
+                            vec.reshape(len(t), -1))
+
+    def floor_map(self, floor_id: int) -> FloorMap:
+        rows = self.db.cursor().sql(
+            "SELECT * FROM store.floor_maps WHERE scene_id = ? AND version = ? AND floor_id = ?",
+            params=[self.scene_id, self.version, int(floor_id)]).to_arrow_table().to_pylist()
+        if not rows:
+            raise NotFound(f"scene {self.name!r} v{self.version} has no floor map for floor "
+                           f"{floor_id}")
+        return _floor_map(rows[0])
+
+    # -- embedding spaces -------------------------------------------------------------------
+    def space(self, model_id: str | None = None) -> dict:
+        """The named embedding space of this version, or its default (the first written)."""
+        if not self.embeddings:
+            raise FailedPrecondition(f"scene {self.name!r} v{self.version} has no embeddings")
+        if model_id is None:
+            return self.embeddings[0]
+        for s in self.embeddings:
+            if s["model_id"] == model_id:
+                return s
+        raise FailedPrecondition(
+            f"scene {self.name!r} v{self.version} has no vectors in space {model_id!r}; its "
+            f"spaces: {', '.join(s['model_id'] for s in self.embeddings)}")
+
+    def embed_text(self, text: str, space: str | None = None) -> np.ndarray:
+        from herodb.embed import load_embedder
+        s = self.space(space)
+        if s["model_id"].startswith("precomputed:"):
+            raise FailedPrecondition(
+                f"space {s['model_id']!r} holds client-supplied vectors; HeroDB cannot embed "
+                "text into it: pass a query vector, or use text (full-text) search")
+        vec = load_embedder(s["model_id"]).embed_text([text])[0]
+        return np.asarray(vec, dtype=np.float32)
+
+    # -- search -----------------------------------------------------------------------------
+    def search(self, text: str | None = None, vector: Sequence[float] | None = None, *,
+               layer: str | None = None, k: int = 10, floor_id: int | None = None,
+               room_id: int | None = None, node_ids: Sequence[int] | None = None,
+               space: str | None = None, mode: str = "vector") -> pa.Table:
+        """Top-k nodes by similarity to a text or a vector. mode: vector (embed the text in
+        the space), text (full-text over labels and captions) or hybrid (both, fused)."""
+        if layer is not None and layer not in SEARCH_LAYERS:
+            raise InvalidArgument(f"unknown layer {layer!r}; layers: {', '.join(SEARCH_LAYERS)}",
+                                  field="layer")
+        if not 1 <= int(k) <= 10_000:
+            raise InvalidArgument("k must be between 1 and 10000", field="k")
+        if mode not in ("vector", "text", "hybrid"):
+            raise InvalidArgument("mode must be vector, text or hybrid", field="mode")
+        s = self.space(space)
+        filters = dict(scene_id=self.scene_id, version=self.version, k=int(k), layer=layer,
+                       floor_id=floor_id, room_id=room_id,
+                       node_ids=None if node_ids is None else [int(i) for i in node_ids])
+        if mode == "text":
+            if not text:
+                raise InvalidArgument("text search needs a text", field="text")
+            return self.db.vectors.text_search(s["model_id"], text, **filters)
+        if vector is None:
+            if not text:
+                raise InvalidArgument("give a text or a vector", field="text")
+            vector = self.embed_text(text, s["model_id"])
+        vector = np.asarray(vector, dtype=np.float32).reshape(-1)
+        if vector.size != s["dim"]:
+            raise InvalidArgument(f"query vector has {vector.size} dimensions; space "
+                                  f"{s['model_id']!r} has {s['dim']}", field="vector")
+        if not np.isfinite(vector).all() or np.linalg.norm(vector) == 0:
+            raise InvalidArgument("query vector must be finite and non-zero", field="vector")
+        if mode == "hybrid":
+            if not text:
+                raise InvalidArgument("hybrid search needs a text", field="text")
+            return self.db.vectors.hybrid_search(s["model_id"], vector, text, **filters)
+        return self.db.vectors.search(s["model_id"], vector, **filters)
+
+    def similarity(self, text: str, node_ids: Sequence[int], space: str | None = None
+                   ) -> dict[int, float]:
+        """Cosine similarity of each node in `node_ids` (that has a vector) to `text`."""
+        if not len(node_ids):
+            return {}
+        hits = self.search(text, node_ids=node_ids, k=min(len(node_ids), 10_000), space=space)
+        return dict(zip(hits.column("node_id").to_pylist(), hits.column("score").to_pylist()))
+
+    def ground(self, text: str, *, k_rooms: int = 3, k_objects: int = 5,
+               space: str | None = None):
+        from herodb.grounding import ground
+        return ground(self, text, k_rooms=k_rooms, k_objects=k_objects, space=space)
+
+    # -- paths ------------------------------------------------------------------------------
+    @functools.cached_property
+    def _nav_graph(self):
+        from herodb.navigation import load_nav_graph
+        return load_nav_graph(self)
+
+    def nav_graph(self):
+        """The planner's NavGraph of this version (built once per Scene object)."""
+        return self._nav_graph
+
+    def plan_path(self, start: Any, goal: Any, interactive: bool = True, refine: bool = False,
+                  **options):
+        """Interaction-aware shortest path; start/goal: node id, (x, y, z) point, or a text
+        (grounded to its best object)."""
+        from herodb.navigation import plan_path
+        return plan_path(self, start, goal, interactive=interactive, refine=refine, **options)
+
+
+def graph_from_tables(tables: dict[str, pa.Table], *, source: str | None, params: dict,
+                      stats: dict) -> SceneGraph:
+    """Plain data from store-shaped tables (derived `contains` edges dropped)."""
+    rows = {t: tables[t].to_pylist() for t in TABLES}
+    return SceneGraph(
+        buildings=[Building(r["building_id"], r["name"]) for r in rows["buildings"]],
+        floors=[Floor(r["floor_id"], r["building_id"], r["level"], r["z_floor"],
+                      r["z_ceiling"], r["name"]) for r in rows["floors"]],
+        rooms=[Room(r.pop("room_id"), **r) for r in rows["rooms"]],
+        objects=[Object(r.pop("object_id"), **r) for r in rows["objects"]],
+        navnodes=[NavNode(r.pop("navnode_id"), **r) for r in rows["navnodes"]],
+        edges=[Edge(**r) for r in rows["edges"] if r["kind"] != "contains"],
+        frames=[FrameRecord(r["frame_id"], np.array(r["pose"]).reshape(4, 4),
+                            np.array(r["intrinsics"]).reshape(3, 3), r["width"], r["height"],
+                            r["timestamp"], r["room_id"], r["visibility_weight"])
+                for r in rows["frames"]],
+        floor_maps=[_floor_map(r) for r in rows["floor_maps"]],
+        source=source or "client", params=params, stats=stats)
+
+
+def _floor_map(r: dict) -> FloorMap:
+    shape = (r["height"], r["width"])
+    return FloorMap(r["floor_id"], r["resolution"], (r["origin_x"], r["origin_y"]),
+                    np.frombuffer(r["occupancy"], np.uint8).reshape(shape).copy(),
+                    np.frombuffer(r["navigable"], np.uint8).reshape(shape).astype(bool))

@@ -1,0 +1,125 @@
+"""The DuckDB schema: physical tables in schema `store` hold every committed version; views in
+`main` with the same names show each scene's current version only (what SQL users want by
+default). `schema_info.schema_version` is checked on open."""
+from __future__ import annotations
+
+import duckdb
+
+from herodb.errors import FailedPrecondition
+
+SCHEMA_VERSION = 1
+
+# Layer tables, in dependency order. Every row also carries scene_id and version.
+TABLES: dict[str, str] = {
+    "buildings": """
+        building_id BIGINT NOT NULL, name VARCHAR""",
+    "floors": """
+        floor_id BIGINT NOT NULL, building_id BIGINT NOT NULL, level INTEGER NOT NULL,
+        z_floor DOUBLE NOT NULL, z_ceiling DOUBLE NOT NULL, name VARCHAR""",
+    "rooms": """
+        room_id BIGINT NOT NULL, floor_id BIGINT NOT NULL, label VARCHAR, caption VARCHAR,
+        polygon DOUBLE[][] NOT NULL, area DOUBLE NOT NULL, centroid DOUBLE[] NOT NULL,
+        z_min DOUBLE, z_max DOUBLE""",
+    "objects": """
+        object_id BIGINT NOT NULL, room_id BIGINT, floor_id BIGINT NOT NULL, label VARCHAR,
+        caption VARCHAR, centroid DOUBLE[] NOT NULL, bbox_min DOUBLE[] NOT NULL,
+        bbox_max DOUBLE[] NOT NULL, n_points BIGINT NOT NULL, color DOUBLE[],
+        movable BOOLEAN NOT NULL, movability_score DOUBLE, movability_source VARCHAR,
+        interaction_cost DOUBLE""",
+    "navnodes": """
+        navnode_id BIGINT NOT NULL, floor_id BIGINT NOT NULL, room_id BIGINT,
+        x DOUBLE NOT NULL, y DOUBLE NOT NULL, z DOUBLE NOT NULL, kind VARCHAR NOT NULL,
+        object_id BIGINT, clearance DOUBLE""",
+    "edges": """
+        src BIGINT NOT NULL, dst BIGINT NOT NULL, kind VARCHAR NOT NULL, length DOUBLE,
+        cost DOUBLE, via_object BIGINT""",
+    "frames": """
+        frame_id BIGINT NOT NULL, timestamp DOUBLE, pose DOUBLE[] NOT NULL,
+        intrinsics DOUBLE[] NOT NULL, width INTEGER NOT NULL, height INTEGER NOT NULL,
+        room_id BIGINT, visibility_weight DOUBLE""",
+    "floor_maps": """
+        floor_id BIGINT NOT NULL, resolution DOUBLE NOT NULL, origin_x DOUBLE NOT NULL,
+        origin_y DOUBLE NOT NULL, height INTEGER NOT NULL, width INTEGER NOT NULL,
+        occupancy BLOB NOT NULL, navigable BLOB NOT NULL""",
+}
+
+_META_DDL = f"""
+CREATE SCHEMA IF NOT EXISTS store;
+CREATE TABLE store.schema_info (key VARCHAR PRIMARY KEY, value VARCHAR NOT NULL);
+CREATE TABLE store.scenes (
+    scene_id INTEGER PRIMARY KEY, name VARCHAR NOT NULL UNIQUE, current_version INTEGER NOT NULL,
+    last_version INTEGER NOT NULL, created_at TIMESTAMP NOT NULL, meta JSON);
+CREATE TABLE store.scene_versions (
+    scene_id INTEGER NOT NULL, version INTEGER NOT NULL, status VARCHAR NOT NULL,
+    created_at TIMESTAMP NOT NULL, source VARCHAR, params JSON, stats JSON,
+    embeddings JSON, PRIMARY KEY (scene_id, version));
+INSERT INTO store.schema_info VALUES ('schema_version', '{SCHEMA_VERSION}');
+"""
+
+# node id column and label expression per layer, for the `nodes` view.
+NODE_LAYERS = {
+    "building": ("buildings", "building_id", "name", "NULL", "NULL", "NULL"),
+    "floor": ("floors", "floor_id", "name", "floor_id", "NULL", "[NULL, NULL, z_floor]"),
+    "room": ("rooms", "room_id", "label", "floor_id", "room_id", "centroid"),
+    "object": ("objects", "object_id", "label", "floor_id", "room_id", "centroid"),
+    "navnode": ("navnodes", "navnode_id", "kind", "floor_id", "room_id", "[x, y, z]"),
+}
+
+
+def _ddl() -> str:
+    parts = [_META_DDL]
+    for name, cols in TABLES.items():
+        parts.append(f"CREATE TABLE store.{name} (scene_id INTEGER NOT NULL, "
+                     f"version INTEGER NOT NULL, {cols});")
+    current = ("JOIN store.scenes s ON t.scene_id = s.scene_id "
+               "AND t.version = s.current_version")
+    parts.append("CREATE VIEW main.scenes AS SELECT * FROM store.scenes;")
+    parts.append("CREATE VIEW main.scene_versions AS SELECT * FROM store.scene_versions;")
+    for name in TABLES:
+        parts.append(f"CREATE VIEW main.{name} AS SELECT t.* FROM store.{name} t {current};")
+    unions = [
+        f"SELECT scene_id, version, {idc} AS node_id, '{layer}' AS layer, "
+        f"CAST({label} AS VARCHAR) AS label, CAST({fl} AS BIGINT) AS floor_id, "
+        f"CAST({room} AS BIGINT) AS room_id, CAST({pos} AS DOUBLE[]) AS position FROM store.{tab}"
+        for layer, (tab, idc, label, fl, room, pos) in NODE_LAYERS.items()]
+    parts.append("CREATE VIEW store.nodes AS " + " UNION ALL ".join(unions) + ";")
+    parts.append(f"CREATE VIEW main.nodes AS SELECT t.* FROM store.nodes t {current};")
+    return "\n".join(parts)
+
+
+# Migrations from an older schema version to the next one: {old_version: ddl}. Version 1 is
+# the first released schema, so there is nothing to migrate from yet.
+MIGRATIONS: dict[int, str] = {}
+
+
+def ensure_schema(con: duckdb.DuckDBPyConnection, path: str) -> None:
+    """Create the schema in an empty database, migrate an older one, refuse a newer one."""
+    found = con.execute("SELECT count(*) FROM information_schema.tables "
+                        "WHERE table_schema = 'store' AND table_name = 'schema_info'").fetchall()
+    if found[0][0] == 0:
+        others = con.execute("SELECT count(*) FROM information_schema.tables").fetchall()[0][0]
+        if others:
+            raise FailedPrecondition(f"{path} is a DuckDB database but not a HeroDB one "
+                                     "(no store.schema_info table); refusing to touch it")
+        con.execute("BEGIN TRANSACTION")
+        con.execute(_ddl())
+        con.execute("COMMIT")
+        return
+    rows = con.execute("SELECT value FROM store.schema_info WHERE key = 'schema_version'"
+                       ).fetchall()
+    version = int(rows[0][0]) if rows else 0
+    if version > SCHEMA_VERSION:
+        raise FailedPrecondition(
+            f"{path} has schema version {version}, newer than this HeroDB understands "
+            f"({SCHEMA_VERSION}); upgrade HeroDB to open it")
+    while version < SCHEMA_VERSION:
+        if version not in MIGRATIONS:
+            raise FailedPrecondition(
+                f"{path} has schema version {version}; no migration to {SCHEMA_VERSION} exists, "
+                "export it with the HeroDB that wrote it and import the bundle")
+        con.execute("BEGIN TRANSACTION")
+        con.execute(MIGRATIONS[version])
+        version += 1
+        con.execute("UPDATE store.schema_info SET value = ? WHERE key = 'schema_version'",
+                    [str(version)])
+        con.execute("COMMIT")
