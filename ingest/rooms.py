@@ -1,0 +1,268 @@
+"""Rooms: BEV occupancy, wall map, distance field, Otsu seeds, watershed, lift to 3D (paper
+appendix 1), and room labels/captions.
+
+Per floor, the points between floor and ceiling are projected onto a BEV grid. A column is wall
+when its points cover at least `wall_min_height` of the floor-to-ceiling span (walls and
+tall furniture do, clutter does not). The Euclidean distance field (EDF) to the walls inside the
+floor's footprint peaks at room centres; Otsu's threshold on it gives seeds, and the watershed of
+-EDF from those seeds gives the room regions. Wall cells join their nearest region so that
+outlines follow wall centres; each region lifts back to the points above it.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+from skimage.filters import threshold_otsu
+from skimage.measure import approximate_polygon, find_contours
+from skimage.morphology import disk
+from skimage.segmentation import watershed
+
+from ingest.config import RoomsConfig
+from ingest.floors import FloorInterval, assign_floors
+from ingest.fusion import FusedCloud
+
+
+@dataclass
+class BevGrid:
+    """A BEV raster: cell (row, col) covers x in origin[0] + col * res .. + res, y likewise by
+    row (the `FloorMap` convention: origin is the corner of cell (0, 0))."""
+
+    origin: tuple[float, float]
+    resolution: float
+    shape: tuple[int, int]
+
+    @classmethod
+    def around(cls, xy: np.ndarray, resolution: float, margin: float = 0.5) -> "BevGrid":
+        lo = xy.min(axis=0) - margin
+        hi = xy.max(axis=0) + margin
+        shape = tuple(int(v) for v in np.ceil((hi - lo) / resolution)[::-1])
+        return cls((float(lo[0]), float(lo[1])), resolution, shape)
+
+    def cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of points, clipped to the grid."""
+        col = np.floor((xy[:, 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        row = np.floor((xy[:, 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        return np.clip(row, 0, self.shape[0] - 1), np.clip(col, 0, self.shape[1] - 1)
+
+    def to_world(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """World (x, y) of fractional cell coordinates (cell centres at integer + 0.5)."""
+        return np.stack([self.origin[0] + np.atleast_1d(cols) * self.resolution,
+                         self.origin[1] + np.atleast_1d(rows) * self.resolution], axis=1)
+
+    def rasterize(self, xy: np.ndarray) -> np.ndarray:
+        mask = np.zeros(self.shape, dtype=bool)
+        if len(xy):
+            mask[self.cells(xy)] = True
+        return mask
+
+
+@dataclass
+class RoomRegion:
+    floor: int                       # index into the floor list
+    mask: np.ndarray                 # H x W bool on the floor's grid (walls included)
+    polygon: list[list[float]]       # [[x, y], ...] outline, not closed
+    point_idx: np.ndarray            # indices of the cloud points lifted into this room
+    area: float                      # m^2 of the mask
+    centroid: list[float]            # [x, y, z_floor]
+    label: str | None = None
+    caption: str | None = None
+    embedding: np.ndarray | None = None
+
+
+@dataclass
+class FloorLayout:
+    """The BEV rasters of one floor that the room and navigation stages share."""
+
+    floor: int
+    grid: BevGrid
+    point_idx: np.ndarray            # cloud points of this floor
+    footprint: np.ndarray            # H x W bool: cells under any point of the floor
+    wall: np.ndarray                 # H x W bool
+    edf: np.ndarray                  # metres to the nearest wall (0 outside the footprint)
+    labels: np.ndarray               # H x W int: 0 none, k = rooms[k - 1] of this floor
+    rooms: list[RoomRegion] = field(default_factory=list)
+
+
+def segment_rooms(cloud: FusedCloud, floors: list[FloorInterval],
+                  config: RoomsConfig | None = None) -> list[FloorLayout]:
+    """Rooms of every floor, one `FloorLayout` per floor."""
+    cfg = config or RoomsConfig()
+    which = assign_floors(cloud.xyz[:, 2], floors)
+    return [_segment_floor(cloud, fl, np.flatnonzero(which == fl.level), cfg) for fl in floors]
+
+
+def _segment_floor(cloud: FusedCloud, fl: FloorInterval, idx: np.ndarray,
+                   cfg: RoomsConfig) -> FloorLayout:
+    res = cfg.resolution
+    xyz = cloud.xyz[idx]
+    grid = BevGrid.around(xyz[:, :2], res)
+    footprint = ndimage.binary_fill_holes(
+        ndimage.binary_closing(grid.rasterize(xyz[:, :2]), structure=disk(max(1, round(0.15 / res)))))
+    wall = _wall_map(xyz, grid, fl, cfg) & footprint
+    free = footprint & ~wall
+    edf = ndimage.distance_transform_edt(free) * res
+    labels = _watershed_rooms(edf, free, cfg)
+    labels = _absorb_walls(labels, footprint)
+    rooms = []
+    point_rows, point_cols = grid.cells(xyz[:, :2])
+    point_room = labels[point_rows, point_cols]
+    for k in range(1, int(labels.max()) + 1):
+        mask = labels == k
+        polygon = _outline(mask, grid, cfg.polygon_tolerance)
+        rows, cols = np.nonzero(mask)
+        cx, cy = grid.to_world(rows.mean() + 0.5, cols.mean() + 0.5)[0]
+        rooms.append(RoomRegion(floor=fl.level, mask=mask, polygon=polygon,
+                                point_idx=idx[point_room == k], area=float(mask.sum() * res * res),
+                                centroid=[float(cx), float(cy), fl.z_floor]))
+    return FloorLayout(fl.level, grid, idx, footprint, wall, edf, labels, rooms)
+
+
+def _wall_map(xyz: np.ndarray, grid: BevGrid, fl: FloorInterval, cfg: RoomsConfig) -> np.ndarray:
+    """Columns whose points cover at least `wall_min_height` of the floor-to-ceiling band."""
+    lo, hi = fl.z_floor + cfg.wall_band[0], fl.z_ceiling - cfg.wall_band[1]
+    step = max(cfg.resolution, 0.1)
+    n_bins = max(1, int(np.ceil((hi - lo) / step)))
+    band = xyz[(xyz[:, 2] >= lo) & (xyz[:, 2] < hi)]
+    rows, cols = grid.cells(band[:, :2])
+    zbin = np.minimum(((band[:, 2] - lo) / step).astype(np.int64), n_bins - 1)
+    cell = rows * grid.shape[1] + cols
+    occupied = np.unique(cell * n_bins + zbin) // n_bins        # one entry per (cell, bin)
+    cover = np.bincount(occupied, minlength=grid.shape[0] * grid.shape[1]) / n_bins
+    wall = cover.reshape(grid.shape) >= cfg.wall_min_height
+    # a wall seen from one side only is one cell thick; close pinholes along it
+    return ndimage.binary_closing(wall, structure=np.ones((3, 3)))
+
+
+def _watershed_rooms(edf: np.ndarray, free: np.ndarray, cfg: RoomsConfig) -> np.ndarray:
+    """Watershed of -EDF from Otsu seeds; regions below `min_room_area` join a neighbour."""
+    if free.sum() == 0:
+        return np.zeros(edf.shape, dtype=np.int64)
+    values = edf[free]
+    tau = threshold_otsu(values) if values.min() < values.max() else 0.0
+    seeds, _ = ndimage.label(edf > tau)
+    labels = watershed(-edf, seeds, mask=free)
+    # free space no seed reached (a closed-off niche) becomes its own region
+    rest, n_rest = ndimage.label(free & (labels == 0))
+    labels[rest > 0] = rest[rest > 0] + labels.max()
+    return _merge_small(labels, cfg.min_room_area / cfg.resolution ** 2)
+
+
+def _merge_small(labels: np.ndarray, min_cells: float) -> np.ndarray:
+    """Join each region smaller than `min_cells` to the neighbour it borders most (through a
+    one-cell gap, e.g. a thin wall), or drop it when it has none; renumber 1..K."""
+    labels = labels.copy()
+    while True:
+        sizes = np.bincount(labels.ravel())
+        small = [k for k in np.argsort(sizes) if k > 0 and 0 < sizes[k] < min_cells]
+        if not small:
+            break
+        k = small[0]
+        ring = ndimage.binary_dilation(labels == k, structure=np.ones((3, 3)), iterations=2)
+        around = labels[ring & (labels != k) & (labels > 0)]
+        labels[labels == k] = Counter(around.tolist()).most_common(1)[0][0] if len(around) else 0
+    _, dense = np.unique(labels, return_inverse=True)
+    dense = dense.reshape(labels.shape)
+    return dense if labels.min() == 0 else dense + 1
+
+
+def _absorb_walls(labels: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Footprint cells without a room (walls) take the label of the nearest room cell."""
+    if labels.max() == 0:
+        return labels
+    _, (r, c) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+    out = labels[r, c]
+    out[~footprint] = 0
+    return out
+
+
+def _outline(mask: np.ndarray, grid: BevGrid, tolerance: float) -> list[list[float]]:
+    """Simplified outer boundary of the mask's largest component, in world (x, y)."""
+    comp, n = ndimage.label(mask)
+    if n > 1:
+        mask = comp == (np.argmax(np.bincount(comp.ravel())[1:]) + 1)
+    contours = find_contours(np.pad(mask, 1).astype(np.float64), 0.5)
+    ring = max(contours, key=len) - 1.0 + 0.5        # undo the pad; cell centres at +0.5
+    ring = approximate_polygon(ring, tolerance / grid.resolution)
+    xy = grid.to_world(ring[:, 0], ring[:, 1])
+    return [[float(x), float(y)] for x, y in xy[:-1]]
+
+
+# --- labels and captions ---------------------------------------------------------------------
+
+# Object category -> (room type, evidence weight). A room is the type its contents vote for
+# most; unambiguous fixtures weigh more than furniture found in several room types. Labels are
+# matched on their last word too ("office chair" -> "chair"); NYU40 spellings included.
+ROOM_EVIDENCE: dict[str, tuple[str, float]] = {
+    "bed": ("bedroom", 3), "nightstand": ("bedroom", 2), "wardrobe": ("bedroom", 1.5),
+    "dresser": ("bedroom", 1.5), "pillow": ("bedroom", 0.5),
+    "toilet": ("bathroom", 3), "bathtub": ("bathroom", 3), "shower": ("bathroom", 3),
+    "shower curtain": ("bathroom", 3), "sink": ("bathroom", 1), "towel": ("bathroom", 1),
+    "refrigerator": ("kitchen", 3), "refridgerator": ("kitchen", 3), "stove": ("kitchen", 3),
+    "oven": ("kitchen", 3), "counter": ("kitchen", 1.5), "microwave": ("kitchen", 2),
+    "sofa": ("living room", 3), "couch": ("living room", 3), "armchair": ("living room", 1.5),
+    "tv": ("living room", 1.5), "television": ("living room", 1.5), "tv stand": ("living room", 1.5),
+    "coffee table": ("living room", 2),
+    "dining table": ("dining room", 3),
+    "desk": ("study", 2), "bookshelf": ("study", 1.5), "shelf": ("study", 1), "books": ("study", 1),
+}
+HALLWAY_MAX_WIDTH = 1.6    # metres; an empty room no wider than this is a hallway
+
+
+def describe_rooms(rooms: list[RoomRegion], layouts: list[FloorLayout],
+                   contents: list[list[str]], vocabulary: tuple[str, ...],
+                   embedder=None) -> str:
+    """Set each room's label and caption; returns how ("zero-shot", "contents", "none").
+
+    With an image-tower embedder and room embeddings, the label is the vocabulary entry whose
+    text embedding is nearest (zero-shot). Otherwise, with labelled objects in the rooms
+    (`contents[i]` = labels of room i's objects), the caption lists them and the label follows
+    `ROOM_EVIDENCE` (an empty narrow room is a hallway). Otherwise rooms stay unlabelled.
+    """
+    if embedder is not None and getattr(embedder, "has_image_tower", False) and rooms and \
+            all(r.embedding is not None for r in rooms):
+        text = embedder.embed_text([f"a photo of a {name}" for name in vocabulary])
+        for room, inside in zip(rooms, contents):
+            room.label = vocabulary[int(np.argmax(text @ room.embedding))]
+            room.caption = caption(inside, room.label)
+        return "zero-shot"
+    if not any(contents):
+        return "none"
+    for room, inside in zip(rooms, contents):
+        width = 2 * float(layouts[room.floor].edf[room.mask].max(initial=0.0))
+        room.label = room_type(inside, width)
+        room.caption = caption(inside, room.label)
+    return "contents"
+
+
+def room_type(labels: list[str], width: float) -> str | None:
+    votes: Counter[str] = Counter()
+    for label in labels:
+        key = label.lower().strip()
+        hit = ROOM_EVIDENCE.get(key) or ROOM_EVIDENCE.get(key.split(" ")[-1])
+        if hit:
+            votes[hit[0]] += hit[1]
+    if votes:
+        return votes.most_common(1)[0][0]
+    return "hallway" if width <= HALLWAY_MAX_WIDTH else None
+
+
+IGNORED_IN_CAPTIONS = {"wall", "floor", "ceiling", "otherstructure", "otherfurniture", "otherprop",
+                       "unannotated", "none"}
+
+
+def caption(labels: list[str], kind: str | None) -> str | None:
+    """'a bedroom with a bed, a wardrobe and a desk' (each category once, most frequent first)."""
+    names = [n for n, _ in Counter(l for l in labels if l and l not in IGNORED_IN_CAPTIONS).most_common()]
+    head = f"a {kind}" if kind else "a room"
+    if not names:
+        return head if kind else None
+    items = [f"{_article(n)} {n}" for n in names[:6]]
+    listed = items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+    return f"{head} with {listed}"
+
+
+def _article(noun: str) -> str:
+    return "an" if noun[0] in "aeiou" else "a"
