@@ -149,6 +149,7 @@ class VectorIndex:
         # a CLI process while a server process searches.
         self._db = lancedb.connect(self.root, read_consistency_interval=timedelta(0))
         self._tables: dict[str, lancedb.table.Table] = {}
+        self._models: dict[str, tuple[int, str]] = {}  # model_id -> (dim, table name)
         self._lock = threading.Lock()
         self._prune_lock = _SharedExclusiveLock()
 
@@ -156,15 +157,17 @@ class VectorIndex:
 
     def spaces(self) -> list[dict]:
         """One entry per embedding space: model_id, dim, table (name) and rows (count)."""
-        out = []
-        for name in sorted(self._db.list_tables().tables):
-            table = self._open(name)
-            meta = table.schema.metadata or {}
-            if _META_MODEL not in meta:
-                continue  # not a HeroDB space table
-            out.append({"model_id": meta[_META_MODEL].decode(), "dim": int(meta[_META_DIM]),
-                        "table": name, "rows": table.count_rows()})
-        return out
+        self._refresh_models()
+        return [{"model_id": model_id, "dim": dim, "table": name,
+                 "rows": self._open(name).count_rows()}
+                for model_id, (dim, name) in sorted(self._models.items())]
+
+    def _refresh_models(self) -> None:
+        """Re-read which model_id each table holds (tables made by other processes too)."""
+        for name in self._db.list_tables().tables:
+            meta = self._open(name).schema.metadata or {}
+            if _META_MODEL in meta:  # else not a HeroDB space table
+                self._models[meta[_META_MODEL].decode()] = (int(meta[_META_DIM]), name)
 
     def _open(self, name: str):
         with self._lock:
@@ -172,27 +175,21 @@ class VectorIndex:
                 self._tables[name] = self._db.open_table(name)
             return self._tables[name]
 
-    def _space(self, model_id: str, dim: int):
-        """The table of (model_id, dim); NotFound if no such space, InvalidArgument naming
-        `vector` if the model exists with another dimension."""
-        name = table_name(model_id, dim)
-        if name in self._tables or name in self._db.list_tables().tables:
-            return self._open(name)
-        dims = [s["dim"] for s in self.spaces() if s["model_id"] == model_id]
-        if dims:
-            raise InvalidArgument(f"embedding space {model_id!r} has dimension "
-                                  f"{', '.join(map(str, dims))}, got a vector of {dim}",
-                                  field="vector")
-        raise NotFound(f"no embedding space {model_id!r} (dim {dim}) in {self.root}")
+    def _dim_of(self, model_id: str) -> int | None:
+        if model_id not in self._models:
+            self._refresh_models()
+        return self._models.get(model_id, (None, None))[0]
 
-    def _space_by_model(self, model_id: str):
-        matches = [s for s in self.spaces() if s["model_id"] == model_id]
-        if not matches:
+    def _space(self, model_id: str, dim: int | None = None):
+        """The table of `model_id`: NotFound if there is none, InvalidArgument naming
+        `vector` if `dim` is given and differs from the space's."""
+        known = self._dim_of(model_id)
+        if known is None:
             raise NotFound(f"no embedding space {model_id!r} in {self.root}")
-        if len(matches) > 1:
-            raise InvalidArgument(f"model {model_id!r} has several dimensions; "
-                                  "search it by vector", field="model_id")
-        return self._open(matches[0]["table"])
+        if dim is not None and dim != known:
+            raise InvalidArgument(f"embedding space {model_id!r} has dimension {known}, got "
+                                  f"{dim} values", field="vector")
+        return self._open(self._models[model_id][1])
 
     # ---- writes -------------------------------------------------------------------------
 
@@ -204,6 +201,10 @@ class VectorIndex:
         dim = _as_int(dim, "dim")
         if dim < 1:
             raise InvalidArgument(f"dim must be positive, got {dim}", field="dim")
+        known = self._dim_of(model_id)
+        if known is not None and known != dim:
+            raise InvalidArgument(f"embedding space {model_id!r} has dimension {known}, got "
+                                  f"{dim}", field="vector")
         data = self._validate(rows, dim)
         if data.num_rows == 0:
             return 0
@@ -213,6 +214,7 @@ class VectorIndex:
         with self._lock:
             if name not in self._tables:
                 self._tables[name] = self._db.create_table(name, schema=schema, exist_ok=True)
+                self._models[model_id] = (dim, name)
             table = self._tables[name]
         table.add(data)
         return data.num_rows
@@ -272,8 +274,8 @@ class VectorIndex:
         if (norms == 0).any():
             raise InvalidArgument("all-zero vector has no direction", row=int(np.argmin(norms)),
                                   field="vector")
-        unit = (matrix / norms[:, None]).astype(np.float32)
-        return pa.chunked_array([pa.FixedSizeListArray.from_arrays(pa.array(unit.ravel()), dim)])
+        # Stored as given (cosine ignores the norm), so exported vectors round-trip bit-exact.
+        return pa.chunked_array([pa.FixedSizeListArray.from_arrays(pa.array(flat), dim)])
 
     def delete(self, scene_id: int, version: int | None = None) -> int:
         """Delete the rows of a scene (or one version of it) in every space and reclaim
@@ -367,7 +369,7 @@ class VectorIndex:
         """BM25 full-text search over label + caption (`score` is the BM25 score)."""
         text = self._text(query)
         where = _filter(scene_id, version, layer, floor_id, room_id, node_ids)
-        table = self._space_by_model(model_id)
+        table = self._space(model_id)
         k = _as_k(k)
         if not text:
             return _empty_result()
@@ -411,9 +413,17 @@ class VectorIndex:
     def _has_vector_index(table) -> bool:
         return any("vector" in index.columns for index in table.list_indices())
 
-    def stats(self, model_id: str, dim: int) -> dict:
+    def rows(self, model_id: str, *, scene_id: int, version: int) -> pa.Table:
+        """All rows of one scene version in a space (every column), ordered by node_id."""
+        where = _filter(scene_id, version, None, None, None, None)
+        table = self._space(model_id)
+        with self._prune_lock.shared():
+            data = table.search().where(where).select(row_schema(1).names).to_arrow()
+        return data.sort_by("node_id")
+
+    def stats(self, model_id: str) -> dict:
         """LanceDB's table statistics (bytes, rows, fragments) of one space."""
-        return self._space(model_id, dim).stats()
+        return self._space(model_id).stats()
 
 
 class _SharedExclusiveLock:

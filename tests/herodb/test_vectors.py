@@ -227,3 +227,24 @@ def test_second_instance_sees_writes_of_the_first(tmp_path: Path) -> None:
     assert reader.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=50).num_rows == 20
     writer.delete(1)
     assert reader.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=50).num_rows == 0
+
+
+def test_rows_returns_the_stored_vectors_bit_exact(index: VectorIndex) -> None:
+    rows, vectors = make_rows(40)
+    index.add(MODEL, DIM, rows)
+    index.add(MODEL, DIM, make_rows(15, version=2)[0])
+    got = index.rows(MODEL, scene_id=1, version=1)
+    assert got.num_rows == 40 and got["node_id"].to_pylist() == list(range(40))
+    stored = np.asarray(got["vector"].to_pylist(), np.float32)
+    np.testing.assert_array_equal(stored, vectors)
+    assert got["text"].to_pylist() == rows["text"].to_pylist()
+
+
+def test_a_model_keeps_one_dimension(index: VectorIndex) -> None:
+    index.add(MODEL, DIM, make_rows(3)[0])
+    with pytest.raises(InvalidArgument, match="dimension 16"):
+        index.add(MODEL, 8, make_rows(3, dim=8)[0])
+    # A second VectorIndex (another process) learns the space from the table itself.
+    other = VectorIndex(index.root)
+    assert other.spaces()[0]["model_id"] == MODEL
+    assert other.text_search(MODEL, "chair", scene_id=1, version=1).num_rows == 1
