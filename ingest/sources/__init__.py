@@ -1,6 +1,7 @@
 """Scene sources: readers of real captures and procedural houses, behind one `open_source`."""
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 from typing import Callable
 
@@ -18,6 +19,7 @@ def register(name: str, detect: Callable[[Path], bool], opener: Callable[..., So
 
 
 def formats() -> list[str]:
+    _load_readers()
     return sorted(_READERS)
 
 
@@ -30,14 +32,24 @@ def open_source(path: str | Path, format: str | None = None, **options) -> Sourc
         if format not in _READERS:
             raise InvalidArgument(f"unknown source format {format!r}; known: {', '.join(formats())}",
                                   field="format")
-        return _READERS[format][1](p, **options)
+        return _open(format, p, options)
     if not p.exists() and not str(path).startswith("synthetic:"):
         raise InvalidArgument("no such file or directory", path=str(p))
-    for name, (detect, opener) in _READERS.items():
+    for name, (detect, _) in _READERS.items():
         if detect(p):
-            return opener(p, **options)
+            return _open(name, p, options)
     raise InvalidArgument(f"cannot tell the layout of this source; pass format= one of "
                           f"{', '.join(formats())}", path=str(p))
+
+
+def _open(name: str, path: Path, options: dict) -> Source:
+    """Call the reader's opener, turning an option it does not take into InvalidArgument."""
+    opener = _READERS[name][1]
+    try:
+        inspect.signature(opener).bind(path, **options)
+    except TypeError as e:
+        raise InvalidArgument(f"format {name}: {e}", field="options") from None
+    return opener(path, **options)
 
 
 def _load_readers() -> None:
