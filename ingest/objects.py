@@ -1,0 +1,441 @@
+"""Objects: the Topological Clustering Strategy (paper, method and appendix 2).
+
+superpoints -> superpoint graph to order r -> edge affinities -> progressive merging
+(thresholds 0.9 -> 0.5 over 5 stages) -> object nodes (box, centroid, points, best views with
+multi-scale crops, optional image embedding, oracle label by point majority).
+
+Affinities: with views (posed RGB-D sources), the paper's joint-visibility-weighted cosine of two
+superpoints' distributions over each co-visible view's 2D instance masks; without views
+(point-cloud sources), a geometric affinity from normal angle, convexity and colour distance over
+the superpoints' touching voxels. `stats["affinity"]` records which was used.
+
+Floor, walls and ceiling are removed before merging by geometry alone (large planar horizontal
+superpoints at a height level covering much of the footprint; tall planar vertical ones), never
+by labels. Source labels (oracle setting) only name the built objects.
+
+Pipeline note: `ObjectConfig` is flat (scalars only, superpoint parameters inherited from
+`SuperpointConfig`) so that it can be nested as `IngestConfig.objects` in `ingest/config.py` and
+set with `objects.param=value`; its field names include all of `config.ObjectsConfig`'s.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Callable, Protocol
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from herodb.errors import InvalidArgument
+from ingest.masks import GraphMaskProvider, MaskProvider
+from ingest.superpoints import SuperpointConfig, Superpoints, compute_superpoints
+
+if TYPE_CHECKING:
+    from ingest.fusion import FusedCloud, View
+
+
+@dataclass
+class ObjectConfig(SuperpointConfig):
+    neighbourhood_order: int = 2      # superpoint graph edges up to this order r
+    merge_start: float = 0.9          # progressive merging threshold, first stage (paper)
+    merge_end: float = 0.5            # ... last stage (paper)
+    merge_stages: int = 5             # (paper)
+    min_visible_points: int = 5       # a view sees a superpoint with at least this many points
+    normal_sigma_deg: float = 25.0    # geometric affinity: concave-angle falloff
+    color_sigma: float = 0.2          # geometric affinity: RGB distance falloff (RGB in [0, 1])
+    plane_thickness: float = 0.03     # metres (PCA std) under which a superpoint is planar
+    level_coverage: float = 0.25      # horizontal planes at one height covering this share of
+                                      # the footprint are floor or ceiling
+    wall_min_height: float = 1.5      # metres; taller planar vertical superpoints are walls
+    wall_min_length: float = 1.0      # metres of horizontal extent for a wall
+    min_points: int = 50              # smaller segments are dropped
+    views_per_object: int = 10        # views kept (and encoded) per object (paper)
+    crop_scales: int = 5              # global context: scale steps (paper)
+    crop_scale_ratio: float = 0.1     # ... growth per step (paper)
+    oracle_labels: bool = True        # attach source labels to built objects by point majority
+
+
+class Embedder(Protocol):
+    has_image_tower: bool
+
+    def embed_images(self, images: list[np.ndarray]) -> np.ndarray: ...
+
+
+@dataclass
+class ObjectView:
+    view_index: int                   # View.index
+    n_visible: int                    # object points visible in this view
+    crops: list[tuple[int, int, int, int]]  # (u0, v0, u1, v1) pixel boxes, growing scales
+
+
+@dataclass
+class ObjectSegment:
+    points_idx: np.ndarray            # indices into the cloud's points
+    centroid: np.ndarray
+    bbox_min: np.ndarray              # axis-aligned, source coordinates
+    bbox_max: np.ndarray
+    n_points: int
+    color: np.ndarray                 # mean RGB, uint8
+    label: str | None
+    caption: str | None
+    embedding: np.ndarray | None
+    views: list[ObjectView]
+    score: float = 1.0                # confidence: mean affinity of the merges that formed it
+
+
+@dataclass
+class ObjectResult:
+    objects: list[ObjectSegment]
+    labels: np.ndarray                # (N,) object index per cloud point, -1 = none
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+Progress = Callable[[str, float], None]   # (step name, fraction done in [0, 1])
+
+
+def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
+                  mask_provider: MaskProvider | None = None, embedder: Embedder | None = None,
+                  progress: Progress | None = None) -> ObjectResult:
+    cfg = config or ObjectConfig()
+    report = progress or (lambda step, fraction: None)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    sps = compute_superpoints(cloud.xyz, cloud.rgb, cfg, normals=cloud.normals,
+                              viewpoints=cloud.camera_positions)
+    timings["superpoints"] = time.perf_counter() - t0
+    report("superpoints", 1.0)
+
+    t0 = time.perf_counter()
+    structure = structural_superpoints(sps, cfg)
+    keep = ~structure
+    edges = sps.edges(cfg.neighbourhood_order)
+    edges = edges[keep[edges[:, 0]] & keep[edges[:, 1]]]
+    geo = GeometricAffinity(sps, cfg)
+    if cloud.views:
+        provider = mask_provider or GraphMaskProvider()
+        affinity = ViewAffinity(sps, cloud, provider, cfg, geo, report)
+        mode = f"views ({provider.name} masks, joint-visibility cosine)"
+    else:
+        affinity = geo
+        mode = "geometry (normal angle, convexity, colour)"
+    timings["affinity"] = time.perf_counter() - t0
+    report("affinity", 1.0)
+
+    t0 = time.perf_counter()
+    region, score, merges = progressive_merge(sps.count, edges, affinity, cfg, report)
+    region[structure] = -1
+    timings["merging"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    point_region = region[sps.labels]
+    sizes = np.bincount(point_region[point_region >= 0], minlength=max(region.max() + 1, 1))
+    kept = np.flatnonzero(sizes >= cfg.min_points)
+    remap = np.full(len(sizes) + 1, -1)
+    remap[kept] = np.arange(len(kept))
+    labels = remap[point_region]          # -1 stays -1 through remap[-1]
+    objects = [_object(cloud, np.flatnonzero(labels == k), float(score[r]), cfg)
+               for k, r in enumerate(kept)]
+    _attach_views(objects, labels, cloud, cfg)
+    if embedder is not None and getattr(embedder, "has_image_tower", False):
+        _embed(objects, cloud, embedder)
+    timings["nodes"] = time.perf_counter() - t0
+    report("objects", 1.0)
+
+    stats = {
+        "affinity": mode,
+        "mask_provider": getattr(mask_provider or (GraphMaskProvider() if cloud.views else None),
+                                 "name", None),
+        "superpoints": sps.count,
+        "structure_superpoints": int(structure.sum()),
+        "structure_points": int(structure[sps.labels].sum()),
+        "graph_edges": int(len(edges)),
+        "merges_per_stage": merges,
+        "objects": len(objects),
+        "oracle_labels": bool(cfg.oracle_labels and cloud.semantic is not None),
+        "embedded": bool(objects and objects[0].embedding is not None),
+        "timings_s": timings,
+    }
+    return ObjectResult(objects=objects, labels=labels, stats=stats)
+
+
+# --- structure (floor, walls, ceiling) ------------------------------------------------------
+
+
+def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
+    """(count,) True for superpoints that are floor, ceiling or wall, judged by plane fitting
+    and extent, never by labels: planar horizontal ones at a height level whose planes cover
+    `level_coverage` of the cloud's BEV footprint (counted in BEV cells, so sparse sampling of
+    flat areas does not matter), and planar vertical ones taller than `wall_min_height`, longer
+    than `wall_min_length`, with empty space on one side (a wardrobe front has the wall behind
+    it; a wall has the outside)."""
+    xyz, lab = sps.voxel_xyz, sps.voxel_labels
+    n = sps.count
+    cnt = np.bincount(lab, minlength=n).astype(np.float64)
+    mean = _mean_rows(xyz, lab, n)
+    d = xyz - mean[lab]
+    cov = np.zeros((n, 3, 3))
+    np.add.at(cov, lab, d[:, :, None] * d[:, None, :])
+    eigval, eigvec = np.linalg.eigh(cov / cnt[:, None, None])
+    normal = eigvec[:, :, 0]
+    planar = (np.sqrt(np.maximum(eigval[:, 0], 0)) < cfg.plane_thickness) & (cnt >= 20)
+    lo, hi = np.full((n, 3), np.inf), np.full((n, 3), -np.inf)
+    np.minimum.at(lo, lab, xyz)
+    np.maximum.at(hi, lab, xyz)
+    extent = hi - lo
+
+    cell = 0.2
+    bev = np.floor(xyz[:, :2] / cell).astype(np.int64)
+    bev_id = np.unique(bev, axis=0, return_inverse=True)[1].ravel()
+    horizontal = planar & (np.abs(normal[:, 2]) > 0.9)
+    level = np.zeros(n, dtype=bool)
+    for i in np.flatnonzero(horizontal):
+        same = horizontal & (np.abs(mean[:, 2] - mean[i, 2]) < 0.1)
+        covered = len(np.unique(bev_id[same[lab]]))
+        level[i] = covered >= cfg.level_coverage * (bev_id.max() + 1)
+
+    vertical = planar & (np.abs(normal[:, 2]) < 0.15)
+    tall = vertical & (extent[:, 2] >= cfg.wall_min_height) & \
+        (np.hypot(extent[:, 0], extent[:, 1]) >= cfg.wall_min_length)
+    tree = cKDTree(xyz)
+    wall = np.zeros(n, dtype=bool)
+    for i in np.flatnonzero(tall):
+        pts = xyz[lab == i][:: max(1, int(cnt[i]) // 300)]
+        occupied = []
+        for sign in (1.0, -1.0):
+            probe = np.concatenate([pts + sign * off * normal[i] for off in (0.2, 0.4, 0.7)])
+            occupied.append(np.mean(np.isfinite(tree.query(probe, distance_upper_bound=0.1)[0])))
+        wall[i] = min(occupied) < 0.1
+    return level | wall
+
+
+# --- affinities ----------------------------------------------------------------------------
+
+
+class GeometricAffinity:
+    """Affinity of touching superpoints from their boundary voxels: each touching voxel pair
+    scores 1 when the junction is convex or flat (normals within 10 degrees) and falls off with
+    the normal angle when concave (LCCP's criterion: objects meet their support at concave
+    edges); the pair score is multiplied by a colour term on the superpoints' mean colours.
+    Merged regions average their members' touching pairs (average linkage)."""
+
+    def __init__(self, sps: Superpoints, cfg: ObjectConfig) -> None:
+        n = sps.count
+        a = sp.triu(_voxel_adjacency(sps), k=1).tocoo()
+        lab = sps.voxel_labels
+        cross = lab[a.row] != lab[a.col]
+        u, v = a.row[cross], a.col[cross]
+        nu, nv = sps.voxel_normals[u], sps.voxel_normals[v]
+        cos = np.clip(np.einsum("ij,ij->i", nu, nv), -1, 1)
+        angle = np.degrees(np.arccos(cos))
+        convex = np.einsum("ij,ij->i", nu - nv, sps.voxel_xyz[u] - sps.voxel_xyz[v]) > 0
+        pair = np.where(convex | (angle < 10), 1.0, np.exp(-(angle / cfg.normal_sigma_deg) ** 2))
+        li, lj = np.minimum(lab[u], lab[v]), np.maximum(lab[u], lab[v])
+        self._score = sp.coo_matrix((pair, (li, lj)), shape=(n, n)).tocsr()
+        self._count = sp.coo_matrix((np.ones(len(pair)), (li, lj)), shape=(n, n)).tocsr()
+        self._rgb = _mean_rows(sps.voxel_rgb, lab, n)
+        self._size = np.bincount(lab, minlength=n).astype(np.float64)
+        self._sigma = cfg.color_sigma
+
+    def __call__(self, edges: np.ndarray, member: sp.csr_matrix) -> np.ndarray:
+        """Affinity of region pairs `edges` (E x 2); `member` is regions x superpoints."""
+        score = member @ (self._score + self._score.T) @ member.T
+        count = member @ (self._count + self._count.T) @ member.T
+        s = np.asarray(score[edges[:, 0], edges[:, 1]]).ravel()
+        c = np.asarray(count[edges[:, 0], edges[:, 1]]).ravel()
+        weight = member @ self._size
+        rgb = (member @ (self._rgb * self._size[:, None])) / np.maximum(weight, 1)[:, None]
+        dc = np.linalg.norm(rgb[edges[:, 0]] - rgb[edges[:, 1]], axis=1)
+        return np.where(c > 0, s / np.maximum(c, 1), 0.0) * np.exp(-(dc / self._sigma) ** 2)
+
+
+class ViewAffinity:
+    """The paper's affinity: for regions i, j and the m views that see both,
+    C = 1/m sum_k w_k cos(x_i^k, x_j^k), x^k the region's point counts over view k's mask ids,
+    w_k = (|S_i^k|vis / |S_i^k|) (|S_j^k|vis / |S_j^k|) with |S^k| the region's points inside
+    view k's frustum and |S^k|vis those the view sees (fusion's depth test). Pairs no view sees
+    together fall back to the geometric affinity."""
+
+    def __init__(self, sps: Superpoints, cloud: FusedCloud, provider: MaskProvider,
+                 cfg: ObjectConfig, fallback: GeometricAffinity, report: Progress) -> None:
+        self._fallback = fallback
+        self._min_vis = cfg.min_visible_points
+        self._views = []   # per view: (masks counts sp x ids, visible sp, in-frustum sp)
+        n = sps.count
+        for k, view in enumerate(cloud.views):
+            ids = provider.masks(view.color, view.depth).ravel()[view.pixel]
+            s = sps.labels[view.point_idx]
+            on = ids > 0
+            counts = sp.coo_matrix((np.ones(on.sum()), (s[on], ids[on])),
+                                   shape=(n, int(ids.max()) + 1)).tocsr()
+            visible = np.bincount(s, minlength=n).astype(np.float64)
+            total = np.maximum(np.bincount(sps.labels[_in_frustum(cloud.xyz, view)],
+                                           minlength=n), visible)
+            self._views.append((counts, visible, total))
+            report("masks", (k + 1) / len(cloud.views))
+        self.covisible_edges = 0
+
+    def __call__(self, edges: np.ndarray, member: sp.csr_matrix) -> np.ndarray:
+        total_c = np.zeros(len(edges))
+        m = np.zeros(len(edges))
+        i, j = edges[:, 0], edges[:, 1]
+        for counts, visible, total in self._views:
+            x = (member @ counts).tocsr()
+            vis, tot = member @ visible, member @ total
+            seen = (vis[i] >= self._min_vis) & (vis[j] >= self._min_vis)
+            if not seen.any():
+                continue
+            e = np.flatnonzero(seen)
+            dot = np.asarray(x[i[e]].multiply(x[j[e]]).sum(axis=1)).ravel()
+            norm = np.sqrt(np.asarray(x.multiply(x).sum(axis=1)).ravel())
+            cos = dot / np.maximum(norm[i[e]] * norm[j[e]], 1e-12)
+            w = (vis[i[e]] / tot[i[e]]) * (vis[j[e]] / tot[j[e]])
+            total_c[e] += w * cos
+            m[e] += 1
+        out = np.where(m > 0, total_c / np.maximum(m, 1), 0.0)
+        unseen = m == 0
+        if unseen.any():
+            out[unseen] = self._fallback(edges[unseen], member)
+        self.covisible_edges = int((~unseen).sum())
+        return out
+
+
+def _in_frustum(xyz: np.ndarray, view: View) -> np.ndarray:
+    """Indices of points projecting inside the view's image, in front of the camera."""
+    world_to_cam = np.linalg.inv(view.pose)
+    cam = xyz @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+    z = cam[:, 2]
+    front = z > 1e-3
+    uv = cam[front, :2] / z[front, None] * np.diag(view.intrinsics)[:2] + view.intrinsics[:2, 2]
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < view.width) & (uv[:, 1] >= 0) & (uv[:, 1] < view.height)
+    return np.flatnonzero(front)[inside]
+
+
+def _voxel_adjacency(sps: Superpoints) -> sp.csr_matrix:
+    """Voxel pairs of different superpoints that touch (the contacts' support)."""
+    tree = cKDTree(sps.voxel_xyz)
+    k = min(12, len(sps.voxel_xyz) - 1)
+    dist, nbr = tree.query(sps.voxel_xyz, k=k + 1)
+    rows = np.repeat(np.arange(len(nbr)), k)
+    cols, d = nbr[:, 1:].ravel(), dist[:, 1:].ravel()
+    near = d <= 3 * np.median(dist[:, 1])
+    return sp.coo_matrix((np.ones(near.sum()), (rows[near], cols[near])),
+                         shape=(len(nbr), len(nbr))).tocsr()
+
+
+def _mean_rows(values: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
+    sums = np.zeros((n, values.shape[1]))
+    np.add.at(sums, index, values)
+    return sums / np.maximum(np.bincount(index, minlength=n), 1)[:, None]
+
+
+# --- merging -------------------------------------------------------------------------------
+
+
+def progressive_merge(n: int, edges: np.ndarray, affinity: Callable[[np.ndarray, sp.csr_matrix],
+                      np.ndarray], cfg: ObjectConfig, report: Progress | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """Region of each of `n` superpoints after merging graph `edges` (E x 2) in stages with
+    thresholds linearly relaxed from `merge_start` to `merge_end`. Within a stage, every region
+    pair at or above the threshold is joined, affinities are recomputed on the merged regions,
+    and this repeats until no pair qualifies. Returns (region per superpoint, score per region:
+    mean affinity of the joins that formed it, 1 for untouched superpoints; joins per stage)."""
+    region = np.arange(n)
+    join_sum, join_n = np.zeros(n), np.zeros(n)     # per region
+    merges = []
+    thresholds = np.linspace(cfg.merge_start, cfg.merge_end, cfg.merge_stages)
+    for stage, th in enumerate(thresholds):
+        joined = 0
+        while True:
+            r_edges = np.unique(np.sort(region[edges], axis=1), axis=0)
+            r_edges = r_edges[r_edges[:, 0] != r_edges[:, 1]]
+            if not len(r_edges):
+                break
+            n_reg = len(join_sum)
+            member = sp.coo_matrix((np.ones(n), (region, np.arange(n))), shape=(n_reg, n)).tocsr()
+            aff = affinity(r_edges, member)
+            good = aff >= th
+            if not good.any():
+                break
+            g = sp.coo_matrix((np.ones(good.sum()), (r_edges[good, 0], r_edges[good, 1])),
+                              shape=(n_reg, n_reg))
+            new = connected_components(g, directed=False)[1]
+            n_new = new.max() + 1
+            join_sum = (np.bincount(new, weights=join_sum, minlength=n_new)
+                        + np.bincount(new[r_edges[good, 0]], weights=aff[good], minlength=n_new))
+            join_n = (np.bincount(new, weights=join_n, minlength=n_new)
+                      + np.bincount(new[r_edges[good, 0]], minlength=n_new))
+            region = new[region]
+            joined += int(good.sum())
+        merges.append(joined)
+        if report:
+            report("merging", (stage + 1) / len(thresholds))
+    score = np.where(join_n > 0, join_sum / np.maximum(join_n, 1), 1.0)
+    return region, score, merges
+
+
+# --- object nodes --------------------------------------------------------------------------
+
+
+def _object(cloud: FusedCloud, idx: np.ndarray, score: float, cfg: ObjectConfig) -> ObjectSegment:
+    xyz = cloud.xyz[idx]
+    label = None
+    if cfg.oracle_labels and cloud.semantic is not None:
+        sem = cloud.semantic[idx]
+        sem = sem[sem > 0]
+        if len(sem):
+            values, counts = np.unique(sem, return_counts=True)
+            top = int(values[counts.argmax()])
+            label = cloud.label_names.get(top, str(top))
+    return ObjectSegment(points_idx=idx, centroid=xyz.mean(axis=0), bbox_min=xyz.min(axis=0),
+                         bbox_max=xyz.max(axis=0), n_points=len(idx),
+                         color=cloud.rgb[idx].mean(axis=0).round().astype(np.uint8), label=label,
+                         caption=f"a {label}" if label else None, embedding=None, views=[],
+                         score=score)
+
+
+def _attach_views(objects: list[ObjectSegment], labels: np.ndarray, cloud: FusedCloud,
+                  cfg: ObjectConfig) -> None:
+    """Up to `views_per_object` views per object, most visible points first, each with crops
+    around the object's visible pixels at `crop_scales` growing scales (1 + ratio * step)."""
+    if not objects or not cloud.views:
+        return
+    per_view = []
+    for view in cloud.views:
+        obj = labels[view.point_idx]
+        on = obj >= 0
+        per_view.append((obj[on], view.pixel[on]))
+    visible = np.array([np.bincount(o, minlength=len(objects)) for o, _ in per_view])
+    for k, ob in enumerate(objects):
+        order = np.argsort(-visible[:, k], kind="stable")[:cfg.views_per_object]
+        for vi in order[visible[order, k] >= cfg.min_visible_points]:
+            view = cloud.views[vi]
+            obj, pix = per_view[vi]
+            u, v = pix[obj == k] % view.width, pix[obj == k] // view.width
+            ob.views.append(ObjectView(view_index=view.index, n_visible=int(visible[vi, k]),
+                                       crops=_crops(u, v, view.width, view.height, cfg)))
+
+
+def _crops(u: np.ndarray, v: np.ndarray, width: int, height: int, cfg: ObjectConfig
+           ) -> list[tuple[int, int, int, int]]:
+    cu, cv = (u.min() + u.max() + 1) / 2, (v.min() + v.max() + 1) / 2
+    hw, hh = max(u.max() + 1 - u.min(), 8) / 2, max(v.max() + 1 - v.min(), 8) / 2
+    boxes = []
+    for step in range(cfg.crop_scales):
+        f = 1 + cfg.crop_scale_ratio * step
+        boxes.append((int(max(cu - hw * f, 0)), int(max(cv - hh * f, 0)),
+                      int(min(np.ceil(cu + hw * f), width)), int(min(np.ceil(cv + hh * f), height))))
+    return boxes
+
+
+def _embed(objects: list[ObjectSegment], cloud: FusedCloud, embedder: Embedder) -> None:
+    """Object embedding: the normalised mean of its crops' image embeddings."""
+    by_index = {view.index: view for view in cloud.views}
+    for ob in objects:
+        crops = [by_index[ov.view_index].color[v0:v1, u0:u1]
+                 for ov in ob.views for (u0, v0, u1, v1) in ov.crops]
+        if not crops:
+            continue
+        vec = np.asarray(embedder.embed_images(crops), dtype=np.float64).mean(axis=0)
+        ob.embedding = (vec / max(np.linalg.norm(vec), 1e-12)).astype(np.float32)

@@ -1,0 +1,233 @@
+"""Superpoints (paper appendix 2): VCCS-style supervoxels and curvature-based region growing over
+one voxelised cloud, merged by the majority rule, plus the superpoint adjacency graph.
+
+- VCCS branch: seeds on a grid of `seed_resolution`, then k-means-like local assignment of
+  voxels to their nearest seeds under a distance mixing space, normal and colour (Papon et al.
+  2013); each supervoxel is then split into its connected parts (VCCS grows by adjacency, so its
+  segments are connected).
+- Region-growing branch (PCL/GrowSP style): voxels below a curvature threshold join when their
+  normals agree within `rg_angle_deg`; higher-curvature voxels attach to an agreeing smooth
+  neighbour but never propagate a region (they are PCL's non-seed points).
+- Majority rule: a supervoxel takes its dominant region label if that label covers more than
+  half of its voxels, otherwise it keeps its own label.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from herodb.errors import InvalidArgument
+
+
+@dataclass
+class SuperpointConfig:
+    voxel_size: float = 0.03          # metres; the cloud is voxelised to this before segmenting
+    seed_resolution: float = 0.25     # metres; VCCS seed grid
+    spatial_weight: float = 1.0       # VCCS distance weights (space / normal / colour)
+    normal_weight: float = 2.0
+    color_weight: float = 1.0
+    vccs_iterations: int = 5
+    knn: int = 12                     # neighbours for normals, curvature and voxel adjacency
+    rg_angle_deg: float = 8.0         # region growing: max normal angle between neighbours
+    rg_curvature: float = 0.04        # region growing: max curvature of a point that propagates
+    rg_min_voxels: int = 20           # smaller regions are no region (their voxels stay VCCS)
+
+
+@dataclass
+class Superpoints:
+    labels: np.ndarray        # (N,) superpoint id of every input point, 0..count-1
+    count: int
+    voxel_of_point: np.ndarray  # (N,) voxel index of every input point
+    voxel_xyz: np.ndarray     # (V, 3) voxel centroids
+    voxel_rgb: np.ndarray     # (V, 3) float mean colour in [0, 1]
+    voxel_normals: np.ndarray  # (V, 3) unit normals, oriented (see `_orient`)
+    voxel_labels: np.ndarray  # (V,) superpoint id of every voxel
+    contacts: sp.csr_matrix   # (count, count) symmetric voxel-adjacency counts between superpoints
+
+    def edges(self, order: int = 1) -> np.ndarray:
+        """(E, 2) superpoint pairs i < j within neighbourhood order `order` (1 = touching)."""
+        if order < 1:
+            raise InvalidArgument("neighbourhood order must be >= 1", field="neighbourhood_order")
+        step = (self.contacts > 0).astype(np.int32)
+        reach = step.copy()
+        for _ in range(order - 1):
+            reach = ((reach + reach @ step) > 0).astype(np.int32)
+        upper = sp.triu(reach, k=1).tocoo()
+        return np.stack([upper.row, upper.col], axis=1).astype(np.int64)
+
+
+def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConfig,
+                        normals: np.ndarray | None = None,
+                        viewpoints: np.ndarray | None = None) -> Superpoints:
+    """Superpoints of a cloud (`xyz` N x 3 metres, `rgb` N x 3 uint8; optional per-point
+    `normals`; `viewpoints` F x 3 camera centres used to orient normals)."""
+    xyz = np.asarray(xyz, dtype=np.float64)
+    if xyz.ndim != 2 or xyz.shape[1] != 3 or len(xyz) == 0:
+        raise InvalidArgument(f"expected a non-empty N x 3 array, got shape {xyz.shape}", field="xyz")
+    if rgb.shape != xyz.shape:
+        raise InvalidArgument(f"rgb shape {rgb.shape} does not match xyz {xyz.shape}", field="rgb")
+    vox, voxel_of_point = _voxelise(xyz, config.voxel_size)
+    n_vox = len(vox)
+    v_xyz = _mean_by(xyz, voxel_of_point, n_vox)
+    v_rgb = _mean_by(rgb.astype(np.float64) / 255.0, voxel_of_point, n_vox)
+    knn = min(config.knn, n_vox - 1)
+    if knn < 3:
+        raise InvalidArgument(f"too few voxels ({n_vox}) to segment", field="xyz")
+    nbr = cKDTree(v_xyz).query(v_xyz, k=knn + 1)[1][:, 1:]
+    v_norm, curvature = _normals_curvature(v_xyz, nbr)
+    if normals is not None:   # trust given normals for direction, keep curvature from PCA
+        given = _mean_by(np.asarray(normals, dtype=np.float64), voxel_of_point, n_vox)
+        ok = np.linalg.norm(given, axis=1) > 1e-6
+        v_norm[ok] = given[ok] / np.linalg.norm(given[ok], axis=1, keepdims=True)
+    v_norm = _orient(v_xyz, v_norm, viewpoints)
+    adjacency = _adjacency(nbr, v_xyz, 3.0 * config.voxel_size)
+    vccs = _vccs(v_xyz, v_rgb, v_norm, adjacency, config)
+    region = _region_growing(v_norm, curvature, adjacency, config)
+    labels = _majority_merge(vccs, region)
+    contacts = _contacts(labels, adjacency)
+    return Superpoints(labels=labels[voxel_of_point], count=int(labels.max()) + 1,
+                       voxel_of_point=voxel_of_point, voxel_xyz=v_xyz, voxel_rgb=v_rgb,
+                       voxel_normals=v_norm, voxel_labels=labels, contacts=contacts)
+
+
+def _voxelise(xyz: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
+    keys = np.floor((xyz - xyz.min(axis=0)) / size).astype(np.int64)
+    vox, inverse = np.unique(keys, axis=0, return_inverse=True)
+    return vox, inverse.ravel()
+
+
+def _mean_by(values: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
+    sums = np.zeros((n, values.shape[1]))
+    np.add.at(sums, index, values)
+    return sums / np.bincount(index, minlength=n)[:, None]
+
+
+def _normals_curvature(xyz: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normals (open3d KNN PCA) and surface variation l0 / (l0 + l1 + l2) from the same
+    neighbourhoods' covariances."""
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    param = o3d.geometry.KDTreeSearchParamKNN(nbr.shape[1] + 1)
+    pcd.estimate_normals(param)
+    pcd.estimate_covariances(param)
+    eig = np.linalg.eigvalsh(np.asarray(pcd.covariances))
+    curvature = eig[:, 0] / np.maximum(eig.sum(axis=1), 1e-12)
+    return np.asarray(pcd.normals).copy(), curvature
+
+
+def _orient(xyz: np.ndarray, normals: np.ndarray, viewpoints: np.ndarray | None) -> np.ndarray:
+    """Point normals towards the nearest camera when cameras are known; otherwise up for
+    near-horizontal surfaces (indoor scans see those from above) and towards the cloud's
+    vertical axis for the rest (surfaces of a room scan face its inside)."""
+    if viewpoints is not None and len(viewpoints):
+        cams = np.asarray(viewpoints, dtype=np.float64)
+        toward = cams[cKDTree(cams).query(xyz)[1]] - xyz
+    else:
+        centre = (xyz.min(axis=0) + xyz.max(axis=0)) / 2
+        toward = np.where(np.abs(normals[:, 2:3]) > 0.7, [[0.0, 0.0, 1.0]],
+                          np.c_[centre[:2] - xyz[:, :2], np.zeros(len(xyz))])
+    flip = np.einsum("ij,ij->i", normals, toward) < 0
+    out = normals.copy()
+    out[flip] *= -1
+    return out
+
+
+def _adjacency(nbr: np.ndarray, xyz: np.ndarray, max_dist: float) -> sp.csr_matrix:
+    rows = np.repeat(np.arange(len(nbr)), nbr.shape[1])
+    cols = nbr.ravel()
+    near = np.linalg.norm(xyz[rows] - xyz[cols], axis=1) <= max_dist
+    a = sp.coo_matrix((np.ones(near.sum(), dtype=np.int8), (rows[near], cols[near])),
+                      shape=(len(nbr), len(nbr))).tocsr()
+    return ((a + a.T) > 0).astype(np.int8).tocsr()
+
+
+def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, adjacency: sp.csr_matrix,
+          cfg: SuperpointConfig) -> np.ndarray:
+    """Supervoxel label per voxel."""
+    cells = np.floor((xyz - xyz.min(axis=0)) / cfg.seed_resolution).astype(np.int64)
+    _, cell = np.unique(cells, axis=0, return_inverse=True)
+    cell = cell.ravel()
+    # seed of each cell: the voxel nearest its cell's centroid
+    centroid = _mean_by(xyz, cell, cell.max() + 1)
+    d = np.linalg.norm(xyz - centroid[cell], axis=1)
+    order = np.lexsort((d, cell))
+    seeds = order[np.r_[True, cell[order][1:] != cell[order][:-1]]]
+    s_xyz, s_rgb, s_norm = xyz[seeds], rgb[seeds], normals[seeds]
+    k = min(8, len(seeds))
+    label = np.zeros(len(xyz), dtype=np.int64)
+    for _ in range(cfg.vccs_iterations):
+        cand = cKDTree(s_xyz).query(xyz, k=k)[1].reshape(len(xyz), k)
+        dist = (cfg.spatial_weight * np.sum((xyz[:, None] - s_xyz[cand]) ** 2, axis=2)
+                / cfg.seed_resolution ** 2
+                + cfg.color_weight * np.sum((rgb[:, None] - s_rgb[cand]) ** 2, axis=2) / 0.1
+                + cfg.normal_weight * (1 - np.abs(np.einsum("ij,ikj->ik", normals, s_norm[cand]))))
+        label = cand[np.arange(len(xyz)), dist.argmin(axis=1)]
+        used, label = np.unique(label, return_inverse=True)
+        s_xyz = _mean_by(xyz, label, len(used))
+        s_rgb = _mean_by(rgb, label, len(used))
+        # sign-align normals to the seed's before averaging (normals are axes here)
+        sign = np.sign(np.einsum("ij,ij->i", normals, s_norm[used][label]))[:, None]
+        s_norm = _mean_by(normals * np.where(sign == 0, 1, sign), label, len(used))
+        s_norm /= np.maximum(np.linalg.norm(s_norm, axis=1, keepdims=True), 1e-12)
+        k = min(8, len(used))
+    return _split_connected(label, adjacency)
+
+
+def _split_connected(label: np.ndarray, adjacency: sp.csr_matrix) -> np.ndarray:
+    a = adjacency.tocoo()
+    same = label[a.row] == label[a.col]
+    g = sp.coo_matrix((np.ones(same.sum()), (a.row[same], a.col[same])), shape=adjacency.shape)
+    return connected_components(g, directed=False)[1]
+
+
+def _region_growing(normals: np.ndarray, curvature: np.ndarray, adjacency: sp.csr_matrix,
+                    cfg: SuperpointConfig) -> np.ndarray:
+    """Region label per voxel, -1 where no region (too small). Order-free formulation of PCL's
+    region growing: smooth voxels (curvature below threshold) form regions through agreeing
+    neighbours; a rough voxel joins the region of its most agreeing smooth neighbour."""
+    a = adjacency.tocoo()
+    cos = np.abs(np.einsum("ij,ij->i", normals[a.row], normals[a.col]))
+    agree = cos >= np.cos(np.radians(cfg.rg_angle_deg))
+    smooth = curvature <= cfg.rg_curvature
+    both = agree & smooth[a.row] & smooth[a.col]
+    g = sp.coo_matrix((np.ones(both.sum()), (a.row[both], a.col[both])), shape=adjacency.shape)
+    region = connected_components(g, directed=False)[1]
+    region[~smooth] = -1
+    # rough voxels: take the region of the best-agreeing smooth neighbour
+    attach = agree & ~smooth[a.row] & smooth[a.col]
+    if attach.any():
+        r, c, w = a.row[attach], a.col[attach], cos[attach]
+        best = np.lexsort((-w, r))
+        first = best[np.r_[True, r[best][1:] != r[best][:-1]]]
+        region[r[first]] = region[c[first]]
+    sizes = np.bincount(region[region >= 0], minlength=region.max() + 1)
+    small = (region >= 0) & (sizes[np.maximum(region, 0)] < cfg.rg_min_voxels)
+    region[small] = -1
+    return region
+
+
+def _majority_merge(vccs: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """A supervoxel takes its dominant region label if it covers > half its voxels."""
+    n_sv = vccs.max() + 1
+    valid = region >= 0
+    pair = sp.coo_matrix((np.ones(valid.sum()), (vccs[valid], region[valid])),
+                         shape=(n_sv, max(region.max() + 1, 1))).tocsr()
+    size = np.bincount(vccs, minlength=n_sv)
+    dominant = np.asarray(pair.argmax(axis=1)).ravel()
+    cover = np.asarray(pair.max(axis=1).todense()).ravel()
+    takes = cover > size / 2
+    # region labels first, then supervoxels that keep their own label
+    merged = np.where(takes, dominant, region.max() + 1 + np.arange(n_sv))
+    return np.unique(merged[vccs], return_inverse=True)[1].ravel()
+
+
+def _contacts(labels: np.ndarray, adjacency: sp.csr_matrix) -> sp.csr_matrix:
+    a = adjacency.tocoo()
+    n = labels.max() + 1
+    cross = labels[a.row] != labels[a.col]
+    return sp.coo_matrix((np.ones(cross.sum()), (labels[a.row][cross], labels[a.col][cross])),
+                         shape=(n, n)).tocsr()
