@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from herodb.errors import InvalidArgument
+from ingest.objects import ObjectConfig
 
 
 @dataclass
@@ -62,22 +63,6 @@ class VisibilityConfig:
 
 
 @dataclass
-class ObjectsConfig:
-    """Parameters of the object stage (`ingest.objects`); read there, carried here so one file
-    configures the whole pipeline."""
-
-    neighbourhood_order: int = 2      # superpoint graph edges up to this order r
-    merge_start: float = 0.9          # progressive merging threshold, first stage
-    merge_end: float = 0.5            # ... last stage
-    merge_stages: int = 5
-    views_per_object: int = 10        # views encoded per object node
-    crop_scales: int = 5              # global context: scale steps
-    crop_scale_ratio: float = 0.1     # ... ratio per step
-    min_points: int = 50              # smaller segments are dropped
-    oracle_labels: bool = True        # attach source labels to built objects by point majority
-
-
-@dataclass
 class NavigationConfig:
     resolution: float = 0.05          # metres per BEV cell of the floor map
     camera_radius: float = 0.4        # metres; dilation of camera-centre projections
@@ -94,8 +79,11 @@ class NavigationConfig:
     vlm_api_key_env: str = "HERODB_VLM_API_KEY"   # environment variable holding the key
     vlm_timeout: float = 60.0
     clip_threshold: float = 0.5       # P(movable) above which CLIP says movable
-    efficiency_threshold: float = 0.0  # KS-IF rank share below which candidates stay static (0: keep all)
-    interaction_cost: float = 2.0     # length-equivalent metres to pass a movable obstacle
+    # efficiency filtering: "detour" (exact mean detour saving, metres), "kshell" (the paper's
+    # KS-IF rank share) or "none"; threshold NaN = the planner's default for the measure
+    efficiency: str = "detour"
+    efficiency_threshold: float = float("nan")
+    join_radius: float = 1.0          # metres; interactive nodes join waypoints this far (+ extent)
 
 
 @dataclass
@@ -110,7 +98,7 @@ class IngestConfig:
     floors: FloorsConfig = field(default_factory=FloorsConfig)
     rooms: RoomsConfig = field(default_factory=RoomsConfig)
     visibility: VisibilityConfig = field(default_factory=VisibilityConfig)
-    objects: ObjectsConfig = field(default_factory=ObjectsConfig)
+    objects: ObjectConfig = field(default_factory=ObjectConfig)   # the object stage's own
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
     embed: EmbedConfig = field(default_factory=EmbedConfig)
 
