@@ -1,0 +1,206 @@
+"""OMPL refinement of a coarse graph path in the continuous free space of one floor.
+
+The occupancy raster (nonzero = occupied; raster convention of `planner.voronoi`) is cleared
+inside the footprints of the obstacles the path moves, then inflated by the robot radius (a cell
+is blocked when its centre is within `robot_radius` of an occupied cell centre, or outside the
+raster). Each coarse segment whose straight line is collision free is kept; each other segment
+is replanned with RRTConnect between its end waypoints, inside a corridor of `corridor` metres
+around the coarse path. The joined path is then shortcut and smoothed by OMPL's PathSimplifier.
+The result is accepted only if every segment passes our own check (sampled every quarter cell)
+and it is at most `tolerance` (relative) + 0.05 m longer than the coarse path; otherwise, or
+when a waypoint itself is blocked, or the time runs out, the coarse result comes back with
+`refine_failed=True` and a message. The whole call is bounded by `time_limit` seconds.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any, Sequence
+
+import numpy as np
+from scipy import ndimage
+from skimage.measure import points_in_poly
+
+from .errors import PlannerInputError
+from .paths import PathResult
+
+ABS_TOLERANCE = 0.05    # metres a refined path may exceed the coarse one, on top of `tolerance`
+
+
+def _footprint_polygon(fp: Any) -> np.ndarray:
+    """A K x 2 polygon from a polygon or from anything with `position` and `half_extents`."""
+    if hasattr(fp, "half_extents"):
+        he = np.asarray(fp.half_extents, float)
+        if he.ndim == 2:
+            return he
+        c = np.asarray(fp.position, float)[:2]
+        return c + np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * he
+    poly = np.asarray(fp, float)
+    if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3:
+        raise PlannerInputError("free_footprints", f"expected K x 2 polygons (K >= 3), got shape {poly.shape}")
+    return poly
+
+
+def blocked_grid(occupancy: np.ndarray, resolution: float, origin: tuple[float, float],
+                 robot_radius: float, free_footprints: Sequence[Any] = ()) -> np.ndarray:
+    """Cells the robot centre may not occupy (module doc)."""
+    occ = np.asarray(occupancy) != 0
+    if occ.ndim != 2:
+        raise PlannerInputError("occupancy", f"expected an H x W raster, got shape {occ.shape}")
+    h, w = occ.shape
+    occ = occ.copy()
+    for fp in free_footprints:
+        poly = _footprint_polygon(fp)
+        c0, r0 = np.floor((poly.min(0) - origin) / resolution).astype(int)
+        c1, r1 = np.ceil((poly.max(0) - origin) / resolution).astype(int)
+        r0, c0, r1, c1 = max(r0, 0), max(c0, 0), min(r1, h), min(c1, w)
+        if r1 <= r0 or c1 <= c0:
+            continue
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        centres = np.column_stack([origin[0] + (cc.ravel() + 0.5) * resolution,
+                                   origin[1] + (rr.ravel() + 0.5) * resolution])
+        inside = points_in_poly(centres, poly).reshape(rr.shape)
+        occ[r0:r1, c0:c1] &= ~inside
+    if not occ.any():
+        return np.zeros_like(occ)
+    dist = ndimage.distance_transform_edt(~occ) * resolution
+    return dist <= robot_radius
+
+
+class _Checker:
+    def __init__(self, blocked: np.ndarray, resolution: float, origin: tuple[float, float]) -> None:
+        self.blocked, self.res, self.origin = blocked, resolution, np.asarray(origin, float)
+        self.corridor: np.ndarray | None = None
+
+    def cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = np.floor((xy[:, 0] - self.origin[0]) / self.res).astype(int)
+        r = np.floor((xy[:, 1] - self.origin[1]) / self.res).astype(int)
+        h, w = self.blocked.shape
+        inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        return r, c, inside
+
+    def free(self, xy: np.ndarray, corridor: bool = False) -> np.ndarray:
+        r, c, inside = self.cells(np.asarray(xy, float).reshape(-1, 2))
+        ok = inside.copy()
+        ok[inside] = ~self.blocked[r[inside], c[inside]]
+        if corridor and self.corridor is not None:
+            ok[inside] &= self.corridor[r[inside], c[inside]]
+        return ok
+
+    def segment_free(self, a: np.ndarray, b: np.ndarray) -> bool:
+        n = max(2, int(np.ceil(np.linalg.norm(b - a) / (0.25 * self.res))) + 1)
+        return bool(self.free(a + np.linspace(0, 1, n)[:, None] * (b - a)).all())
+
+
+def path_is_free(xy: np.ndarray, blocked: np.ndarray, resolution: float, origin: tuple[float, float]) -> bool:
+    """Whether a polyline (N x 2) stays out of blocked cells (sampled every quarter cell)."""
+    ck = _Checker(blocked, resolution, origin)
+    xy = np.asarray(xy, float)
+    return bool(ck.free(xy[:1]).all()) and all(ck.segment_free(a, b) for a, b in zip(xy[:-1], xy[1:]))
+
+
+def _length(xy: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) if len(xy) > 1 else 0.0
+
+
+def _failed(result: PathResult, why: str) -> PathResult:
+    return dataclasses.replace(result, refined=False, refine_failed=True,
+                               message=(result.message + "; " if result.message else "") + f"refinement failed: {why}")
+
+
+def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
+                origin: tuple[float, float], *, robot_radius: float = 0.2,
+                free_footprints: Sequence[Any] = (), time_limit: float = 1.0,
+                corridor: float = 1.5, tolerance: float = 0.02) -> PathResult:
+    """Smooth collision-free version of `result` (module doc); never raises on planning failure."""
+    if not (resolution > 0 and robot_radius >= 0 and time_limit > 0):
+        raise PlannerInputError("resolution", "resolution and time_limit must be > 0, robot_radius >= 0")
+    if not result.reachable or len(result.waypoints) < 2:
+        return result
+    stop = time.monotonic() + time_limit
+    wp = np.asarray(result.waypoints, float)
+    if np.ptp(wp[:, 2]) > 0.5:
+        return _failed(result, "the path changes floor; refine each floor's part on its own raster")
+    blocked = blocked_grid(occupancy, resolution, origin, robot_radius, free_footprints)
+    ck = _Checker(blocked, resolution, origin)
+    xy = wp[:, :2]
+    bad = np.flatnonzero(~ck.free(xy))
+    if len(bad):
+        return _failed(result, f"waypoint {int(bad[0])} lies in an occupied or inflated cell")
+    ck.corridor = ndimage.distance_transform_edt(~_polyline_mask(xy, blocked.shape, resolution, origin)) \
+        * resolution <= corridor
+    from ompl import base as ob, geometric as og, util as ou
+    ou.setLogLevel(ou.LOG_WARN)
+    space = ob.RealVectorStateSpace(2)
+    bounds = ob.RealVectorBounds(2)
+    lo, hi = xy.min(0) - corridor, xy.max(0) + corridor
+    for k in range(2):
+        bounds.setLow(k, float(lo[k]))
+        bounds.setHigh(k, float(hi[k]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    si.setStateValidityChecker(lambda s: bool(ck.free(np.array([[s[0], s[1]]]), corridor=True)[0]))
+    si.setStateValidityCheckingResolution(max(0.25 * resolution / float(np.max(hi - lo)), 1e-4))
+    si.setup()
+
+    def state(p: np.ndarray) -> Any:
+        s = space.allocState()
+        s[0], s[1] = float(p[0]), float(p[1])
+        return s
+
+    pts: list[np.ndarray] = [xy[0]]
+    for a, b in zip(xy[:-1], xy[1:]):
+        if not ck.segment_free(a, b):
+            left = stop - time.monotonic()
+            if left <= 0:
+                return _failed(result, "time limit reached")
+            piece = _rrt(si, state(a), state(b), left / 2)
+            if piece is None:
+                return _failed(result, f"RRTConnect found no way from {a.tolist()} to {b.tolist()}")
+            pts.extend(piece[1:-1])
+        pts.append(b)
+    path = og.PathGeometric(si)
+    for p in pts:
+        path.append(state(p))
+    left = stop - time.monotonic()
+    if left > 0:
+        og.PathSimplifier(si).simplify(path, left)
+    out = np.array([[path.getState(i)[0], path.getState(i)[1]] for i in range(path.getStateCount())])
+    out[0], out[-1] = xy[0], xy[-1]
+    coarse_len = _length(xy)
+    if not path_is_free(out, blocked, resolution, origin):
+        return _failed(result, "the simplified path touches a blocked cell")
+    if _length(out) > coarse_len * (1 + tolerance) + ABS_TOLERANCE:
+        return _failed(result, f"refined path {_length(out):.2f} m is longer than the coarse {coarse_len:.2f} m")
+    waypoints = np.column_stack([out, np.full(len(out), wp[0, 2])])
+    length = _length(waypoints)
+    return dataclasses.replace(result, waypoints=waypoints, length=length,
+                               cost=result.cost - result.length + length, refined=True, refine_failed=False)
+
+
+def _rrt(si: Any, a: Any, b: Any, seconds: float) -> list[np.ndarray] | None:
+    from ompl import base as ob, geometric as og
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(a, b)
+    planner = og.RRTConnect(si)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    if not planner.solve(seconds) or not pdef.hasExactSolution():
+        return None
+    sol = pdef.getSolutionPath()
+    return [np.array([sol.getState(i)[0], sol.getState(i)[1]]) for i in range(sol.getStateCount())]
+
+
+def _polyline_mask(xy: np.ndarray, shape: tuple[int, int], resolution: float,
+                   origin: tuple[float, float]) -> np.ndarray:
+    """Cells the polyline passes through."""
+    mask = np.zeros(shape, bool)
+    h, w = shape
+    for a, b in zip(xy[:-1], xy[1:]):
+        n = max(2, int(np.ceil(np.linalg.norm(b - a) / (0.5 * resolution))) + 1)
+        p = a + np.linspace(0, 1, n)[:, None] * (b - a)
+        c = np.floor((p[:, 0] - origin[0]) / resolution).astype(int)
+        r = np.floor((p[:, 1] - origin[1]) / resolution).astype(int)
+        ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        mask[r[ok], c[ok]] = True
+    return mask
