@@ -408,5 +408,7 @@ def validate_embeddings(sets: Iterable[EmbeddingSet], nodes: dict[int, Any]
         if (norms < 1e-12).any():
             raise ValidationError("zero vector", table=table, row=int(np.argmin(norms)),
                                   field="vectors")
-        out.append((s, vec / norms[:, None]))
+        # rows already unit (to float32 precision) are kept bit for bit: round trips are exact
+        scale = np.where(np.abs(norms - 1.0) > 1e-5, norms, 1.0).astype(np.float32)
+        out.append((s, vec / scale[:, None]))
     return out
