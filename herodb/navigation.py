@@ -30,13 +30,12 @@ def load_nav_graph(scene: "Scene") -> planner.NavGraph:
     keep = [i for i, k in enumerate(edges["kind"]) if k in ("nav", "stairs", "interacts")]
     obj = [o if o is not None else -1 for o in nodes["object_id"]]
     cost = [cost_of.get(o) for o in obj]
+    ids = np.asarray(nodes["navnode_id"], np.int64)
+    xyz = np.column_stack([nodes["x"], nodes["y"], nodes["z"]]).astype(np.float64)
+    pairs = np.asarray([[edges["src"][i], edges["dst"][i]] for i in keep], np.int64).reshape(-1, 2)
     return planner.NavGraph.from_arrays(
-        np.asarray(nodes["navnode_id"], np.int64),
-        np.column_stack([nodes["x"], nodes["y"], nodes["z"]]).astype(np.float64),
-        np.asarray(nodes["floor_id"], np.int64),
-        np.asarray([[edges["src"][i], edges["dst"][i]] for i in keep], np.int64).reshape(-1, 2),
-        lengths=np.asarray([edges["length"][i] if edges["length"][i] is not None else np.nan
-                            for i in keep], np.float64),
+        ids, xyz, np.asarray(nodes["floor_id"], np.int64), pairs,
+        lengths=_lengths([edges["length"][i] for i in keep], ids, xyz, pairs),
         edge_kind=np.asarray([edges["kind"][i] for i in keep], dtype=object),
         kind=np.asarray(nodes["kind"], dtype=object),
         object_id=np.asarray(obj, np.int64),
@@ -44,6 +43,15 @@ def load_nav_graph(scene: "Scene") -> planner.NavGraph:
         interaction_cost=np.asarray([c if c is not None else np.nan for c in cost], np.float64),
         clearance=np.asarray([c if c is not None else np.nan for c in nodes["clearance"]],
                              np.float64))
+
+
+def _lengths(stored: list, ids: np.ndarray, xyz: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Stored edge lengths, with the 3D distance where none was stored."""
+    row = {int(n): i for i, n in enumerate(ids)}
+    out = np.empty(len(pairs))
+    for e, (length, (a, b)) in enumerate(zip(stored, pairs)):
+        out[e] = length if length is not None else np.linalg.norm(xyz[row[a]] - xyz[row[b]])
+    return out
 
 
 def resolve_endpoint(scene: "Scene", value: Any, field: str) -> int | np.ndarray:
@@ -94,7 +102,7 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
 def _refine(scene: "Scene", graph: planner.NavGraph, result: planner.PathResult,
             robot_radius: float, refine_time: float, deadline: float | None
             ) -> planner.PathResult:
-    floors = {int(graph.floor[graph.index_of(n)]) for n in result.node_ids}
+    floors = set(graph.floor[graph.index_of(result.node_ids)].tolist())
     if len(floors) != 1:
         result.message = "refinement is per floor; this path crosses floors, coarse path kept"
         result.refine_failed = True
@@ -102,8 +110,11 @@ def _refine(scene: "Scene", graph: planner.NavGraph, result: planner.PathResult,
     fmap = scene.floor_map(floors.pop())
     moved = {i.object_id for i in result.interactions}
     boxes = scene.table("objects").select(["object_id", "bbox_min", "bbox_max"]).to_pylist()
-    footprints = [np.array([b["bbox_min"][0], b["bbox_min"][1], b["bbox_max"][0],
-                            b["bbox_max"][1]]) for b in boxes if b["object_id"] in moved]
+    footprints = [np.array([[b["bbox_min"][0], b["bbox_min"][1]], [b["bbox_max"][0],
+                                                                  b["bbox_min"][1]],
+                            [b["bbox_max"][0], b["bbox_max"][1]], [b["bbox_min"][0],
+                                                                  b["bbox_max"][1]]])
+                  for b in boxes if b["object_id"] in moved]
     if deadline is not None:
         refine_time = max(0.05, min(refine_time, deadline - time.monotonic()))
     return planner.refine_path(result, fmap.occupancy, fmap.resolution, fmap.origin,

@@ -1,0 +1,93 @@
+"""Search, grounding and path queries on a stored hand-made scene."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import herodb
+from factories import small_house
+from herodb.errors import FailedPrecondition, InvalidArgument, NotFound
+from herodb.grounding import split_instruction
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    db = herodb.open(tmp_path_factory.mktemp("q") / "db")
+    db.write_scene("house", small_house())
+    yield db.scene("house")
+    db.close()
+
+
+def test_vector_search_ranks_by_cosine(scene):
+    hits = scene.search(vector=[0, 1, 0, 0], k=3)
+    assert hits["node_id"].to_pylist()[:2] == [11, 22]     # bedroom, then the bed
+    scores = hits["score"].to_pylist()
+    assert scores == sorted(scores, reverse=True)
+    assert abs(scores[0] - 1 / np.sqrt(1.01)) < 1e-5
+
+
+def test_search_filters(scene):
+    hits = scene.search(vector=[0, 1, 0, 0], layer="object", room_id=10, k=10)
+    assert set(hits["node_id"].to_pylist()) == {20, 21, 23}
+
+
+def test_text_search_over_captions(scene):
+    hits = scene.search("refrigerator", mode="text", k=5)
+    assert set(hits["node_id"].to_pylist()) >= {20, 10}   # the object and the room captioning it
+
+
+def test_precomputed_space_cannot_embed_text(scene):
+    with pytest.raises(FailedPrecondition, match="client-supplied"):
+        scene.search("bed")
+
+
+def test_wrong_dimension_and_unknown_space(scene):
+    with pytest.raises(InvalidArgument, match="4"):
+        scene.search(vector=[1, 0, 0])
+    with pytest.raises(FailedPrecondition, match="no vectors in space"):
+        scene.search(vector=[1, 0, 0, 0], space="text:all-MiniLM-L6-v2")
+
+
+@pytest.mark.parametrize("text, target, room", [
+    ("Find the bowl on the dining table in the main hall", "bowl on the dining table",
+     "main hall"),
+    ("go to the bed in the bedroom.", "bed", "bedroom"),
+    ("find a chair", "chair", None),
+    ("the red carton inside the kitchen", "red carton", "kitchen"),
+])
+def test_split_instruction(text, target, room):
+    assert split_instruction(text) == (target, room)
+
+
+def test_plan_path_interactive_vs_static(scene):
+    start, goal = (0.5, 1.5, 0.0), (7.5, 1.5, 0.0)
+    inter = scene.plan_path(start, goal)
+    assert inter.reachable
+    assert [i.object_id for i in inter.interactions] == [23]
+    assert inter.interactions[0].label == "carton"
+    assert inter.node_ids[0] == 30 and inter.node_ids[-1] == 37 and 50 in inter.node_ids
+    # the carton is the only way through: a static plan to the point stops before the door,
+    # and to the node itself there is none
+    static = scene.plan_path(start, goal, interactive=False)
+    assert static.node_ids[-1] == 33 and static.goal_snap == pytest.approx(4.5)
+    assert not static.interactions
+    assert not scene.plan_path(30, 37, interactive=False).reachable
+
+
+def test_plan_path_refined_stays_free(scene):
+    r = scene.plan_path(30, 37, refine=True)
+    assert r.reachable
+    assert r.refined or r.refine_failed
+    occ = scene.floor_map(2).occupancy
+    xy = np.asarray(r.waypoints)[:, :2]
+    cells = np.floor(xy / 0.05).astype(int)
+    assert not occ[cells[:, 1], cells[:, 0]].any()
+
+
+def test_plan_path_bad_endpoints(scene):
+    with pytest.raises(InvalidArgument, match="start"):
+        scene.plan_path((0.0, float("nan"), 0.0), 37)
+    with pytest.raises(NotFound, match="goal"):
+        scene.plan_path(30, 99999)
+    with pytest.raises(InvalidArgument, match="unknown path option"):
+        scene.plan_path(30, 37, speed=3)
