@@ -19,6 +19,7 @@ set with `objects.param=value`; its field names include all of `config.ObjectsCo
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Protocol
@@ -43,8 +44,10 @@ class ObjectConfig(SuperpointConfig):
     merge_end: float = 0.5            # ... last stage (paper)
     merge_stages: int = 5             # (paper)
     min_visible_points: int = 5       # a view sees a superpoint with at least this many points
-    normal_sigma_deg: float = 25.0    # geometric affinity: concave-angle falloff
-    color_sigma: float = 0.2          # geometric affinity: RGB distance falloff (RGB in [0, 1])
+    weighted_mean: bool = True        # view affinity: sum(w cos) / sum(w); False: the paper's
+                                      # literal 1/m sum(w cos) (see ViewAffinity)
+    normal_sigma_deg: float = 20.0    # geometric affinity: concave-angle falloff
+    color_sigma: float = 0.4          # geometric affinity: RGB distance falloff (RGB in [0, 1])
     plane_thickness: float = 0.03     # metres (PCA std) under which a superpoint is planar
     level_coverage: float = 0.25      # horizontal planes at one height covering this share of
                                       # the footprint are floor or ceiling
@@ -98,12 +101,12 @@ Progress = Callable[[str, float], None]   # (step name, fraction done in [0, 1])
 def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
                   mask_provider: MaskProvider | None = None, embedder: Embedder | None = None,
                   progress: Progress | None = None) -> ObjectResult:
-    cfg = config or ObjectConfig()
+    cfg = _as_config(config)
     report = progress or (lambda step, fraction: None)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     sps = compute_superpoints(cloud.xyz, cloud.rgb, cfg, normals=cloud.normals,
-                              viewpoints=cloud.camera_positions)
+                              viewpoints=_seen_from(cloud))
     timings["superpoints"] = time.perf_counter() - t0
     report("superpoints", 1.0)
 
@@ -158,6 +161,29 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
         "timings_s": timings,
     }
     return ObjectResult(objects=objects, labels=labels, stats=stats)
+
+
+def _seen_from(cloud: FusedCloud) -> np.ndarray | None:
+    """Per point, the centre of a camera that sees it (NaN where none does), to orient normals;
+    without views, the nearest camera centre; None without cameras."""
+    if cloud.views:
+        out = np.full((len(cloud.xyz), 3), np.nan)
+        for view in cloud.views:
+            out[view.point_idx] = view.pose[:3, 3]
+        return out
+    cams = np.asarray(cloud.camera_positions, dtype=np.float64).reshape(-1, 3)
+    if not len(cams):
+        return None
+    return cams[cKDTree(cams).query(cloud.xyz)[1]]
+
+
+def _as_config(config: Any) -> ObjectConfig:
+    """An ObjectConfig from `config`, which may be any object carrying some of its fields
+    (e.g. an older stage config); missing fields take the defaults."""
+    if config is None or isinstance(config, ObjectConfig):
+        return config or ObjectConfig()
+    names = {f.name for f in dataclasses.fields(ObjectConfig)}
+    return ObjectConfig(**{k: v for k, v in vars(config).items() if k in names})
 
 
 # --- structure (floor, walls, ceiling) ------------------------------------------------------
@@ -255,12 +281,18 @@ class ViewAffinity:
     C = 1/m sum_k w_k cos(x_i^k, x_j^k), x^k the region's point counts over view k's mask ids,
     w_k = (|S_i^k|vis / |S_i^k|) (|S_j^k|vis / |S_j^k|) with |S^k| the region's points inside
     view k's frustum and |S^k|vis those the view sees (fusion's depth test). Pairs no view sees
-    together fall back to the geometric affinity."""
+    together fall back to the geometric affinity.
+
+    By default the sum is normalised by sum_k w_k instead of m (a visibility-weighted mean of
+    cosines, as in SAI3D): with 1/m, grazing views (w near 0) drag every pair below the paper's
+    own first threshold of 0.9 unless both regions are fully visible in every view that sees
+    them (measured on rendered boxes: faces of one box scored 0.07-0.4)."""
 
     def __init__(self, sps: Superpoints, cloud: FusedCloud, provider: MaskProvider,
                  cfg: ObjectConfig, fallback: GeometricAffinity, report: Progress) -> None:
         self._fallback = fallback
         self._min_vis = cfg.min_visible_points
+        self._weighted = cfg.weighted_mean
         self._views = []   # per view: (masks counts sp x ids, visible sp, in-frustum sp)
         n = sps.count
         for k, view in enumerate(cloud.views):
@@ -292,8 +324,8 @@ class ViewAffinity:
             cos = dot / np.maximum(norm[i[e]] * norm[j[e]], 1e-12)
             w = (vis[i[e]] / tot[i[e]]) * (vis[j[e]] / tot[j[e]])
             total_c[e] += w * cos
-            m[e] += 1
-        out = np.where(m > 0, total_c / np.maximum(m, 1), 0.0)
+            m[e] += w if self._weighted else 1
+        out = np.where(m > 0, total_c / np.maximum(m, 1e-12), 0.0)
         unseen = m == 0
         if unseen.any():
             out[unseen] = self._fallback(edges[unseen], member)

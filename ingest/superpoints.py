@@ -65,7 +65,8 @@ def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConf
                         normals: np.ndarray | None = None,
                         viewpoints: np.ndarray | None = None) -> Superpoints:
     """Superpoints of a cloud (`xyz` N x 3 metres, `rgb` N x 3 uint8; optional per-point
-    `normals`; `viewpoints` F x 3 camera centres used to orient normals)."""
+    `normals`; optional per-point `viewpoints` N x 3, a position the point was seen from, NaN
+    where unknown, used to orient normals)."""
     xyz = np.asarray(xyz, dtype=np.float64)
     if xyz.ndim != 2 or xyz.shape[1] != 3 or len(xyz) == 0:
         raise InvalidArgument(f"expected a non-empty N x 3 array, got shape {xyz.shape}", field="xyz")
@@ -84,7 +85,13 @@ def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConf
         given = _mean_by(np.asarray(normals, dtype=np.float64), voxel_of_point, n_vox)
         ok = np.linalg.norm(given, axis=1) > 1e-6
         v_norm[ok] = given[ok] / np.linalg.norm(given[ok], axis=1, keepdims=True)
-    v_norm = _orient(v_xyz, v_norm, viewpoints)
+    v_view = None
+    if viewpoints is not None:
+        seen = np.isfinite(viewpoints).all(axis=1)
+        v_view = np.full((n_vox, 3), np.nan)
+        hit = np.bincount(voxel_of_point[seen], minlength=n_vox) > 0
+        v_view[hit] = _mean_by(viewpoints[seen], voxel_of_point[seen], n_vox)[hit]
+    v_norm = _orient(v_xyz, v_norm, v_view)
     adjacency = _adjacency(nbr, v_xyz, 3.0 * config.voxel_size)
     vccs = _vccs(v_xyz, v_rgb, v_norm, adjacency, config)
     region = _region_growing(v_norm, curvature, adjacency, config)
@@ -120,16 +127,16 @@ def _normals_curvature(xyz: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np
 
 
 def _orient(xyz: np.ndarray, normals: np.ndarray, viewpoints: np.ndarray | None) -> np.ndarray:
-    """Point normals towards the nearest camera when cameras are known; otherwise up for
-    near-horizontal surfaces (indoor scans see those from above) and towards the cloud's
-    vertical axis for the rest (surfaces of a room scan face its inside)."""
-    if viewpoints is not None and len(viewpoints):
-        cams = np.asarray(viewpoints, dtype=np.float64)
-        toward = cams[cKDTree(cams).query(xyz)[1]] - xyz
-    else:
-        centre = (xyz.min(axis=0) + xyz.max(axis=0)) / 2
-        toward = np.where(np.abs(normals[:, 2:3]) > 0.7, [[0.0, 0.0, 1.0]],
-                          np.c_[centre[:2] - xyz[:, :2], np.zeros(len(xyz))])
+    """Point normals towards the position each voxel was seen from (a mean of camera centres in
+    front of a surface stays in front of it); where unknown, up for near-horizontal surfaces
+    (indoor scans see those from above) and towards the cloud's vertical axis for the rest
+    (surfaces of a room scan face its inside)."""
+    centre = (xyz.min(axis=0) + xyz.max(axis=0)) / 2
+    toward = np.where(np.abs(normals[:, 2:3]) > 0.7, [[0.0, 0.0, 1.0]],
+                      np.c_[centre[:2] - xyz[:, :2], np.zeros(len(xyz))])
+    if viewpoints is not None:
+        known = np.isfinite(viewpoints).all(axis=1)
+        toward[known] = viewpoints[known] - xyz[known]
     flip = np.einsum("ij,ij->i", normals, toward) < 0
     out = normals.copy()
     out[flip] *= -1
