@@ -233,7 +233,7 @@ class VectorIndex:
                     columns.append(pa.nulls(rows.num_rows, field.type))
                     continue
                 if field.name == "text" and "label" in rows.column_names:
-                    columns.append(rows["label"])  # no caption: search the label alone
+                    columns.append(columns[schema.names.index("label")])  # label alone
                     continue
                 raise InvalidArgument("missing column", field=field.name)
             columns.append(self._column(rows[field.name], field, dim))
@@ -460,5 +460,5 @@ class _SharedExclusiveLock:
 
 
 def _sub_vectors(dim: int) -> int:
-    """PQ sub-vectors: about 8 dimensions each, and a divisor of `dim`."""
-    return max(d for d in range(1, max(1, dim // 8) + 1) if dim % d == 0)
+    """PQ sub-vectors: about 4 dimensions each (dim/4 bytes a vector), a divisor of `dim`."""
+    return max(d for d in range(1, max(1, dim // 4) + 1) if dim % d == 0)

@@ -1,6 +1,6 @@
 from __future__ import annotations
 
-import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -248,3 +248,40 @@ def test_a_model_keeps_one_dimension(index: VectorIndex) -> None:
     other = VectorIndex(index.root)
     assert other.spaces()[0]["model_id"] == MODEL
     assert other.text_search(MODEL, "chair", scene_id=1, version=1).num_rows == 1
+
+
+def test_text_defaults_to_label(index: VectorIndex) -> None:
+    rows, _ = make_rows(5)
+    index.add(MODEL, DIM, rows.drop_columns(["text", "floor_id"]))
+    got = index.rows(MODEL, scene_id=1, version=1)
+    assert got["text"].to_pylist() == rows["label"].to_pylist()
+    assert got["floor_id"].null_count == 5
+
+
+def test_searches_run_safely_while_writes_compact_and_prune(index: VectorIndex) -> None:
+    index.add(MODEL, DIM, make_rows(50)[0])
+    errors: list[BaseException] = []
+    counts: list[int] = []
+    stop = threading.Event()
+
+    def reader() -> None:
+        try:
+            while not stop.is_set():
+                counts.append(index.search(MODEL, np.ones(DIM), scene_id=1, version=1,
+                                           k=10_000).num_rows)
+                index.text_search(MODEL, "chair", scene_id=1, version=1)
+        except BaseException as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=reader) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for i in range(1, 9):
+        index.add(MODEL, DIM, make_rows(50, seed=i, node_start=50 * i)[0])
+        index.optimize()
+    stop.set()
+    for t in threads:
+        t.join()
+    assert not errors, errors
+    assert counts and all(50 <= c <= 450 and c % 50 == 0 for c in counts)
+    assert index.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=1000).num_rows == 450
