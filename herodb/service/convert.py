@@ -1,0 +1,244 @@
+"""Store results to herodb.v1 messages (and the few lookups that shape them)."""
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from datetime import datetime, timezone
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+from google.protobuf import struct_pb2, timestamp_pb2
+
+from herodb.errors import InvalidArgument
+from herodb.schema import NODE_LAYERS
+from herodb.service.jobs import JobStatus, Stage
+from herodb_client.pb import herodb_pb2 as pb
+
+LAYER_ENUM = {name: getattr(pb, f"LAYER_{name.upper()}") for name in
+              ("building", "floor", "room", "object", "navnode", "frame")}
+_JOB_STATE = {"queued": pb.JOB_STATE_QUEUED, "running": pb.JOB_STATE_RUNNING,
+              "succeeded": pb.JOB_STATE_SUCCEEDED, "failed": pb.JOB_STATE_FAILED,
+              "cancelled": pb.JOB_STATE_CANCELLED}
+_JOB_KIND = {"path": pb.JOB_KIND_INGEST_PATH, "frames": pb.JOB_KIND_INGEST_FRAMES}
+
+
+def timestamp(value: datetime | float | None) -> timestamp_pb2.Timestamp | None:
+    if value is None:
+        return None
+    ts = timestamp_pb2.Timestamp()
+    if isinstance(value, datetime):
+        value = (value if value.tzinfo else value.replace(tzinfo=timezone.utc)).timestamp()
+    ts.FromNanoseconds(int(value * 1e9))
+    return ts
+
+
+def point(xyz: Any) -> pb.Point3:
+    x, y, z = (float(v) for v in np.asarray(xyz, np.float64).reshape(3))
+    return pb.Point3(x=x, y=y, z=z)
+
+
+# -- scenes ---------------------------------------------------------------------------------
+def versions_by_scene(db) -> dict[int, list[pb.SceneVersion]]:
+    rows = db.cursor().execute(
+        "SELECT scene_id, version, created_at, source, embeddings FROM store.scene_versions "
+        "WHERE status = 'committed' ORDER BY scene_id, version").fetchall()
+    out: dict[int, list[pb.SceneVersion]] = defaultdict(list)
+    for sid, version, created, source, spaces in rows:
+        out[int(sid)].append(pb.SceneVersion(
+            version=int(version), created_at=timestamp(created), source=source or "",
+            spaces=[pb.EmbeddingSpace(model_id=s["model_id"], dim=int(s["dim"]),
+                                      rows=int(s.get("rows", 0)))
+                    for s in json.loads(spaces or "[]")]))
+    return out
+
+
+def scene_info(info, versions: list[pb.SceneVersion], counted: int,
+               counts: dict[str, int]) -> pb.SceneInfo:
+    return pb.SceneInfo(name=info.name, scene_id=info.scene_id,
+                        current_version=info.current_version, versions=versions,
+                        counted_version=counted, counts={k: int(v) for k, v in counts.items()},
+                        created_at=timestamp(info.created_at))
+
+
+# -- nodes ----------------------------------------------------------------------------------
+def count_nodes(scene, where: str, args: list) -> int:
+    return int(scene.db.cursor().execute(
+        f"SELECT count(*) FROM store.nodes WHERE scene_id = ? AND version = ? AND {where}",
+        [scene.scene_id, scene.version, *args]).fetchall()[0][0])
+
+
+def nodes(scene, where: str, args: list, limit: int | None = None, offset: int = 0
+          ) -> list[pb.Node]:
+    """Nodes of the `store.nodes` view matching `where`, ordered by id, with every column of
+    their layer row as attributes."""
+    page = f" LIMIT {int(limit)} OFFSET {int(offset)}" if limit is not None else ""
+    rows = scene.db.cursor().execute(
+        "SELECT node_id, layer, label, floor_id, room_id, position FROM store.nodes WHERE "
+        f"scene_id = ? AND version = ? AND {where} ORDER BY node_id{page}",
+        [scene.scene_id, scene.version, *args]).fetchall()
+    attrs = _attributes(scene, rows)
+    out = []
+    for node_id, layer, label, floor_id, room_id, position in rows:
+        n = pb.Node(id=int(node_id), layer=LAYER_ENUM[layer], label=label or "",
+                    attributes=_struct(attrs.get((layer, int(node_id)), {})))
+        if floor_id is not None:
+            n.floor_id = int(floor_id)
+        if room_id is not None:
+            n.room_id = int(room_id)
+        if position is not None and len(position) == 3 and None not in position:
+            n.position.CopyFrom(point(position))
+            n.has_position = True
+        out.append(n)
+    return out
+
+
+def _attributes(scene, rows: list) -> dict[tuple[str, int], dict]:
+    by_layer: dict[str, list[int]] = defaultdict(list)
+    for row in rows:
+        by_layer[row[1]].append(int(row[0]))
+    out = {}
+    for layer, ids in by_layer.items():
+        table, idc = NODE_LAYERS[layer][0], NODE_LAYERS[layer][1]
+        data = scene.db.cursor().sql(
+            f"SELECT * EXCLUDE (scene_id, version) FROM store.{table} WHERE scene_id = ? AND "
+            f"version = ? AND {idc} IN ({','.join('?' * len(ids))})",
+            params=[scene.scene_id, scene.version, *ids]).to_arrow_table().to_pylist()
+        out.update({(layer, int(r[idc])): r for r in data})
+    return out
+
+
+def _struct(values: dict) -> struct_pb2.Struct:
+    s = struct_pb2.Struct()
+    s.update({k: _json_value(v) for k, v in values.items()})
+    return s
+
+
+def _json_value(v: Any) -> Any:
+    if isinstance(v, (list, tuple)):
+        return [_json_value(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, bytes):
+        return None
+    return v
+
+
+def edge(src, dst, kind, length, cost, via) -> pb.Edge:
+    e = pb.Edge(src=int(src), dst=int(dst), kind=kind)
+    if length is not None and math.isfinite(length):
+        e.length = float(length)
+    if cost is not None and math.isfinite(cost):
+        e.cost = float(cost)
+    if via is not None:
+        e.via_object = int(via)
+    return e
+
+
+def bfs(scene, start: int, depth: int, kinds: set[str], max_nodes: int):
+    """Per hop: (node ids first reached, edges reaching or joining them, truncated)."""
+    rows = scene.db.cursor().execute(
+        "SELECT src, dst, kind, length, cost, via_object FROM store.edges WHERE scene_id = ? "
+        "AND version = ?", [scene.scene_id, scene.version]).fetchall()
+    adjacent: dict[int, list[int]] = defaultdict(list)
+    for i, (src, dst, kind, *_rest) in enumerate(rows):
+        if not kinds or kind in kinds:
+            adjacent[int(src)].append(i)
+            adjacent[int(dst)].append(i)
+    seen, frontier, used = {start}, [start], set()
+    hops = [([start], [], False)]
+    for _ in range(depth):
+        fresh, truncated = [], False
+        for u in frontier:
+            for i in adjacent[u]:
+                v = int(rows[i][1]) if int(rows[i][0]) == u else int(rows[i][0])
+                if v not in seen:
+                    if len(seen) >= max_nodes:
+                        truncated = True
+                        continue
+                    seen.add(v)
+                    fresh.append(v)
+        fresh_set = set(fresh)
+        edges = []
+        for v in fresh:
+            for i in adjacent[v]:
+                a, b = int(rows[i][0]), int(rows[i][1])
+                if i not in used and a in seen and b in seen and (a in fresh_set or
+                                                                  b in fresh_set):
+                    used.add(i)
+                    edges.append(edge(*rows[i]))
+        if not fresh:
+            break
+        hops.append((sorted(fresh), edges, truncated))
+        frontier = fresh
+        if truncated:
+            break
+    return hops
+
+
+# -- search, grounding, paths ---------------------------------------------------------------
+def search_hits(table: pa.Table) -> list[pb.SearchHit]:
+    out = []
+    for r in table.select(["node_id", "layer", "label", "floor_id", "room_id", "score"]
+                          ).to_pylist():
+        h = pb.SearchHit(node_id=int(r["node_id"]), layer=LAYER_ENUM[r["layer"]],
+                         label=r["label"] or "", score=float(r["score"]))
+        if r["floor_id"] is not None:
+            h.floor_id = int(r["floor_id"])
+        if r["room_id"] is not None:
+            h.room_id = int(r["room_id"])
+        out.append(h)
+    return out
+
+
+def ground_response(g) -> pb.GroundResponse:
+    objects = []
+    for o in g.objects:
+        hit = pb.ObjectHit(object_id=int(o.object_id), label=o.label or "",
+                           centroid=point(o.centroid), score=float(o.score),
+                           object_score=float(o.object_score))
+        if o.room_id is not None:
+            hit.room_id = int(o.room_id)
+        objects.append(hit)
+    return pb.GroundResponse(
+        target=g.target, room_phrase=g.room_phrase or "", has_room_phrase=g.room_phrase is not None,
+        rooms=[pb.RoomHit(room_id=int(r.room_id), label=r.label or "", score=float(r.score))
+               for r in g.rooms], objects=objects)
+
+
+def endpoint(e: pb.Endpoint, field: str) -> Any:
+    which = e.WhichOneof("where")
+    if which == "node_id":
+        return int(e.node_id)
+    if which == "point":
+        return (e.point.x, e.point.y, e.point.z)
+    if which == "text":
+        return e.text
+    raise InvalidArgument("give a node id, a point or a text", field=field)
+
+
+def path_response(r) -> pb.PlanPathResponse:
+    return pb.PlanPathResponse(
+        reachable=bool(r.reachable), length=float(r.length), cost=float(r.cost),
+        waypoints=[point(w) for w in np.asarray(r.waypoints, np.float64).reshape(-1, 3)],
+        node_ids=[int(n) for n in r.node_ids],
+        interactions=[pb.Interaction(object_id=int(i.object_id), label=i.label or "",
+                                     cost=float(i.cost), node_id=int(i.node_id),
+                                     position=point(i.position)) for i in r.interactions],
+        start_snap=float(r.start_snap), goal_snap=float(r.goal_snap), refined=bool(r.refined),
+        refine_failed=bool(r.refine_failed), message=r.message or "")
+
+
+# -- jobs -----------------------------------------------------------------------------------
+def stage(s: Stage) -> pb.StageProgress:
+    return pb.StageProgress(stage=s.stage, fraction=s.fraction, message=s.message,
+                            done=s.done, total=s.total)
+
+
+def job(s: JobStatus) -> pb.Job:
+    return pb.Job(job_id=s.job_id, kind=_JOB_KIND[s.kind], state=_JOB_STATE[s.state],
+                  scene=s.scene, version=s.version, error=s.error, error_code=s.error_code,
+                  stages=[stage(x) for x in s.stages], created_at=timestamp(s.created_at),
+                  started_at=timestamp(s.started_at), finished_at=timestamp(s.finished_at),
+                  frames=s.frames)

@@ -1,0 +1,160 @@
+"""The HeroDB gRPC server: the herodb.v1 servicer plus standard health checking and
+reflection, bearer-token roles, TLS/mTLS, message size limits and graceful shutdown.
+
+    server = start(ServerConfig(db="DIR", port=0))   # port 0: pick a free one
+    ... server.port ...
+    server.stop(grace=5.0)
+"""
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from concurrent import futures
+from dataclasses import dataclass
+from pathlib import Path
+
+import grpc
+from grpc_health.v1 import health, health_pb2, health_pb2_grpc
+from grpc_reflection.v1alpha import reflection
+
+import herodb
+from herodb.errors import InvalidArgument
+from herodb.service.auth import AuthInterceptor, TokenStore
+from herodb.service.jobs import JobQueue
+from herodb.service.servicer import HeroDBServicer
+from herodb_client.pb import herodb_pb2 as pb
+from herodb_client.pb import herodb_pb2_grpc as pb_grpc
+
+log = logging.getLogger(__name__)
+
+SERVICE_NAME = pb.DESCRIPTOR.services_by_name["HeroDB"].full_name
+DEFAULT_MAX_MESSAGE_BYTES = 64 << 20
+
+
+@dataclass
+class ServerConfig:
+    db: str | Path
+    host: str = "127.0.0.1"
+    port: int = 50051
+    token_file: str | Path | None = None
+    tls_cert: str | Path | None = None
+    tls_key: str | Path | None = None
+    tls_client_ca: str | Path | None = None      # require client certificates signed by it
+    max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES
+    workers: int = 16
+
+
+class Server:
+    """A started server; `port` is the bound port."""
+
+    def __init__(self, config: ServerConfig) -> None:
+        self.config = config
+        _check(config)
+        interceptors = []
+        if config.token_file is not None:
+            interceptors.append(AuthInterceptor(TokenStore.load(config.token_file)))
+        elif config.host not in ("127.0.0.1", "localhost", "::1"):
+            log.warning("serving on %s without a token file: anyone who can reach the port "
+                        "may read, ingest and delete", config.host)
+        self.db = herodb.open(config.db)
+        self.jobs = JobQueue()
+        size = int(config.max_message_bytes)
+        self._grpc = grpc.server(
+            futures.ThreadPoolExecutor(max_workers=config.workers,
+                                       thread_name_prefix="herodb-rpc"),
+            interceptors=interceptors,
+            options=[("grpc.max_receive_message_length", size),
+                     ("grpc.max_send_message_length", size)])
+        self.servicer = HeroDBServicer(self.db, self.jobs, max_message_bytes=size)
+        pb_grpc.add_HeroDBServicer_to_server(self.servicer, self._grpc)
+        self.health = health.HealthServicer()
+        health_pb2_grpc.add_HealthServicer_to_server(self.health, self._grpc)
+        reflection.enable_server_reflection(
+            (SERVICE_NAME, health_pb2.DESCRIPTOR.services_by_name["Health"].full_name,
+             reflection.SERVICE_NAME), self._grpc)
+        address = f"{_bracket(config.host)}:{config.port}"
+        creds = _credentials(config)
+        try:
+            self.port = (self._grpc.add_secure_port(address, creds) if creds
+                         else self._grpc.add_insecure_port(address))
+        except RuntimeError as exc:
+            self.db.close()
+            raise InvalidArgument(f"cannot bind {address}: {exc}", field="port") from None
+        self._grpc.start()
+        for name in ("", SERVICE_NAME):
+            self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
+        self._stopped = threading.Event()
+        log.info("HeroDB serving %s on %s:%d (%s, %s)", config.db, config.host, self.port,
+                 "TLS" if creds else "plaintext",
+                 "tokens" if config.token_file else "no authentication")
+
+    def stop(self, grace: float = 10.0) -> None:
+        """Stop accepting calls, let running calls finish for `grace` seconds, let the running
+        ingest job finish in that time or abandon it (nothing half-written is committed)."""
+        if self._stopped.is_set():
+            return
+        self._stopped.set()
+        self.health.enter_graceful_shutdown()
+        done = self._grpc.stop(grace)
+        self.jobs.shutdown(grace)
+        done.wait(grace + 1)
+        self.db.close()
+        log.info("HeroDB server stopped")
+
+    def wait(self) -> None:
+        self._stopped.wait()
+
+
+def start(config: ServerConfig) -> Server:
+    return Server(config)
+
+
+def serve(config: ServerConfig, grace: float = 10.0) -> int:
+    """Run until SIGTERM or SIGINT, then shut down gracefully."""
+    server = start(config)
+    print(f"herodb serving on {config.host}:{server.port}", flush=True)
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        log.warning("received %s: shutting down", signal.Signals(signum).name)
+        stop.set()
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, on_signal)
+    stop.wait()
+    server.stop(grace)
+    return 0
+
+
+def _check(c: ServerConfig) -> None:
+    if (c.tls_cert is None) != (c.tls_key is None):
+        raise InvalidArgument("--tls-cert and --tls-key go together", field="tls_key")
+    if c.tls_client_ca is not None and c.tls_cert is None:
+        raise InvalidArgument("client certificates (--tls-client-ca) need server TLS "
+                              "(--tls-cert and --tls-key)", field="tls_client_ca")
+    if not 1024 <= int(c.max_message_bytes) <= 2**31 - 1:
+        raise InvalidArgument("max message bytes must be between 1024 and 2^31 - 1",
+                              field="max_message_bytes")
+
+
+def _read(path: str | Path, what: str) -> bytes:
+    try:
+        return Path(path).read_bytes()
+    except OSError as exc:
+        raise InvalidArgument(f"cannot read the {what}: {exc.strerror}", path=str(path)) from None
+
+
+def _credentials(c: ServerConfig) -> grpc.ServerCredentials | None:
+    if c.tls_cert is None:
+        return None
+    pair = [(_read(c.tls_key, "TLS key"), _read(c.tls_cert, "TLS certificate"))]
+    if c.tls_client_ca is None:
+        return grpc.ssl_server_credentials(pair)
+    return grpc.ssl_server_credentials(pair, root_certificates=_read(c.tls_client_ca,
+                                                                      "client CA"),
+                                       require_client_auth=True)
+
+
+def _bracket(host: str) -> str:
+    return f"[{host}]" if ":" in host and not host.startswith("[") else host

@@ -1,0 +1,387 @@
+"""The herodb.v1.HeroDB servicer: each RPC translates its request into a call on the embedded
+store, the result into protobuf, and any error into a gRPC status (see `status_of`)."""
+from __future__ import annotations
+
+import functools
+import logging
+import threading
+import time
+from collections import OrderedDict
+from typing import Any, Callable, Iterator
+
+import grpc
+import numpy as np
+import pyarrow as pa
+from google.protobuf import json_format, struct_pb2
+
+from herodb.errors import (DeadlineExceeded, FailedPrecondition, HeroDBError, InvalidArgument,
+                           NotFound, QueryError, ResourceExhausted)
+from herodb.schema import NODE_LAYERS, TABLES
+from herodb.service import convert
+from herodb.service.frames import ClientFrames, decode_frame
+from herodb.service.jobs import JobQueue
+from herodb_client.pb import herodb_pb2 as pb
+from herodb_client.pb import herodb_pb2_grpc as pb_grpc
+from planner.errors import PlanDeadline, PlannerInputError
+
+log = logging.getLogger(__name__)
+
+DEFAULT_MAX_ROWS = 100_000
+DEFAULT_TIMEOUT = 30.0           # seconds, for a query without a client deadline
+MAX_DEPTH = 16
+_LAYER_NAMES = {getattr(pb, f"LAYER_{n.upper()}"): n for n in
+                ("building", "floor", "room", "object", "navnode", "frame")}
+_MODES = {pb.SEARCH_MODE_UNSPECIFIED: "vector", pb.SEARCH_MODE_VECTOR: "vector",
+          pb.SEARCH_MODE_TEXT: "text", pb.SEARCH_MODE_HYBRID: "hybrid"}
+
+
+# -- errors ---------------------------------------------------------------------------------
+class Unimplemented(HeroDBError):
+    grpc_status = "UNIMPLEMENTED"
+
+
+def status_of(exc: BaseException) -> tuple[grpc.StatusCode, str]:
+    if isinstance(exc, HeroDBError):
+        return grpc.StatusCode[exc.grpc_status], str(exc)
+    if isinstance(exc, PlannerInputError):
+        return grpc.StatusCode.INVALID_ARGUMENT, str(exc)
+    if isinstance(exc, PlanDeadline):
+        return grpc.StatusCode.DEADLINE_EXCEEDED, str(exc)
+    return grpc.StatusCode.INTERNAL, f"internal error: {type(exc).__name__}: {exc}"
+
+
+def _abort(context: grpc.ServicerContext, exc: BaseException, method: str) -> None:
+    code, message = status_of(exc)
+    if code == grpc.StatusCode.INTERNAL:
+        log.exception("%s failed", method)
+    else:
+        log.info("%s: %s: %s", method, code.name, message.splitlines()[0])
+    trailing = [("herodb-error-type", type(exc).__name__)]
+    if isinstance(exc, QueryError) and exc.line is not None:
+        trailing += [("herodb-error-line", str(exc.line)),
+                     ("herodb-error-column", str(exc.column))]
+    context.set_trailing_metadata(tuple(trailing))
+    context.abort(code, message)
+
+
+def rpc(fn: Callable) -> Callable:
+    """Map exceptions of a unary handler to statuses."""
+    @functools.wraps(fn)
+    def handler(self, request, context):
+        try:
+            return fn(self, request, context)
+        except Exception as exc:  # noqa: BLE001 - every error becomes a status
+            _abort(context, exc, fn.__name__)
+    return handler
+
+
+def rpc_stream(fn: Callable) -> Callable:
+    """Map exceptions of a server-streaming handler to statuses."""
+    @functools.wraps(fn)
+    def handler(self, request, context):
+        try:
+            yield from fn(self, request, context)
+        except Exception as exc:  # noqa: BLE001
+            _abort(context, exc, fn.__name__)
+    return handler
+
+
+def deadline_of(context: grpc.ServicerContext) -> float | None:
+    """The client's deadline as a time.monotonic() value, or None without one."""
+    remaining = context.time_remaining()
+    if remaining is None or remaining > 1e8:
+        return None
+    if remaining <= 0:
+        raise DeadlineExceeded("the call's deadline passed before the work started")
+    return time.monotonic() + remaining
+
+
+# -- the servicer ---------------------------------------------------------------------------
+class HeroDBServicer(pb_grpc.HeroDBServicer):
+    def __init__(self, db, jobs: JobQueue, *, max_message_bytes: int,
+                 max_ingest_bytes: int = 2 << 30, max_rows: int = DEFAULT_MAX_ROWS) -> None:
+        self.db, self.jobs = db, jobs
+        self.max_message_bytes, self.max_ingest_bytes = max_message_bytes, max_ingest_bytes
+        self.max_rows = max_rows
+        self._scenes: OrderedDict[tuple[str, int], Any] = OrderedDict()
+        self._lock = threading.Lock()
+
+    # -- helpers ----------------------------------------------------------------------------
+    def scene(self, ref: pb.SceneRef):
+        """The Scene of `ref`, cached per (name, version) so nav graphs load once."""
+        name, version = ref.name or None, ref.version or None
+        if name is not None and version is None:
+            row = self.db.cursor().execute("SELECT current_version FROM store.scenes WHERE "
+                                           "name = ?", [name]).fetchall()
+            if not row:
+                raise NotFound(f"no scene named {name!r}")
+            version = int(row[0][0])
+        key = (name, version)
+        with self._lock:
+            if name is not None and key in self._scenes:
+                self._scenes.move_to_end(key)
+                return self._scenes[key]
+        scene = self.db.scene(name, version)
+        with self._lock:
+            self._scenes[(scene.name, scene.version)] = scene
+            while len(self._scenes) > 32:
+                self._scenes.popitem(last=False)
+        return scene
+
+    def forget_scenes(self) -> None:
+        with self._lock:
+            self._scenes.clear()
+
+    def _arrow(self, table: pa.Table) -> pb.ArrowResult:
+        sink = pa.BufferOutputStream()
+        with pa.ipc.new_stream(sink, table.schema) as writer:
+            writer.write_table(table)
+        buf = sink.getvalue()
+        if buf.size > self.max_message_bytes - 4096:
+            raise ResourceExhausted(
+                f"the result is {buf.size} bytes as Arrow IPC, over the server's message limit "
+                f"of {self.max_message_bytes} bytes; select fewer columns or rows")
+        return pb.ArrowResult(arrow_ipc=buf.to_pybytes(), num_rows=table.num_rows)
+
+    def _limits(self, max_rows: int, context) -> tuple[int, float]:
+        deadline = deadline_of(context)
+        timeout = DEFAULT_TIMEOUT if deadline is None else min(
+            DEFAULT_TIMEOUT, deadline - time.monotonic())
+        rows = min(max_rows or self.max_rows, self.max_rows)
+        return rows, max(timeout, 0.001)
+
+    # -- scenes -----------------------------------------------------------------------------
+    @rpc
+    def ListScenes(self, request, context):
+        infos = self.db.scenes()
+        versions = convert.versions_by_scene(self.db)
+        return pb.ListScenesResponse(scenes=[
+            convert.scene_info(i, versions.get(i.scene_id, []), i.current_version, i.counts)
+            for i in infos])
+
+    @rpc
+    def GetScene(self, request, context):
+        scene = self.scene(request.scene)
+        info = next(i for i in self.db.scenes() if i.name == scene.name)
+        return convert.scene_info(info, convert.versions_by_scene(self.db).get(
+            scene.scene_id, []), scene.version, scene.counts())
+
+    @rpc
+    def DeleteScene(self, request, context):
+        name = request.scene.name
+        if not name:
+            raise InvalidArgument("name the scene to delete", field="scene.name")
+        if request.scene.version:
+            self.db.delete_version(name, int(request.scene.version))
+        else:
+            self.db.delete_scene(name)
+        self.forget_scenes()
+        remaining = [i.versions for i in self.db.scenes() if i.name == name]
+        return pb.DeleteSceneResponse(scene_deleted=not remaining,
+                                      remaining_versions=list(remaining[0]) if remaining else [])
+
+    # -- nodes ------------------------------------------------------------------------------
+    @rpc
+    def GetNode(self, request, context):
+        scene = self.scene(request.scene)
+        nodes = convert.nodes(scene, "node_id = ?", [int(request.node_id)])
+        if not nodes:
+            raise NotFound(f"scene {scene.name!r} v{scene.version} has no node "
+                           f"{request.node_id}")
+        return nodes[0]
+
+    @rpc
+    def ListNodes(self, request, context):
+        scene = self.scene(request.scene)
+        layer = _LAYER_NAMES.get(request.layer)
+        if layer is None or layer == "frame":
+            raise InvalidArgument("layer must be building, floor, room, object or navnode",
+                                  field="layer")
+        where, args = ["layer = ?"], [layer]
+        for fld in ("floor_id", "room_id"):
+            if request.HasField(fld):
+                where.append(f"{fld} = ?")
+                args.append(int(getattr(request, fld)))
+        if request.label:
+            where.append("lower(label) = lower(?)")
+            args.append(request.label)
+        if request.kind:
+            if layer != "navnode":
+                raise InvalidArgument("kind filters navnodes only", field="kind")
+            where.append("label = ?")
+            args.append(request.kind)
+        if request.HasField("movable"):
+            if layer != "object":
+                raise InvalidArgument("movable filters objects only", field="movable")
+            where.append("node_id IN (SELECT object_id FROM store.objects WHERE scene_id = ? "
+                         "AND version = ? AND movable = ?)")
+            args += [scene.scene_id, scene.version, bool(request.movable)]
+        size = request.page_size or 1000
+        if not 1 <= size <= 10_000:
+            raise InvalidArgument("page_size must be between 1 and 10000", field="page_size")
+        try:
+            offset = int(request.page_token or 0)
+        except ValueError:
+            raise InvalidArgument("page_token is not one this server issued",
+                                  field="page_token") from None
+        cond = " AND ".join(where)
+        total = convert.count_nodes(scene, cond, args)
+        nodes = convert.nodes(scene, cond, args, limit=size, offset=offset)
+        following = offset + len(nodes)
+        return pb.ListNodesResponse(nodes=nodes, total=total,
+                                    next_page_token=str(following) if following < total else "")
+
+    @rpc_stream
+    def Subgraph(self, request, context):
+        scene = self.scene(request.scene)
+        if request.depth > MAX_DEPTH:
+            raise InvalidArgument(f"depth must be at most {MAX_DEPTH}", field="depth")
+        start = int(request.node_id)
+        if not convert.nodes(scene, "node_id = ?", [start]):
+            raise NotFound(f"scene {scene.name!r} v{scene.version} has no node {start}")
+        hops = convert.bfs(scene, start, int(request.depth), set(request.edge_kinds),
+                           int(request.max_nodes or 10_000))
+        for hop, (ids, edges, truncated) in enumerate(hops):
+            if not context.is_active():
+                return
+            nodes = convert.nodes(scene, f"node_id IN ({','.join('?' * len(ids))})",
+                                  list(ids)) if ids else []
+            yield pb.SubgraphChunk(hop=hop, nodes=nodes, edges=edges, truncated=truncated)
+
+    # -- search, grounding, paths -----------------------------------------------------------
+    @rpc
+    def Search(self, request, context):
+        scene = self.scene(request.scene)
+        hits = scene.search(
+            request.text or None, list(request.vector) or None,
+            layer=_LAYER_NAMES.get(request.layer), k=request.k or 10,
+            floor_id=request.floor_id if request.HasField("floor_id") else None,
+            room_id=request.room_id if request.HasField("room_id") else None,
+            node_ids=list(request.node_ids) or None, space=request.space or None,
+            mode=_MODES.get(request.mode, "vector"))
+        return pb.SearchResponse(hits=convert.search_hits(hits))
+
+    @rpc
+    def Ground(self, request, context):
+        scene = self.scene(request.scene)
+        result = scene.ground(request.text, k_rooms=request.k_rooms or 3,
+                              k_objects=request.k_objects or 5, space=request.space or None)
+        return convert.ground_response(result)
+
+    @rpc
+    def PlanPath(self, request, context):
+        scene = self.scene(request.scene)
+        o = request.options
+        options: dict[str, Any] = {"heuristic": not o.no_heuristic}
+        if o.HasField("max_interactions"):
+            options["max_interactions"] = int(o.max_interactions)
+        if o.forbidden_categories:
+            options["forbidden_categories"] = list(o.forbidden_categories)
+        if o.HasField("cost_scale"):
+            options["cost_scale"] = float(o.cost_scale)
+        if o.interaction_costs:
+            options["interaction_costs"] = {int(k): float(v)
+                                            for k, v in o.interaction_costs.items()}
+        result = scene.plan_path(
+            convert.endpoint(request.start, "start"), convert.endpoint(request.goal, "goal"),
+            interactive=request.mode != pb.PATH_MODE_STATIC, refine=request.refine,
+            deadline=deadline_of(context), robot_radius=request.robot_radius or 0.2,
+            refine_time=request.refine_time or 1.0, **options)
+        return convert.path_response(result)
+
+    # -- query languages --------------------------------------------------------------------
+    @rpc
+    def Query(self, request, context):
+        rows, timeout = self._limits(request.max_rows, context)
+        params = json_format.MessageToDict(request.params) if request.HasField("params") else {}
+        try:
+            table = self.db.query(request.text, params, max_rows=rows, timeout=timeout)
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.startswith("herodb.query"):
+                raise Unimplemented("HQL is not available in this build (herodb.query is "
+                                    "missing)") from None
+            raise
+        return self._arrow(table)
+
+    @rpc
+    def Sql(self, request, context):
+        rows, timeout = self._limits(request.max_rows, context)
+        params = [json_format.MessageToDict(v) for v in request.params]
+        return self._arrow(self.db.sql(request.statement, max_rows=rows, timeout=timeout,
+                                       params=params or None))
+
+    # -- ingest jobs ------------------------------------------------------------------------
+    @rpc
+    def StartIngest(self, request, context):
+        from ingest.sources import open_source
+        scene = _scene_name(request.scene, "scene")
+        if not request.path:
+            raise InvalidArgument("give the server-side path of the source", field="path")
+        source = open_source(request.path, format=request.format or None)
+        config = _config(request.config) if request.HasField("config") else None
+        status = self.jobs.submit("path", scene, self._ingest(source, scene, config),
+                                  frames=_length(source))
+        return convert.job(status)
+
+    @rpc
+    def IngestFrames(self, request_iterator, context):
+        first = next(request_iterator, None)
+        if first is None or first.WhichOneof("body") != "start":
+            raise InvalidArgument("the first message must be a start (scene and options)",
+                                  field="start")
+        scene = _scene_name(first.start.scene, "start.scene")
+        config = _config(first.start.config) if first.start.HasField("config") else None
+        frames, size = [], 0
+        for i, msg in enumerate(request_iterator):
+            if msg.WhichOneof("body") != "frame":
+                raise InvalidArgument(f"message {i + 1}: only the first message may be a start",
+                                      field="frame")
+            frame = decode_frame(msg.frame, len(frames))
+            size += frame.color.nbytes + frame.depth.nbytes
+            if size > self.max_ingest_bytes:
+                raise ResourceExhausted(f"the streamed frames exceed {self.max_ingest_bytes} "
+                                        f"bytes decoded (at frame {len(frames)}); send fewer "
+                                        "or smaller frames")
+            frames.append(frame)
+        source = ClientFrames(frames, first.start.source or "client-frames")
+        status = self.jobs.submit("frames", scene, self._ingest(source, scene, config),
+                                  frames=len(frames))
+        return convert.job(status)
+
+    def _ingest(self, source, scene: str, config: dict | None):
+        def work(progress) -> int:
+            version = self.db.ingest(source, scene, config=config, progress=progress)
+            self.forget_scenes()
+            return version
+        return work
+
+    @rpc_stream
+    def WatchJob(self, request, context):
+        for event in self.jobs.watch(request.job_id, active=context.is_active):
+            yield pb.JobEvent(job=convert.job(event.job),
+                              progress=convert.stage(event.stage) if event.stage else None)
+
+    @rpc
+    def GetJob(self, request, context):
+        return convert.job(self.jobs.get(request.job_id))
+
+    @rpc
+    def CancelJob(self, request, context):
+        return convert.job(self.jobs.cancel(request.job_id))
+
+
+def _scene_name(name: str, field: str) -> str:
+    if not name.strip():
+        raise InvalidArgument("name the scene to ingest into", field=field)
+    return name
+
+
+def _config(struct: struct_pb2.Struct) -> dict:
+    return json_format.MessageToDict(struct)
+
+
+def _length(source) -> int:
+    try:
+        return len(source)
+    except (TypeError, HeroDBError):
+        return 0
