@@ -52,7 +52,8 @@ def _pattern(x: Any) -> sparse.csr_matrix:
     elif isinstance(x, nx.Graph):
         if x.is_directed():
             raise PlannerInputError("graph", "K-shell needs an undirected graph")
-        a = nx.to_scipy_sparse_array(x, nodelist=list(x.nodes), weight=None, format="csr")
+        a = nx.to_scipy_sparse_array(x, nodelist=list(x.nodes), weight=None, format="csr") \
+            if len(x) else sparse.csr_matrix((0, 0))
     else:
         a = sparse.csr_matrix(x)
     if a.shape[0] != a.shape[1]:

@@ -33,7 +33,7 @@ from .costs import category, interaction_cost
 from .errors import PlanDeadline, PlannerInputError
 from .navgraph import NavGraph
 
-_DEADLINE_EVERY = 512   # A* pops between deadline checks
+_DEADLINE_EVERY = 64    # A* pops between deadline checks
 
 
 @dataclass

@@ -174,7 +174,7 @@ def detour_saving(graph: NavGraph, cand: Candidate, joins: np.ndarray, *, pairs:
     through = np.minimum(static, via)
     fresh = ~np.isfinite(static) & np.isfinite(through)
     both = np.isfinite(static)
-    saving = np.where(both, static - through, 0.0)
+    saving = np.subtract(static, through, out=np.zeros_like(static), where=both)
     if fresh.any():
         gain = unreachable_saving if unreachable_saving is not None else float(through[np.isfinite(through)].max())
         saving = np.where(fresh, gain, saving)
