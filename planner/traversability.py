@@ -184,7 +184,7 @@ def detour_saving(graph: NavGraph, cand: Candidate, joins: np.ndarray, *, pairs:
 def traversability_update(graph: NavGraph, candidates: Sequence[Candidate], navigable: np.ndarray,
                           resolution: float, origin: tuple[float, float], *,
                           verifier: MovabilityVerifier | None = None, efficiency: str | None = "kshell",
-                          threshold: float | None = None, join_radius: float = 1.0,
+                          threshold: float | None = None, join_radius: float = 1.5,
                           id_start: int | None = None, pairs: int = 64, seed: int = 0) -> TraversabilityResult:
     """Insert, score, filter, verify and join candidates (module doc)."""
     if efficiency not in (None, "kshell", "detour"):

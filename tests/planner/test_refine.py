@@ -1,0 +1,94 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from conftest import RES, two_rooms
+from planner import Candidate, plan, refine_path, traversability_update, voronoi_graph
+from planner.refine import blocked_grid, path_is_free
+from planner.render import render
+
+ORIGIN = (0.0, 0.0)
+
+
+def check(refined, coarse, occupancy, radius=0.2, free=()):
+    """The two promises: never longer than coarse (+2% + 5 cm), never in a blocked cell."""
+    if refined.refine_failed:
+        assert np.array_equal(refined.waypoints, coarse.waypoints) and not refined.refined
+        return
+    assert refined.refined and refined.node_ids == coarse.node_ids
+    assert refined.length <= coarse.length * 1.02 + 0.05
+    blocked = blocked_grid(occupancy, RES, ORIGIN, radius, free)
+    assert path_is_free(refined.waypoints[:, :2], blocked, RES, ORIGIN)
+    # denser than the checker itself: every centimetre of the refined path in a free cell
+    w = refined.waypoints[:, :2]
+    for a, b in zip(w[:-1], w[1:]):
+        t = np.linspace(0, 1, max(2, int(np.linalg.norm(b - a) / 0.01) + 1))[:, None]
+        p = a + t * (b - a)
+        rc = np.floor(p[:, ::-1] / RES).astype(int)
+        assert not blocked[rc[:, 0], rc[:, 1]].any()
+    assert np.allclose(refined.waypoints[[0, -1]], coarse.waypoints[[0, -1]])
+    assert refined.cost == pytest.approx(coarse.cost - coarse.length + refined.length)
+
+
+def test_refined_path_is_shorter_and_free(png_dir):
+    m = two_rooms()
+    m[14:30, 20:40] = False                           # a table in room A
+    g = voronoi_graph(m, RES, ORIGIN)
+    coarse = plan(g, (0.8, 0.6, 0.0), (8.0, 3.8, 0.0))
+    refined = refine_path(coarse, ~m, RES, ORIGIN, robot_radius=0.2, time_limit=1.0)
+    assert refined.refined and not refined.refine_failed
+    assert refined.length < coarse.length - 0.5       # zig-zag along ridges straightened
+    check(refined, coarse, ~m)
+    render(m, RES, ORIGIN, graph=g, paths=[(coarse, "magenta"), (refined, "cyan")],
+           title="OMPL refinement").savefig(png_dir / "refine.png")
+
+
+def test_path_through_a_moved_obstacle():
+    m = two_rooms(blocked_door=True)
+    g = voronoi_graph(m, RES, ORIGIN)
+    door = Candidate(7, np.array([4.3, 2.2, 0.0]), np.array([0.1, 0.4]), "carton")
+    upd = traversability_update(g, [door], m, RES, ORIGIN, efficiency=None)
+    coarse = plan(upd.graph, (1.0, 1.0, 0.0), (7.5, 1.0, 0.0))
+    assert [i.object_id for i in coarse.interactions] == [7]
+    # without freeing the carton's footprint the path must fail (it goes through the wall cells)
+    failed = refine_path(coarse, ~m, RES, ORIGIN, time_limit=0.3)
+    assert failed.refine_failed and "refinement failed" in failed.message
+    assert np.array_equal(failed.waypoints, coarse.waypoints)
+    ok = refine_path(coarse, ~m, RES, ORIGIN, free_footprints=[door], time_limit=1.0)
+    check(ok, coarse, ~m, free=[door])
+    assert ok.refined
+
+
+def test_unreachable_and_multi_floor_results_pass_through():
+    m = two_rooms()
+    g = voronoi_graph(m, RES, ORIGIN)
+    r = plan(g, 0, 1)
+    lifted = r.__class__(**{**r.__dict__, "waypoints": r.waypoints + np.array([0, 0, 1.0]) *
+                            np.arange(len(r.waypoints))[:, None]})
+    if len(r.waypoints) > 1:
+        assert refine_path(lifted, ~m, RES, ORIGIN).refine_failed
+    from planner import PathResult
+    nothing = PathResult(False, np.inf, np.inf, np.zeros((0, 3)), [], [], 0.0, 0.0)
+    assert refine_path(nothing, ~m, RES, ORIGIN) is nothing
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 10_000))
+def test_refined_paths_are_valid(seed):
+    rng = np.random.default_rng(seed)
+    m = np.zeros((80, 80), bool)
+    m[2:78, 2:78] = True
+    for _ in range(rng.integers(1, 5)):                # random boxes
+        r, c = rng.integers(8, 60, 2)
+        h, w = rng.integers(4, 14, 2)
+        m[r:r + h, c:c + w] = False
+    g = voronoi_graph(m, RES, ORIGIN)
+    if len(g) < 2:
+        return
+    comp = g.components()[0]
+    s, t = (int(x) for x in rng.choice(comp, 2, replace=False)) if len(comp) > 1 else (comp[0], comp[0])
+    coarse = plan(g, s, t)
+    refined = refine_path(coarse, ~m, RES, ORIGIN, robot_radius=0.15, time_limit=0.3)
+    check(refined, coarse, ~m, radius=0.15)
