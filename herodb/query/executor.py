@@ -1,0 +1,171 @@
+"""Run a compiled HQL query: resolve the scene, run CALL procedures, score similarity
+candidates against the vector index, then the statement itself, read-only, as Arrow."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import re
+
+import numpy as np
+import pyarrow as pa
+
+from herodb import sql as sqlguard
+from herodb.errors import InvalidArgument, QueryError
+from herodb.query import ast
+from herodb.query.compiler import CallRequest, Compiled, SimRequest, compile_query
+from herodb.query.parser import parse
+from herodb.query.schema import PROCEDURES
+
+if TYPE_CHECKING:
+    from herodb.scene import Scene
+    from herodb.store import Database
+
+SEARCH_BATCH = 10_000        # Scene.search returns at most this many rows per call
+_GROUND_OPTIONS = ("k_rooms", "k_objects", "space")
+_PARAM = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
+
+
+def compile_text(text: str, params: dict[str, Any] | None = None) -> Compiled:
+    """Parse and compile without touching a database (the scene is bound at execution)."""
+    params = _check_params(params or {})
+    return compile_query(parse(text), params, text)
+
+
+def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
+            max_rows: int = sqlguard.DEFAULT_MAX_ROWS,
+            timeout: float = sqlguard.DEFAULT_TIMEOUT) -> pa.Table:
+    """Run one HQL query (docs/hql.md) and return its rows."""
+    params = _check_params(params or {})
+    tree = parse(text)
+    compiled = compile_query(tree, params, text)
+    if compiled.explain:
+        return pa.table({"sql": pa.array([compiled.sql], pa.string())})
+    scene = _scene(db, tree, params)
+    bound = dict(compiled.params, scene=scene.scene_id, version=scene.version)
+    cur = db.cursor()
+    try:
+        for call in compiled.calls:
+            cur.register(call.table, _call(scene, call))
+        for sim in compiled.sims:
+            cur.register(sim.table, _similarity(cur, scene, sim, bound, max_rows, timeout))
+        result = sqlguard.run_read_only(cur, compiled.sql, max_rows=max_rows, timeout=timeout,
+                                        params=_used(compiled.sql, bound))
+    finally:
+        cur.close()
+    return result.rename_columns(compiled.columns)
+
+
+def _used(sql: str, params: dict[str, Any]) -> dict[str, Any]:
+    """The parameters one statement refers to (DuckDB refuses extra ones)."""
+    return {k: params[k] for k in set(_PARAM.findall(sql)) if k in params}
+
+
+def _check_params(params: dict[str, Any]) -> dict[str, Any]:
+    if not isinstance(params, dict) or not all(isinstance(k, str) for k in params):
+        raise InvalidArgument("query parameters are a mapping of names to values",
+                              field="params")
+    return {k.lstrip("$"): v for k, v in params.items()}
+
+
+def _scene(db: "Database", tree: ast.Query, params: dict[str, Any]) -> "Scene":
+    name = _value(tree.scene, params, str, "USE SCENE takes a scene name")
+    version = _value(tree.version, params, int, "VERSION takes an integer")
+    return db.scene(name, version)
+
+
+def _value(e: ast.Expr | None, params: dict, typ: type, message: str) -> Any:
+    if e is None:
+        return None
+    v = params.get(e.name) if isinstance(e, ast.Param) else e.value
+    if isinstance(e, ast.Param) and e.name not in params:
+        raise QueryError(f"parameter ${e.name} has no value", line=e.pos.line,
+                         column=e.pos.column)
+    if not isinstance(v, typ) or isinstance(v, bool):
+        raise QueryError(f"{message}, got {v!r}", line=e.pos.line, column=e.pos.column)
+    return v
+
+
+# -- similarity -----------------------------------------------------------------------------
+def _similarity(cur, scene: "Scene", sim: SimRequest, params: dict, max_rows: int,
+                timeout: float) -> pa.Table:
+    ids = sqlguard.run_read_only(cur, sim.candidates_sql, max_rows=max_rows, timeout=timeout,
+                                 params=_used(sim.candidates_sql, params)).column("node_id").to_pylist()
+    ids = [int(i) for i in ids if i is not None]
+    scores: dict[int, float] = {}
+    for start in range(0, len(ids), SEARCH_BATCH):
+        batch = ids[start:start + SEARCH_BATCH]
+        if isinstance(sim.query, str):
+            scores.update(scene.similarity(sim.query, batch, space=sim.space))
+        else:
+            hits = scene.search(vector=np.asarray(sim.query, np.float32), node_ids=batch,
+                                k=len(batch), space=sim.space)
+            scores.update(zip(hits.column("node_id").to_pylist(),
+                              hits.column("score").to_pylist()))
+    return pa.table({"node_id": pa.array(list(scores), pa.int64()),
+                     "score": pa.array(list(scores.values()), pa.float64())})
+
+
+# -- procedures -----------------------------------------------------------------------------
+def _call(scene: "Scene", call: CallRequest) -> pa.Table:
+    rows = _ground(scene, *call.args) if call.name == "ground" else _path(scene, *call.args)
+    columns = PROCEDURES[call.name][1]
+    schema = pa.schema([(c, _ARROW[t] if c not in _LIST_TYPES else _LIST_TYPES[c])
+                        for c, t in columns.items()])
+    return pa.Table.from_pylist(rows, schema=schema)
+
+
+def _options(value: Any, allowed: tuple[str, ...] | None, what: str) -> dict:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise QueryError(f"the options of {what}() are a map {{name: value}}, got {value!r}")
+    if allowed is not None:
+        unknown = sorted(set(value) - set(allowed))
+        if unknown:
+            raise QueryError(f"unknown {what}() option(s) {unknown}; options: "
+                             f"{', '.join(allowed)}")
+    return value
+
+
+def _ground(scene: "Scene", text: Any, options: Any = None) -> list[dict]:
+    if not isinstance(text, str):
+        raise QueryError(f"ground() takes an instruction text, got {text!r}")
+    opts = _options(options, _GROUND_OPTIONS, "ground")
+    result = scene.ground(text, **opts)
+    rooms = {r.room_id: r for r in result.rooms}
+    return [{"object_id": h.object_id, "room_id": h.room_id, "label": h.label,
+             "centroid": list(h.centroid), "score": h.score, "object_score": h.object_score,
+             "room_label": rooms[h.room_id].label if h.room_id in rooms else None,
+             "room_score": rooms[h.room_id].score if h.room_id in rooms else None,
+             "rank": i + 1} for i, h in enumerate(result.objects)]
+
+
+def _path(scene: "Scene", start: Any, goal: Any, options: Any = None) -> list[dict]:
+    opts = dict(_options(options, None, "path"))
+    if "forbidden_categories" in opts and isinstance(opts["forbidden_categories"], list):
+        opts["forbidden_categories"] = set(opts["forbidden_categories"])
+    if "interaction_costs" in opts and isinstance(opts["interaction_costs"], dict):
+        try:
+            opts["interaction_costs"] = {int(k): float(v)
+                                         for k, v in opts["interaction_costs"].items()}
+        except (TypeError, ValueError):
+            raise QueryError("interaction_costs maps object ids to costs") from None
+    r = scene.plan_path(start, goal, **opts)
+    return [{"reachable": bool(r.reachable), "length": float(r.length), "cost": float(r.cost),
+             "node_ids": [int(i) for i in r.node_ids],
+             "waypoints": np.asarray(r.waypoints, np.float64).reshape(-1, 3).tolist(),
+             "interactions": [{"object_id": int(i.object_id), "label": i.label,
+                               "cost": float(i.cost), "node_id": int(i.node_id)}
+                              for i in r.interactions],
+             "moved": [int(i.object_id) for i in r.interactions],
+             "n_interactions": len(r.interactions), "start_snap": float(r.start_snap),
+             "goal_snap": float(r.goal_snap), "message": r.message}]
+
+
+_ARROW = {"int": pa.int64(), "float": pa.float64(), "string": pa.string(), "bool": pa.bool_()}
+_LIST_TYPES = {
+    "centroid": pa.list_(pa.float64()), "node_ids": pa.list_(pa.int64()),
+    "waypoints": pa.list_(pa.list_(pa.float64())), "moved": pa.list_(pa.int64()),
+    "interactions": pa.list_(pa.struct([("object_id", pa.int64()), ("label", pa.string()),
+                                        ("cost", pa.float64()), ("node_id", pa.int64())])),
+}
