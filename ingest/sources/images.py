@@ -57,10 +57,15 @@ def read_depth(path: Path, scale: float, invalid: tuple[int, ...] = (0,)) -> np.
     """Depth in metres: stored value / `scale` (stored units per metre); the stored values in
     `invalid`, and NaN/negative values, become 0."""
     raw = read_depth_raw(path)
-    depth = raw.astype(np.float32) / np.float32(scale)
-    bad = ~np.isfinite(depth) | (depth < 0)
+    depth = raw.astype(np.float32)
+    depth /= np.float32(scale)
+    bad = np.zeros(raw.shape, bool)
     for value in invalid:
         bad |= raw == value
+    if raw.dtype.kind == "f":
+        bad |= ~np.isfinite(depth)
+    if raw.dtype.kind in "fi":
+        bad |= depth < 0
     depth[bad] = 0
     return depth
 
