@@ -2,11 +2,13 @@
 
 The instruction is split into a target phrase and a room phrase (the text after the last
 "in the"/"inside the"/"in a"); rooms are ranked by similarity to the room phrase, then objects
-inside the best rooms by similarity to the target phrase. An object's score is the product of
-its own similarity and its room's (both mapped from cosine to [0, 1]), so a good object in a
-doubtful room can still beat a poor object in the best room."""
+inside the best rooms by similarity to the target phrase. An object's score is its own
+similarity (cosine mapped to [0, 1]) times its room's weight exp((cos_room - cos_best) / T):
+1 for the best room, falling off with how much worse a room matches, so a near-tie between
+rooms keeps both in play while a clearly wrong room cannot win on object similarity alone."""
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -58,6 +60,9 @@ def split_instruction(text: str) -> tuple[str, str | None]:
     return target.strip(" .?!") or body, room
 
 
+ROOM_TEMPERATURE = 0.05
+
+
 def _unit(cos: float) -> float:
     return (float(cos) + 1.0) / 2.0
 
@@ -74,11 +79,12 @@ def ground(scene: "Scene", text: str, *, k_rooms: int = 3, k_objects: int = 5,
     room_score: dict[int | None, float] = {}
     if room_phrase:
         hits = scene.search(room_phrase, layer="room", k=k_rooms, space=space)
+        best = max(hits.column("score").to_pylist(), default=0.0)
         for rid, label, s in zip(hits.column("node_id").to_pylist(),
                                  hits.column("label").to_pylist(),
                                  hits.column("score").to_pylist()):
             result.rooms.append(RoomHit(rid, label, float(s)))
-            room_score[rid] = _unit(s)
+            room_score[rid] = math.exp((float(s) - best) / ROOM_TEMPERATURE)
     candidates = [o["object_id"] for o in objects
                   if not room_score or o["room_id"] in room_score]
     if not candidates:

@@ -1,0 +1,60 @@
+"""Room-then-object grounding with the real MiniLM text embedder over labels and captions."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import herodb
+from factories import small_house
+from herodb.embed import DEFAULT_TEXT_EMBEDDER, load_embedder
+from herodb.model import EmbeddingSet, Object
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    g = small_house()
+    # a second table, in the bedroom, so "table" alone is ambiguous across rooms
+    g.objects.append(Object(24, 11, 2, [7.0, 2.5, 0.4], [6.8, 2.3, 0.0], [7.2, 2.7, 0.8],
+                            "table", caption="a bedside table", n_points=60))
+    embedder = load_embedder(DEFAULT_TEXT_EMBEDDER)
+    nodes = [(r.id, " ".join(x for x in (r.label, r.caption) if x)) for r in g.rooms]
+    nodes += [(o.id, " ".join(x for x in (o.label, o.caption) if x)) for o in g.objects]
+    g.embeddings = [EmbeddingSet(embedder.model_id, np.array([n for n, _ in nodes]),
+                                 embedder.embed_text([t for _, t in nodes]))]
+    db = herodb.open(tmp_path_factory.mktemp("g") / "db")
+    db.write_scene("house", g)
+    yield db.scene("house")
+    db.close()
+
+
+def test_text_query_is_embedded_in_the_scene_space(scene):
+    hits = scene.search("a place to sleep", layer="room", k=2)
+    assert hits["node_id"].to_pylist()[0] == 11
+
+
+def test_ground_rooms_first_then_objects(scene):
+    r = scene.ground("find the table in the bedroom")
+    assert r.target == "table" and r.room_phrase == "bedroom"
+    assert r.rooms[0].room_id == 11
+    assert r.objects[0].object_id == 24          # the bedroom's table, not the kitchen's
+    r = scene.ground("find the table in the kitchen")
+    assert r.rooms[0].room_id == 10 and r.objects[0].object_id == 21
+    scores = [o.score for o in r.objects]
+    assert scores == sorted(scores, reverse=True)
+
+
+def test_ground_without_room_phrase_searches_all_objects(scene):
+    r = scene.ground("go to the refrigerator")
+    assert r.room_phrase is None and r.rooms == []
+    assert r.objects[0].label == "refrigerator"
+
+
+def test_plan_to_a_text_goal(scene):
+    path = scene.plan_path((0.5, 1.5, 0.0), "the bed in the bedroom")
+    assert path.reachable and path.node_ids[-1] in (36, 37)
+    assert [i.label for i in path.interactions] == ["carton"]
+
+
+def test_hybrid_search(scene):
+    hits = scene.search("bedside table", mode="hybrid", layer="object", k=3)
+    assert hits["node_id"].to_pylist()[0] == 24
