@@ -8,6 +8,7 @@ import numpy as np
 from scipy import ndimage
 
 from .categories import COLOURS
+from .layout import Retry
 from .model import Door, Floor, Furniture, Rect, Room, Stair
 from .raster import Grid, clearance_mask
 
@@ -128,8 +129,9 @@ class _RoomFurnisher:
     def size(self, label: str) -> tuple[float, float, float]:
         return tuple(round(float(self.rng.uniform(*r)), 3) for r in CATALOG[label])  # type: ignore
 
-    def against_wall(self, label: str, sides: list[int] | None = None) -> Furniture | None:
-        w, d, h = self.size(label)
+    def against_wall(self, label: str, sides: list[int] | None = None,
+                     size: tuple[float, float, float] | None = None) -> Furniture | None:
+        w, d, h = size or self.size(label)
         x0, y0, x1, y1 = self.room.bounds
         g = WALL_GAP
         for _ in range(25):
@@ -220,6 +222,10 @@ def furnish_room(rng: np.random.Generator, room: Room, floor: Floor, doors: list
                 f.on_top("tv", stand)
         else:
             piece = f.against_wall(label)
+            if piece is None and label == "bed":        # a single bed where a double does not fit
+                piece = f.against_wall(label, size=(round(float(rng.uniform(0.9, 1.0)), 3), 1.95, 0.5))
+            if piece is None and p == 1 and label == RECIPES[room.type][0][0]:
+                raise Retry(f"no place for the {label} of {room.name}")
             if piece is not None and label == "desk":
                 f.in_front("chair", piece, 0.05)
             if piece is not None and label == "sofa":

@@ -232,3 +232,25 @@ def load(directory: str | Path) -> House:
         return House.from_dict(json.loads(path.read_text()))
     except (ValueError, KeyError, TypeError) as e:
         raise InvalidArgument(f"not a valid house: {e}", path=str(path)) from e
+
+
+def describe(house: House) -> dict[str, Any]:
+    """A short JSON-able summary: counts, rooms with their contents, obstacles."""
+    rooms = []
+    for r in house.rooms:
+        inside = [o for o in house.objects if o.room_id == r.id and not isinstance(o, Obstacle)]
+        rooms.append({"room": r.id, "floor": r.floor, "name": r.name, "type": r.type,
+                      "area_m2": round(r.area, 2),
+                      "doors": sum(r.id in d.rooms for d in house.doors),
+                      "objects": ", ".join(o.label for o in inside)})
+    return {
+        "seed": house.seed, "params": house.params, "footprint_m": list(house.footprint[2:]),
+        "floors": len(house.floors), "rooms": len(house.rooms), "doors": len(house.doors),
+        "stairs": len(house.stairs), "furniture": len(house.objects) - len(house.obstacles),
+        "obstacles": [{"instance_id": o.instance_id, "label": o.label, "movable": o.movable,
+                       "role": o.role, "door": o.door_id, "between": [house.room(i).name for i in house.doors[o.door_id].rooms]}
+                      for o in house.obstacles],
+        "all_rooms_reachable_when_moved": all_rooms_connected(house, "all"),
+        "all_rooms_reachable_as_is": all_rooms_connected(house, "none"),
+        "room_list": rooms,
+    }

@@ -86,7 +86,7 @@ def _draw(rng: np.random.Generator, seed: int, params: dict[str, Any], attempt: 
     stairs = plan_stairs(room_list, floors, hall, rng, t) if n_floors > 1 else []
     loops = mode != "blocking"
     doors = plan_doors(rng, room_list, stairs, t, p_extra=min(0.9, 0.35 + 0.05 * attempt) if loops else 0.2,
-                       p_double=0.5 if loops else 0.2)
+                       p_double=min(1.0, 0.5 + 0.05 * attempt) if loops else 0.2)
     footprint = (0.0, 0.0, length, depth)
     structure = build_structure(room_list, doors, stairs, floors, footprint, t)
     objects: list[Furniture] = []
@@ -96,7 +96,9 @@ def _draw(rng: np.random.Generator, seed: int, params: dict[str, Any], attempt: 
         room_doors = [d for d in doors if room.id in d.rooms]
         objects += furnish_room(rng, room, floors[room.floor], room_doors,
                                 stair_keep_out(stairs, room.floor), AGENT_RADIUS, len(objects) + 1)
-    objects += place_obstacles(rng, room_list, doors, stairs, floors, mode, k, n_look, len(objects) + 1)
+    objects += place_obstacles(rng, room_list, doors, stairs, floors, mode, k, n_look, len(objects) + 1,
+                               k_min=None if params["obstacles"] is not None else 2,
+                               look_min=None if params["lookalikes"] is not None else 0)
     wall_color = WALL_COLOURS[int(rng.integers(len(WALL_COLOURS)))]
     house = House(seed, params, footprint, t, wall_color, floors, room_list, doors, stairs, structure, objects)
     _validate(house)

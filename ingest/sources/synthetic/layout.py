@@ -255,7 +255,9 @@ def plan_doors(rng: np.random.Generator, rooms: list[Room], stairs: list[Stair],
             types = {rooms[a].type, rooms[b].type}
             if not tree.has_edge(a, b) and "bathroom" not in types and rng.random() < p_extra:
                 add(wall)
-            if types <= OPEN_TYPES and wall[5] - wall[4] > 3.8 and rng.random() < p_double:
+            # a second opening on a long wall (living room to kitchen, a bedroom's second door)
+            p2 = p_double if types <= OPEN_TYPES else p_double / 2
+            if "bathroom" not in types and wall[5] - wall[4] > 3.4 and rng.random() < p2:
                 add(wall)
     doors.sort(key=lambda d: (d.floor, d.rooms, d.center))
     for i, d in enumerate(doors):

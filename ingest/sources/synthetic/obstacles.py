@@ -30,8 +30,13 @@ def _graph(rooms: list[Room], doors: list[Door], stairs: list[Stair], without: s
 
 
 def choose_doors(rng: np.random.Generator, rooms: list[Room], doors: list[Door], stairs: list[Stair],
-                 mode: str, k: int, n_look: int) -> tuple[dict[int, str], list[int]]:
-    """({door id: role} for the movable obstacles, door ids of the look-alikes)."""
+                 mode: str, k: int, n_look: int, k_min: int | None = None,
+                 look_min: int | None = None) -> tuple[dict[int, str], list[int]]:
+    """({door id: role} for the movable obstacles, door ids of the look-alikes). With `k_min`
+    (`look_min`), fewer than `k` (`n_look`) are accepted when the plan has no more suitable
+    doorways."""
+    k_min = k if k_min is None else k_min
+    look_min = n_look if look_min is None else look_min
     order = [doors[i].id for i in rng.permutation(len(doors))]
 
     def connected(without: set[int]) -> bool:
@@ -46,20 +51,23 @@ def choose_doors(rng: np.random.Generator, rooms: list[Room], doors: list[Door],
                 out.append(d)
         return out
 
-    n_block = {"non-blocking": 0, "blocking": k, "mixed": int(rng.integers(1, k))}[mode]
     if mode == "non-blocking":
         shortcut = greedy(set(), k, set())
-        if len(shortcut) < k:
+        if len(shortcut) < k_min:
             raise Retry("not enough doorways with a detour")
         look = greedy(set(shortcut), n_look, set(shortcut))
+        if len(look) < look_min:
+            raise Retry("no doorway to spare for a look-alike")
         return {d: "shortcut" for d in shortcut}, look
     look = greedy(set(), n_look, set())
-    shortcut = greedy(set(look), k - n_block, set(look))
-    if len(shortcut) < k - n_block:
-        raise Retry("not enough doorways with a detour")
+    if len(look) < look_min:
+        raise Retry("no doorway to spare for a look-alike")
+    n_short = 0 if mode == "blocking" else int(rng.integers(1, k))
+    shortcut = greedy(set(look), n_short, set(look))
     bridges = [d for d in order if d not in look and d not in shortcut and not connected(set(look) | {d})]
-    if len(bridges) < n_block:
-        raise Retry("not enough doorways that are the only way into a region")
+    n_block = min(k - len(shortcut), len(bridges))
+    if len(shortcut) + n_block < k_min or (mode == "mixed" and not (shortcut and n_block)):
+        raise Retry("not enough doorways with a detour or that are the only way into a region")
     roles = {d: "shortcut" for d in shortcut}
     roles.update({d: "only-way" for d in bridges[:n_block]})
     return roles, look
@@ -96,8 +104,9 @@ def make_obstacle(rng: np.random.Generator, door: Door, rooms: list[Room], floor
 
 
 def place_obstacles(rng: np.random.Generator, rooms: list[Room], doors: list[Door], stairs: list[Stair],
-                    floors: list[Floor], mode: str, k: int, n_look: int, next_id: int) -> list[Obstacle]:
-    roles, look = choose_doors(rng, rooms, doors, stairs, mode, k, n_look)
+                    floors: list[Floor], mode: str, k: int, n_look: int, next_id: int,
+                    k_min: int | None = None, look_min: int | None = None) -> list[Obstacle]:
+    roles, look = choose_doors(rng, rooms, doors, stairs, mode, k, n_look, k_min, look_min)
     out = []
     for d, role in sorted(roles.items()):
         kind = OBSTACLES[int(rng.integers(len(OBSTACLES)))]
