@@ -90,9 +90,9 @@ class FrameSequence:
     def __init__(self, format: str, path: Path, files: list[FrameFiles], *,
                  intrinsics: np.ndarray | None, intrinsics_source: str,
                  read_depth: Callable[[Path], np.ndarray],
-                 read_pose: Callable[[Path], np.ndarray] = read_pose_txt,
                  direction: str = "c2w", axes: str = "opencv", world: np.ndarray | None = None,
-                 color_to_depth_size: bool = False, uniform_size: bool = True, meta: dict[str, Any] | None = None,
+                 color_to_depth_size: bool = False, uniform_size: bool = True,
+                 meta: dict[str, Any] | None = None,
                  stride: int = 1, max_frames: int | None = None,
                  max_skip_fraction: float = 0.2) -> None:
         check_selection(stride, max_frames, max_skip_fraction)
@@ -101,7 +101,7 @@ class FrameSequence:
         self.format, self.path = format, str(path)
         self.skipped: list[SkippedFrame] = []
         self._selected = list(enumerate(files))[::stride][:max_frames]
-        self._read_depth, self._read_pose = read_depth, read_pose
+        self._read_depth = read_depth
         self._direction, self._axes = direction, axes
         self._world = np.eye(4) if world is None else world
         self._resize = color_to_depth_size
@@ -162,7 +162,7 @@ class FrameSequence:
         color = read_color(f.color, size=depth.shape[::-1] if self._resize else None)
         check_same_size(color, depth, f.color, f.depth)
         if isinstance(f.pose, Path):
-            where, stored = str(f.pose), self._read_pose(f.pose)
+            where, stored = str(f.pose), read_pose_txt(f.pose)
         else:
             where, stored = f.pose_where or f"{self.path} (frame {f.name})", f.pose
         stored = check_pose(stored, where)

@@ -24,6 +24,7 @@ def seven_copy(seven, tmp_path):
         for pose in sorted((seven / "frames").glob("*.pose.txt"))[:n]:
             stem = pose.name[: -len(".pose.txt")]
             for suffix in (".color.jpg", ".depth.png", ".pose.txt"):
-                shutil.copy(seven / "frames" / f"{stem}{suffix}", root / "frames" / f"{stem}{suffix}")
+                name = f"{stem}{suffix}"
+                shutil.copy(seven / "frames" / name, root / "frames" / name)
         return root
     return make

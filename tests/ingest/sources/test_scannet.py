@@ -21,7 +21,7 @@ def write_ply(path, columns: dict[str, np.ndarray], binary=True, faces=0):
     """A PLY with one vertex property per column (dtype from the array) and `faces` empty faces."""
     types = {"f4": "float", "u1": "uchar", "u2": "ushort", "i4": "int"}
     n = len(next(iter(columns.values())))
-    head = [f"ply", f"format {'binary_little_endian' if binary else 'ascii'} 1.0",
+    head = ["ply", f"format {'binary_little_endian' if binary else 'ascii'} 1.0",
             "comment written by the tests", f"element vertex {n}"]
     head += [f"property {types[a.dtype.str[1:]]} {k}" for k, a in columns.items()]
     head += [f"element face {faces}", "property list uchar int vertex_indices", "end_header"]

@@ -33,7 +33,8 @@ def write_sequence(root, rgb_t, depth_t, gt_t, depth_m=1.5):
     (root / "rgb.txt").write_text("\n".join(lines) + "\n")
     lines = ["# depth maps"]
     for t in depth_t:
-        Image.fromarray(np.full((6, 8), depth_m * 5000, np.uint16)).save(root / f"depth/{t:.6f}.png")
+        depth = np.full((6, 8), depth_m * 5000, np.uint16)
+        Image.fromarray(depth).save(root / f"depth/{t:.6f}.png")
         lines.append(f"{t:.6f} depth/{t:.6f}.png")
     (root / "depth.txt").write_text("\n".join(lines) + "\n")
     lines = ["# ground truth trajectory", "# timestamp tx ty tz qx qy qz qw"]
