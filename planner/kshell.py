@@ -52,8 +52,12 @@ def _pattern(x: Any) -> sparse.csr_matrix:
     elif isinstance(x, nx.Graph):
         if x.is_directed():
             raise PlannerInputError("graph", "K-shell needs an undirected graph")
-        a = nx.to_scipy_sparse_array(x, nodelist=list(x.nodes), weight=None, format="csr") \
-            if len(x) else sparse.csr_matrix((0, 0))
+        index = {v: i for i, v in enumerate(x.nodes)}
+        e = np.fromiter((index[v] for uv in x.edges() for v in uv), np.int64,
+                        count=2 * x.number_of_edges()).reshape(-1, 2)
+        n = len(index)
+        a = sparse.csr_matrix((np.ones(2 * len(e)), (np.concatenate([e[:, 0], e[:, 1]]),
+                                                     np.concatenate([e[:, 1], e[:, 0]]))), shape=(n, n))
     else:
         a = sparse.csr_matrix(x)
     if a.shape[0] != a.shape[1]:

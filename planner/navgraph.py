@@ -166,6 +166,16 @@ class NavGraph:
             raise PlannerInputError(argument, f"node id {int(np.atleast_1d(q)[np.atleast_1d(bad)][0])} is not in the graph")
         return idx
 
+    def row(self, node_id: int, argument: str = "node") -> int:
+        """Row index of one node id (dict lookup, cached)."""
+        rows = self._cache.get("rows")
+        if rows is None:
+            rows = self._cache["rows"] = {v: i for i, v in enumerate(self.ids.tolist())}
+        try:
+            return rows[int(node_id)]
+        except KeyError:
+            raise PlannerInputError(argument, f"node id {int(node_id)} is not in the graph") from None
+
     def edge_index(self) -> tuple[np.ndarray, np.ndarray]:
         """(src, dst) row indices of the edges."""
         if "edge_index" not in self._cache:

@@ -63,10 +63,9 @@ class PathResult:
 
 @dataclass
 class _Search:
-    """Directed search graph of one option set: weight(u->v) = length + cost(v)."""
-    indptr: list
-    indices: list
-    weights: list
+    """Directed search graph of one option set: weight(u->v) = length + cost(v). `adj[u]` lists
+    (v, weight, length) for A*; `csr` holds the same weights for scipy."""
+    adj: list
     csr: sparse.csr_matrix
     n: int
     layers: int
@@ -75,6 +74,7 @@ class _Search:
     labels: np.ndarray
     h_factor: float
     xyz: list
+    interactive: list
 
 
 def _node_costs(g: NavGraph, cost_scale: float, overrides: dict[int, float]) -> np.ndarray:
@@ -113,26 +113,27 @@ def _search_graph(g: NavGraph, interactive: bool, layers: int, forbidden: frozen
     src = np.concatenate([s[ok], d[ok]])
     dst = np.concatenate([d[ok], s[ok]])
     length = np.concatenate([g.edge_length[ok]] * 2)
-    w = length + node_cost[dst]
     if layers > 1:   # state = node + n * moved; entering an interactive node moves one layer up
         step = inter[dst].astype(np.int64)
-        rows, cols, ws = [], [], []
-        for k in range(layers):
-            fits = k + step < layers
-            rows.append(src[fits] + n * k)
-            cols.append(dst[fits] + n * (k + step[fits]))
-            ws.append(w[fits])
-        src, dst, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(ws)
+        parts = [(src[f] + n * k, dst[f] + n * (k + step[f]), length[f])
+                 for k in range(layers) for f in [k + step < layers]]
+        src, dst, length = (np.concatenate(x) for x in zip(*parts))
+    w = length + node_cost[dst % n]
     m = n * layers
+    order = np.argsort(src, kind="stable")
+    src, dst, w, length = src[order], dst[order], w[order], length[order]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=m))])
     # scipy drops explicit zeros from sparse graphs: keep zero-length edges as tiny weights
-    csr = sparse.csr_matrix((np.maximum(w, 1e-12), (src, dst)), shape=(m, m))
-    csr.sum_duplicates()
+    csr = sparse.csr_matrix((np.maximum(w, 1e-12), dst, indptr), shape=(m, m))
+    triples = list(zip(dst.tolist(), w.tolist(), length.tolist()))
+    bounds = indptr.tolist()
+    adj = [triples[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
     sub = g.adjacency()[allowed][:, allowed]
     labels = np.full(n, -1, np.int64)
     if allowed.any():
         labels[allowed] = csgraph.connected_components(sub, directed=False)[1]
-    out = _Search(csr.indptr.tolist(), csr.indices.tolist(), csr.data.tolist(), csr, n, layers,
-                  node_cost, allowed, labels, _h_factor(g), g.xyz.tolist())
+    out = _Search(adj, csr, n, layers, node_cost, allowed, labels, _h_factor(g), g.xyz.tolist(),
+                  inter.tolist())
     if len([k for k in g._cache if isinstance(k, tuple)]) > 16:   # bound the per-graph cache
         for k in [k for k in g._cache if isinstance(k, tuple)]:
             del g._cache[k]
@@ -140,35 +141,33 @@ def _search_graph(g: NavGraph, interactive: bool, layers: int, forbidden: frozen
     return out
 
 
-def _astar(sg: _Search, src: int, goal: int, deadline: float | None) -> tuple[int, list[int], int]:
-    """(reached goal state or -1, predecessor map as dict, popped count)."""
-    indptr, indices, weights, n = sg.indptr, sg.indices, sg.weights, sg.n
-    gx = sg.xyz[goal]
-    f = sg.h_factor
-    xyz = sg.xyz
-    dist_ = math.dist
+def _astar(sg: _Search, src: int, goal: int, deadline: float | None) -> tuple[int, dict, int]:
+    """(reached goal state or -1, predecessor map, popped count)."""
+    adj, n, f, xyz = sg.adj, sg.n, sg.h_factor, sg.xyz
+    gx = xyz[goal]
+    dist_, push, pop = math.dist, heapq.heappush, heapq.heappop
+    layered = sg.layers > 1
     best = {src: 0.0}
     prev = {src: -1}
     closed = set()
     heap = [(f * dist_(xyz[src % n], gx), 0.0, src)]
     popped = 0
     while heap:
-        _, gu, u = heapq.heappop(heap)
+        _, gu, u = pop(heap)
         if u in closed:
             continue
-        if u % n == goal:
+        if (u % n if layered else u) == goal:
             return u, prev, popped
         closed.add(u)
         popped += 1
         if deadline is not None and popped % _DEADLINE_EVERY == 0 and time.monotonic() > deadline:
             raise PlanDeadline(f"path search passed its deadline after {popped} expansions")
-        for k in range(indptr[u], indptr[u + 1]):
-            v = indices[k]
-            nv = gu + weights[k]
+        for v, w, _ in adj[u]:
+            nv = gu + w
             if nv < best.get(v, math.inf):
                 best[v] = nv
                 prev[v] = u
-                heapq.heappush(heap, (nv + f * dist_(xyz[v % n], gx), nv, v))
+                push(heap, (nv + f * dist_(xyz[v % n] if layered else xyz[v], gx), nv, v))
     return -1, prev, popped
 
 
@@ -182,7 +181,7 @@ def _dijkstra(sg: _Search, src: int, goal: int) -> tuple[int, Any, int]:
 def _resolve(g: NavGraph, value: Any, argument: str, among: np.ndarray | None) -> tuple[int, float]:
     """Row index and snap distance of a node id or an (x, y, z) point."""
     if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
-        return int(g.index_of(int(value), argument)), 0.0
+        return g.row(int(value), argument), 0.0
     try:
         p = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -193,7 +192,7 @@ def _resolve(g: NavGraph, value: Any, argument: str, among: np.ndarray | None) -
         nid, snap = g.nearest_node(p, reachable_only=True, among=among)
     except PlannerInputError as exc:
         raise PlannerInputError(argument, str(exc)) from None
-    return int(g.index_of(nid)), snap
+    return g.row(nid), snap
 
 
 def _validate(cost_scale: float, max_interactions: int | None, forbidden: Iterable[str],
@@ -227,7 +226,8 @@ def plan(graph: NavGraph, start: Any, goal: Any, *, interactive: bool = True,
     layers = 1 if max_interactions is None or not interactive else int(max_interactions) + 1
     sg = _search_graph(graph, bool(interactive), layers, forbidden, float(cost_scale), overrides)
     s, start_snap = _resolve(graph, start, "start", sg.allowed)
-    reach = (sg.labels == sg.labels[s]) if sg.allowed[s] else None
+    point_goal = not isinstance(goal, (int, np.integer)) or isinstance(goal, bool)
+    reach = (sg.labels == sg.labels[s]) if point_goal and sg.allowed[s] else None
     t, goal_snap = _resolve(graph, goal, "goal", reach)
     if deadline is not None and time.monotonic() > deadline:
         raise PlanDeadline("path search passed its deadline before it started")
@@ -248,7 +248,7 @@ def plan(graph: NavGraph, start: Any, goal: Any, *, interactive: bool = True,
         unreachable.message = f"no path moving at most {max_interactions} obstacles"
         unreachable.expanded = expanded
         return unreachable
-    return _result(graph, sg, [u % sg.n for u in chain], start_snap, goal_snap, expanded)
+    return _result(graph, sg, chain, start_snap, goal_snap, expanded)
 
 
 def _walk(prev: Any, end: int) -> list[int]:
@@ -258,18 +258,16 @@ def _walk(prev: Any, end: int) -> list[int]:
     return chain[::-1]
 
 
-def _edge_length(g: NavGraph, u: int, v: int) -> float:
-    a = g.adjacency()
-    lo, hi = a.indptr[u], a.indptr[u + 1]
-    k = lo + int(np.flatnonzero(a.indices[lo:hi] == v)[0])
-    return float(a.data[k])
-
-
-def _result(g: NavGraph, sg: _Search, rows: list[int], start_snap: float, goal_snap: float,
+def _result(g: NavGraph, sg: _Search, chain: list[int], start_snap: float, goal_snap: float,
             expanded: int) -> PathResult:
-    length = float(sum(_edge_length(g, u, v) for u, v in zip(rows[:-1], rows[1:])))
+    """PathResult of a chain of search states."""
+    length = 0.0
+    for u, v in zip(chain[:-1], chain[1:]):
+        length += next(ln for x, _, ln in sg.adj[u] if x == v)
+    n = sg.n
+    rows = [u % n for u in chain]
     inter = [Interaction(int(g.object_id[i]), str(g.object_label[i]), float(sg.node_cost[i]),
                          int(g.ids[i]), g.xyz[i].copy())
-             for i in rows if g.kind[i] == "interactive"]
-    return PathResult(True, length, length + sum(x.cost for x in inter), g.xyz[rows].copy(),
-                      [int(g.ids[i]) for i in rows], inter, start_snap, goal_snap, expanded=expanded)
+             for i in rows if sg.interactive[i]]
+    return PathResult(True, length, length + sum(x.cost for x in inter), g.xyz[rows],
+                      g.ids[rows].tolist(), inter, start_snap, goal_snap, expanded=expanded)
