@@ -105,7 +105,8 @@ def _dataset(color: Path, dataset: str | None) -> Dataset:
     return DATASETS[key]
 
 
-def open_rgbd_frame(path: Path, *, dataset: str | None = None, intrinsics=None,
+def open_rgbd_frame(path: Path, *, dataset: str | None = None, intrinsics=None, stride: int = 1,
+                    max_frames: int | None = None,
                     max_skip_fraction: float = 0.2) -> FrameSequence:
     root = Path(path)
     pairs = _pairs(root)
@@ -126,7 +127,7 @@ def open_rgbd_frame(path: Path, *, dataset: str | None = None, intrinsics=None,
                                   "intrinsics": ("intrinsics=" if override is not None
                                                  else k.intrinsics_note)}
                          for c, k in kinds.items()}},
-        max_skip_fraction=max_skip_fraction)
+        stride=stride, max_frames=max_frames, max_skip_fraction=max_skip_fraction)
 
 
 register(FORMAT, detect, open_rgbd_frame)
