@@ -303,7 +303,9 @@ class _Compiler:
                 right in (None, "Node", b)]
         if not fits:
             shown = ", ".join(f"{a}->{b}" for a, b in rel.ends)
-            raise self.err(f"({left or ''})-[:{rel.name}]-({right or ''}) never matches: "
+            arrow = {"->": ("-", "->"), "<-": ("<-", "-")}.get(r.direction, ("-", "-"))
+            raise self.err(f"({left or ''}){arrow[0]}[:{rel.name}]{arrow[1]}({right or ''}) "
+                           "never matches: "
                            f"{rel.name} joins {shown}", r.pos)
         if rel.name == "PASSES" and r.direction == "-" and left is None and right is None:
             fits = fits[:1]
@@ -564,10 +566,15 @@ class _Compiler:
         return self.bind(v)
 
     # -- expressions ------------------------------------------------------------------------
-    def expect(self, t: T, types: set[str], e: ast.Expr, why: str) -> None:
-        if t.type not in types | {"null", "any"}:
+    def expect(self, t: T, types: set[str], e: ast.Expr, why: str,
+               whole: ast.Expr | None = None) -> None:
+        if t.type in types | {"null", "any"}:
+            return
+        if whole is None or whole is e:
             raise self.err(f"type error in `{e.pos.text}`: {why}; it is {_kind(t.type)}",
                            e.pos)
+        raise self.err(f"type error in `{whole.pos.text}`: {why}; `{e.pos.text}` is "
+                       f"{_kind(t.type)}", whole.pos)
 
     def comparable(self, a: T, b: T, e: ast.Expr, what: str) -> None:
         ok = {a.type, b.type} & {"null", "any"} or a.type == b.type or \
@@ -665,8 +672,8 @@ class _Compiler:
         flags = dict(agg=a.agg or b.agg, sim=a.sim or b.sim, const=a.const and b.const)
         op = e.op
         if op in ("AND", "OR"):
-            self.expect(a, {"bool"}, e.left, f"{op} needs true or false")
-            self.expect(b, {"bool"}, e.right, f"{op} needs true or false")
+            self.expect(a, {"bool"}, e.left, f"{op} needs true or false", e)
+            self.expect(b, {"bool"}, e.right, f"{op} needs true or false", e)
             return T(f"({a.sql} {op} {b.sql})", "bool", **flags)
         if op in ("=", "<>", "<", "<=", ">", ">="):
             if "node" in (a.type, b.type) or "rel" in (a.type, b.type):
@@ -677,19 +684,19 @@ class _Compiler:
                 self.comparable(a, b, e, op)
             return T(f"({a.sql} {op} {b.sql})", "bool", **flags)
         if op == "IN":
-            self.expect(b, {"list"}, e.right, "IN needs a list on its right")
+            self.expect(b, {"list"}, e.right, "IN needs a list on its right", e)
             return T(f"list_contains({b.sql}, {a.sql})", "bool", **flags)
         if op in ("STARTS WITH", "ENDS WITH", "CONTAINS"):
-            self.expect(a, {"string"}, e.left, f"{op} works on strings")
-            self.expect(b, {"string"}, e.right, f"{op} works on strings")
+            self.expect(a, {"string"}, e.left, f"{op} works on strings", e)
+            self.expect(b, {"string"}, e.right, f"{op} works on strings", e)
             fn = {"STARTS WITH": "starts_with", "ENDS WITH": "ends_with",
                   "CONTAINS": "contains"}[op]
             return T(f"{fn}({a.sql}, {b.sql})", "bool", **flags)
         if op == "+" and a.type in ("string", "list") and a.type == b.type:
             fn = "concat" if a.type == "string" else "list_concat"
             return T(f"{fn}({a.sql}, {b.sql})", a.type, **flags)
-        self.expect(a, _NUMERIC, e.left, f"{op} needs numbers")
-        self.expect(b, _NUMERIC, e.right, f"{op} needs numbers")
+        self.expect(a, _NUMERIC, e.left, f"{op} needs numbers", e)
+        self.expect(b, _NUMERIC, e.right, f"{op} needs numbers", e)
         typ = "float" if op == "/" or "float" in (a.type, b.type) else \
             "int" if {a.type, b.type} <= {"int"} else "any"
         if op == "%":

@@ -1,0 +1,37 @@
+"""herodb query: run one HQL query (docs/hql.md)."""
+from __future__ import annotations
+
+import argparse
+import json
+
+from herodb.commands._common import add_common, emit, open_db
+
+NAME = "query"
+HELP = "run an HQL graph query (MATCH ... RETURN ..., CALL ground/path, EXPLAIN)"
+
+
+def _param(text: str) -> tuple[str, object]:
+    """k=v; v is read as JSON (numbers, true, null, "text", [1, 2]) and else kept as text."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return key.lstrip("$"), json.loads(value)
+    except json.JSONDecodeError:
+        return key.lstrip("$"), value
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("text", help="the HQL query")
+    parser.add_argument("--param", action="append", type=_param, default=[], metavar="K=V",
+                        help="bind $K (VALUE is JSON, or else a string); repeatable")
+    parser.add_argument("--max-rows", type=int, default=100_000)
+    parser.add_argument("--timeout", type=float, default=30.0, help="seconds")
+    add_common(parser)
+
+
+def run(args) -> int:
+    with open_db(args) as db:
+        emit(db.query(args.text, dict(args.param), max_rows=args.max_rows,
+                      timeout=args.timeout), args)
+    return 0
