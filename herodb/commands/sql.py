@@ -1,7 +1,7 @@
 """herodb sql: one read-only SQL statement over the scene tables."""
 from __future__ import annotations
 
-from herodb.commands._common import add_common, emit, open_db
+from herodb.commands._common import add_backend_arguments, emit, open_backend
 
 NAME = "sql"
 HELP = "run one read-only SQL statement (SELECT/EXPLAIN) over the scene tables"
@@ -11,10 +11,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("statement", help="the SQL text")
     parser.add_argument("--max-rows", type=int, default=100_000)
     parser.add_argument("--timeout", type=float, default=30.0, help="seconds")
-    add_common(parser)
+    add_backend_arguments(parser)
 
 
 def run(args) -> int:
-    with open_db(args) as db:
-        emit(db.sql(args.statement, max_rows=args.max_rows, timeout=args.timeout), args)
+    backend = open_backend(args)
+    try:
+        emit(backend.sql(args.statement, max_rows=args.max_rows, timeout=args.timeout), args)
+    finally:
+        backend.close()
     return 0

@@ -293,7 +293,8 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def Query(self, request, context):
         rows, timeout = self._limits(request.max_rows, context)
-        params = json_format.MessageToDict(request.params) if request.HasField("params") else {}
+        params = _whole(json_format.MessageToDict(request.params)) if request.HasField(
+            "params") else {}
         try:
             table = self.db.query(request.text, params, max_rows=rows, timeout=timeout)
         except ModuleNotFoundError as exc:
@@ -306,7 +307,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def Sql(self, request, context):
         rows, timeout = self._limits(request.max_rows, context)
-        params = [json_format.MessageToDict(v) for v in request.params]
+        params = [_whole(json_format.MessageToDict(v)) for v in request.params]
         return self._arrow(self.db.sql(request.statement, max_rows=rows, timeout=timeout,
                                        params=params or None))
 
@@ -374,6 +375,18 @@ def _scene_name(name: str, field: str) -> str:
     if not name.strip():
         raise InvalidArgument("name the scene to ingest into", field=field)
     return name
+
+
+def _whole(value: Any) -> Any:
+    """protobuf Values carry every number as a double: whole numbers become ints again (a
+    VERSION, a LIMIT or an id must be an integer)."""
+    if isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
+        return int(value)
+    if isinstance(value, dict):
+        return {k: _whole(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_whole(v) for v in value]
+    return value
 
 
 def _config(struct: struct_pb2.Struct) -> dict:
