@@ -170,8 +170,8 @@ class FrameSequence:
                               world=self._world)
         intrinsics = self._intrinsics
         if f.intrinsics is not None:
-            intrinsics = check_intrinsics(f.intrinsics, depth.shape[1], depth.shape[0], where,
-                                          field="intrinsics")
+            intrinsics = check_intrinsics(f.intrinsics, depth.shape[1], depth.shape[0],
+                                          f"{self.path} (frame {f.name})")
         if intrinsics is None:
             raise InvalidArgument(f"frame {f.name} has no intrinsics", path=self.path,
                                   field="intrinsics")

@@ -85,3 +85,16 @@ def test_nan_pose_in_manifest_is_skipped(seven, reference, tmp_path):
     src = open_source(tmp_path / "m.json", max_skip_fraction=0.25)
     assert len(list(src.frames())) == 3
     assert "frames[1].pose" in src.skipped[0].reason
+
+
+def test_impossible_per_frame_intrinsics_skip_that_frame(seven, reference, tmp_path):
+    entries = _entries(seven, reference)
+    for e, f in zip(entries, reference):
+        e["pose"] = f.pose.tolist()
+        e["intrinsics"] = {"fx": 585, "fy": 585, "cx": 320, "cy": 240}
+    entries[2]["intrinsics"]["cx"] = -5
+    (tmp_path / "m.json").write_text(json.dumps({"frames": entries}))
+    src = open_source(tmp_path / "m.json", max_skip_fraction=0.25)
+    assert [f.name for f in src.frames()] == [reference[i].name for i in (0, 1, 3)]
+    reason = src.skipped[0].reason
+    assert "principal point" in reason and "'intrinsics'" in reason and "m.json" in reason
