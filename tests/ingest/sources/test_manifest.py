@@ -20,7 +20,8 @@ def reference(seven):
 
 def _entries(seven, reference):
     return [{"color": str(seven / "frames" / f"{f.name}.color.jpg"),
-             "depth": str(seven / "frames" / f"{f.name}.depth.png"), "timestamp": i / 7.5}
+             "depth": str(seven / "frames" / f"{f.name}.depth.png"), "timestamp": i / 7.5,
+             "name": f.name}
             for i, f in enumerate(reference)]
 
 
