@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from herodb.commands._common import add_common, emit, open_db
+from herodb.commands._common import add_backend_arguments, emit, open_backend
 
 NAME = "query"
 HELP = "run an HQL graph query (MATCH ... RETURN ..., CALL ground/path, EXPLAIN)"
@@ -27,11 +27,14 @@ def add_arguments(parser) -> None:
                         help="bind $K (VALUE is JSON, or else a string); repeatable")
     parser.add_argument("--max-rows", type=int, default=100_000)
     parser.add_argument("--timeout", type=float, default=30.0, help="seconds")
-    add_common(parser)
+    add_backend_arguments(parser)
 
 
 def run(args) -> int:
-    with open_db(args) as db:
-        emit(db.query(args.text, dict(args.param), max_rows=args.max_rows,
-                      timeout=args.timeout), args)
+    backend = open_backend(args)
+    try:
+        emit(backend.query(args.text, dict(args.param), max_rows=args.max_rows,
+                           timeout=args.timeout), args)
+    finally:
+        backend.close()
     return 0

@@ -92,6 +92,10 @@ class JobQueue:
         log.info("job %s queued: %s ingest into scene %r", job.status.job_id, kind, scene)
         return self.get(job.status.job_id)
 
+    def get_all(self) -> list[JobStatus]:
+        with self._changed:
+            return [_snapshot(j.status) for j in self._jobs.values()]
+
     def get(self, job_id: str) -> JobStatus:
         with self._changed:
             return _snapshot(self._job(job_id).status)

@@ -1,8 +1,6 @@
 """herodb.v1 messages to the client's dataclasses."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from google.protobuf import json_format
 
@@ -84,7 +82,6 @@ def job(m: pb.Job) -> t.Job:
 
 
 def point(value) -> pb.Point3:
+    """(the server checks the values: the same error embedded and remote)"""
     x, y, z = (float(v) for v in np.asarray(value, np.float64).reshape(3))
-    if not all(math.isfinite(v) for v in (x, y, z)):
-        raise ValueError(f"point must be finite, got {value!r}")
     return pb.Point3(x=x, y=y, z=z)
