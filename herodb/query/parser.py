@@ -55,15 +55,16 @@ def caret(text: str, line: int | None, column: int | None) -> str | None:
 
 def _syntax_error(text: str, exc: UnexpectedInput) -> QueryError:
     line, column = exc.line, exc.column
-    if isinstance(exc, UnexpectedEOF) or line in (None, -1):
+    at_end = isinstance(exc, UnexpectedEOF) or (isinstance(exc, UnexpectedToken) and
+                                                exc.token.type == "$END")
+    if at_end or line in (None, -1):
         lines = text.splitlines() or [""]
         line, column = len(lines), len(lines[-1]) + 1
         found = "the end of the query"
     elif isinstance(exc, UnexpectedCharacters):
         found = f"character {text[exc.pos_in_stream]!r}"
     else:
-        tok = exc.token
-        found = "the end of the query" if tok.type == "$END" else f"{tok.value!r}"
+        found = f"{exc.token.value!r}"
     expected = sorted(_expected(exc))
     msg = f"syntax error: unexpected {found}"
     if expected:
