@@ -37,17 +37,26 @@ def _check(color: np.ndarray, depth: np.ndarray) -> None:
 
 class GraphMaskProvider:
     """Felzenszwalb on colour, cut where depth jumps by more than `depth_jump` (relative to the
-    depth) between neighbouring pixels; segments under `min_area` pixels become 0."""
+    depth) between neighbouring pixels; segments under `min_area` pixels (counted at full
+    resolution) become 0. Images with a side over `max_side` are segmented at an integer
+    downscale and the ids scaled back up (nearest)."""
 
     name = "graph-felzenszwalb"
 
     def __init__(self, scale: float = 200.0, sigma: float = 0.8, min_size: int = 100,
-                 depth_jump: float = 0.05, min_area: int = 200) -> None:
+                 depth_jump: float = 0.05, min_area: int = 200, max_side: int = 320) -> None:
         self.scale, self.sigma, self.min_size = scale, sigma, min_size
-        self.depth_jump, self.min_area = depth_jump, min_area
+        self.depth_jump, self.min_area, self.max_side = depth_jump, min_area, max_side
 
     def masks(self, color: np.ndarray, depth: np.ndarray) -> np.ndarray:
         _check(color, depth)
+        f = -(-max(color.shape[:2]) // self.max_side)
+        if f == 1:
+            return self._masks(color, depth, self.min_area)
+        small = self._masks(color[::f, ::f], depth[::f, ::f], max(1, self.min_area // f ** 2))
+        return np.repeat(np.repeat(small, f, axis=0), f, axis=1)[:color.shape[0], :color.shape[1]]
+
+    def _masks(self, color: np.ndarray, depth: np.ndarray, min_area: int) -> np.ndarray:
         segments = felzenszwalb(color, scale=self.scale, sigma=self.sigma,
                                 min_size=self.min_size) + 1
         d = np.nan_to_num(depth.astype(np.float64), nan=0.0)
@@ -63,7 +72,7 @@ class GraphMaskProvider:
         segments[jump | ~valid] = 0
         out = connected_label(segments, background=0, connectivity=1).astype(np.int32)
         sizes = np.bincount(out.ravel())
-        out[sizes[out] < self.min_area] = 0
+        out[sizes[out] < min_area] = 0
         # edge pixels take the id of their nearest labelled pixel, so thin cuts do not eat masks
         if (out > 0).any():
             idx = ndimage.distance_transform_edt(out == 0, return_distances=False,

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 import scipy.sparse as sp
+from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -43,9 +44,12 @@ class ObjectConfig(SuperpointConfig):
     merge_start: float = 0.9          # progressive merging threshold, first stage (paper)
     merge_end: float = 0.5            # ... last stage (paper)
     merge_stages: int = 5             # (paper)
+    mask_views: int = 40              # at most this many views (evenly spread) give masks
     min_visible_points: int = 5       # a view sees a superpoint with at least this many points
     weighted_mean: bool = True        # view affinity: sum(w cos) / sum(w); False: the paper's
                                       # literal 1/m sum(w cos) (see ViewAffinity)
+    geometric_support: bool = True    # view affinity: max(view, geometric), so faces of one
+                                      # object split by weights-free masks still join
     normal_sigma_deg: float = 20.0    # geometric affinity: concave-angle falloff
     color_sigma: float = 0.4          # geometric affinity: RGB distance falloff (RGB in [0, 1])
     plane_thickness: float = 0.03     # metres (PCA std) under which a superpoint is planar
@@ -53,6 +57,7 @@ class ObjectConfig(SuperpointConfig):
                                       # the footprint are floor or ceiling
     wall_min_height: float = 1.5      # metres; taller planar vertical superpoints are walls
     wall_min_length: float = 1.0      # metres of horizontal extent for a wall
+    wall_top_gap: float = 0.25        # metres; a wall's top is this close to the scan's top nearby
     min_points: int = 50              # smaller segments are dropped
     views_per_object: int = 10        # views kept (and encoded) per object (paper)
     crop_scales: int = 5              # global context: scale steps (paper)
@@ -73,7 +78,7 @@ class ObjectView:
     crops: list[tuple[int, int, int, int]]  # (u0, v0, u1, v1) pixel boxes, growing scales
 
 
-@dataclass
+@dataclass(eq=False)               # identity: fields are arrays
 class ObjectSegment:
     points_idx: np.ndarray            # indices into the cloud's points
     centroid: np.ndarray
@@ -119,7 +124,8 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     if cloud.views:
         provider = mask_provider or GraphMaskProvider()
         affinity = ViewAffinity(sps, cloud, provider, cfg, geo, report)
-        mode = f"views ({provider.name} masks, joint-visibility cosine)"
+        mode = f"views ({provider.name} masks, joint-visibility cosine" + (
+            ", max with geometry)" if cfg.geometric_support else ")")
     else:
         affinity = geo
         mode = "geometry (normal angle, convexity, colour)"
@@ -194,8 +200,8 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     and extent, never by labels: planar horizontal ones at a height level whose planes cover
     `level_coverage` of the cloud's BEV footprint (counted in BEV cells, so sparse sampling of
     flat areas does not matter), and planar vertical ones taller than `wall_min_height`, longer
-    than `wall_min_length`, with empty space on one side (a wardrobe front has the wall behind
-    it; a wall has the outside)."""
+    than `wall_min_length`, whose top reaches the top of the scan around them (`wall_top_gap`;
+    a wardrobe front has the wall rising behind it)."""
     xyz, lab = sps.voxel_xyz, sps.voxel_labels
     n = sps.count
     cnt = np.bincount(lab, minlength=n).astype(np.float64)
@@ -211,8 +217,7 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     np.maximum.at(hi, lab, xyz)
     extent = hi - lo
 
-    cell = 0.2
-    bev = np.floor(xyz[:, :2] / cell).astype(np.int64)
+    bev = np.floor(xyz[:, :2] / 0.2).astype(np.int64)     # coarse: flat areas are sampled sparsely
     bev_id = np.unique(bev, axis=0, return_inverse=True)[1].ravel()
     horizontal = planar & (np.abs(normal[:, 2]) > 0.9)
     level = np.zeros(n, dtype=bool)
@@ -224,15 +229,14 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     vertical = planar & (np.abs(normal[:, 2]) < 0.15)
     tall = vertical & (extent[:, 2] >= cfg.wall_min_height) & \
         (np.hypot(extent[:, 0], extent[:, 1]) >= cfg.wall_min_length)
-    tree = cKDTree(xyz)
-    wall = np.zeros(n, dtype=bool)
-    for i in np.flatnonzero(tall):
-        pts = xyz[lab == i][:: max(1, int(cnt[i]) // 300)]
-        occupied = []
-        for sign in (1.0, -1.0):
-            probe = np.concatenate([pts + sign * off * normal[i] for off in (0.2, 0.4, 0.7)])
-            occupied.append(np.mean(np.isfinite(tree.query(probe, distance_upper_bound=0.1)[0])))
-        wall[i] = min(occupied) < 0.1
+    # a wall reaches the top of the scan around it; a wardrobe front has the wall rising behind
+    cells = np.floor((xyz[:, :2] - xyz[:, :2].min(axis=0)) / 0.1).astype(np.int64)
+    top = np.full(cells.max(axis=0) + 1, -np.inf)
+    np.maximum.at(top, (cells[:, 0], cells[:, 1]), xyz[:, 2])
+    local_top = ndimage.maximum_filter(top, size=7)[cells[:, 0], cells[:, 1]]
+    reach = np.full(n, -np.inf)
+    np.maximum.at(reach, lab, local_top)
+    wall = tall & (hi[:, 2] >= reach - cfg.wall_top_gap)
     return level | wall
 
 
@@ -293,9 +297,14 @@ class ViewAffinity:
         self._fallback = fallback
         self._min_vis = cfg.min_visible_points
         self._weighted = cfg.weighted_mean
+        self._support = cfg.geometric_support
         self._views = []   # per view: (masks counts sp x ids, visible sp, in-frustum sp)
         n = sps.count
-        for k, view in enumerate(cloud.views):
+        views = cloud.views
+        if len(views) > cfg.mask_views:    # evenly spread subset: masks are the costly part
+            views = [views[i] for i in np.linspace(0, len(views) - 1, cfg.mask_views).round()
+                     .astype(int)]
+        for k, view in enumerate(views):
             ids = provider.masks(view.color, view.depth).ravel()[view.pixel]
             s = sps.labels[view.point_idx]
             on = ids > 0
@@ -305,8 +314,7 @@ class ViewAffinity:
             total = np.maximum(np.bincount(sps.labels[_in_frustum(cloud.xyz, view)],
                                            minlength=n), visible)
             self._views.append((counts, visible, total))
-            report("masks", (k + 1) / len(cloud.views))
-        self.covisible_edges = 0
+            report("masks", (k + 1) / len(views))
 
     def __call__(self, edges: np.ndarray, member: sp.csr_matrix) -> np.ndarray:
         total_c = np.zeros(len(edges))
@@ -327,16 +335,18 @@ class ViewAffinity:
             m[e] += w if self._weighted else 1
         out = np.where(m > 0, total_c / np.maximum(m, 1e-12), 0.0)
         unseen = m == 0
+        if self._support:
+            return np.maximum(out, self._fallback(edges, member))
         if unseen.any():
             out[unseen] = self._fallback(edges[unseen], member)
-        self.covisible_edges = int((~unseen).sum())
         return out
 
 
 def _in_frustum(xyz: np.ndarray, view: View) -> np.ndarray:
     """Indices of points projecting inside the view's image, in front of the camera."""
     world_to_cam = np.linalg.inv(view.pose)
-    cam = xyz @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+    # einsum, not @: BLAS threads make a (N, 3) x (3, 3) product 10x slower on a busy machine
+    cam = np.einsum("ij,kj->ik", xyz, world_to_cam[:3, :3]) + world_to_cam[:3, 3]
     z = cam[:, 2]
     front = z > 1e-3
     uv = cam[front, :2] / z[front, None] * np.diag(view.intrinsics)[:2] + view.intrinsics[:2, 2]

@@ -111,7 +111,7 @@ def _voxelise(xyz: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
 def _mean_by(values: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
     sums = np.zeros((n, values.shape[1]))
     np.add.at(sums, index, values)
-    return sums / np.bincount(index, minlength=n)[:, None]
+    return sums / np.maximum(np.bincount(index, minlength=n), 1)[:, None]
 
 
 def _normals_curvature(xyz: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,132 @@
+"""Object stage: rendered boxes (view-based affinities), a generated house, and the real ScanNet
+scene0000_00 point cloud (geometric affinities) scored with the paper's instance-AP protocol."""
+import numpy as np
+import pytest
+
+from ingest.config import FusionConfig
+from ingest.fusion import FusedCloud, fuse
+from ingest.instance_ap import instance_ap
+from ingest.masks import GraphMaskProvider
+from ingest.objects import ObjectConfig, build_objects
+
+from rendered_boxes import look_at, render
+
+BOXES = [((-1.0, -0.4, 0.0), (-0.4, 0.2, 0.6), (200, 40, 40)),
+         ((0.4, -0.3, 0.0), (0.9, 0.5, 0.4), (40, 60, 200))]
+
+
+@pytest.fixture(scope="module")
+def two_boxes() -> FusedCloud:
+    cloud = fuse(render(BOXES), FusionConfig(voxel_size=0.02, pixel_stride=1))
+    cloud.label_names = {1: "floor", 2: "red box", 3: "blue box"}
+    return cloud
+
+
+def _without_views(cloud: FusedCloud) -> FusedCloud:
+    return FusedCloud(xyz=cloud.xyz, rgb=cloud.rgb, normals=cloud.normals,
+                      semantic=cloud.semantic, instance=cloud.instance,
+                      label_names=cloud.label_names)
+
+
+def test_two_boxes_on_a_floor_are_two_objects(two_boxes):
+    steps = []
+    r = build_objects(two_boxes, ObjectConfig(geometric_support=False),
+                      mask_provider=GraphMaskProvider(), progress=lambda s, f: steps.append(s))
+    assert r.stats["affinity"].startswith("views (graph-felzenszwalb")
+    assert len(r.objects) == 2
+    by_label = {o.label: o for o in r.objects}
+    assert set(by_label) == {"red box", "blue box"}              # oracle names, after the fact
+    for lo, hi, _ in BOXES:
+        k = int(np.argmin([np.linalg.norm(o.centroid[:2] - np.add(lo, hi)[:2] / 2)
+                           for o in r.objects]))
+        ob = r.objects[k]
+        np.testing.assert_allclose(ob.bbox_min, lo, atol=0.05)
+        np.testing.assert_allclose(ob.bbox_max, hi, atol=0.05)
+        assert ob.n_points == len(ob.points_idx) == int((r.labels == k).sum())
+    # the floor is structure: no floor point belongs to an object
+    assert (r.labels[two_boxes.instance == 1] == -1).mean() > 0.99
+    assert {"superpoints", "masks", "merging", "objects"} <= set(steps)
+    assert r.stats["oracle_labels"] is True
+
+
+def test_object_views_and_crops(two_boxes):
+    r = build_objects(two_boxes)
+    for ob in r.objects:
+        assert 1 <= len(ob.views) <= 10
+        counts = [v.n_visible for v in ob.views]
+        assert counts == sorted(counts, reverse=True)
+        for v in ob.views:
+            assert len(v.crops) == 5
+            areas = [(u1 - u0) * (v1 - v0) for u0, v0, u1, v1 in v.crops]
+            assert areas == sorted(areas) and areas[0] > 0         # growing context
+            assert all(0 <= u0 < u1 <= 160 and 0 <= v0 < v1 <= 120 for u0, v0, u1, v1 in v.crops)
+
+
+class _CountingEmbedder:
+    has_image_tower = True
+
+    def __init__(self):
+        self.calls = []
+
+    def embed_images(self, images):
+        self.calls.append(len(images))
+        # a fixed, image-dependent vector: mean colour and size
+        return np.array([[*im.reshape(-1, 3).mean(axis=0), im.shape[0] * im.shape[1] / 1e4]
+                         for im in images])
+
+
+def test_embedding_from_the_image_tower(two_boxes):
+    emb = _CountingEmbedder()
+    r = build_objects(two_boxes, embedder=emb)
+    assert emb.calls == [sum(len(v.crops) for v in o.views) for o in r.objects]
+    for ob in r.objects:
+        assert ob.embedding.shape == (4,) and np.isclose(np.linalg.norm(ob.embedding), 1.0)
+    red = next(o for o in r.objects if o.label == "red box")
+    assert red.embedding[0] > red.embedding[2]                   # its crops are mostly red
+    assert r.stats["embedded"] is True
+
+
+def test_point_cloud_source_uses_geometry(two_boxes):
+    r = build_objects(_without_views(two_boxes))
+    assert r.stats["affinity"].startswith("geometry")
+    assert r.stats["mask_provider"] is None
+    assert all(not o.views and o.embedding is None for o in r.objects)
+    # each box is covered by its objects, and no object mixes the two boxes
+    for inst in (2, 3):
+        assert (r.labels[two_boxes.instance == inst] >= 0).mean() > 0.9
+    for k in range(len(r.objects)):
+        assert len(set(two_boxes.instance[r.labels == k]) - {1}) == 1
+
+
+def test_generated_house_view_affinities():
+    """A generated house (`synthetic` source, scanned along its trajectory): objects match the
+    renderer's instances (AP printed; a broken segmentation scores near 0)."""
+    from ingest.sources import open_source
+    from ingest.sources.synthetic.categories import LABEL_NAMES
+
+    source = open_source("synthetic:seed=1,rooms=3,width=240,height=180,stride=8")
+    cloud = fuse(source.frames(), FusionConfig(voxel_size=0.04, pixel_stride=2))
+    cloud.label_names = LABEL_NAMES
+    r = build_objects(cloud)
+    ap = instance_ap(cloud.instance, None, r.labels + 1)
+    print(f"generated house: {len(r.objects)} objects, {r.stats['affinity']}, {ap.as_dict()}")
+    assert r.stats["affinity"].startswith("views")
+    assert ap.ap50 > 0.4 and ap.ap25 > 0.5
+    assert {"sofa", "refrigerator"} <= {o.label for o in r.objects}
+
+
+def test_scannet_scene0000_00_instance_ap(scannet_cloud):
+    pc = scannet_cloud
+    cloud = FusedCloud(xyz=pc.xyz, rgb=pc.rgb, semantic=pc.semantic, instance=pc.instance)
+    r = build_objects(cloud)
+    ap = instance_ap(pc.instance, pc.semantic, r.labels + 1)
+    print(f"ScanNet scene0000_00: {len(r.objects)} objects, AP {ap.ap:.3f}, AP50 {ap.ap50:.3f}, "
+          f"AP25 {ap.ap25:.3f} ({r.stats['affinity']}; paper, 2D masks: HERO 14.1 mAP)")
+    assert r.stats["affinity"].startswith("geometry")
+    assert len(r.objects) >= 30
+    assert ap.ap50 > 0.1 and ap.ap25 > 0.3
+    # floor and walls are removed by geometry, not labels (walls broken up by furniture and
+    # corners partly survive as segments; they are excluded from the AP like the paper's)
+    free_floor, free_wall = [(r.labels[pc.semantic == c] == -1).mean() for c in (2, 1)]
+    print(f"points in no object: floor {free_floor:.2f}, wall {free_wall:.2f}")
+    assert free_floor > 0.8 and free_wall > 0.25
