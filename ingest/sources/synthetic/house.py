@@ -21,9 +21,9 @@ from .furniture import furnish_room, stair_keep_out
 from .ground_truth import AGENT_RADIUS, all_rooms_connected
 from .layout import SLAB, Retry, build_structure, footprint_size, plan_doors, plan_rooms, plan_stairs
 from .model import Door, Floor, Furniture, House, Obstacle, Room, Stair, Surface
-from .obstacles import MODES, place_obstacles
+from .obstacles import MODES, choose_doors, place_obstacles
 
-ATTEMPTS = 60
+ATTEMPTS = 200
 
 __all__ = ["generate_house", "House", "Room", "Door", "Stair", "Floor", "Surface", "Furniture",
            "Obstacle", "MODES"]
@@ -84,9 +84,15 @@ def _draw(rng: np.random.Generator, seed: int, params: dict[str, Any], attempt: 
     floors = [Floor(l, round(l * (ceiling + SLAB), 4), round(l * (ceiling + SLAB) + ceiling, 4))
               for l in range(n_floors)]
     stairs = plan_stairs(room_list, floors, hall, rng, t) if n_floors > 1 else []
-    loops = mode != "blocking"
-    doors = plan_doors(rng, room_list, stairs, t, p_extra=min(0.9, 0.35 + 0.05 * attempt) if loops else 0.2,
-                       p_double=min(1.0, 0.5 + 0.05 * attempt) if loops else 0.2)
+    # how loopy the plan is: non-blocking needs detours, blocking needs bridges, mixed both;
+    # the later draws of a hard request push further
+    p_extra, p_double = {"non-blocking": (min(0.9, 0.35 + 0.05 * attempt), min(1.0, 0.5 + 0.05 * attempt)),
+                         "blocking": (0.2, 0.2),
+                         "mixed": (0.15 + 0.1 * (attempt % 3), 0.8)}[mode]
+    doors = plan_doors(rng, room_list, stairs, t, p_extra=p_extra, p_double=p_double)
+    roles, look = choose_doors(rng, room_list, doors, stairs, mode, k, n_look,
+                               k_min=None if params["obstacles"] is not None else 2,
+                               look_min=None if params["lookalikes"] is not None else 0)
     footprint = (0.0, 0.0, length, depth)
     structure = build_structure(room_list, doors, stairs, floors, footprint, t)
     objects: list[Furniture] = []
@@ -96,9 +102,7 @@ def _draw(rng: np.random.Generator, seed: int, params: dict[str, Any], attempt: 
         room_doors = [d for d in doors if room.id in d.rooms]
         objects += furnish_room(rng, room, floors[room.floor], room_doors,
                                 stair_keep_out(stairs, room.floor), AGENT_RADIUS, len(objects) + 1)
-    objects += place_obstacles(rng, room_list, doors, stairs, floors, mode, k, n_look, len(objects) + 1,
-                               k_min=None if params["obstacles"] is not None else 2,
-                               look_min=None if params["lookalikes"] is not None else 0)
+    objects += place_obstacles(rng, room_list, doors, floors, roles, look, len(objects) + 1)
     wall_color = WALL_COLOURS[int(rng.integers(len(WALL_COLOURS)))]
     house = House(seed, params, footprint, t, wall_color, floors, room_list, doors, stairs, structure, objects)
     _validate(house)

@@ -71,12 +71,9 @@ def split(rng: np.random.Generator, rect: Rect, n: int) -> list[Rect]:
         axes.reverse()
     for axis in axes:
         length, other = (w, h) if axis == "x" else (h, w)
-        lo = max(MIN_SIDE, n1 * MIN_AREA / other) if n1 == 1 else max(2 * MIN_SIDE, n1 * MIN_AREA / other)
-        n2 = n - n1
-        hi_need = max(MIN_SIDE, n2 * MIN_AREA / other) if n2 == 1 else max(2 * MIN_SIDE, n2 * MIN_AREA / other)
-        if (n1 > 1 or n2 > 1) and other < MIN_SIDE:
+        if other < MIN_SIDE:
             continue
-        lo_pos, hi_pos = lo, length - hi_need
+        lo_pos, hi_pos = _min_len(n1, other), length - _min_len(n - n1, other)
         if lo_pos > hi_pos:
             continue
         pos = float(np.clip(length * (n1 / n + rng.normal(0, 0.07)), lo_pos, hi_pos))
@@ -85,8 +82,15 @@ def split(rng: np.random.Generator, rect: Rect, n: int) -> list[Rect]:
             a, b = (x0, y0, _q(x0 + pos), y1), (_q(x0 + pos), y0, x1, y1)
         else:
             a, b = (x0, y0, x1, _q(y0 + pos)), (x0, _q(y0 + pos), x1, y1)
-        return split(rng, a, n1) + split(rng, b, n2)
+        return split(rng, a, n1) + split(rng, b, n - n1)
     raise Retry(f"cannot split {rect} into {n} rooms")
+
+
+def _min_len(k: int, other: float) -> float:
+    """Shortest side along the cut for a part of `k` rooms whose other side is `other`: every
+    room keeps MIN_SIDE and MIN_AREA, and a part still to be cut needs 2 MIN_SIDE one way."""
+    need = max(MIN_SIDE, k * MIN_AREA / other)
+    return max(need, 2 * MIN_SIDE) if k > 1 and other < 2 * MIN_SIDE else need
 
 
 def room_types(rng: np.random.Generator, cells: list[Rect], level: int) -> list[str]:
@@ -257,7 +261,7 @@ def plan_doors(rng: np.random.Generator, rooms: list[Room], stairs: list[Stair],
                 add(wall)
             # a second opening on a long wall (living room to kitchen, a bedroom's second door)
             p2 = p_double if types <= OPEN_TYPES else p_double / 2
-            if "bathroom" not in types and wall[5] - wall[4] > 3.4 and rng.random() < p2:
+            if "bathroom" not in types and wall[5] - wall[4] > 3.0 and rng.random() < p2:
                 add(wall)
     doors.sort(key=lambda d: (d.floor, d.rooms, d.center))
     for i, d in enumerate(doors):

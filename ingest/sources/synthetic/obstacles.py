@@ -103,10 +103,9 @@ def make_obstacle(rng: np.random.Generator, door: Door, rooms: list[Room], floor
                     "sphere" if kind == "ball" else "box", door.id, role)
 
 
-def place_obstacles(rng: np.random.Generator, rooms: list[Room], doors: list[Door], stairs: list[Stair],
-                    floors: list[Floor], mode: str, k: int, n_look: int, next_id: int,
-                    k_min: int | None = None, look_min: int | None = None) -> list[Obstacle]:
-    roles, look = choose_doors(rng, rooms, doors, stairs, mode, k, n_look, k_min, look_min)
+def place_obstacles(rng: np.random.Generator, rooms: list[Room], doors: list[Door], floors: list[Floor],
+                    roles: dict[int, str], look: list[int], next_id: int) -> list[Obstacle]:
+    """Obstacles of random kinds in the doorways `choose_doors` picked."""
     out = []
     for d, role in sorted(roles.items()):
         kind = OBSTACLES[int(rng.integers(len(OBSTACLES)))]

@@ -14,7 +14,6 @@ import math
 import numpy as np
 from scipy import ndimage
 from skimage.graph import MCP_Geometric
-from skimage.measure import approximate_polygon
 
 from .ground_truth import AGENT_RADIUS, FreeSpace, free_space
 from .model import House
@@ -23,7 +22,7 @@ from .raster import Grid
 CAMERA_HEIGHT = 1.5
 STEP = 0.2
 TURN_DEG = 5.0
-CLEARANCE = AGENT_RADIUS + 0.1     # the scanning camera keeps a little farther from walls
+CLEARANCE = AGENT_RADIUS            # the generator guarantees this clearance through every doorway
 
 
 def camera_pose(x: float, y: float, z: float, yaw: float) -> np.ndarray:
@@ -95,11 +94,25 @@ def _visit_point(space: FreeSpace, bounds, labels: np.ndarray, main: int) -> tup
     return g.centre(rows.start + r, cols.start + c)
 
 
+def _visible(mask: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
+    n = int(np.ceil(np.abs(b - a).max() * 5)) + 1
+    pts = np.rint(a + (b - a) * np.linspace(0, 1, n)[:, None]).astype(int)
+    return bool(mask[pts[:, 0], pts[:, 1]].all())
+
+
 def _path(mcp: MCP_Geometric, space: FreeSpace, goal: tuple[float, float]) -> list[tuple[float, float]]:
+    """Shortest grid path to `goal`, straightened: each vertex jumps to the farthest later cell
+    it sees in a straight line through free cells."""
     cells = np.array(mcp.traceback(space.cell(*goal)), float)
-    cells = approximate_polygon(cells, tolerance=0.9)
+    keep, i = [], 0
+    while i < len(cells) - 1:
+        j = i + 1
+        while j + 1 < len(cells) and _visible(space.mask, cells[i], cells[j + 1]):
+            j += 1
+        keep.append(cells[j])
+        i = j
     return [(space.origin[0] + (c + 0.5) * space.resolution, space.origin[1] + (r + 0.5) * space.resolution)
-            for r, c in cells[1:]] + [goal]
+            for r, c in keep[:-1]] + [goal]
 
 
 def scan_trajectory(house: House, *, step: float = STEP, turn_deg: float = TURN_DEG,
