@@ -146,6 +146,7 @@ class Projection:
     limit: Expr | None = None
     where: Expr | None = None
     final: bool = True
+    pos: Pos = field(default_factory=Pos, compare=False)
 
 
 @dataclass

@@ -162,13 +162,15 @@ class _Compiler:
         last = clauses[-1]
         for c in clauses[:-1]:
             if isinstance(c, ast.Projection) and c.final:
-                raise QueryError("RETURN ends a query; use WITH to chain parts")
+                raise self.err("RETURN ends a query; use WITH to chain parts", c.pos)
         if isinstance(last, ast.Call):
             names = [a for _, a in last.yields] if last.yields is not None else \
                 list(PROCEDURES.get(last.name, ((), {}))[1])
             clauses.append(ast.Projection([ast.Item(ast.Var(n), n) for n in names]))
         elif not (isinstance(last, ast.Projection) and last.final):
-            raise QueryError("a query ends with RETURN (or with a CALL)")
+            lines = self.text.rstrip().splitlines() or [""]
+            raise self.err("a query ends with RETURN (or with a CALL)",
+                           ast.Pos(len(lines), len(lines[-1]) + 1))
         ctx = Ctx({})
         for c in clauses:
             if isinstance(c, ast.Match):

@@ -168,8 +168,8 @@ class _Build(Transformer):
     def where(self, meta, children):
         return _Where(children[0])
 
-    def _projection(self, children, final: bool) -> ast.Projection:
-        p = ast.Projection([], final=final)
+    def _projection(self, meta, children, final: bool) -> ast.Projection:
+        p = ast.Projection([], final=final, pos=self._pos(meta))
         for c in children:
             if isinstance(c, Token) and c.type == "DISTINCT":
                 p.distinct = True
@@ -186,10 +186,10 @@ class _Build(Transformer):
         return p
 
     def with_(self, meta, children):
-        return self._projection(children, final=False)
+        return self._projection(meta, children, final=False)
 
     def return_(self, meta, children):
-        return self._projection(children, final=True)
+        return self._projection(meta, children, final=True)
 
     def proj_items(self, meta, children):
         return list(children)

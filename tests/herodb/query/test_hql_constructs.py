@@ -8,7 +8,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from conftest import TOY_SPACE, ToyAxes
+from hql_fixtures import ToyAxes
 
 
 def rows(table) -> list[tuple]:
