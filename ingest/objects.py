@@ -106,6 +106,9 @@ Progress = Callable[[str, float], None]   # (step name, fraction done in [0, 1])
 def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
                   mask_provider: MaskProvider | None = None, embedder: Embedder | None = None,
                   progress: Progress | None = None) -> ObjectResult:
+    """Object nodes of a fused cloud. Clouds with views get the paper's mask affinities (masks
+    from `mask_provider`, default `GraphMaskProvider`); others get geometric ones. `embedder`
+    (optional, with an image tower) embeds each object's crops. `progress(step, fraction)`."""
     cfg = _as_config(config)
     report = progress or (lambda step, fraction: None)
     timings: dict[str, float] = {}
@@ -121,6 +124,7 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     edges = sps.edges(cfg.neighbourhood_order)
     edges = edges[keep[edges[:, 0]] & keep[edges[:, 1]]]
     geo = GeometricAffinity(sps, cfg)
+    provider = None
     if cloud.views:
         provider = mask_provider or GraphMaskProvider()
         affinity = ViewAffinity(sps, cloud, provider, cfg, geo, report)
@@ -154,8 +158,7 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
 
     stats = {
         "affinity": mode,
-        "mask_provider": getattr(mask_provider or (GraphMaskProvider() if cloud.views else None),
-                                 "name", None),
+        "mask_provider": provider.name if provider else None,
         "superpoints": sps.count,
         "structure_superpoints": int(structure.sum()),
         "structure_points": int(structure[sps.labels].sum()),

@@ -31,3 +31,24 @@ def test_graph_masks_reject_bad_input():
 def test_sam_without_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(FailedPrecondition, match="checkpoint"):
         SamMaskProvider(tmp_path / "missing.pth", "vit_b")
+
+
+def test_sam_without_the_package_is_a_clear_error(tmp_path):
+    import importlib.util
+
+    if importlib.util.find_spec("segment_anything") is not None:
+        pytest.skip("segment-anything is installed here")
+    ckpt = tmp_path / "sam_vit_b.pth"
+    ckpt.write_bytes(b"not read: the import fails first")
+    with pytest.raises(FailedPrecondition, match="segment-anything"):
+        SamMaskProvider(ckpt, "vit_b")
+
+
+def test_large_images_are_segmented_downscaled():
+    color = np.full((480, 640, 3), 90, np.uint8)
+    color[100:300, 100:300] = (220, 30, 30)
+    depth = np.full((480, 640), 3.0, np.float32)
+    m = GraphMaskProvider(max_side=320).masks(color, depth)
+    assert m.shape == (480, 640)
+    inside = m[110:290, 110:290]
+    assert (inside == inside[0, 0]).all() and inside[0, 0] != m[400, 600] != 0
