@@ -172,7 +172,7 @@ def main() -> None:
     rows = mp3d_rows() if DATA.is_dir() else []
     for name, g in graphs.items():
         rng = np.random.default_rng(1)
-        q = 10 if len(g) >= 100_000 else (20 if args.quick else 50)
+        q = 10 if len(g) >= 90_000 else (20 if args.quick else 50)
         pairs = [tuple(int(x) for x in rng.choice(len(g), 2, replace=False)) for _ in range(q)]
         rows.append(compare_queries(name, g, pairs))
     print(table(rows))

@@ -2,11 +2,13 @@
 
 The occupancy raster (nonzero = occupied; raster convention of `planner.voronoi`) is cleared
 inside the footprints of the obstacles the path moves, then inflated by the robot radius (a cell
-is blocked when its centre is within `robot_radius` of an occupied cell centre, or outside the
-raster). Each coarse segment whose straight line is collision free is kept; each other segment
+is blocked when its centre is closer than `robot_radius` to an occupied cell centre, or outside
+the raster; Voronoi waypoints with clearance >= robot_radius are therefore free). Each coarse segment whose straight line is collision free is kept; each other segment
 is replanned with RRTConnect between its end waypoints, inside a corridor of `corridor` metres
-around the coarse path. The joined path is then shortcut and smoothed by OMPL's PathSimplifier.
-The result is accepted only if every segment passes our own check (sampled every quarter cell)
+around the coarse path. The joined path is then shortcut and smoothed by OMPL's PathSimplifier
+(if that result fails our check below, a greedy shortcut under our check replaces it).
+The result is accepted only if every segment passes our own exact check (every raster cell it
+crosses is free)
 and it is at most `tolerance` (relative) + 0.05 m longer than the coarse path; otherwise, or
 when a waypoint itself is blocked, or the time runs out, the coarse result comes back with
 `refine_failed=True` and a message. The whole call is bounded by `time_limit` seconds.
@@ -14,6 +16,7 @@ when a waypoint itself is blocked, or the time runs out, the coarse result comes
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import Any, Sequence
 
@@ -23,6 +26,7 @@ from skimage.measure import points_in_poly
 
 from .errors import PlannerInputError
 from .paths import PathResult
+from .raster import cells, segment_points
 
 ABS_TOLERANCE = 0.05    # metres a refined path may exceed the coarse one, on top of `tolerance`
 
@@ -64,23 +68,16 @@ def blocked_grid(occupancy: np.ndarray, resolution: float, origin: tuple[float, 
     if not occ.any():
         return np.zeros_like(occ)
     dist = ndimage.distance_transform_edt(~occ) * resolution
-    return dist <= robot_radius
+    return dist < robot_radius
 
 
 class _Checker:
     def __init__(self, blocked: np.ndarray, resolution: float, origin: tuple[float, float]) -> None:
-        self.blocked, self.res, self.origin = blocked, resolution, np.asarray(origin, float)
+        self.blocked, self.res, self.origin = blocked, resolution, origin
         self.corridor: np.ndarray | None = None
 
-    def cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        c = np.floor((xy[:, 0] - self.origin[0]) / self.res).astype(int)
-        r = np.floor((xy[:, 1] - self.origin[1]) / self.res).astype(int)
-        h, w = self.blocked.shape
-        inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-        return r, c, inside
-
     def free(self, xy: np.ndarray, corridor: bool = False) -> np.ndarray:
-        r, c, inside = self.cells(np.asarray(xy, float).reshape(-1, 2))
+        r, c, inside = cells(xy, self.res, self.origin, self.blocked.shape)
         ok = inside.copy()
         ok[inside] = ~self.blocked[r[inside], c[inside]]
         if corridor and self.corridor is not None:
@@ -88,12 +85,12 @@ class _Checker:
         return ok
 
     def segment_free(self, a: np.ndarray, b: np.ndarray) -> bool:
-        n = max(2, int(np.ceil(np.linalg.norm(b - a) / (0.25 * self.res))) + 1)
-        return bool(self.free(a + np.linspace(0, 1, n)[:, None] * (b - a)).all())
+        """Exact: every cell the segment crosses is free."""
+        return bool(self.free(segment_points(a, b, self.res, self.origin)).all())
 
 
 def path_is_free(xy: np.ndarray, blocked: np.ndarray, resolution: float, origin: tuple[float, float]) -> bool:
-    """Whether a polyline (N x 2) stays out of blocked cells (sampled every quarter cell)."""
+    """Whether a polyline (N x 2) stays out of blocked cells (exact cell traversal)."""
     ck = _Checker(blocked, resolution, origin)
     xy = np.asarray(xy, float)
     return bool(ck.free(xy[:1]).all()) and all(ck.segment_free(a, b) for a, b in zip(xy[:-1], xy[1:]))
@@ -139,8 +136,8 @@ def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
         bounds.setHigh(k, float(hi[k]))
     space.setBounds(bounds)
     si = ob.SpaceInformation(space)
-    si.setStateValidityChecker(lambda s: bool(ck.free(np.array([[s[0], s[1]]]), corridor=True)[0]))
-    si.setStateValidityCheckingResolution(max(0.25 * resolution / float(np.max(hi - lo)), 1e-4))
+    si.setStateValidityChecker(_fast_validity(~blocked & ck.corridor, resolution, origin))
+    si.setStateValidityCheckingResolution(max(0.1 * resolution / space.getMaximumExtent(), 1e-5))
     si.setup()
 
     def state(p: np.ndarray) -> Any:
@@ -169,13 +166,42 @@ def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
     out[0], out[-1] = xy[0], xy[-1]
     coarse_len = _length(xy)
     if not path_is_free(out, blocked, resolution, origin):
-        return _failed(result, "the simplified path touches a blocked cell")
+        # OMPL's sampled motion checks can cut a cell corner our denser check sees: shortcut
+        # the unsimplified path with our own check instead
+        joined = np.array(pts)
+        if not path_is_free(joined, blocked, resolution, origin):
+            return _failed(result, "the replanned pieces touch a blocked cell")
+        out = _shortcut(joined, ck)
     if _length(out) > coarse_len * (1 + tolerance) + ABS_TOLERANCE:
         return _failed(result, f"refined path {_length(out):.2f} m is longer than the coarse {coarse_len:.2f} m")
     waypoints = np.column_stack([out, np.full(len(out), wp[0, 2])])
     length = _length(waypoints)
     return dataclasses.replace(result, waypoints=waypoints, length=length,
                                cost=result.cost - result.length + length, refined=True, refine_failed=False)
+
+
+def _fast_validity(free: np.ndarray, resolution: float, origin: tuple[float, float]) -> Any:
+    """OMPL calls this per sampled state: plain Python lookups, no numpy per call."""
+    rows = free.tolist()
+    h, w = free.shape
+    x0, y0 = float(origin[0]), float(origin[1])
+
+    def valid(s: Any) -> bool:
+        c = math.floor((s[0] - x0) / resolution)
+        r = math.floor((s[1] - y0) / resolution)
+        return 0 <= r < h and 0 <= c < w and rows[r][c]
+    return valid
+
+
+def _shortcut(xy: np.ndarray, ck: _Checker) -> np.ndarray:
+    """Greedy string pulling: from each kept point jump to the farthest later point in sight.
+    Never longer than the input (triangle inequality); every segment passes `ck`."""
+    out, i = [xy[0]], 0
+    while i < len(xy) - 1:
+        j = next(j for j in range(len(xy) - 1, i, -1) if j == i + 1 or ck.segment_free(xy[i], xy[j]))
+        out.append(xy[j])
+        i = j
+    return np.array(out)
 
 
 def _rrt(si: Any, a: Any, b: Any, seconds: float) -> list[np.ndarray] | None:
@@ -195,12 +221,7 @@ def _polyline_mask(xy: np.ndarray, shape: tuple[int, int], resolution: float,
                    origin: tuple[float, float]) -> np.ndarray:
     """Cells the polyline passes through."""
     mask = np.zeros(shape, bool)
-    h, w = shape
     for a, b in zip(xy[:-1], xy[1:]):
-        n = max(2, int(np.ceil(np.linalg.norm(b - a) / (0.5 * resolution))) + 1)
-        p = a + np.linspace(0, 1, n)[:, None] * (b - a)
-        c = np.floor((p[:, 0] - origin[0]) / resolution).astype(int)
-        r = np.floor((p[:, 1] - origin[1]) / resolution).astype(int)
-        ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        r, c, ok = cells(segment_points(a, b, resolution, origin), resolution, origin, shape)
         mask[r[ok], c[ok]] = True
     return mask

@@ -32,6 +32,7 @@ from .costs import interaction_cost
 from .errors import PlannerInputError
 from .kshell import hero_kshell_factor
 from .navgraph import NavGraph
+from .raster import cells, segment_points
 
 SECTORS = 8
 DEFAULT_THRESHOLDS = {"kshell": 0.75, "detour": 0.5}
@@ -92,15 +93,10 @@ def _validate(c: Candidate, i: int) -> None:
 def line_of_sight(a: np.ndarray, b: np.ndarray, navigable: np.ndarray, resolution: float,
                   origin: tuple[float, float], candidate: Candidate | None = None) -> bool:
     """Whether the segment a-b (world x, y) crosses only navigable cells, or cells inside
-    `candidate`'s footprint; sampled every half cell. Outside the raster counts as blocked."""
-    a, b = np.asarray(a, float)[:2], np.asarray(b, float)[:2]
-    n = max(2, int(np.ceil(np.linalg.norm(b - a) / (0.5 * resolution))) + 1)
-    pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
-    c = np.floor((pts[:, 0] - origin[0]) / resolution).astype(int)
-    r = np.floor((pts[:, 1] - origin[1]) / resolution).astype(int)
-    h, w = navigable.shape
-    inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-    free = np.zeros(n, bool)
+    `candidate`'s footprint (every cell it crosses, exactly). Outside the raster counts as blocked."""
+    pts = segment_points(a, b, resolution, origin)
+    r, c, inside = cells(pts, resolution, origin, navigable.shape)
+    free = np.zeros(len(pts), bool)
     free[inside] = navigable[r[inside], c[inside]]
     if candidate is not None and not free.all():
         free |= candidate.contains(pts)

@@ -51,7 +51,7 @@ def clearance_map(navigable: np.ndarray, resolution: float) -> np.ndarray:
 
 def skeleton(navigable: np.ndarray) -> np.ndarray:
     """Topology-preserving medial-axis skeleton of free space (bool, same shape)."""
-    return medial_axis(np.pad(np.asarray(navigable, bool), 1))[1:-1, 1:-1]
+    return medial_axis(np.pad(np.asarray(navigable, bool), 1), rng=0)[1:-1, 1:-1]   # seeded tie-breaks
 
 
 def _pixel_graph(skel: np.ndarray) -> nx.Graph:

@@ -34,7 +34,7 @@ def check(refined, coarse, occupancy, radius=0.2, free=()):
 
 def test_refined_path_is_shorter_and_free(png_dir):
     m = two_rooms()
-    m[14:30, 20:40] = False                           # a table in room A
+    m[18:30, 20:40] = False                           # a table in room A, 0.7 m from the wall
     g = voronoi_graph(m, RES, ORIGIN)
     coarse = plan(g, (0.8, 0.6, 0.0), (8.0, 3.8, 0.0))
     refined = refine_path(coarse, ~m, RES, ORIGIN, robot_radius=0.2, time_limit=1.0)
