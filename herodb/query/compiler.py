@@ -37,6 +37,7 @@ FUNCTIONS = sorted(AGGREGATES | set(_SCALARS) | _OTHER_FUNCS)
 class NodeVar:
     label: Label
     cols: dict[str, str]                 # property -> SQL
+    seed: str | None = None              # SELECT of a superset of its ids, to seed walks
 
     @property
     def id(self) -> str:
@@ -316,9 +317,8 @@ class _Compiler:
 
     def node(self, ctx: Ctx, n: ast.NodePattern, label_name: str) -> NodeVar:
         bound = ctx.scope.get(n.var) if n.var else None
-        if isinstance(bound, NodeVar):
-            var = bound
-        else:
+        fresh = not isinstance(bound, NodeVar)
+        if fresh:
             label = LABELS[label_name]
             alias = self.fresh("n")
             ctx.add_from(f"store.{label.table} AS {alias}")
@@ -326,19 +326,29 @@ class _Compiler:
             var = NodeVar(label, {p: f"{alias}.{c}" for p, (c, _) in label.props.items()})
             if n.var:
                 ctx.scope[n.var] = var
+        else:
+            var = bound
+        values = {}
         for prop, e in n.props.items():
             if prop not in var.label.props:
                 raise self.err(f"{var.label.name} has no property {prop!r}" +
                                suggest(prop, list(var.label.props)), n.pos)
-            self.equal(ctx, var.cols[prop], var.label.props[prop][1], e, prop)
+            values[prop] = self.equal(ctx, var.cols[prop], var.label.props[prop][1], e, prop)
+        if fresh and values and all(t.const for t in values.values()):
+            a = self.fresh("s")
+            conds = [self.scene_filter(a)] + [f"{a}.{var.label.props[p][0]} = {t.sql}"
+                                              for p, t in values.items()]
+            var.seed = (f"SELECT {a}.{var.label.props['id'][0]} FROM store.{var.label.table} "
+                        f"AS {a} WHERE {' AND '.join(conds)}")
         return var
 
-    def equal(self, ctx: Ctx, sql: str, typ: str, e: ast.Expr, prop: str) -> None:
+    def equal(self, ctx: Ctx, sql: str, typ: str, e: ast.Expr, prop: str) -> T:
         t = self.expr(ctx, e)
         if t.agg or t.sim:
             raise self.err("a property map takes plain values", e.pos)
         self.comparable(T(sql, typ), t, e, f"property {prop}")
         ctx.where.append((f"{sql} = {t.sql}", False))
+        return t
 
     def rel(self, ctx: Ctx, r: ast.RelPattern, rel: RelType, left: NodeVar, right: NodeVar,
             edges: list) -> None:
@@ -388,18 +398,25 @@ class _Compiler:
         if not 0 <= lo <= hi <= MAX_HOPS:
             raise self.err(f"hops must satisfy 0 <= min <= max <= {MAX_HOPS}; got {lo}..{hi}",
                            r.pos)
-        pairs = self.edge_cte(rel, undirected=rel.undirected or r.direction == "-")
+        undirected = rel.undirected or r.direction == "-"
+        pairs = self.edge_cte(rel, undirected=undirected)
         f, t = ("b", "a") if rel.inverse else ("a", "b")
+        if tail.seed is None and head.seed is not None:     # walk from the known end
+            tail, head = head, tail
+            if not undirected:
+                f, t = t, f
         walk, reach = self.fresh("_walk"), self.fresh("_reach")
         hi_p, lo_p = self.bind(hi), self.bind(lo)
-        self.cte(walk, f"SELECT {f} AS s, {t} AS n, 1 AS d FROM {pairs} UNION "
+        seeded = f" WHERE {f} IN ({tail.seed})" if tail.seed else ""
+        self.cte(walk, f"SELECT {f} AS s, {t} AS n, 1 AS d FROM {pairs}{seeded} UNION "
                        f"SELECT w.s, p.{t}, w.d + 1 FROM {walk} w JOIN {pairs} p ON p.{f} = w.n "
                        f"WHERE w.d < {hi_p}")
         body = f"SELECT s, n, min(d) AS hops FROM {walk} WHERE s <> n GROUP BY s, n"
         if lo == 0:
             lab = tail.label
-            body += (f" UNION ALL SELECT {lab.props['id'][0]}, {lab.props['id'][0]}, 0 FROM "
-                     f"store.{lab.table} WHERE scene_id = $scene AND version = $version")
+            ids = tail.seed or (f"SELECT {lab.props['id'][0]} FROM store.{lab.table} WHERE "
+                                "scene_id = $scene AND version = $version")
+            body += f" UNION ALL SELECT id, id, 0 FROM ({ids}) AS z(id)"
         self.cte(reach, body)
         alias = self.fresh("v")
         ctx.add_from(f"{reach} AS {alias}")
@@ -476,7 +493,8 @@ class _Compiler:
                     col = f"{name_col(i)}_{prop}"
                     cols.append((f"{sql}", col))
                     new[prop] = f"{name}.{col}"
-                scope[alias] = NodeVar(t.ref.label, new)
+                scope[alias] = NodeVar(t.ref.label, new,
+                                       seed=f"SELECT DISTINCT {new['id']} FROM {name}")
             elif isinstance(t.ref, RelVar):
                 new_r = {}
                 for prop, (sql, typ) in t.ref.cols.items():

@@ -69,6 +69,10 @@ def test_variable_length_contains(hql_db):
          "SELECT object_id FROM objects")
     same(hql_db, "MATCH (o:Object {id: 23})-[:IN*1..3]->(x) RETURN x.id, x.layer",
          "SELECT 10, 'room' UNION ALL SELECT 2, 'floor' UNION ALL SELECT 1, 'building'")
+    # the walk starts from the end with known ids (here the head), whatever the arrow says
+    same(hql_db, "MATCH (x)-[r:IN*1..3]->(b:Building {id: 1}) RETURN x.id, r.hops",
+         "SELECT floor_id, 1 FROM floors UNION ALL SELECT room_id, 2 FROM rooms "
+         "UNION ALL SELECT object_id, 3 FROM objects")
 
 
 # -- navigation -------------------------------------------------------------------------------
@@ -102,6 +106,13 @@ def test_variable_length_nav_is_shortest_hops(hql_db):
     g = nx.Graph(list(zip(edges["src"].to_pylist(), edges["dst"].to_pylist())))
     hops = nx.single_source_shortest_path_length(g, 30, cutoff=4)
     assert got == sorted((n, d) for n, d in hops.items() if n != 30)
+
+
+def test_variable_length_from_a_with_binding(hql_db):
+    a = hql_db.query("MATCH (a:NavNode {id: 30})-[r:NAV*1..4]-(b) RETURN b.id, r.hops")
+    b = hql_db.query("MATCH (a:NavNode) WHERE a.id = 30 WITH a "
+                     "MATCH (a)-[r:NAV*1..4]-(b) RETURN b.id, r.hops")
+    assert sorted(rows(a)) == sorted(rows(b)) and a.num_rows == 8
 
 
 def test_variable_length_zero_hops_includes_the_start(hql_db):
