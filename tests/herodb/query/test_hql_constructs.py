@@ -112,7 +112,7 @@ def test_variable_length_from_a_with_binding(hql_db):
     a = hql_db.query("MATCH (a:NavNode {id: 30})-[r:NAV*1..4]-(b) RETURN b.id, r.hops")
     b = hql_db.query("MATCH (a:NavNode) WHERE a.id = 30 WITH a "
                      "MATCH (a)-[r:NAV*1..4]-(b) RETURN b.id, r.hops")
-    assert sorted(rows(a)) == sorted(rows(b)) and a.num_rows == 8
+    assert sorted(rows(a)) == sorted(rows(b)) == [(31, 1), (32, 2), (33, 3), (50, 4)]
 
 
 def test_variable_length_zero_hops_includes_the_start(hql_db):
