@@ -50,7 +50,7 @@ def _strings(name: str, value: Any, n: int, default: str, allowed: tuple[str, ..
     return arr
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False)
 class NavGraph:
     ids: np.ndarray
     xyz: np.ndarray
@@ -279,6 +279,19 @@ class NavGraph:
             r = int(np.flatnonzero(fa == fb)[0])
             raise PlannerInputError("pairs", f"row {r} joins two nodes of floor {int(fa[r])}")
         return self.add_edges(pairs, lengths=lengths, kind="stairs")
+
+    def join_floors_at(self, stairs: Any) -> "NavGraph":
+        """Join floors at stair ends given as points: each row is (x, y, z) of the bottom and
+        (x, y, z) of the top (6 numbers); each end snaps to the nearest free node of the floor
+        its height picks, and the two nodes are joined by a 'stairs' edge."""
+        ends = np.asarray(stairs, dtype=float).reshape(-1, 2, 3)
+        pairs = [(self.nearest_node(a, reachable_only=False)[0], self.nearest_node(b, reachable_only=False)[0])
+                 for a, b in ends]
+        return self.join_floors(pairs)
+
+    def __repr__(self) -> str:
+        return (f"NavGraph({len(self)} nodes ({int((self.kind == 'interactive').sum())} interactive), "
+                f"{self.n_edges} edges, floors {self.floors().tolist()})")
 
     def merge(self, other: "NavGraph") -> "NavGraph":
         """Union of two graphs with disjoint node ids (e.g. one per floor)."""

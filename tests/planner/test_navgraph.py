@@ -66,6 +66,9 @@ def test_components_per_floor_and_stairs():
     assert len(j.components(floor=0)) == 1 and len(j.components(floor=1)) == 1
     with pytest.raises(PlannerInputError, match="pairs: row 0 joins two nodes of floor 0"):
         g.join_floors([[0, 1]])
+    at = g.join_floors_at([[0.2, 0.1, 0.0, 0.1, 0.1, 2.9]])      # stair foot near 0, head near 3
+    assert at.edges[-1].tolist() == [0, 3] and at.edge_kind[-1] == "stairs"
+    assert repr(at) == "NavGraph(4 nodes (0 interactive), 4 edges, floors [0, 1])"
 
 
 def test_merge_and_subgraph():

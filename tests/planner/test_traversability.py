@@ -95,6 +95,14 @@ def test_kshell_filter_ranks_the_bridge_above_the_dead_end(scene):
     assert none.confirmed.tolist() == [True, False, False]
 
 
+def test_polygon_footprint():
+    tri = Candidate(1, np.array([1.0, 1.0, 0.0]), np.array([[0.5, 0.5], [1.5, 0.5], [1.0, 1.5]]), "chair")
+    assert tri.contains(np.array([[1.0, 0.8], [0.6, 1.4], [1.0, 1.49]])).tolist() == [True, False, True]
+    assert tri.radius() == pytest.approx(np.hypot(0.5, 0.5))
+    box = Candidate(2, np.array([1.0, 1.0, 0.0]), np.array([0.2, 0.1]), "box")
+    assert box.contains(np.array([[1.2, 1.1], [1.21, 1.0]])).tolist() == [True, False]
+
+
 def test_bad_candidates(scene):
     m, g, _ = scene
     with pytest.raises(PlannerInputError, match="candidate 0"):
