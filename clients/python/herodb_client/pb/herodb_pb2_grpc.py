@@ -27,7 +27,8 @@ if _version_not_supported:
 
 
 class HeroDBStub:
-    """Missing associated documentation comment in .proto file."""
+    """The HeroDB scene-graph database: scenes, nodes, search, grounding, paths, queries, ingest.
+    """
 
     def __init__(self, channel):
         """Constructor.
@@ -118,7 +119,8 @@ class HeroDBStub:
 
 
 class HeroDBServicer:
-    """Missing associated documentation comment in .proto file."""
+    """The HeroDB scene-graph database: scenes, nodes, search, grounding, paths, queries, ingest.
+    """
 
     def ListScenes(self, request, context):
         """Every scene with its current version and per-layer counts.
@@ -324,7 +326,8 @@ def add_HeroDBServicer_to_server(servicer, server):
 
  # This class is part of an EXPERIMENTAL API.
 class HeroDB:
-    """Missing associated documentation comment in .proto file."""
+    """The HeroDB scene-graph database: scenes, nodes, search, grounding, paths, queries, ingest.
+    """
 
     @staticmethod
     def ListScenes(request,
