@@ -35,7 +35,9 @@ class FusionConfig:
 class FloorsConfig:
     bin_size: float = 0.01            # height histogram bin (paper: 0.01 m)
     peak_window: float = 0.2          # local maxima within +-0.2 m (paper)
-    peak_ratio: float = 0.9           # keep maxima above this share of the strongest one (paper: 90%)
+    # keep maxima above this share of the strongest one. The paper keeps 90%; that loses a floor
+    # whose area (or scan coverage) is half the largest one, so the default is lower.
+    peak_ratio: float = 0.3
     smooth: float = 0.03              # metres; Gaussian smoothing of the histogram (noisy/sloped floors)
     horizontal_only: bool = True      # histogram only points with near-vertical normals, when known
     slab_eps: float = 0.5             # DBSCAN eps (metres) grouping maxima of one slab
@@ -48,6 +50,9 @@ class RoomsConfig:
     resolution: float = 0.05          # metres per BEV cell
     wall_min_height: float = 0.6      # share of the floor-to-ceiling span a column must cover to be wall
     wall_band: tuple[float, float] = (0.2, 0.2)   # metres ignored above the floor / below the ceiling
+    seed_low: float = 0.8             # hysteresis: seeds grow over EDF > seed_low * Otsu threshold,
+    door_width: float = 1.1           # ... but never through a passage as narrow as a door (metres)
+    camera_radius: float = 0.3        # metres; camera centres mark free floor around them
     min_room_area: float = 1.5        # m^2; smaller watershed regions join their neighbour
     polygon_tolerance: float = 0.1    # metres; Douglas-Peucker tolerance of the stored outline
     vocabulary: tuple[str, ...] = ("bedroom", "bathroom", "kitchen", "living room", "dining room",

@@ -40,11 +40,20 @@ def detect_floors(cloud: FusedCloud, config: FloorsConfig | None = None) -> list
     if slabs and hi - slabs[-1][1] >= cfg.min_floor_height:   # top floor with its ceiling unseen
         floors.append((slabs[-1][1], hi))
     if not floors:
-        # one floor: its floor is the lowest clear horizontal maximum (a kitchen counter may be
-        # the strongest one when little floor is seen), else the lowest points
-        low = np.flatnonzero(_maxima(hist, cfg, cfg.single_floor_ratio))
-        floors = [(float(heights[low[0]]) if len(low) else float(np.percentile(z, 0.5)), hi)]
+        floors = [(_single_floor(z, hist, heights, cfg), hi)]
+    elif np.mean(z < floors[0][0] - 0.1) >= 0.1:   # the lowest "floor" was furniture on a smeared floor
+        floors[0] = (float(np.percentile(z, 2)), floors[0][1])
     return [FloorInterval(i, float(a), float(b)) for i, (a, b) in enumerate(floors)]
+
+
+def _single_floor(z: np.ndarray, hist: np.ndarray, heights: np.ndarray, cfg: FloorsConfig) -> float:
+    """Floor height of a one-floor scan: the lowest clear horizontal maximum (a kitchen counter
+    may be the strongest one when little floor is seen); when many horizontal points lie below
+    it (a sloped floor smears its peak), a low percentile of the heights."""
+    low = np.flatnonzero(_maxima(hist, cfg, cfg.single_floor_ratio))
+    if len(low) and np.mean(z < heights[low[0]] - 0.1) < 0.1:
+        return float(heights[low[0]])
+    return float(np.percentile(z, 2))
 
 
 def _histogram(z: np.ndarray, cfg: FloorsConfig) -> tuple[np.ndarray, np.ndarray]:

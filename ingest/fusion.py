@@ -153,21 +153,16 @@ class _VoxelAccumulator:
 
     def __init__(self, voxel_size: float) -> None:
         self.voxel_size = voxel_size
-        self.parts: list[tuple] = []
-        self.merged: tuple | None = None
+        self.parts: list[tuple[np.ndarray, np.ndarray]] = []
         self.votes: dict[str, list[np.ndarray]] = {"semantic": [], "instance": []}
 
     def add(self, xyz, rgb, labels, instances) -> None:
         keys = self._keys(xyz)
         uniq, inv = np.unique(keys, return_inverse=True)
-        sums = np.zeros((len(uniq), 7))
-        np.add.at(sums, inv, np.hstack([xyz, rgb.astype(np.float64), np.ones((len(xyz), 1))]))
-        self.parts.append((uniq, sums))
+        self.parts.append((uniq, _group_sums(inv, len(uniq), np.hstack([xyz, rgb.astype(np.float64)]))))
         for name, values in (("semantic", labels), ("instance", instances)):
-            if values is not None:   # pack (voxel key, label) pairs as one vote each
-                pairs = np.unique(np.stack([keys, values.astype(np.int64)], axis=1), axis=0,
-                                  return_counts=True)
-                self.votes[name].append(np.column_stack([pairs[0], pairs[1]]))
+            if values is not None:
+                self.votes[name].append(_sum_votes(keys, values.astype(np.int64), np.ones(len(keys), np.int64)))
         if len(self.parts) >= 16:
             self._merge()
 
@@ -176,47 +171,56 @@ class _VoxelAccumulator:
         return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
 
     def _merge(self) -> None:
-        parts = self.parts + ([self.merged] if self.merged is not None else [])
-        keys = np.concatenate([p[0] for p in parts])
-        sums = np.concatenate([p[1] for p in parts])
-        uniq, inv = np.unique(keys, return_inverse=True)
-        total = np.zeros((len(uniq), 7))
-        np.add.at(total, inv, sums)
-        self.merged, self.parts = (uniq, total), []
+        if len(self.parts) > 1:
+            keys = np.concatenate([p[0] for p in self.parts])
+            sums = np.concatenate([p[1] for p in self.parts])
+            uniq, inv = np.unique(keys, return_inverse=True)
+            self.parts = [(uniq, _group_sums(inv, len(uniq), sums))]
         for name, votes in self.votes.items():
             if len(votes) > 1:
-                self.votes[name] = [_sum_votes(np.concatenate(votes))]
+                v = np.concatenate(votes)
+                self.votes[name] = [_sum_votes(v[:, 0], v[:, 1], v[:, 2])]
 
     def cloud(self) -> FusedCloud:
         self._merge()
-        keys, sums = self.merged
+        if not self.parts:
+            return FusedCloud(xyz=np.zeros((0, 3)), rgb=np.zeros((0, 3), np.uint8))
+        keys, sums = self.parts[0]
         count = sums[:, 6:7]
         cloud = FusedCloud(xyz=sums[:, :3] / count,
                            rgb=np.clip(np.round(sums[:, 3:6] / count), 0, 255).astype(np.uint8))
         for name, votes in self.votes.items():
             if votes:
-                setattr(cloud, name, _majority(keys, np.concatenate(votes)))
+                setattr(cloud, name, _majority(keys, votes[0]))
         return cloud
 
 
-def _sum_votes(votes: np.ndarray) -> np.ndarray:
-    """Rows (key, label, count) with repeated (key, label) pairs summed."""
-    pairs, inv = np.unique(votes[:, :2], axis=0, return_inverse=True)
-    counts = np.bincount(inv.ravel(), weights=votes[:, 2]).astype(np.int64)
-    return np.column_stack([pairs, counts])
+def _group_sums(inv: np.ndarray, n: int, values: np.ndarray) -> np.ndarray:
+    """Per group: column sums of `values` (N x 6, or N x 7 with a count column), and the count."""
+    cols = [np.bincount(inv, weights=values[:, j], minlength=n) for j in range(values.shape[1])]
+    if values.shape[1] == 6:
+        cols.append(np.bincount(inv, minlength=n).astype(np.float64))
+    return np.stack(cols, axis=1)
+
+
+def _sum_votes(keys: np.ndarray, labels: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Rows (voxel key, label, count) with repeated (key, label) pairs summed."""
+    uniq, inv = np.unique(keys, return_inverse=True)
+    lab, lab_inv = np.unique(labels, return_inverse=True)
+    pair = inv.astype(np.int64) * len(lab) + lab_inv
+    pairs, pair_inv = np.unique(pair, return_inverse=True)
+    total = np.bincount(pair_inv, weights=counts).astype(np.int64)
+    return np.column_stack([uniq[pairs // len(lab)], lab[pairs % len(lab)], total])
 
 
 def _majority(keys: np.ndarray, votes: np.ndarray) -> np.ndarray:
-    """Per voxel key, the label with most votes; votes rows are (key, label, count)."""
-    votes = _sum_votes(votes)
-    pairs, counts = votes[:, :2], votes[:, 2]
-    order = np.lexsort((-counts, pairs[:, 0]))       # by key, most votes first
-    pairs = pairs[order]
-    first = np.r_[True, pairs[1:, 0] != pairs[:-1, 0]]
-    best_keys, best_labels = pairs[first, 0], pairs[first, 1]
+    """Per voxel key (sorted), the label with most votes; votes rows are (key, label, count)."""
+    order = np.lexsort((-votes[:, 2], votes[:, 0]))      # by key, most votes first
+    votes = votes[order]
+    first = np.r_[True, votes[1:, 0] != votes[:-1, 0]]
+    best_keys, best_labels = votes[first, 0], votes[first, 1]
     out = np.zeros(len(keys), dtype=np.int32)
-    pos = np.searchsorted(best_keys, keys)
-    pos = np.clip(pos, 0, len(best_keys) - 1)
+    pos = np.clip(np.searchsorted(best_keys, keys), 0, len(best_keys) - 1)
     hit = best_keys[pos] == keys
     out[hit] = best_labels[pos[hit]]
     return out

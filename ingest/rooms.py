@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
-from skimage.filters import threshold_otsu
+from skimage.filters import apply_hysteresis_threshold, threshold_otsu
 from skimage.measure import approximate_polygon, find_contours
 from skimage.morphology import disk
 from skimage.segmentation import watershed
@@ -98,9 +98,14 @@ def _segment_floor(cloud: FusedCloud, fl: FloorInterval, idx: np.ndarray,
                    cfg: RoomsConfig) -> FloorLayout:
     res = cfg.resolution
     xyz = cloud.xyz[idx]
-    grid = BevGrid.around(xyz[:, :2], res)
+    cams = cloud.camera_positions
+    cams = cams[(cams[:, 2] > fl.z_floor) & (cams[:, 2] < fl.z_ceiling + 0.5), :2] if len(cams) else cams[:, :2]
+    grid = BevGrid.around(np.vstack([xyz[:, :2], cams]), res)
+    seen = grid.rasterize(xyz[:, :2])
+    if len(cams):      # where the camera went is inside the floor too
+        seen |= ndimage.binary_dilation(grid.rasterize(cams), disk(max(1, round(cfg.camera_radius / res))))
     footprint = ndimage.binary_fill_holes(
-        ndimage.binary_closing(grid.rasterize(xyz[:, :2]), structure=disk(max(1, round(0.15 / res)))))
+        ndimage.binary_closing(seen, structure=disk(max(1, round(0.15 / res)))))
     wall = _wall_map(xyz, grid, fl, cfg) & footprint
     free = footprint & ~wall
     edf = ndimage.distance_transform_edt(free) * res
@@ -142,7 +147,10 @@ def _watershed_rooms(edf: np.ndarray, free: np.ndarray, cfg: RoomsConfig) -> np.
         return np.zeros(edf.shape, dtype=np.int64)
     values = edf[free]
     tau = threshold_otsu(values) if values.min() < values.max() else 0.0
-    seeds, _ = ndimage.label(edf > tau)
+    # hysteresis: a seed is a component of EDF > low holding a cell above tau, so a corridor
+    # whose EDF hovers around tau stays one seed, while a doorway (EDF = half its width) cuts
+    low = min(tau, max(cfg.seed_low * tau, cfg.door_width / 2))
+    seeds, _ = ndimage.label(apply_hysteresis_threshold(edf, low, tau))
     labels = watershed(-edf, seeds, mask=free)
     # free space no seed reached (a closed-off niche) becomes its own region
     rest, n_rest = ndimage.label(free & (labels == 0))
