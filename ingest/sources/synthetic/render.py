@@ -93,8 +93,8 @@ class Renderer:
         self.scene = o3d.t.geometry.RaycastingScene()
         self.scene.add_triangles(o3d.core.Tensor(v_all.astype(np.float32)), o3d.core.Tensor(t_all.astype(np.uint32)))
         u, v = np.meshgrid(np.arange(width), np.arange(height))
-        self._dirs_cam = np.stack([(u - self.K[0, 2]) / self.K[0, 0], (v - self.K[1, 2]) / self.K[1, 1],
-                                   np.ones_like(u, float)], -1).reshape(-1, 3).astype(np.float32)
+        self._dx = ((u - self.K[0, 2]) / self.K[0, 0]).ravel().astype(np.float32)
+        self._dy = ((v - self.K[1, 2]) / self.K[1, 1]).ravel().astype(np.float32)
 
     def _floor_colour(self, level: int, lo, hi) -> tuple[float, float, float]:
         cx, cy = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2
@@ -106,13 +106,19 @@ class Renderer:
 
     def rays(self, pose: np.ndarray) -> np.ndarray:
         """(H*W, 6) float32 rays of a camera-to-world pose; direction z-components are 1 in the
-        camera frame, so the hit distance along a ray is the pixel's depth."""
+        camera frame, so the hit distance along a ray is the pixel's depth. (Written column by
+        column: a (N, 3) @ (3, 3) matmul is many times slower.)"""
         pose = np.asarray(pose, np.float32)
-        dirs = self._dirs_cam @ pose[:3, :3].T
-        return np.concatenate([np.broadcast_to(pose[:3, 3], dirs.shape), dirs], 1)
+        cols = [np.full(len(self._dx), v, np.float32) for v in pose[:3, 3]]
+        for k in range(3):
+            col = self._dx * pose[k, 0]
+            col += self._dy * pose[k, 1]
+            col += pose[k, 2]
+            cols.append(col)
+        return np.stack(cols, 1)
 
     def render(self, pose: np.ndarray, noise_seed: int | tuple[int, ...] | None = None) -> Rendered:
-        hit = self.scene.cast_rays(o3d.core.Tensor(self.rays(pose)))
+        hit = self.scene.cast_rays(o3d.core.Tensor.from_numpy(self.rays(pose)))
         return self.shade(hit, pose, noise_seed)
 
     def shade(self, hit: dict, pose: np.ndarray, noise_seed: int | tuple[int, ...] | None = None) -> Rendered:
