@@ -189,7 +189,13 @@ def _resolve(g: NavGraph, value: Any, argument: str, among: np.ndarray | None) -
     if p.shape != (3,) or not np.isfinite(p).all():
         raise PlannerInputError(argument, f"expected a node id or a finite (x, y, z) point, got {value!r}")
     try:
-        nid, snap = g.nearest_node(p, reachable_only=True, among=among)
+        try:
+            nid, snap = g.nearest_node(p, reachable_only=True, among=among)
+        except PlannerInputError:
+            if among is None:
+                raise
+            # nothing reachable on that floor: snap anyway, the search then answers unreachable
+            nid, snap = g.nearest_node(p, reachable_only=True)
     except PlannerInputError as exc:
         raise PlannerInputError(argument, str(exc)) from None
     return g.row(nid), snap

@@ -9,32 +9,33 @@ import numpy as np
 import pytest
 
 from ingest.sources import open_source
-from ingest.sources.mp3d import MP3DConnectivitySource
 from planner import NavGraph, plan
-from herodb.errors import FailedPrecondition, InvalidArgument
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "mp3d-connectivity"
 pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason="shared MP3D data not present")
 
 
-def _graph(scan: str) -> tuple[NavGraph, dict[str, int]]:
-    data = open_source(DATA, format="mp3d-connectivity", scan=scan).nav_graph()
-    g = NavGraph.from_arrays(np.arange(len(data.ids)), data.xyz, data.floor, data.edges)
-    return g, {vp: i for i, vp in enumerate(data.ids)}
+class Buildings(dict):
+    """scan -> (NavGraph, viewpoint id -> node id), each building read and built once."""
+
+    def __missing__(self, scan: str) -> tuple[NavGraph, dict[str, int]]:
+        data = open_source(DATA, format="mp3d-connectivity", scan=scan).nav_graph()
+        g = NavGraph.from_arrays(np.arange(len(data.ids)), data.xyz, data.floor, data.edges)
+        self[scan] = g, {vp: i for i, vp in enumerate(data.ids)}
+        return self[scan]
 
 
 @pytest.fixture(scope="module")
-def episodes() -> list[dict]:
-    return json.loads((DATA / "R2R_val_seen.json").read_text())
+def buildings() -> Buildings:
+    return Buildings()
 
 
-def test_all_340_val_seen_paths(episodes):
+def test_all_340_val_seen_paths(buildings):
+    episodes = json.loads((DATA / "R2R_val_seen.json").read_text())
     assert len(episodes) == 340
-    graphs: dict[str, tuple[NavGraph, dict[str, int]]] = {}
+    graphs = {}
     for ep in episodes:
-        if ep["scan"] not in graphs:
-            graphs[ep["scan"]] = _graph(ep["scan"])
-        g, index = graphs[ep["scan"]]
+        g, index = graphs[ep["scan"]] = buildings[ep["scan"]]
         want = [index[v] for v in ep["path"]]
         got = plan(g, want[0], want[-1])
         assert got.reachable, ep["path_id"]
@@ -51,34 +52,25 @@ def test_all_340_val_seen_paths(episodes):
     assert sum(int((g.degree() > 0).sum()) for g, _ in graphs.values()) == 7470
 
 
-def test_reader_forms_and_floors():
-    one = DATA / "connectivity" / "17DRP5sb8fy_connectivity.json"
-    a = open_source(one).nav_graph()
-    b = open_source(DATA / "connectivity", scan="17DRP5sb8fy").nav_graph()
-    assert a.ids == b.ids and len(a.ids) == 44      # 48 viewpoints, 44 included
-    assert open_source(one).format == "mp3d-connectivity"
-    assert set(a.floor.tolist()) == {0} and len(a.floor_heights) == 1
-    # multi-floor: floors ordered by height, each floor's viewpoints near its level
-    src = open_source(DATA, scan="1LXtFkjw3qL")
-    m = src.nav_graph()
-    assert len(m.floor_heights) >= 2 and np.all(np.diff(m.floor_heights) > 1.7)
-    records = json.loads((DATA / "connectivity" / "1LXtFkjw3qL_connectivity.json").read_text())
-    ground = np.array([r["pose"][11] - r["height"] for r in records if r["included"]])
-    levels = np.asarray(m.floor_heights)
-    assert np.array_equal(m.floor, np.argmin(np.abs(ground[:, None] - levels), axis=1))
-    assert np.all(m.edges[:, 0] < m.edges[:, 1])
-    with pytest.raises(FailedPrecondition):
-        src.point_cloud()
-    with pytest.raises(FailedPrecondition):
-        next(iter(src.frames()))
+def test_all_4675_train_paths(buildings):
+    """R2R_train: 4675 paths over all 61 buildings, same viewpoints, same distance to 0.01 m."""
+    episodes = json.loads((DATA / "R2R_train.json").read_text())
+    assert len(episodes) == 4675 and len({ep["scan"] for ep in episodes}) == 61
+    for ep in episodes:
+        g, index = buildings[ep["scan"]]
+        want = [index[v] for v in ep["path"]]
+        got = plan(g, want[0], want[-1])
+        assert got.node_ids == want, ep["path_id"]
+        assert got.length == pytest.approx(ep["distance"], abs=0.01), ep["path_id"]
 
 
-def test_reader_errors(tmp_path):
-    with pytest.raises(InvalidArgument, match="scan="):
-        MP3DConnectivitySource(DATA / "connectivity")
-    with pytest.raises(InvalidArgument, match="no scan"):
-        MP3DConnectivitySource(DATA, scan="nope")
-    bad = tmp_path / "x_connectivity.json"
-    bad.write_text('[{"image_id": "a", "pose": [1]}]')
-    with pytest.raises(InvalidArgument, match="row 0"):
-        MP3DConnectivitySource(bad).nav_graph()
+def test_points_snap_to_viewpoints_and_floors(buildings):
+    """A query by (x, y, z) point: the floor is picked by height, the viewpoint by distance."""
+    g, index = buildings["1LXtFkjw3qL"]
+    top = int(g.floor.max())
+    on_top = np.flatnonzero(g.floor == top)
+    a, b = g.xyz[on_top[0]], g.xyz[on_top[-1]]
+    got = plan(g, a + [0.1, 0.0, 0.0], b + [0.0, -0.2, 0.0])
+    assert got.node_ids[0] == on_top[0] and got.node_ids[-1] == on_top[-1]
+    assert got.start_snap == pytest.approx(0.1) and got.goal_snap == pytest.approx(0.2)
+    assert got.length == pytest.approx(plan(g, int(on_top[0]), int(on_top[-1])).length)

@@ -81,6 +81,10 @@ def test_unreachable_is_an_answer():
     blocked = shortcut_graph()
     blocked = blocked.subgraph(~np.isin(blocked.ids, [2]))            # only the carton line is left
     assert plan(blocked, 0, 1).reachable and not plan(blocked, 0, 1, interactive=False).reachable
+    # a point goal on a floor the start cannot reach at all: snapped there, answered unreachable
+    upper = g.merge(NavGraph.from_arrays([60, 61], [[0, 0, 3], [1, 0, 3]], [1, 1], [[60, 61]]))
+    far = plan(upper, 0, (0.9, 0.2, 3.0))
+    assert not far.reachable and far.goal_snap == pytest.approx(np.hypot(0.1, 0.2))
 
 
 def test_bad_input_names_the_argument():
