@@ -33,7 +33,7 @@ class SuperpointConfig:
     color_weight: float = 1.0
     vccs_iterations: int = 5
     knn: int = 12                     # neighbours for normals, curvature and voxel adjacency
-    rg_angle_deg: float = 8.0         # region growing: max normal angle between neighbours
+    rg_angle_deg: float = 5.0         # region growing: max normal angle between neighbours
     rg_curvature: float = 0.04        # region growing: max curvature of a point that propagates
     rg_min_voxels: int = 20           # smaller regions are no region (their voxels stay VCCS)
 
