@@ -38,11 +38,14 @@ from herodb.errors import InvalidArgument, NotFound
 
 LAYERS = ("building", "floor", "room", "object", "navnode", "frame")
 
-# Exact search below this many rows per table; IVF-PQ at and above. Flat cosine over 100k
-# 512-d rows is a few tens of ms on one core, and a prefilter on one scene version usually
-# leaves far fewer rows, so ANN only pays off beyond this.
+# Exact search below this many rows per table; IVF-PQ at and above. Measured with
+# bench/vector_search.py (50k x 512-d, loaded 2-core box): exact p50 ~80 ms; IVF-PQ with
+# 1024 rows a partition, 4 dims a PQ code and 10x exact re-ranking p50 ~30 ms at recall@10
+# 0.92 (random vectors, the worst case), but training took minutes. A prefilter on one scene
+# version usually leaves far fewer rows than the table holds, so ANN pays off only beyond
+# 100k rows, where its one-off training cost is amortised.
 ANN_MIN_ROWS = 100_000
-ROWS_PER_PARTITION = 4096  # IVF partitions ~ rows / 4096 (LanceDB's default target size)
+ROWS_PER_PARTITION = 1024
 REFINE_FACTOR = 10
 MAX_K = 10_000
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import os
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,18 @@ from herodb.errors import FailedPrecondition, InvalidArgument
 
 CACHE_ENV = "HERODB_OPEN_CLIP_CACHE"
 _CHECKPOINT_SUFFIXES = (".pt", ".pth", ".bin", ".safetensors", ".ckpt")
+
+
+@contextmanager
+def _quiet_open_clip():
+    """Silence open_clip's "initialized randomly" warning where random weights are asked for."""
+    logger = logging.getLogger("open_clip")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 def _is_path(pretrained: str) -> bool:
@@ -48,7 +61,7 @@ class OpenClipEmbedder:
             if pretrained is not None:
                 raise InvalidArgument("allow_random_init and pretrained weights exclude each "
                                       "other", field="pretrained")
-            with torch.random.fork_rng():
+            with torch.random.fork_rng(), _quiet_open_clip():
                 torch.manual_seed(seed)
                 model, preprocess = self._create(model_name, None, None)
             self.model_id = f"open_clip:{model_name}:random-seed{seed}"
@@ -78,8 +91,6 @@ class OpenClipEmbedder:
 
     @staticmethod
     def _create(model_name: str, pretrained: str | None, cache_dir: str | Path | None):
-        # open_clip logs a warning when it initialises randomly; that is asked for here.
-        logging.getLogger("open_clip").setLevel(logging.ERROR)
         try:
             model, _, preprocess = open_clip.create_model_and_transforms(
                 model_name, pretrained=pretrained, device="cpu", precision="fp32",
