@@ -199,6 +199,16 @@ class _RoomFurnisher:
                     px, py = (x0 - 0.05 - d / 2) if sgn < 0 else (x1 + 0.05 + d / 2), y0 + t * (y1 - y0)
                     yaw = 0.0 if sgn < 0 else math.pi
                 self.try_place("chair", (px - w / 2, py - d / 2, px + w / 2, py + d / 2), h, yaw)
+        for sgn in (-1, 1):                     # one at each end
+            w, d, h = self.size("chair")
+            if long_x:
+                px, py = (x0 - 0.05 - d / 2) if sgn < 0 else (x1 + 0.05 + d / 2), (y0 + y1) / 2
+                yaw = 0.0 if sgn < 0 else math.pi
+            else:
+                px, py = (x0 + x1) / 2, (y0 - 0.05 - d / 2) if sgn < 0 else (y1 + 0.05 + d / 2)
+                yaw = math.pi / 2 if sgn < 0 else -math.pi / 2
+            self.try_place("chair", (px - d / 2, py - w / 2, px + d / 2, py + w / 2) if long_x
+                           else (px - w / 2, py - d / 2, px + w / 2, py + d / 2), h, yaw)
 
 
 def furnish_room(rng: np.random.Generator, room: Room, floor: Floor, doors: list[Door],
@@ -209,7 +219,10 @@ def furnish_room(rng: np.random.Generator, room: Room, floor: Floor, doors: list
         if rng.random() >= p:
             continue
         if label == "dining table":
-            table = f.centred(label)
+            x0, y0, x1, y1 = room.bounds
+            # centred where chairs fit all round, else against a wall
+            table = f.centred(label) if min(x1 - x0, y1 - y0) >= 2.9 else None
+            table = table or f.against_wall(label)
             if table is not None:
                 f.chairs_around(table)
         elif label == "tv stand":
