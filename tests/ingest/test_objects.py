@@ -130,3 +130,28 @@ def test_scannet_scene0000_00_instance_ap(scannet_cloud):
     free_floor, free_wall = [(r.labels[pc.semantic == c] == -1).mean() for c in (2, 1)]
     print(f"points in no object: floor {free_floor:.2f}, wall {free_wall:.2f}")
     assert free_floor > 0.8 and free_wall > 0.25
+
+
+def test_scannet_voxelised_prediction_transferred_by_5nn(scannet_cloud):
+    """The paper's protocol when predictions live on a voxelised cloud: labels move to the GT
+    points by a 5-NN vote."""
+    from ingest.instance_ap import transfer_labels
+
+    pc = scannet_cloud
+    _, first = np.unique(np.floor(pc.xyz / 0.05).astype(np.int64), axis=0, return_index=True)
+    r = build_objects(FusedCloud(xyz=pc.xyz[first], rgb=pc.rgb[first]))
+    pred = transfer_labels(pc.xyz[first], r.labels + 1, pc.xyz, k=5)
+    ap = instance_ap(pc.instance, pc.semantic, pred)
+    print(f"ScanNet scene0000_00 at 5 cm, 5-NN transfer: {len(first)} points, "
+          f"{len(r.objects)} objects, AP {ap.ap:.3f}, AP50 {ap.ap50:.3f}, AP25 {ap.ap25:.3f}")
+    assert r.stats["oracle_labels"] is False and all(o.label is None for o in r.objects)
+    assert ap.ap50 > 0.1 and ap.ap25 > 0.3
+
+
+def test_paper_literal_view_affinity_under_merges(two_boxes):
+    """The paper's 1/m average of w cos (weighted_mean=False) stays below its own thresholds on
+    box faces seen at grazing angles, so boxes fall apart into faces; the default normalised
+    mean joins them (see ViewAffinity)."""
+    literal = build_objects(two_boxes, ObjectConfig(weighted_mean=False, geometric_support=False))
+    default = build_objects(two_boxes, ObjectConfig(geometric_support=False))
+    assert len(literal.objects) > len(default.objects) == 2
