@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from conftest import TOKENS
+from service_env import TOKENS
 from herodb.cli import main
 
 COMMANDS = [

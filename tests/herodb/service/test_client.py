@@ -10,7 +10,7 @@ import grpc
 import numpy as np
 import pytest
 
-from conftest import fill
+from service_env import fill
 from herodb.service.server import ServerConfig, start
 from herodb_client import Client, HeroDBClientError, PathResult, SearchHit
 from herodb_client.pb import herodb_pb2 as pb
@@ -101,3 +101,19 @@ def test_typed_results(client):
     path = client.plan_path("house", 30, 37)
     assert isinstance(path, PathResult) and path.waypoints.dtype == np.float64
     assert isinstance(path.interactions[0].position, np.ndarray)
+
+
+def test_robot_loop_example_reaches_the_bed(server, capsys):
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[3] / "clients" / "python" / "examples" / "robot_loop.py"
+    spec = importlib.util.spec_from_file_location("robot_loop", path)
+    robot_loop = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(robot_loop)
+    from service_env import TOKENS
+    rc = robot_loop.main(["find the bed in the bedroom", "--server", f"127.0.0.1:{server.port}",
+                          "--scene", "words", "--start", "0.5,1.5,0", "--token",
+                          TOKENS["read"], "--speed", "50"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "target: bed (object 22" in out
+    assert "pushing carton" in out and "success" in out

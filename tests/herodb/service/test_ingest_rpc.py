@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import herodb
-from conftest import TOKENS, client_for, fill
+from service_env import TOKENS, client_for, fill
 from herodb_client import Client, HeroDBClientError, frame_message
 from herodb_client.pb import herodb_pb2 as pb
 from ingest.sources import open_source

@@ -12,7 +12,7 @@ from factories import small_house
 from herodb.errors import InvalidArgument
 from herodb.service.jobs import CANCELLED, FAILED, RUNNING, SUCCEEDED, JobQueue
 
-from conftest import client_for
+from service_env import client_for
 
 
 @pytest.fixture

@@ -8,8 +8,8 @@ import logging
 import grpc
 import pytest
 
-from certs import make_ca, make_leaf
-from conftest import TOKENS, client_for, fill
+from tls_certs import make_ca, make_leaf
+from service_env import TOKENS, client_for, fill
 from herodb.errors import InvalidArgument
 from herodb.service.auth import TokenStore
 from herodb.service.server import ServerConfig, start

@@ -8,7 +8,7 @@ import time
 import grpc
 import pytest
 
-from conftest import client_for
+from service_env import client_for
 from herodb.service.server import ServerConfig, start
 from herodb_client import HeroDBClientError
 
@@ -65,7 +65,7 @@ def test_too_many_rows(client):
 
 
 def test_oversize_request_and_result(tmp_path, token_file):
-    from conftest import fill
+    from service_env import fill
     fill(tmp_path / "db")
     s = start(ServerConfig(db=tmp_path / "db", port=0, token_file=token_file,
                            max_message_bytes=64 << 10))
