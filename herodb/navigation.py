@@ -3,7 +3,7 @@ plan, and refine with OMPL on the stored floor map."""
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
@@ -81,12 +81,17 @@ def resolve_endpoint(scene: "Scene", value: Any, field: str) -> int | np.ndarray
 
 def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True,
               refine: bool = False, deadline: float | None = None, robot_radius: float = 0.2,
-              refine_time: float = 1.0, **options) -> planner.PathResult:
+              refine_time: float = 1.0, avoid: Sequence[int] = (),
+              **options) -> planner.PathResult:
+    """Plan on the scene's nav graph; `avoid` names nav nodes to leave out (a robot that found
+    a passage blocked replans with it)."""
     unknown = set(options) - set(PLAN_OPTIONS)
     if unknown:
         raise InvalidArgument(f"unknown path option(s) {sorted(unknown)}; options: "
                               f"{', '.join(PLAN_OPTIONS)}", field="options")
     graph = scene.nav_graph()
+    if len(avoid):
+        graph = graph.subgraph(~np.isin(graph.ids, np.asarray(list(avoid), np.int64)))
     s, g = resolve_endpoint(scene, start, "start"), resolve_endpoint(scene, goal, "goal")
     try:
         result = planner.plan(graph, s, g, interactive=interactive, deadline=deadline, **options)

@@ -162,12 +162,14 @@ class Database:
         nodes = node_layers(tables)
         embeddings = validate_embeddings(graph.embeddings, nodes)
         self._check_spaces(embeddings)
+        meta = (_dumps(graph.params, "params"), _dumps(graph.stats, "stats"))
         with self._write_lock:
             cur = self.cursor()
             sid, version, new = self._allocate(cur, name)
             try:
                 spaces = self._write_vectors(sid, version, embeddings, nodes, tables)
-                self._commit_tables(cur, sid, version, name, new, tables, graph, spaces)
+                self._commit_tables(cur, sid, version, name, new, tables, graph.source, meta,
+                                    spaces)
             except BaseException:
                 self._abandon(cur, sid, version)
                 raise
@@ -220,7 +222,8 @@ class Database:
         return spaces
 
     def _commit_tables(self, cur, sid: int, version: int, name: str, new: bool,
-                       tables: dict[str, pa.Table], graph: SceneGraph, spaces: list) -> None:
+                       tables: dict[str, pa.Table], source: str, meta: tuple[str, str],
+                       spaces: list) -> None:
         now = datetime.now(timezone.utc).replace(tzinfo=None)
         cur.execute("BEGIN TRANSACTION")
         if new:
@@ -230,8 +233,7 @@ class Database:
             cur.execute("UPDATE store.scenes SET current_version = ?, last_version = ? "
                         "WHERE scene_id = ?", [version, version, sid])
         cur.execute("INSERT INTO store.scene_versions VALUES (?, ?, 'committed', ?, ?, ?, ?, ?)",
-                    [sid, version, now, graph.source, _dumps(graph.params, "params"),
-                     _dumps(graph.stats, "stats"), json.dumps(spaces)])
+                    [sid, version, now, source, *meta, json.dumps(spaces)])
         for table, data in tables.items():
             if data.num_rows == 0:
                 continue
@@ -311,10 +313,21 @@ class Database:
 
 
 def _dumps(value: dict, field: str) -> str:
+    """JSON of params/stats; non-finite floats (e.g. "use the default" NaNs) become null."""
     try:
-        return json.dumps(value, allow_nan=False, default=_json_default)
+        return json.dumps(_finite(value), allow_nan=False, default=_json_default)
     except (TypeError, ValueError) as exc:
         raise ValidationError(f"not JSON-serialisable: {exc}", field=field) from None
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
 
 
 def _json_default(value: Any) -> Any:

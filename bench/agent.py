@@ -1,0 +1,167 @@
+"""A simulated agent that executes HeroDB's plans in the ground-truth world of a procedural
+house.
+
+The agent grounds the instruction on the *built* scene, asks for a (refined) path to the
+grounded object, and walks it in 5 cm steps. Each step is checked against the ground truth:
+- an obstacle (carton, screen, trolley, ball, or a fixed look-alike) within the agent radius
+  blocks it; if the plan said to move that obstacle and it is truly movable, the agent pushes
+  it away and walks on; if the obstacle is fixed the push fails;
+- a wall or piece of furniture blocks it only if the step lands inside it (the built map is a
+  reconstruction, so grazing a wall by a few centimetres is not a collision);
+- when blocked (or a push fails) the agent replans from where it stands with the nav nodes at
+  the blockage avoided, up to `max_replans` times.
+It stops at the end of its path; success is stopping within 1.5 m of the target's footprint.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bench.tasks import SUCCESS_RADIUS, Task, box_distance
+from herodb.errors import HeroDBError
+from ingest.sources.synthetic.ground_truth import AGENT_RADIUS, grid, occupied
+from ingest.sources.synthetic.model import Furniture, House, Obstacle
+
+STEP = 0.05
+PUSH_REACH = 1.0      # a planned interaction within this of an obstacle means "move it"
+
+
+@dataclass
+class Outcome:
+    success: bool
+    path_length: float
+    nav_error: float
+    spl: float
+    pushes: int = 0
+    failed_pushes: int = 0
+    replans: int = 0
+    grounded_label: str | None = None
+    trace: list[tuple[float, float, float]] = field(default_factory=list)
+    note: str = ""
+
+
+class World:
+    """Ground-truth collision checks for one floor of a house, with obstacles moved or not."""
+
+    def __init__(self, house: House, floor: int) -> None:
+        self.house, self.floor = house, floor
+        self.grid = grid(house)
+        self.moved: set[int] = set()
+        self._occupied: dict[frozenset, np.ndarray] = {}
+        self.obstacles = [o for o in house.obstacles if o.floor == floor]
+
+    def blocker(self, x: float, y: float) -> Furniture | str | None:
+        """What stops the agent standing at (x, y): an obstacle, 'structure', or None."""
+        for o in self.obstacles:
+            if o.instance_id not in self.moved and box_distance(x, y, o) < AGENT_RADIUS:
+                return o
+        key = frozenset(self.moved)
+        if key not in self._occupied:
+            self._occupied[key] = occupied(self.house, self.floor, sorted(self.moved))
+        occ = self._occupied[key]
+        r = int(np.floor((y - self.grid.origin[1]) / self.grid.res))
+        c = int(np.floor((x - self.grid.origin[0]) / self.grid.res))
+        if not (0 <= r < occ.shape[0] and 0 <= c < occ.shape[1]) or occ[r, c]:
+            return "structure"
+        return None
+
+
+def run_episode(scene, house: House, task: Task, *, interactive: bool,
+                max_replans: int = 5) -> Outcome:
+    world = World(house, task.floor)
+    pos = np.asarray(task.start, float)
+    trace = [tuple(pos)]
+    walked, pushes, failed, replans = 0.0, 0, 0, 0
+    try:
+        grounded = scene.ground(task.instruction)
+    except HeroDBError as exc:
+        return _finish(task, pos, walked, trace, note=f"grounding failed: {exc}")
+    if not grounded.objects:
+        return _finish(task, pos, walked, trace, note="nothing grounded")
+    best = grounded.objects[0]
+    goal = np.asarray(best.centroid, float)
+    avoid: set[int] = set()
+    note = ""
+    while True:
+        try:
+            plan = scene.plan_path(pos, goal, interactive=interactive, refine=True,
+                                   avoid=sorted(avoid))
+        except HeroDBError as exc:
+            note = f"planning failed: {exc}"
+            break
+        if not plan.reachable:
+            note = "no path"
+            break
+        planned = [np.asarray(i.position, float) for i in plan.interactions]
+        points = np.vstack([pos, np.asarray(plan.waypoints, float)])
+        stop = _walk(world, points, planned, interactive)
+        walked += stop.walked
+        trace += stop.trace
+        pos = stop.position
+        pushes += stop.pushes
+        if stop.blocked_at is None:
+            break
+        failed += stop.failed_push
+        replans += 1
+        avoid |= _nodes_near(scene, plan, stop.blocked_at)
+        if replans > max_replans:
+            note = "gave up after replanning"
+            break
+    out = _finish(task, pos, walked, trace, note=note)
+    out.pushes, out.failed_pushes, out.replans = pushes, failed, replans
+    out.grounded_label = best.label
+    return out
+
+
+@dataclass
+class _Stop:
+    position: np.ndarray
+    walked: float
+    trace: list
+    pushes: int = 0
+    failed_push: int = 0
+    blocked_at: np.ndarray | None = None
+
+
+def _walk(world: World, points: np.ndarray, planned: list[np.ndarray], interactive: bool
+          ) -> _Stop:
+    pos, walked, trace, pushes = points[0].copy(), 0.0, [], 0
+    for a, b in zip(points[:-1], points[1:]):
+        seg = b - a
+        n = max(1, int(np.ceil(np.linalg.norm(seg[:2]) / STEP)))
+        for t in np.linspace(0, 1, n + 1)[1:]:
+            p = a + t * seg
+            hit = world.blocker(p[0], p[1])
+            if isinstance(hit, Obstacle) and interactive and any(
+                    np.linalg.norm(q[:2] - np.asarray(hit.centroid[:2])) < PUSH_REACH
+                    for q in planned):
+                if hit.movable:
+                    world.moved.add(hit.instance_id)
+                    pushes += 1
+                    hit = None
+                else:
+                    return _Stop(pos, walked, trace, pushes, 1, p)
+            if hit is not None:
+                return _Stop(pos, walked, trace, pushes, 0, p)
+            walked += float(np.linalg.norm(p - pos))
+            pos = p
+        trace.append(tuple(pos))
+    return _Stop(pos, walked, trace, pushes)
+
+
+def _nodes_near(scene, plan, point: np.ndarray, radius: float = 0.75) -> set[int]:
+    """The nav nodes of the plan within `radius` of the blockage (at least the nearest)."""
+    graph = scene.nav_graph()
+    ids = np.asarray(plan.node_ids, np.int64)
+    xyz = graph.xyz[graph.index_of(ids)]
+    d = np.linalg.norm(xyz[:, :2] - point[:2], axis=1)
+    near = set(ids[d < radius].tolist())
+    return near or {int(ids[np.argmin(d)])}
+
+
+def _finish(task: Task, pos: np.ndarray, walked: float, trace: list, note: str = "") -> Outcome:
+    ne = box_distance(pos[0], pos[1], task.target)
+    success = ne <= SUCCESS_RADIUS
+    spl = (task.oracle_length / max(task.oracle_length, walked)) if success else 0.0
+    return Outcome(success, walked, ne, spl, trace=trace, note=note)

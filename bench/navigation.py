@@ -1,0 +1,209 @@
+"""Interactive navigation benchmark (the paper's Table 4) on procedural houses.
+
+    python bench/navigation.py --houses 8 --tasks-per-house 20 --seed 0 --out runs/nav
+
+For each house (categories in the paper's order: 3 non-blocking, 3 blocking, 2 mixed): render
+its scan, ingest the frames into HeroDB (geometry, rooms, objects and nav graph built from the
+frames; object labels in the oracle-label setting: the renderer's per-pixel category channel,
+majority-voted onto the built objects), draw "Find the X in the Y" tasks from several start
+points, and let the simulated agent of `bench/agent.py` execute both methods in the
+ground-truth world:
+- baseline: the same built graph, planned without interactions (static);
+- herodb:  interaction-aware planning (obstacles judged movable may be pushed).
+Writes DIR/results.csv (one row per task and method), DIR/summary.md (per house and per
+category, beside the paper's numbers) and DIR/navigation.png.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+sys.path[:0] = [str(Path(__file__).resolve().parents[1])]
+
+import numpy as np  # noqa: E402
+
+import herodb  # noqa: E402
+from bench.agent import Outcome, run_episode  # noqa: E402
+from bench.tasks import Task, make_tasks  # noqa: E402
+from ingest.sources.synthetic import generate_house  # noqa: E402
+from ingest.sources.synthetic.source import SyntheticSource  # noqa: E402
+from planner.metrics import Episode, compare  # noqa: E402
+
+CATEGORIES = ("non-blocking",) * 3 + ("blocking",) * 3 + ("mixed",) * 2
+METHODS = ("baseline", "herodb")
+FIELDS = ("house", "category", "task", "method", "success", "path_length", "nav_error", "spl",
+          "instruction", "oracle_length", "grounded_label", "pushes", "failed_pushes", "replans",
+          "note")
+# The paper's Table 4 (HM3D): per scene ID (PL, NE, SPL, SR) baseline then HERO.
+PAPER = {1: ("non-blocking", (19.0, 1.2, 40.6, 80.0), (13.1, 1.4, 72.1, 100.0)),
+         2: ("non-blocking", (20.6, 5.3, 28.8, 40.0), (14.6, 0.4, 73.9, 100.0)),
+         3: ("non-blocking", (39.0, 3.1, 45.1, 80.0), (23.4, 1.2, 75.2, 100.0)),
+         4: ("blocking", (9.2, 9.2, 3.3, 5.0), (9.2, 3.5, 64.5, 85.0)),
+         5: ("blocking", (5.4, 7.9, 5.2, 10.0), (5.4, 0.8, 74.0, 95.0)),
+         6: ("blocking", (11.0, 6.7, 13.4, 20.0), (10.7, 1.1, 65.3, 93.3)),
+         7: ("mixed", (17.4, 6.7, 43.3, 65.0), (17.6, 0.6, 68.9, 95.0)),
+         8: ("mixed", (13.2, 1.7, 49.6, 75.0), (11.2, 1.0, 71.1, 95.0))}
+
+
+@dataclass
+class RenderOptions:
+    width: int = 320
+    height: int = 240
+    stride: int = 2
+
+
+def house_for(index: int, seed: int, rooms: tuple[int, int] = (5, 7)):
+    category = CATEGORIES[index % len(CATEGORIES)]
+    return category, generate_house(seed * 1000 + index, rooms=rooms, mode=category)
+
+
+def ingest_house(db: herodb.Database, name: str, house, render: RenderOptions,
+                 config: dict | None = None) -> float:
+    source = SyntheticSource(house, width=render.width, height=render.height,
+                             stride=render.stride)
+    t0 = time.perf_counter()
+    db.ingest(source, scene=name, config=config)
+    return time.perf_counter() - t0
+
+
+def run_house(db: herodb.Database, index: int, seed: int, tasks_per_house: int,
+              render: RenderOptions, config: dict | None = None, reuse: bool = False
+              ) -> tuple[list[dict], dict]:
+    category, house = house_for(index, seed)
+    name = f"house{index + 1}-seed{house.seed}"
+    ingest_s = math.nan
+    if not (reuse and name in {s.name for s in db.scenes()}):
+        ingest_s = ingest_house(db, name, house, render, config)
+    scene = db.scene(name)
+    tasks = make_tasks(house, tasks_per_house, seed)
+    rows = []
+    for task in tasks:
+        for method in METHODS:
+            out = run_episode(scene, house, task, interactive=method == "herodb")
+            rows.append(_row(index + 1, category, task, method, out))
+    info = {"house": index + 1, "category": category, "seed": house.seed,
+            "movable": len(house.movable_obstacles), "tasks": len(tasks), "ingest_s": ingest_s,
+            "interactive_nodes": scene.table("navnodes")["kind"].to_pylist().count("interactive")}
+    return rows, info
+
+
+def _row(house: int, category: str, task: Task, method: str, out: Outcome) -> dict:
+    return {"house": house, "category": category, "task": task.index, "method": method,
+            "success": int(out.success), "path_length": round(out.path_length, 3),
+            "nav_error": round(out.nav_error, 3), "spl": round(out.spl, 4),
+            "instruction": task.instruction, "oracle_length": round(task.oracle_length, 3),
+            "grounded_label": out.grounded_label or "", "pushes": out.pushes,
+            "failed_pushes": out.failed_pushes, "replans": out.replans, "note": out.note}
+
+
+def summarise(rows: list[dict], key: str) -> dict:
+    """{group: {method: Summary}} with PL over the tasks both methods solved."""
+    out = {}
+    for group in sorted({r[key] for r in rows}, key=str):
+        eps = {m: [Episode(f"{r['house']}:{r['task']}", bool(r["success"]),
+                           float(r["path_length"]), float(r["oracle_length"]),
+                           float(r["nav_error"]))
+                   for r in rows if r[key] == group and r["method"] == m] for m in METHODS}
+        s = compare(eps["baseline"], eps["herodb"])
+        out[group] = {"baseline": s["baseline"], "herodb": s["method"]}
+    return out
+
+
+def _fmt(s) -> str:
+    pl = "-" if math.isnan(s.pl) else f"{s.pl:.1f}"
+    return f"{pl} | {s.ne:.1f} | {100 * s.spl:.1f} | {100 * s.sr:.1f}"
+
+
+def write_summary(rows: list[dict], infos: list[dict], out: Path, args) -> str:
+    by_house, by_cat = summarise(rows, "house"), summarise(rows, "category")
+    lines = [
+        "# Interactive navigation (paper Table 4 layout)", "",
+        f"Houses: {len(infos)} procedural houses (seed {args.seed}), tasks per house up to "
+        f"{args.tasks_per_house}, frames rendered at {args.width}x{args.height}, every "
+        f"{args.stride}th pose of the scan. Object labels: oracle-label setting (renderer's "
+        "category channel, majority vote onto built objects); geometry, rooms, objects and the "
+        "nav graph are built from the frames. Baseline = the same graph without interactions. "
+        "PL (m) over tasks both methods solved; NE (m) to the target's footprint; SPL and SR "
+        "in %.", "",
+        "| ID | Category | # Movable | # Tasks | Baseline PL | NE | SPL | SR | HeroDB PL | NE | "
+        "SPL | SR | Paper baseline PL/NE/SPL/SR | Paper HERO PL/NE/SPL/SR |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for info in infos:
+        s = by_house[info["house"]]
+        paper = PAPER.get(info["house"])
+        ptxt = (" / ".join(f"{v:g}" for v in paper[1]), " / ".join(f"{v:g}" for v in paper[2])
+                ) if paper and paper[0] == info["category"] else ("", "")
+        lines.append(f"| {info['house']} | {info['category']} | {info['movable']} | "
+                     f"{info['tasks']} | {_fmt(s['baseline'])} | {_fmt(s['herodb'])} | "
+                     f"{ptxt[0]} | {ptxt[1]} |")
+    lines += ["", "| Category | Baseline PL | NE | SPL | SR | HeroDB PL | NE | SPL | SR |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for cat, s in by_cat.items():
+        lines.append(f"| {cat} | {_fmt(s['baseline'])} | {_fmt(s['herodb'])} |")
+    lines += ["", "Ingest time per house (s): " + ", ".join(
+        f"{i['house']}: {i['ingest_s']:.1f}" for i in infos)]
+    text = "\n".join(lines) + "\n"
+    (out / "summary.md").write_text(text)
+    return text
+
+
+def plot(rows: list[dict], out: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    by_cat = summarise(rows, "category")
+    cats = list(by_cat)
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    for ax, (metric, label) in zip(axes, (("sr", "SR (%)"), ("spl", "SPL (%)"), ("pl", "PL (m)"))):
+        for j, m in enumerate(METHODS):
+            vals = [getattr(by_cat[c][m], metric) * (100 if metric != "pl" else 1) for c in cats]
+            ax.bar(np.arange(len(cats)) + (j - 0.5) * 0.38, np.nan_to_num(vals), width=0.38,
+                   label=m)
+        ax.set_xticks(range(len(cats)), cats)
+        ax.set_title(label)
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(out / "navigation.png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--houses", type=int, default=8)
+    ap.add_argument("--tasks-per-house", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--width", type=int, default=RenderOptions.width)
+    ap.add_argument("--height", type=int, default=RenderOptions.height)
+    ap.add_argument("--stride", type=int, default=RenderOptions.stride)
+    ap.add_argument("--reuse", action="store_true",
+                    help="keep houses already ingested into OUT/db by an earlier run")
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    render = RenderOptions(args.width, args.height, args.stride)
+    rows, infos = [], []
+    with herodb.open(args.out / "db") as db:
+        for i in range(args.houses):
+            house_rows, info = run_house(db, i, args.seed, args.tasks_per_house, render,
+                                         reuse=args.reuse)
+            rows += house_rows
+            infos.append(info)
+            print(f"house {i + 1} ({info['category']}): {info['tasks']} tasks, ingest "
+                  f"{info['ingest_s']:.1f} s", flush=True)
+    with (args.out / "results.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    print(write_summary(rows, infos, args.out, args))
+    plot(rows, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
