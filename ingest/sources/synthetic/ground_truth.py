@@ -202,6 +202,7 @@ def export_ground_truth(house: House, *, res: float = RESOLUTION, radius: float 
         "rooms": [dict(asdict(r), polygon=r.polygon, center=list(r.center), area=r.area) for r in house.rooms],
         "doors": [asdict(d) for d in house.doors],
         "stairs": [asdict(s) for s in house.stairs],
+        "structure": [dict(asdict(s), category_id=s.category_id) for s in house.structure],
         "objects": objects,
         "obstacles": [{"instance_id": o.instance_id, "label": o.label, "movable": o.movable,
                        "role": o.role, "door_id": o.door_id, "floor": o.floor,

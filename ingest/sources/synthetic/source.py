@@ -18,8 +18,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Iterator
 
-import numpy as np
-
 from herodb.errors import FailedPrecondition, InvalidArgument
 
 from .. import register

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -68,3 +69,25 @@ def test_house_command_writes_png_and_summary(tmp_path, capsys):
     assert not info["all_rooms_reachable_as_is"]
     assert out.stat().st_size > 10_000 and out.read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "saved" / "ground_truth.json").is_file()
+
+
+def test_same_seed_same_bytes_in_another_process():
+    """Nothing depends on process state (hash seeds, thread timing): a fresh interpreter builds
+    the same house and renders the same frame."""
+    import hashlib
+    import subprocess
+    import sys
+
+    code = ("import hashlib, json; from ingest.sources import open_source; "
+            f"s = open_source({SPEC!r}, noise=True); f = s.frame(2); "
+            "h = hashlib.sha256(json.dumps(s.ground_truth().to_dict(), sort_keys=True).encode()); "
+            "[h.update(a.tobytes()) for a in (f.color, f.depth, f.labels, f.instances)]; print(h.hexdigest())")
+    root = Path(__file__).resolve().parents[4]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root,
+                         env={"PYTHONHASHSEED": "12345", "HF_HUB_OFFLINE": "1", "PATH": ""}).stdout.strip()
+    s = open_source(SPEC, noise=True)
+    f = s.frame(2)
+    h = hashlib.sha256(json.dumps(s.ground_truth().to_dict(), sort_keys=True).encode())
+    for a in (f.color, f.depth, f.labels, f.instances):
+        h.update(a.tobytes())
+    assert out == h.hexdigest()
