@@ -7,16 +7,14 @@ import logging
 import threading
 import time
 from collections import OrderedDict
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
 import grpc
-import numpy as np
 import pyarrow as pa
 from google.protobuf import json_format, struct_pb2
 
-from herodb.errors import (DeadlineExceeded, FailedPrecondition, HeroDBError, InvalidArgument,
-                           NotFound, QueryError, ResourceExhausted)
-from herodb.schema import NODE_LAYERS, TABLES
+from herodb.errors import (DeadlineExceeded, HeroDBError, InvalidArgument, NotFound,
+                           QueryError, ResourceExhausted)
 from herodb.service import convert
 from herodb.service.frames import ClientFrames, decode_frame
 from herodb.service.jobs import JobQueue
