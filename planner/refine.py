@@ -110,8 +110,10 @@ def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
                 free_footprints: Sequence[Any] = (), time_limit: float = 1.0,
                 corridor: float = 1.5, tolerance: float = 0.02) -> PathResult:
     """Smooth collision-free version of `result` (module doc); never raises on planning failure."""
-    if not (resolution > 0 and robot_radius >= 0 and time_limit > 0):
-        raise PlannerInputError("resolution", "resolution and time_limit must be > 0, robot_radius >= 0")
+    for name, value, least in (("resolution", resolution, 0.0), ("time_limit", time_limit, 0.0),
+                               ("robot_radius", robot_radius, None), ("corridor", corridor, 0.0)):
+        if not (np.isfinite(value) and (value > least if least is not None else value >= 0)):
+            raise PlannerInputError(name, f"must be {'> 0' if least is not None else '>= 0'}, got {value!r}")
     if not result.reachable or len(result.waypoints) < 2:
         return result
     stop = time.monotonic() + time_limit

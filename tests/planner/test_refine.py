@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from conftest import RES, two_rooms
+from planner_floors import RES, two_rooms
 from planner import Candidate, plan, refine_path, traversability_update, voronoi_graph
 from planner.refine import blocked_grid, path_is_free
 from planner.render import render
@@ -72,6 +72,10 @@ def test_unreachable_and_multi_floor_results_pass_through():
     from planner import PathResult
     nothing = PathResult(False, np.inf, np.inf, np.zeros((0, 3)), [], [], 0.0, 0.0)
     assert refine_path(nothing, ~m, RES, ORIGIN) is nothing
+    from planner import PlannerInputError
+    for bad in (dict(robot_radius=-0.1), dict(time_limit=0.0), dict(corridor=float("nan"))):
+        with pytest.raises(PlannerInputError, match=next(iter(bad))):
+            refine_path(r, ~m, RES, ORIGIN, **bad)
 
 
 @settings(max_examples=12, deadline=None)

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import RES, two_rooms
+from planner_floors import RES, two_rooms
 from planner import (Candidate, PlannerInputError, detour_saving, plan, traversability_update,
                      voronoi_graph)
 from planner.render import render

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import RES, room_with_island, two_rooms
+from planner_floors import RES, room_with_island, two_rooms
 from planner import PlannerInputError, voronoi_graph
 from planner.render import render
 from planner.voronoi import clearance_map, skeleton
