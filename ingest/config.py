@@ -52,6 +52,7 @@ class RoomsConfig:
     wall_band: tuple[float, float] = (0.2, 0.2)   # metres ignored above the floor / below the ceiling
     seed_low: float = 0.8             # hysteresis: seeds grow over EDF > seed_low * Otsu threshold,
     door_width: float = 1.1           # ... but never through a passage as narrow as a door (metres)
+    open_ratio: float = 0.85          # regions meeting where EDF >= this share of the narrower one's peak merge
     camera_radius: float = 0.3        # metres; camera centres mark free floor around them
     min_room_area: float = 1.5        # m^2; smaller watershed regions join their neighbour
     polygon_tolerance: float = 0.1    # metres; Douglas-Peucker tolerance of the stored outline
@@ -77,6 +78,7 @@ class NavigationConfig:
     robot_radius: float = 0.2         # metres; obstacles are dilated by this much
     waypoint_spacing: float = 0.5     # metres between nav-graph samples along ridges
     min_branch: float = 0.5           # metres; shorter skeleton spurs are pruned
+    candidate_max_height: float = 1.8  # metres; taller objects are never candidates
     candidate_distance: float = 0.3   # metres; objects this close to the free-space skeleton are candidates
     verifier: str = "prior"           # prior | clip | vlm | none
     vlm_url: str = ""                 # OpenAI-compatible base URL, e.g. http://localhost:8000/v1
@@ -84,9 +86,11 @@ class NavigationConfig:
     vlm_api_key_env: str = "HERODB_VLM_API_KEY"   # environment variable holding the key
     vlm_timeout: float = 60.0
     clip_threshold: float = 0.5       # P(movable) above which CLIP says movable
-    # efficiency filtering: "detour" (exact mean detour saving, metres), "kshell" (the paper's
-    # KS-IF rank share) or "none"; threshold NaN = the planner's default for the measure
-    efficiency: str = "detour"
+    # efficiency filtering before the verifier: "none" (every candidate that joins the graph is
+    # verified: a shortcut obstacle beside a second door saves little on average, yet must
+    # become interactive), "detour" (mean detour saving >= threshold metres) or "kshell" (the
+    # paper's KS-IF rank share >= threshold); threshold NaN = the planner's default
+    efficiency: str = "none"
     efficiency_threshold: float = float("nan")
     join_radius: float = 1.0          # metres; interactive nodes join waypoints this far (+ extent)
 

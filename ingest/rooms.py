@@ -155,7 +155,36 @@ def _watershed_rooms(edf: np.ndarray, free: np.ndarray, cfg: RoomsConfig) -> np.
     # free space no seed reached (a closed-off niche) becomes its own region
     rest, n_rest = ndimage.label(free & (labels == 0))
     labels[rest > 0] = rest[rest > 0] + labels.max()
+    labels = _merge_open(labels, edf, cfg)
     return _merge_small(labels, cfg.min_room_area / cfg.resolution ** 2)
+
+
+def _merge_open(labels: np.ndarray, edf: np.ndarray, cfg: RoomsConfig) -> np.ndarray:
+    """Join neighbouring regions whose shared boundary is no constriction: its saddle (the
+    largest EDF along it) is wider than a door and nearly as wide as the narrower region's
+    interior (a corridor split by noise), unlike a doorway (EDF half the door's width)."""
+    n = int(labels.max())
+    if n < 2:
+        return labels
+    peak = ndimage.maximum(edf, labels, index=np.arange(n + 1))
+    saddle: dict[tuple[int, int], float] = {}
+    for a, b, ea, eb in ((labels[:, :-1], labels[:, 1:], edf[:, :-1], edf[:, 1:]),
+                         (labels[:-1, :], labels[1:, :], edf[:-1, :], edf[1:, :])):
+        touch = (a != b) & (a > 0) & (b > 0)
+        for i, j, e in zip(a[touch], b[touch], np.minimum(ea[touch], eb[touch])):
+            key = (min(i, j), max(i, j))
+            saddle[key] = max(saddle.get(key, 0.0), float(e))
+    parent = np.arange(n + 1)
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for (i, j), e in saddle.items():
+        if e >= cfg.door_width / 2 and e >= cfg.open_ratio * min(peak[i], peak[j]):
+            parent[root(i)] = root(j)
+    return np.array([root(i) for i in range(n + 1)])[labels]
 
 
 def _merge_small(labels: np.ndarray, min_cells: float) -> np.ndarray:
