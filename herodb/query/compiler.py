@@ -17,6 +17,9 @@ from herodb.query import ast
 from herodb.query.parser import caret, suggest
 from herodb.query.schema import LABELS, MAX_HOPS, PROCEDURES, RELS, USER_LABELS, Label, RelType
 
+# (parent label, child label) -> the child's property holding its parent's id
+PARENT_COLUMN = {("Building", "Floor"): "building_id", ("Floor", "Room"): "floor_id",
+                 ("Room", "Object"): "room_id"}
 AGGREGATES = {"count", "sum", "avg", "min", "max", "collect"}
 _NUMERIC = {"int", "float"}
 _SCALARS = {   # name -> (SQL function, argument type, result type); "same" keeps the type
@@ -127,7 +130,7 @@ class _Compiler:
         self.user_params = params
         self.text = text
         self.params: dict[str, Any] = {}
-        self.ctes: list[tuple[str, str]] = []
+        self.ctes: list[tuple[str, str, bool]] = []     # (name, body, inline)
         self.sims: list[SimRequest] = []
         self.calls: list[CallRequest] = []
         self.n = 0
@@ -151,10 +154,19 @@ class _Compiler:
     def scene_filter(self, alias: str) -> str:
         return f"{alias}.scene_id = $scene AND {alias}.version = $version"
 
-    def cte(self, name: str, body: str) -> str:
-        if name not in {n for n, _ in self.ctes}:
-            self.ctes.append((name, body))
+    def cte(self, name: str, body: str, inline: bool = False) -> str:
+        """Add a CTE; `inline` ones are NOT MATERIALIZED so filters push into them."""
+        if name not in {n for n, _, _ in self.ctes}:
+            self.ctes.append((name, body, inline))
         return name
+
+    def with_clause(self) -> str:
+        if not self.ctes:
+            return ""
+        recursive = any(n.startswith("_walk") for n, _, _ in self.ctes)
+        return (("WITH RECURSIVE " if recursive else "WITH ") + ",\n".join(
+            f"{n} AS {'NOT MATERIALIZED ' if inline else ''}({b})" for n, b, inline in self.ctes)
+            + "\n")
 
     # -- the query --------------------------------------------------------------------------
     def run(self, q: ast.Query) -> Compiled:
@@ -182,16 +194,13 @@ class _Compiler:
                 sql, columns = self.projection(ctx, c)
             else:
                 ctx = self.with_(ctx, c)
-        with_ = ("WITH RECURSIVE " + ",\n".join(f"{n} AS ({b})" for n, b in self.ctes) + "\n"
-                 if self.ctes else "")
-        return Compiled(with_ + sql, self.params, columns, self.sims, self.calls, q.explain)
+        return Compiled(self.with_clause() + sql, self.params, columns, self.sims, self.calls, q.explain)
 
     def finish_part(self, ctx: Ctx) -> tuple[str, str]:
         """FROM ... WHERE ... of the part, and settle its similarity candidates."""
         base = ("FROM " + " ".join(ctx.froms)) if ctx.froms else ""
         plain = [w for w, s in ctx.where if not s]
-        ctes = ("WITH RECURSIVE " + ",\n".join(f"{n} AS ({b})" for n, b in self.ctes) + "\n"
-                if self.ctes else "")
+        ctes = self.with_clause()
         for req in ctx.pending_sims:
             req.candidates_sql = (f"{ctes}SELECT DISTINCT {req.node_id_sql} AS node_id {base}"
                                   + (" WHERE " + " AND ".join(plain) if plain else ""))
@@ -249,17 +258,17 @@ class _Compiler:
             ctx.where.append((t.sql, t.sim))
 
     def patterns(self, ctx: Ctx, patterns: list[ast.Pattern]) -> None:
-        edges: list[tuple[str, str]] = []           # (edge CTE, alias) of single hops
+        edges: list[tuple[str, str, str]] = []      # (edge kind, end a, end b) of single hops
         for p in patterns:
             labels = self.infer_labels(ctx, p)
             nodes = [self.node(ctx, n, labels[i]) for i, n in enumerate(p.nodes)]
             for i, r in enumerate(p.rels):
                 self.rel(ctx, r, RELS[r.type], nodes[i], nodes[i + 1], edges)
-        for i, (c1, a1) in enumerate(edges):         # one edge is used once per MATCH
-            for c2, a2 in edges[i + 1:]:
-                if c1 == c2:
-                    ctx.where.append((f"NOT (({a1}.a = {a2}.a AND {a1}.b = {a2}.b) OR "
-                                      f"({a1}.a = {a2}.b AND {a1}.b = {a2}.a))", False))
+        for i, (k1, a1, b1) in enumerate(edges):     # one edge is used once per MATCH
+            for k2, a2, b2 in edges[i + 1:]:
+                if k1 == k2:
+                    ctx.where.append((f"NOT (({a1} = {a2} AND {b1} = {b2}) OR "
+                                      f"({a1} = {b2} AND {b1} = {a2}))", False))
 
     def infer_labels(self, ctx: Ctx, p: ast.Pattern) -> list[str]:
         labels: list[str | None] = []
@@ -362,13 +371,15 @@ class _Compiler:
             binding = RelVar(rel, {})
         elif r.variable:
             binding = self.var_length(ctx, r, rel, tail, head)
+        elif self.parent_link(ctx, rel, r, tail, head, edges):
+            binding = RelVar(rel, {})
         else:
             cte = self.edge_cte(rel, undirected=rel.undirected or r.direction == "-")
             alias = self.fresh("e")
             ctx.add_from(f"{cte} AS {alias}")
             a, b = (head, tail) if rel.inverse else (tail, head)
             ctx.where.append((f"{alias}.a = {a.id} AND {alias}.b = {b.id}", False))
-            edges.append((cte, alias))
+            edges.append((rel.edge_kinds[0], f"{alias}.a", f"{alias}.b"))
             binding = RelVar(rel, {p: (f"{alias}.{c}", t) for p, (c, t) in rel.props.items()})
         for prop, e in r.props.items():
             if prop not in binding.cols:
@@ -381,6 +392,22 @@ class _Compiler:
                 raise self.err(f"variable {r.var} is already bound", r.pos)
             ctx.scope[r.var] = binding
 
+    def parent_link(self, ctx: Ctx, rel: RelType, r: ast.RelPattern, tail: NodeVar,
+                    head: NodeVar, edges: list) -> bool:
+        """A hierarchy hop between two known layers joins on the child's parent id, the
+        column the `contains` edges are derived from (what a person would write)."""
+        if rel.name not in ("CONTAINS", "IN"):
+            return False
+        parent, child = (head, tail) if rel.inverse else (tail, head)
+        if r.direction == "-" and (child.label.name, parent.label.name) in PARENT_COLUMN:
+            parent, child = child, parent
+        fk = PARENT_COLUMN.get((parent.label.name, child.label.name))
+        if fk is None:
+            return False
+        ctx.where.append((f"{child.cols[fk]} = {parent.id}", False))
+        edges.append(("contains", parent.id, child.id))
+        return True
+
     def edge_cte(self, rel: RelType, undirected: bool) -> str:
         kinds = ", ".join(f"'{k}'" for k in rel.edge_kinds)     # schema constants
         src = ("FROM store.edges WHERE scene_id = $scene AND version = $version AND kind IN "
@@ -389,7 +416,7 @@ class _Compiler:
         if undirected:
             body += f" UNION ALL SELECT dst, src, kind, length, cost, via_object {src}"
         name = f"_e_{rel.edge_kinds[0]}{'_u' if undirected else ''}"
-        return self.cte(name, body)
+        return self.cte(name, body, inline=True)
 
     def var_length(self, ctx: Ctx, r: ast.RelPattern, rel: RelType, tail: NodeVar,
                    head: NodeVar) -> RelVar:

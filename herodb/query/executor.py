@@ -40,9 +40,11 @@ def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
     compiled = compile_query(tree, params, text)
     if compiled.explain:
         return pa.table({"sql": pa.array([compiled.sql], pa.string())})
-    scene = _scene(db, tree, params)
-    bound = dict(compiled.params, scene=scene.scene_id, version=scene.version)
+    name, version = _scene_ref(tree, params)
     cur = db.cursor()
+    scene_id, version = _scene_key(cur, name, version) or _full(db, name, version)
+    bound = dict(compiled.params, scene=scene_id, version=version)
+    scene = db.scene(name, version) if compiled.calls or compiled.sims else None
     try:
         for call in compiled.calls:
             cur.register(call.table, _call(scene, call))
@@ -67,10 +69,29 @@ def _check_params(params: dict[str, Any]) -> dict[str, Any]:
     return {k.lstrip("$"): v for k, v in params.items()}
 
 
-def _scene(db: "Database", tree: ast.Query, params: dict[str, Any]) -> "Scene":
-    name = _value(tree.scene, params, str, "USE SCENE takes a scene name")
-    version = _value(tree.version, params, int, "VERSION takes an integer")
-    return db.scene(name, version)
+def _scene_ref(tree: ast.Query, params: dict[str, Any]) -> tuple[str | None, int | None]:
+    return (_value(tree.scene, params, str, "USE SCENE takes a scene name"),
+            _value(tree.version, params, int, "VERSION takes an integer"))
+
+
+def _scene_key(cur, name: str | None, version: int | None) -> tuple[int, int] | None:
+    """(scene_id, version) of the named (or only) scene with cheap look-ups; None when that is
+    not one committed version (then Database.scene says why)."""
+    rows = cur.execute("SELECT scene_id, current_version FROM store.scenes WHERE ? IS NULL OR "
+                       "name = ?", [name, name]).fetchall()
+    if len(rows) != 1:
+        return None
+    sid, current = int(rows[0][0]), int(rows[0][1])
+    if version is None or version == current:          # the current version is committed
+        return sid, current
+    ok = cur.execute("SELECT count(*) FROM store.scene_versions WHERE scene_id = ? AND "
+                     "version = ? AND status = 'committed'", [sid, version]).fetchall()[0][0]
+    return (sid, version) if ok else None
+
+
+def _full(db: "Database", name: str | None, version: int | None) -> tuple[int, int]:
+    scene = db.scene(name, version)
+    return scene.scene_id, scene.version
 
 
 def _value(e: ast.Expr | None, params: dict, typ: type, message: str) -> Any:

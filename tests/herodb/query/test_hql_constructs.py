@@ -51,6 +51,19 @@ def test_contains_one_hop_matches_parent_ids(hql_db):
     same(hql_db, "MATCH (r:Room)<-[:IN]-(o) RETURN r.label, o.id", sql)     # o inferred
 
 
+def test_contains_between_open_labels_uses_the_edges(hql_db):
+    same(hql_db, "MATCH (a)-[:CONTAINS]->(b) RETURN a.id, b.id, b.layer",
+         "SELECT building_id, floor_id, 'floor' FROM floors UNION ALL "
+         "SELECT floor_id, room_id, 'room' FROM rooms UNION ALL "
+         "SELECT room_id, object_id, 'object' FROM objects")
+
+
+def test_a_hierarchy_edge_is_used_once_per_match(hql_db):
+    t = hql_db.query("MATCH (r:Room)-[:CONTAINS]->(o:Object)<-[:CONTAINS]-(r2:Room) "
+                     "RETURN count(*) AS n")
+    assert t["n"].to_pylist() == [0]
+
+
 def test_three_hop_hierarchy_with_aggregate(hql_db):
     same(hql_db, "MATCH (b:Building)-[:CONTAINS]->(f:Floor)-[:CONTAINS]->(r:Room)"
                  "-[:CONTAINS]->(o:Object) RETURN b.name, f.id, r.label, count(o) AS n",

@@ -87,3 +87,15 @@ def test_parse_is_pure_syntax():
     assert q.explain and q.scene.value == "house"
     rel = q.clauses[0].patterns[0].rels[0]
     assert (rel.min_hops, rel.max_hops, rel.variable) == (2, 2, True)
+
+
+def test_two_scenes_need_use_scene(tmp_path):
+    import herodb
+    from factories import small_house
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("a", small_house())
+        db.write_scene("b", small_house(n_extra_objects=3))
+        with pytest.raises(InvalidArgument, match="name a scene"):
+            db.query("MATCH (o:Object) RETURN count(*) AS n")
+        assert db.query("USE SCENE b MATCH (o:Object) RETURN count(*) AS n")["n"][0].as_py() \
+            == 7
