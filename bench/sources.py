@@ -11,7 +11,9 @@ once without keeping it, so it shows whether the reader holds more than a frame 
 
 Rendering: frames/s of `SyntheticSource.frame(i)` on a generated house at 640 x 480 (rays, one
 RaycastingScene.cast_rays, shading, depth, labels, instances) against the bare cast_rays call on
-the same rays. Peak memory as above (Open3D's own tensors are not seen by tracemalloc).
+the same rays, plus process CPU time per frame (all threads), which a busy shared machine
+disturbs less than wall time: with two idle cores, frames/s is at most about 2000 / CPU ms.
+Peak memory as above (Open3D's own tensors are not seen by tracemalloc).
 
 Each measurement is a function returning a dict; `main` runs them and prints the table.
 """
@@ -91,12 +93,16 @@ def rendering_synthetic(passes: int = 3, frames: int = 40, width: int = 640, hei
         return (src.renderer.scene.cast_rays(r) for r in rays)
 
     best = {"herodb": float("inf"), "raw": float("inf")}
+    cpu = {"herodb": float("inf"), "raw": float("inf")}
     for _ in range(passes):
         for name, fn in (("herodb", herodb), ("raw", raw)):
+            c0 = time.process_time()
             best[name] = min(best[name], _drain(fn)[1])
+            cpu[name] = min(cpu[name], time.process_time() - c0)
     return {"frames": frames, "width": width, "height": height, "scan_frames": len(src),
             "triangles": src.renderer._miss, "herodb_fps": frames / best["herodb"],
-            "raw_fps": frames / best["raw"], "herodb_peak_mb": _peak_mb(herodb),
+            "raw_fps": frames / best["raw"], "herodb_cpu_ms": 1000 * cpu["herodb"] / frames,
+            "raw_cpu_ms": 1000 * cpu["raw"] / frames, "herodb_peak_mb": _peak_mb(herodb),
             "raw_peak_mb": _peak_mb(raw)}
 
 
@@ -127,9 +133,11 @@ def _print_rendering(args) -> None:
     print(f"synthetic house (seed 0, 7 rooms, {g['triangles']} triangles), {g['frames']} of its "
           f"{g['scan_frames']} scan frames at {g['width']} x {g['height']}, best of {args.passes} passes, "
           f"{len(os.sched_getaffinity(0))} cores")
-    print(f"  {'':28s} {'frames/s':>9s} {'peak MiB':>9s}")
-    print(f"  {'SyntheticSource.frame(i)':28s} {g['herodb_fps']:9.1f} {g['herodb_peak_mb']:9.1f}")
-    print(f"  {'baseline: bare cast_rays':28s} {g['raw_fps']:9.1f} {g['raw_peak_mb']:9.1f}")
+    print(f"  {'':28s} {'frames/s':>9s} {'CPU ms/frame':>12s} {'peak MiB':>9s}")
+    print(f"  {'SyntheticSource.frame(i)':28s} {g['herodb_fps']:9.1f} {g['herodb_cpu_ms']:12.1f} "
+          f"{g['herodb_peak_mb']:9.1f}")
+    print(f"  {'baseline: bare cast_rays':28s} {g['raw_fps']:9.1f} {g['raw_cpu_ms']:12.1f} "
+          f"{g['raw_peak_mb']:9.1f}")
     print(f"  ratio renderer / baseline: {g['herodb_fps'] / g['raw_fps']:.2f}x throughput; "
           f"load average {os.getloadavg()[0]:.1f} while measuring")
 

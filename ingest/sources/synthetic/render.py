@@ -127,7 +127,7 @@ class Renderer:
         h, w = self.height, self.width
         t = hit["t_hit"].numpy()
         valid = np.isfinite(t)
-        prim = np.where(valid, hit["primitive_ids"].numpy(), self._miss)
+        prim = np.minimum(hit["primitive_ids"].numpy(), self._miss)   # a miss is INVALID_ID = 2^32 - 1
         view = np.asarray(pose, np.float32)[:3, 2]
         shade = 0.35 + 0.4 * np.abs(self._normals @ _LIGHT.astype(np.float32)) + 0.25 * np.abs(self._normals @ view)
         table = np.zeros((self._miss + 1, 3), np.uint8)
