@@ -29,9 +29,6 @@ from skimage.morphology import medial_axis
 from .errors import PlannerInputError
 from .navgraph import NavGraph
 
-_OFFSETS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
-
-
 def _check(navigable: np.ndarray, resolution: float, origin: tuple[float, float]) -> np.ndarray:
     mask = np.asarray(navigable)
     if mask.ndim != 2:
@@ -55,18 +52,22 @@ def skeleton(navigable: np.ndarray) -> np.ndarray:
 
 
 def _pixel_graph(skel: np.ndarray) -> nx.Graph:
-    """8-connected skeleton pixels, without the diagonal shortcuts that make 3-cycles."""
+    """8-connected skeleton pixels (r, c), without the diagonal shortcuts that make 3-cycles
+    (a diagonal step is dropped where a 4-connected route around it exists)."""
+    h, w = skel.shape
+    p = np.pad(skel, 1)
+
+    def shifted(dr: int, dc: int) -> np.ndarray:
+        return p[1 + dr:1 + dr + h, 1 + dc:1 + dc + w]
     g = nx.Graph()
-    pix = set(map(tuple, np.argwhere(skel).tolist()))
-    g.add_nodes_from(pix)
-    for r, c in pix:
-        for dr, dc in _OFFSETS:
-            q = (r + dr, c + dc)
-            if q not in pix:
-                continue
-            if dr and dc and ((r + dr, c) in pix or (r, c + dc) in pix):
-                continue   # the 4-connected route exists
-            g.add_edge((r, c), q)
+    rr, cc = np.nonzero(skel)
+    g.add_nodes_from(zip(rr.tolist(), cc.tolist()))
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        pair = skel & shifted(dr, dc)
+        if dr and dc:
+            pair &= ~(shifted(dr, 0) | shifted(0, dc))
+        r, c = np.nonzero(pair)
+        g.add_edges_from(zip(zip(r.tolist(), c.tolist()), zip((r + dr).tolist(), (c + dc).tolist())))
     return g
 
 

@@ -60,7 +60,7 @@ def test_spacing_and_raster_convention():
     # a little towards a corner (what is left of the pruned corner ridges)
     # (an even width puts the ridge on one of the two middle rows: half a cell off)
     assert np.median(g.xyz[:, 1]) == pytest.approx(-3.0 + 10 * RES, abs=RES / 2 + 1e-9)
-    assert np.ptp(g.xyz[:, 1]) < 0.2
+    assert np.all(np.abs(g.xyz[:, 1] - (-2.5)) <= 0.15)
     steps = g.edge_length
     assert 0.4 <= np.median(steps) <= 0.6
     xmin = g.xyz[:, 0].min()
