@@ -58,6 +58,7 @@ class ObjectConfig(SuperpointConfig):
     wall_min_height: float = 1.5      # metres; taller planar vertical superpoints are walls
     wall_min_length: float = 1.0      # metres of horizontal extent for a wall
     wall_top_gap: float = 0.25        # metres; a wall's top is this close to the scan's top nearby
+    ceiling_min_height: float = 2.1   # metres over the floor of planes taken for (partial) ceiling
     min_points: int = 50              # smaller segments are dropped
     views_per_object: int = 10        # views kept (and encoded) per object (paper)
     crop_scales: int = 5              # global context: scale steps (paper)
@@ -204,7 +205,8 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     `level_coverage` of the cloud's BEV footprint (counted in BEV cells, so sparse sampling of
     flat areas does not matter), and planar vertical ones taller than `wall_min_height`, longer
     than `wall_min_length`, whose top reaches the top of the scan around them (`wall_top_gap`;
-    a wardrobe front has the wall rising behind it)."""
+    a wardrobe front has the wall rising behind it), and, for partly scanned ceilings, planar
+    near-horizontal ones with nothing above them `ceiling_min_height` over the floor."""
     xyz, lab = sps.voxel_xyz, sps.voxel_labels
     n = sps.count
     cnt = np.bincount(lab, minlength=n).astype(np.float64)
@@ -240,7 +242,11 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     reach = np.full(n, -np.inf)
     np.maximum.at(reach, lab, local_top)
     wall = tall & (hi[:, 2] >= reach - cfg.wall_top_gap)
-    return level | wall
+    # partly scanned ceilings: horizontal-ish planes with nothing above, high over the floor
+    floor_z = mean[level, 2].min() if level.any() else xyz[:, 2].min()
+    ceiling = planar & (np.abs(normal[:, 2]) > 0.8) & (hi[:, 2] >= reach - cfg.wall_top_gap) & \
+        (mean[:, 2] >= floor_z + cfg.ceiling_min_height)
+    return level | wall | ceiling
 
 
 # --- affinities ----------------------------------------------------------------------------
