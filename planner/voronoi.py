@@ -97,7 +97,8 @@ def _branches(pg: nx.Graph) -> nx.MultiGraph:
     used: set[tuple] = set()
     for p, k in cluster.items():
         for q in pg.neighbors(p):
-            if (p, q) in used or cluster.get(q) == k and q != p and p in junction and q in junction:
+            inside_cluster = p in junction and q in junction and cluster[q] == k
+            if inside_cluster or (p, q) in used:
                 continue
             path, prev, cur = [rep[k], p] if p != rep[k] else [p], p, q
             used.add((p, q))
