@@ -9,12 +9,15 @@ measured in the same run.
   100k nodes (jittered grids with random walls and diagonals). Per-query p50/p99 and the ratio
   networkx / planner (> 1: planner faster). Search structures are built once per graph (their
   build time is reported apart), as the server keeps them per scene.
-- K-shell: `planner.kshell.hero_kshell_factor` (peeling + factor) against networkx `core_number`.
+- K-shell: `planner.kshell.hero_kshell_factor` (peeling + factor) and `kshell` against networkx
+  `core_number` (best of 3 runs below 90k nodes; on an nx.Graph input the time includes the
+  conversion to CSR).
 - OMPL: `planner.refine_path` time per path on generated rooms with random boxes.
 """
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
 import time
@@ -36,6 +39,12 @@ def timed(fn, *args, **kwargs) -> tuple[float, object]:
     t = time.perf_counter()
     out = fn(*args, **kwargs)
     return time.perf_counter() - t, out
+
+
+def best_of(k: int, fn, *args) -> tuple[float, object]:
+    """Fastest of k runs (whole-graph computations; the machine is shared)."""
+    runs = [timed(fn, *args) for _ in range(k)]
+    return min(r[0] for r in runs), runs[0][1]
 
 
 def pct(x: list[float], q: float) -> float:
@@ -121,9 +130,10 @@ def kshell_rows(graphs: dict[str, NavGraph]) -> list[dict]:
     extra = {"barabasi-albert 100k (m=3)": nx.barabasi_albert_graph(100_000, 3, seed=0)}
     for name, g in list(graphs.items()) + list(extra.items()):
         h = g.to_networkx() if isinstance(g, NavGraph) else g
-        t_nx, core = timed(nx.core_number, h)
-        t_pl, factor = timed(hero_kshell_factor, g)
-        t_ks, (coreness, _) = timed(kshell, g)
+        reps = 1 if h.number_of_nodes() >= 90_000 else 3
+        t_nx, core = best_of(reps, nx.core_number, h)
+        t_pl, _ = best_of(reps, hero_kshell_factor, g)
+        t_ks, (coreness, _) = best_of(reps, kshell, g)
         nodes = list(h.nodes)
         assert coreness.tolist() == [core[v] for v in nodes]
         rows.append({"graph": name, "nodes": h.number_of_nodes(), "edges": h.number_of_edges(),
@@ -163,6 +173,7 @@ def table(rows: list[dict]) -> str:
 
 
 def main() -> None:
+    gc.disable()   # no collector pauses inside the timed calls; memory is small here
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer queries, no 100k graph")
     args = ap.parse_args()
