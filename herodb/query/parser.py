@@ -15,13 +15,13 @@ from herodb.query import ast
 MAX_QUERY_CHARS = 100_000
 _ESCAPES = {"n": "\n", "t": "\t", "r": "\r", "b": "\b", "f": "\f", "0": "\0"}
 # readable names of the grammar's terminals, for "expected ..." messages
-_TERMINALS = {"LPAR": "(", "RPAR": ")", "LSQB": "[", "RSQB": "]", "LBRACE": "{", "RBRACE": "}",
-              "COMMA": ",", "COLON": ":", "DOT": ".", "MINUS": "-", "PLUS": "+", "STAR": "*",
-              "NAME": "a name", "STRING": "a string", "INT": "an integer", "FLOAT": "a number",
-              "PARAM": "a $parameter", "COMP_OP": "a comparison", "ADD_OP": "+ or -",
-              "MUL_OP": "* / %", "LARROW": "<", "RARROW": ">", "RANGE": "..",
-              "SORT_DIR": "ASC or DESC", "DISTINCT": "DISTINCT", "OPTIONAL": "OPTIONAL",
-              "$END": "end of query"}
+_TERMINALS = {"LPAR": "'('", "RPAR": "')'", "LSQB": "'['", "RSQB": "']'", "LBRACE": "'{'",
+              "RBRACE": "'}'", "COMMA": "','", "COLON": "':'", "DOT": "'.'", "MINUS": "'-'",
+              "PLUS": "'+'", "STAR": "'*'", "NAME": "a name", "STRING": "a string",
+              "INT": "an integer", "FLOAT": "a number", "PARAM": "a $parameter",
+              "COMP_OP": "a comparison", "ADD_OP": "'+' or '-'", "MUL_OP": "'*', '/' or '%'",
+              "LARROW": "'<'", "RARROW": "'>'", "RANGE": "'..'", "SORT_DIR": "ASC or DESC",
+              "DISTINCT": "DISTINCT", "OPTIONAL": "OPTIONAL", "$END": "the end of the query"}
 
 
 @functools.cache
@@ -68,12 +68,18 @@ def _syntax_error(text: str, exc: UnexpectedInput) -> QueryError:
     expected = sorted(_expected(exc))
     msg = f"syntax error: unexpected {found}"
     if expected:
-        msg += "; expected " + ", ".join(expected[:12]) + (" ..." if len(expected) > 12 else "")
+        msg += "; expected " + ", ".join(expected[:16]) + (" ..." if len(expected) > 16 else "")
     return QueryError(msg, line=line, column=column, snippet=caret(text, line, column))
 
 
 def _expected(exc: UnexpectedInput) -> set[str]:
     names = getattr(exc, "expected", None) or getattr(exc, "allowed", None) or set()
+    parser = getattr(exc, "interactive_parser", None)
+    if parser is not None:                  # exact: the terminals the parser would shift
+        try:
+            names = parser.accepts() or names
+        except UnexpectedInput:
+            pass
     out = set()
     for n in names:
         if n in _TERMINALS:
@@ -273,11 +279,8 @@ class _Build(Transformer):
         return (lo_v if lo_v is not None else 1, int(hi) if hi is not None else None)
 
     # -- expressions ------------------------------------------------------------------------
-    def _fold(self, meta, children, ops: bool):
-        if len(children) == 1:
-            return children[0]
-        if not ops:                             # AND / OR chains: the keywords are dropped
-            raise AssertionError("unreachable")
+    def arith(self, meta, children):
+        """operand (operator operand)*, left to right."""
         out = children[0]
         for op, right in zip(children[1::2], children[2::2]):
             out = ast.Binary(str(op), out, right, pos=self._pos(meta))
@@ -306,9 +309,6 @@ class _Build(Transformer):
                             pos=self._pos(meta))
                  for left, op, right in zip(children[0::2], children[1::2], children[2::2])]
         return self._chain("AND", meta, parts)
-
-    def arith(self, meta, children):
-        return self._fold(meta, children, ops=True)
 
     def neg(self, meta, children):
         return ast.Unary("-", children[0], pos=self._pos(meta))
