@@ -7,11 +7,13 @@ multi-scale crops, optional image embedding, oracle label by point majority).
 Affinities: with views (posed RGB-D sources), the paper's joint-visibility-weighted cosine of two
 superpoints' distributions over each co-visible view's 2D instance masks; without views
 (point-cloud sources), a geometric affinity from normal angle, convexity and colour distance over
-the superpoints' touching voxels. `stats["affinity"]` records which was used.
+the superpoints' touching voxels. With the weights-free masks (faces of one object often get
+different masks) the view affinity is max'ed with the geometric one (`geometric_support`).
+`stats["affinity"]` records which was used.
 
-Floor, walls and ceiling are removed before merging by geometry alone (large planar horizontal
-superpoints at a height level covering much of the footprint; tall planar vertical ones), never
-by labels. Source labels (oracle setting) only name the built objects.
+Floor, walls and ceiling are removed before merging by geometry alone (planar horizontal
+superpoints at a height level covering much of the footprint; tall planar vertical ones reaching
+the top of the scan; high planes with nothing above), never by labels. Source labels (oracle setting) only name the built objects.
 
 Pipeline note: `ObjectConfig` is flat (scalars only, superpoint parameters inherited from
 `SuperpointConfig`) so that it can be nested as `IngestConfig.objects` in `ingest/config.py` and
@@ -30,7 +32,6 @@ from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from herodb.errors import InvalidArgument
 from ingest.masks import GraphMaskProvider, MaskProvider
 from ingest.superpoints import SuperpointConfig, Superpoints, compute_superpoints
 
@@ -314,6 +315,9 @@ class ViewAffinity:
             views = [views[i] for i in np.linspace(0, len(views) - 1, cfg.mask_views).round()
                      .astype(int)]
         for k, view in enumerate(views):
+            report("masks", (k + 1) / len(views))
+            if not len(view.point_idx):
+                continue
             ids = provider.masks(view.color, view.depth).ravel()[view.pixel]
             s = sps.labels[view.point_idx]
             on = ids > 0
@@ -323,7 +327,6 @@ class ViewAffinity:
             total = np.maximum(np.bincount(sps.labels[_in_frustum(cloud.xyz, view)],
                                            minlength=n), visible)
             self._views.append((counts, visible, total))
-            report("masks", (k + 1) / len(views))
 
     def __call__(self, edges: np.ndarray, member: sp.csr_matrix) -> np.ndarray:
         total_c = np.zeros(len(edges))
@@ -476,7 +479,8 @@ def _crops(u: np.ndarray, v: np.ndarray, width: int, height: int, cfg: ObjectCon
     for step in range(cfg.crop_scales):
         f = 1 + cfg.crop_scale_ratio * step
         boxes.append((int(max(cu - hw * f, 0)), int(max(cv - hh * f, 0)),
-                      int(min(np.ceil(cu + hw * f), width)), int(min(np.ceil(cv + hh * f), height))))
+                      int(min(np.ceil(cu + hw * f), width)),
+                      int(min(np.ceil(cv + hh * f), height))))
     return boxes
 
 

@@ -69,7 +69,8 @@ def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConf
     where unknown, used to orient normals)."""
     xyz = np.asarray(xyz, dtype=np.float64)
     if xyz.ndim != 2 or xyz.shape[1] != 3 or len(xyz) == 0:
-        raise InvalidArgument(f"expected a non-empty N x 3 array, got shape {xyz.shape}", field="xyz")
+        raise InvalidArgument(f"expected a non-empty N x 3 array, got shape {xyz.shape}",
+                              field="xyz")
     if rgb.shape != xyz.shape:
         raise InvalidArgument(f"rgb shape {rgb.shape} does not match xyz {xyz.shape}", field="rgb")
     vox, voxel_of_point = _voxelise(xyz, config.voxel_size)

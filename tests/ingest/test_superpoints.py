@@ -38,7 +38,8 @@ def test_floor_is_one_superpoint_and_box_is_separate():
     floor = _plane(-1.0, 1.0, 0.0)
     box = _box_sides((-0.2, -0.2, 0.02), (0.2, 0.2, 0.4))
     xyz = np.concatenate([floor, box])
-    rgb = np.concatenate([np.full((len(floor), 3), 120), np.full((len(box), 3), 200)]).astype(np.uint8)
+    rgb = np.concatenate([np.full((len(floor), 3), 120), np.full((len(box), 3), 200)])
+    rgb = rgb.astype(np.uint8)
     sps = compute_superpoints(xyz, rgb, SuperpointConfig())
     floor_labels = sps.labels[:len(floor)]
     values, counts = np.unique(floor_labels, return_counts=True)
