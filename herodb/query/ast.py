@@ -11,6 +11,8 @@ class Pos:
     line: int | None = None
     column: int | None = None
     text: str = ""            # the source text of the construct
+    start: int = 0            # offsets of that text in the query
+    end: int = 0
 
 
 # -- expressions ----------------------------------------------------------------------------

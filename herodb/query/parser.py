@@ -129,7 +129,13 @@ class _Build(Transformer):
     def _pos(self, meta) -> ast.Pos:
         if getattr(meta, "empty", True):
             return ast.Pos()
-        return ast.Pos(meta.line, meta.column, self.text[meta.start_pos:meta.end_pos])
+        return ast.Pos(meta.line, meta.column, self.text[meta.start_pos:meta.end_pos],
+                       meta.start_pos, meta.end_pos)
+
+    def _span(self, left: ast.Expr, right: ast.Expr) -> ast.Pos:
+        """The position from the start of `left` to the end of `right`."""
+        a, b = left.pos, right.pos
+        return ast.Pos(a.line, a.column, self.text[a.start:b.end], a.start, b.end)
 
     # -- query ------------------------------------------------------------------------------
     def start(self, meta, children):
@@ -283,7 +289,7 @@ class _Build(Transformer):
         """operand (operator operand)*, left to right."""
         out = children[0]
         for op, right in zip(children[1::2], children[2::2]):
-            out = ast.Binary(str(op), out, right, pos=self._pos(meta))
+            out = ast.Binary(str(op), out, right, pos=self._span(out, right))
         return out
 
     def or_(self, meta, children):
@@ -295,7 +301,7 @@ class _Build(Transformer):
     def _chain(self, op, meta, children):
         out = children[0]
         for right in children[1:]:
-            out = ast.Binary(op, out, right, pos=self._pos(meta))
+            out = ast.Binary(op, out, right, pos=self._span(out, right))
         return out
 
     def not_(self, meta, children):
@@ -306,7 +312,7 @@ class _Build(Transformer):
             return children[0]
         # a < b < c means a < b AND b < c
         parts = [ast.Binary("<>" if str(op) == "!=" else str(op), left, right,
-                            pos=self._pos(meta))
+                            pos=self._span(left, right))
                  for left, op, right in zip(children[0::2], children[1::2], children[2::2])]
         return self._chain("AND", meta, parts)
 
