@@ -18,7 +18,7 @@ TEXTS = ["a wooden chair", "a double bed", "a fridge in the kitchen", "", "stair
 
 def images(n: int, seed: int = 0) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
-    sizes = [(240, 320), (224, 224), (100, 300), (480, 640)]
+    sizes = [(120, 160), (224, 224), (50, 150), (240, 320)]
     return [rng.integers(0, 256, size=(*sizes[i % 4], 3), dtype=np.uint8) for i in range(n)]
 
 
@@ -42,10 +42,14 @@ def test_shapes_and_unit_norm(clip: OpenClipEmbedder) -> None:
 
 
 def test_batching_does_not_change_results(clip: OpenClipEmbedder) -> None:
-    one = OpenClipEmbedder(MODEL, allow_random_init=True, seed=0, batch_size=1)
-    np.testing.assert_allclose(one.embed_text(TEXTS), clip.embed_text(TEXTS), atol=1e-5)
     pics = images(5, seed=1)
-    np.testing.assert_allclose(one.embed_images(pics), clip.embed_images(pics), atol=1e-5)
+    batched = clip.embed_text(TEXTS), clip.embed_images(pics)  # batches of 4 and 1
+    clip.batch_size = 1
+    try:
+        np.testing.assert_allclose(clip.embed_text(TEXTS), batched[0], atol=1e-5)
+        np.testing.assert_allclose(clip.embed_images(pics), batched[1], atol=1e-5)
+    finally:
+        clip.batch_size = 4
 
 
 def test_deterministic_per_seed(clip: OpenClipEmbedder) -> None:
