@@ -40,6 +40,7 @@ class FloorsConfig:
     peak_ratio: float = 0.3
     smooth: float = 0.03              # metres; Gaussian smoothing of the histogram (noisy/sloped floors)
     horizontal_only: bool = True      # histogram only points with near-vertical normals, when known
+    face_ratio: float = 0.3           # a slab's second face needs this share of its strongest peak
     slab_eps: float = 0.5             # DBSCAN eps (metres) grouping maxima of one slab
     min_floor_height: float = 1.8     # metres between a floor and its ceiling
     single_floor_ratio: float = 0.25  # one-floor scans: lowest maximum above this share is the floor

@@ -63,24 +63,31 @@ def _histogram(z: np.ndarray, cfg: FloorsConfig) -> tuple[np.ndarray, np.ndarray
     return gaussian_filter1d(hist.astype(np.float64), cfg.smooth / cfg.bin_size), edges[:-1] + cfg.bin_size / 2
 
 
-def _maxima(hist: np.ndarray, cfg: FloorsConfig, ratio: float) -> np.ndarray:
-    """Bins that are the maximum within +-peak_window and above `ratio` of the global maximum."""
-    window = 2 * int(round(cfg.peak_window / cfg.bin_size)) + 1
-    return (hist == maximum_filter1d(hist, window, mode="constant")) & \
+def _maxima(hist: np.ndarray, cfg: FloorsConfig, ratio: float, window: float | None = None) -> np.ndarray:
+    """Bins that are the maximum within +-window (default peak_window) and above `ratio` of the
+    global maximum."""
+    half = cfg.peak_window if window is None else window
+    size = 2 * int(round(half / cfg.bin_size)) + 1
+    return (hist == maximum_filter1d(hist, size, mode="constant")) & \
         (hist >= ratio * hist.max()) & (hist > 0)
 
 
 def _slabs(hist: np.ndarray, heights: np.ndarray, cfg: FloorsConfig) -> list[tuple[float, float]]:
-    """(lower, upper) heights of the horizontal slabs: the two densest maxima of each DBSCAN
-    group of strong histogram peaks (one maximum: lower = upper)."""
+    """(lower, upper) heights of the horizontal slabs: DBSCAN groups the strong maxima; within a
+    group's span the two densest fine-scale maxima are the slab's faces (the ceiling below and
+    the floor above, which the +-0.2 m window may have fused into one peak)."""
     idx = np.flatnonzero(_maxima(hist, cfg, cfg.peak_ratio))
     if len(idx) == 0:
         return []
+    fine = np.flatnonzero(_maxima(hist, cfg, 0.0, window=2 * cfg.smooth))
     groups = DBSCAN(eps=cfg.slab_eps, min_samples=1).fit_predict(heights[idx, None])
     slabs = []
     for g in np.unique(groups):
         members = idx[groups == g]
-        best = members[np.argsort(-hist[members])[:2]]
+        top = hist[members].max()
+        lo, hi = heights[members].min() - cfg.peak_window, heights[members].max() + cfg.peak_window
+        faces = fine[(heights[fine] >= lo) & (heights[fine] <= hi) & (hist[fine] >= cfg.face_ratio * top)]
+        best = faces[np.argsort(-hist[faces])[:2]] if len(faces) else members[:1]
         slabs.append((float(heights[best].min()), float(heights[best].max())))
     return sorted(slabs)
 

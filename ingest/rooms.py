@@ -303,3 +303,30 @@ def caption(labels: list[str], kind: str | None) -> str | None:
 
 def _article(noun: str) -> str:
     return "an" if noun[0] in "aeiou" else "a"
+
+
+# --- evaluation -------------------------------------------------------------------------------
+
+def match_rooms(predicted: list[list[list[float]]], truth: list[list[list[float]]],
+                resolution: float = 0.05) -> np.ndarray:
+    """BEV IoU of each ground-truth polygon with its Hungarian-matched predicted polygon (0 when
+    unmatched); polygons are [[x, y], ...] in one floor's coordinates."""
+    from scipy.optimize import linear_sum_assignment
+    from skimage.draw import polygon as fill
+
+    every = np.concatenate([np.asarray(p, float) for p in predicted + truth])
+    grid = BevGrid.around(every, resolution, margin=resolution)
+
+    def raster(poly) -> np.ndarray:
+        p = (np.asarray(poly, float) - grid.origin) / resolution
+        mask = np.zeros(grid.shape, bool)
+        mask[fill(p[:, 1], p[:, 0], grid.shape)] = True
+        return mask
+
+    pred, gt = [raster(p) for p in predicted], [raster(p) for p in truth]
+    iou = np.array([[(a & b).sum() / max(1, (a | b).sum()) for b in pred] for a in gt]).reshape(len(gt), len(pred))
+    out = np.zeros(len(gt))
+    if iou.size:
+        rows, cols = linear_sum_assignment(-iou)
+        out[rows] = iou[rows, cols]
+    return out

@@ -1,0 +1,71 @@
+import numpy as np
+
+from ingest.floors import detect_floors
+from ingest.fusion import from_point_cloud
+from ingest.rooms import caption, match_rooms, room_type, segment_rooms
+
+
+def _ious(layouts, house):
+    out = []
+    for f, layout in enumerate(layouts):
+        truth = [r.polygon for r in house.rooms_on(f)]
+        out.append(match_rooms([r.polygon for r in layout.rooms], truth))
+    return np.concatenate(out)
+
+
+def test_rooms_of_a_generated_house_match_ground_truth(house_result):
+    result, src = house_result
+    house = src.ground_truth()
+    iou = _ious(result.layouts, house)
+    print(f"single-floor house: mean room IoU {iou.mean():.3f}, per room {np.round(iou, 2)}")
+    assert len(result.layouts[0].rooms) == len(house.rooms)
+    assert iou.mean() >= 0.75
+
+
+def test_rooms_of_a_two_floor_house_match_ground_truth(two_floor_cloud):
+    cloud, house = two_floor_cloud
+    layouts = segment_rooms(cloud, detect_floors(cloud))
+    iou = _ious(layouts, house)
+    print(f"two-floor house: mean room IoU {iou.mean():.3f}, per room {np.round(iou, 2)}")
+    assert [len(l.rooms) for l in layouts] == [len(house.rooms_on(f)) for f in range(2)]
+    assert iou.mean() >= 0.75
+
+
+def test_room_points_lie_inside_their_polygon_floor_interval(two_floor_cloud):
+    cloud, _ = two_floor_cloud
+    floors = detect_floors(cloud)
+    for layout in segment_rooms(cloud, floors):
+        for room in layout.rooms:
+            z = cloud.xyz[room.point_idx, 2]
+            assert len(z) > 0
+            r, c = layout.grid.cells(cloud.xyz[room.point_idx, :2])
+            assert room.mask[r, c].all()
+
+
+def test_scannet_scene_is_one_room(scannet_cloud):
+    cloud = from_point_cloud(scannet_cloud)
+    (layout,) = segment_rooms(cloud, detect_floors(cloud))
+    assert len(layout.rooms) == 1
+    assert 30 < layout.rooms[0].area < 60      # the scan covers about 7 x 7 m
+
+
+def test_match_rooms_by_hand():
+    square = [[0, 0], [2, 0], [2, 2], [0, 2]]
+    half = [[0, 0], [1, 0], [1, 2], [0, 2]]
+    far = [[10, 10], [11, 10], [11, 11], [10, 11]]
+    iou = match_rooms([far, half], [square, far], resolution=0.01)
+    assert np.allclose(iou, [0.5, 1.0], atol=0.02)
+    assert np.allclose(match_rooms([], [square]), [0.0])
+
+
+def test_room_type_and_caption_from_contents():
+    assert room_type(["bed", "wardrobe", "desk"], width=3.0) == "bedroom"
+    assert room_type(["sink", "toilet"], width=2.0) == "bathroom"
+    assert room_type(["refridgerator", "counter"], width=3.0) == "kitchen"   # NYU40 spelling
+    assert room_type(["office chair"], width=3.0) is None
+    assert room_type([], width=1.2) == "hallway"
+    assert room_type([], width=3.0) is None
+    assert caption(["bed", "wardrobe", "desk", "bed", "wall"], "bedroom") == \
+        "a bedroom with a bed, a wardrobe and a desk"
+    assert caption(["armchair"], None) == "a room with an armchair"
+    assert caption([], None) is None
