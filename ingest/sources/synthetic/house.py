@@ -86,7 +86,7 @@ def _draw(rng: np.random.Generator, seed: int, params: dict[str, Any], attempt: 
     stairs = plan_stairs(room_list, floors, hall, rng, t) if n_floors > 1 else []
     # how loopy the plan is: non-blocking needs detours, blocking needs bridges, mixed both;
     # the later draws of a hard request push further
-    p_extra, p_double = {"non-blocking": (min(0.9, 0.35 + 0.05 * attempt), min(1.0, 0.5 + 0.05 * attempt)),
+    p_extra, p_double = {"non-blocking": (min(0.9, 0.6 + 0.05 * attempt), min(1.0, 0.25 + 0.05 * attempt)),
                          "blocking": (0.2, 0.2),
                          "mixed": (0.15 + 0.1 * (attempt % 3), 0.8)}[mode]
     doors = plan_doors(rng, room_list, stairs, t, p_extra=p_extra, p_double=p_double)

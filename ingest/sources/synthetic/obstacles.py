@@ -29,6 +29,38 @@ def _graph(rooms: list[Room], doors: list[Door], stairs: list[Stair], without: s
     return g
 
 
+def detours(rooms: list[Room], doors: list[Door], stairs: list[Stair]) -> dict[int, float]:
+    """Per doorway, the shortest way round from one side to the other when it is shut
+    (metres, straight lines between doorway centres and stair ends within each room; inf for a
+    bridge). Obstacles prefer doorways with long detours: that is what makes a shortcut."""
+    g = nx.Graph()
+    ports: dict[int, list[tuple[object, tuple[float, float]]]] = {r.id: [] for r in rooms}
+    for d in doors:
+        a, b = d.rooms
+        g.add_edge(("door", d.id, a), ("door", d.id, b), weight=0.0)
+        ports[a].append((("door", d.id, a), d.center))
+        ports[b].append((("door", d.id, b), d.center))
+    for s in stairs:
+        lo, hi = ("stair", s.id, s.room_from), ("stair", s.id, s.room_to)
+        g.add_edge(lo, hi, weight=float(np.hypot(s.top[0] - s.bottom[0], s.top[2] - s.bottom[2])))
+        ports[s.room_from].append((lo, s.bottom[:2]))
+        ports[s.room_to].append((hi, s.top[:2]))
+    for items in ports.values():
+        for i, (u, pu) in enumerate(items):
+            for v, pv in items[i + 1:]:
+                g.add_edge(u, v, weight=float(np.hypot(pu[0] - pv[0], pu[1] - pv[1])))
+    out = {}
+    for d in doors:
+        a, b = ("door", d.id, d.rooms[0]), ("door", d.id, d.rooms[1])
+        g.remove_edge(a, b)
+        try:
+            out[d.id] = nx.dijkstra_path_length(g, a, b)
+        except nx.NetworkXNoPath:
+            out[d.id] = float("inf")
+        g.add_edge(a, b, weight=0.0)
+    return out
+
+
 def choose_doors(rng: np.random.Generator, rooms: list[Room], doors: list[Door], stairs: list[Stair],
                  mode: str, k: int, n_look: int, k_min: int | None = None,
                  look_min: int | None = None) -> tuple[dict[int, str], list[int]]:
@@ -38,13 +70,16 @@ def choose_doors(rng: np.random.Generator, rooms: list[Room], doors: list[Door],
     k_min = k if k_min is None else k_min
     look_min = n_look if look_min is None else look_min
     order = [doors[i].id for i in rng.permutation(len(doors))]
+    detour = detours(rooms, doors, stairs)
+    jitter = rng.uniform(0.7, 1.3, len(doors))
+    longest_detour_first = sorted(order, key=lambda d: -detour[d] * jitter[d] if np.isfinite(detour[d]) else 0.0)
 
     def connected(without: set[int]) -> bool:
         return nx.is_connected(_graph(rooms, doors, stairs, without))
 
-    def greedy(taken: set[int], n: int, keep: set[int]) -> list[int]:
+    def greedy(taken: set[int], n: int, keep: set[int], ranked: list[int] = order) -> list[int]:
         out: list[int] = []
-        for d in order:
+        for d in ranked:
             if len(out) == n:
                 break
             if d not in taken and d not in out and connected(keep | set(out) | {d}):
@@ -52,7 +87,7 @@ def choose_doors(rng: np.random.Generator, rooms: list[Room], doors: list[Door],
         return out
 
     if mode == "non-blocking":
-        shortcut = greedy(set(), k, set())
+        shortcut = greedy(set(), k, set(), longest_detour_first)
         if len(shortcut) < k_min:
             raise Retry("not enough doorways with a detour")
         look = greedy(set(shortcut), n_look, set(shortcut))
@@ -63,7 +98,7 @@ def choose_doors(rng: np.random.Generator, rooms: list[Room], doors: list[Door],
     if len(look) < look_min:
         raise Retry("no doorway to spare for a look-alike")
     n_short = 0 if mode == "blocking" else int(rng.integers(1, k))
-    shortcut = greedy(set(look), n_short, set(look))
+    shortcut = greedy(set(look), n_short, set(look), longest_detour_first)
     bridges = [d for d in order if d not in look and d not in shortcut and not connected(set(look) | {d})]
     n_block = min(k - len(shortcut), len(bridges))
     if len(shortcut) + n_block < k_min or (mode == "mixed" and not (shortcut and n_block)):
