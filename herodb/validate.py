@@ -258,6 +258,8 @@ def _hierarchy_edges(layers: dict[str, list]) -> list[tuple[int, int]]:
 def _edges(rows: list[Edge], ids: dict[str, set[int]], layers: dict[str, list]) -> pa.Table:
     c = _Checker("edges")
     nav, objects = ids["navnode"], ids["object"]
+    obstacle_of = {int(n.id): int(n.object_id) for n in layers["navnodes"]
+                   if n.kind == "interactive" and n.object_id is not None}
     every = set().union(*ids.values())
     src, dst, kind, length, cost, via = [], [], [], [], [], []
     for i, e in enumerate(rows):
@@ -272,7 +274,14 @@ def _edges(rows: list[Edge], ids: dict[str, set[int]], layers: dict[str, list]) 
         elif e.kind == "interacts":  # a nav edge whose passage moves `via_object`
             c.ref(i, "src", e.src, nav, "nav node")
             c.ref(i, "dst", e.dst, nav, "nav node")
-            c.ref(i, "via_object", e.via_object, objects, "object")
+            moved = {obstacle_of[n] for n in (int(e.src), int(e.dst)) if n in obstacle_of}
+            if not moved:
+                c.fail(i, "kind", "an interacts edge must touch an interactive nav node")
+            if e.via_object is None and len(moved) == 1:
+                e = dataclasses.replace(e, via_object=moved.pop())
+            elif e.via_object is not None and int(e.via_object) not in moved:
+                c.fail(i, "via_object", f"{e.via_object} is not the obstacle of either end "
+                                        f"({sorted(moved)})")
         elif e.kind == "adjacent":
             c.ref(i, "src", e.src, ids["room"], "room")
             c.ref(i, "dst", e.dst, ids["room"], "room")

@@ -122,3 +122,23 @@ def test_arrow_layer_accepted_and_unknown_columns_named(tmp_path):
 def test_bad_scene_name(db):
     with pytest.raises(herodb.errors.InvalidArgument, match="scene name"):
         db.write_scene("  ", small_house())
+
+
+def test_interacts_edge_derives_its_obstacle(tmp_path):
+    g = small_house()
+    for e in g.edges:
+        if e.kind == "interacts":
+            e.via_object = None
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", g)
+        vias = db.sql("SELECT DISTINCT via_object FROM edges WHERE kind = 'interacts'")
+        assert vias["via_object"].to_pylist() == [23]
+
+
+def test_interacts_edge_must_touch_an_interactive_node(db):
+    g = small_house()
+    g.edges[0].kind = "interacts"          # 30-31, two free nodes
+    _assert_refused(db, g, "table edges", "row 0", "must touch an interactive nav node")
+    g = small_house()
+    g.edges[-2].via_object = 20            # the refrigerator is not that node's obstacle
+    _assert_refused(db, g, "'via_object'", "not the obstacle")
