@@ -316,3 +316,18 @@ def test_similarity_after_with(hql_db):
 def test_similarity_of_nodes_without_vectors_is_null(hql_db):
     got = rows(hql_db.query("MATCH (n:NavNode {id: 30}) RETURN similarity(n, 'kitchen')"))
     assert got == [(None,)]
+
+
+def test_leading_optional_match_gives_one_null_row(hql_db):
+    assert rows(hql_db.query("OPTIONAL MATCH (o:Object {label: 'unicorn'}) RETURN o.id")) \
+        == [(None,)]
+    same(hql_db, "OPTIONAL MATCH (o:Object {label: 'bed'}) RETURN o.id",
+         "SELECT object_id FROM objects WHERE label = 'bed'")
+
+
+def test_with_distinct_then_aggregate(hql_db):
+    same(hql_db, "MATCH (o:Object) WITH DISTINCT o.label AS l RETURN count(l) AS n",
+         "SELECT count(DISTINCT label) FROM objects")
+    same(hql_db, "MATCH (o:Object) WITH o.room_id AS room, count(*) AS n "
+                 "RETURN max(n) AS most, sum(n) AS total",
+         "SELECT max(n), sum(n) FROM (SELECT room_id, count(*) n FROM objects GROUP BY 1)")
