@@ -59,6 +59,7 @@ class NodeVar:
 class RelVar:
     rel: RelType
     cols: dict[str, tuple[str, str]]     # property -> (SQL, type)
+    ident: str                           # SQL that is null exactly when it did not match
 
 
 @dataclass
@@ -189,12 +190,13 @@ class _Compiler:
             if isinstance(c, ast.Match):
                 self.match(ctx, c)
             elif isinstance(c, ast.Call):
-                self.call(ctx, c, standalone=c is last)
+                self.call(ctx, c)
             elif c.final:
                 sql, columns = self.projection(ctx, c)
             else:
                 ctx = self.with_(ctx, c)
-        return Compiled(self.with_clause() + sql, self.params, columns, self.sims, self.calls, q.explain)
+        return Compiled(self.with_clause() + sql, self.params, columns, self.sims, self.calls,
+                        q.explain)
 
     def finish_part(self, ctx: Ctx) -> tuple[str, str]:
         """FROM ... WHERE ... of the part, and settle its similarity candidates."""
@@ -234,12 +236,13 @@ class _Compiler:
                     new[prop] = f"{alias}.{col}"
                 rebound[name] = NodeVar(b.label, new)
             elif isinstance(b, RelVar):
-                new_r = {}
+                new_r, ident = {}, f"{name_col(len(cols))}_ident"
+                cols.append(f"{b.ident} AS {ident}")
                 for prop, (sql, typ) in b.cols.items():
                     col = f"{name_col(len(cols))}_{prop}"
                     cols.append(f"{sql} AS {col}")
                     new_r[prop] = (f"{alias}.{col}", typ)
-                rebound[name] = RelVar(b.rel, new_r)
+                rebound[name] = RelVar(b.rel, new_r, f"{alias}.{ident}")
         base = ("FROM " + " ".join(sub.froms)) if sub.froms else ""
         where = " AND ".join(f"({w})" for w, _ in sub.where)
         select = ", ".join(cols) or "1 AS hit"
@@ -368,11 +371,11 @@ class _Compiler:
             if tail.label.name != "NavNode":
                 tail, head = head, tail
             ctx.where.append((f"{tail.cols['object_id']} = {head.id}", False))
-            binding = RelVar(rel, {})
+            binding = RelVar(rel, {}, tail.id)
         elif r.variable:
             binding = self.var_length(ctx, r, rel, tail, head)
         elif self.parent_link(ctx, rel, r, tail, head, edges):
-            binding = RelVar(rel, {})
+            binding = RelVar(rel, {}, edges[-1][2])
         else:
             cte = self.edge_cte(rel, undirected=rel.undirected or r.direction == "-")
             alias = self.fresh("e")
@@ -380,7 +383,8 @@ class _Compiler:
             a, b = (head, tail) if rel.inverse else (tail, head)
             ctx.where.append((f"{alias}.a = {a.id} AND {alias}.b = {b.id}", False))
             edges.append((rel.edge_kinds[0], f"{alias}.a", f"{alias}.b"))
-            binding = RelVar(rel, {p: (f"{alias}.{c}", t) for p, (c, t) in rel.props.items()})
+            binding = RelVar(rel, {p: (f"{alias}.{c}", t) for p, (c, t) in rel.props.items()},
+                             f"{alias}.a")
         for prop, e in r.props.items():
             if prop not in binding.cols:
                 raise self.err(f"{rel.name} has no property {prop!r}" +
@@ -449,10 +453,10 @@ class _Compiler:
         ctx.add_from(f"{reach} AS {alias}")
         ctx.where.append((f"{alias}.s = {tail.id} AND {alias}.n = {head.id} AND "
                           f"{alias}.hops >= {lo_p}", False))
-        return RelVar(rel, {"hops": (f"{alias}.hops", "int")})
+        return RelVar(rel, {"hops": (f"{alias}.hops", "int")}, f"{alias}.hops")
 
     # -- CALL -------------------------------------------------------------------------------
-    def call(self, ctx: Ctx, c: ast.Call, standalone: bool) -> None:
+    def call(self, ctx: Ctx, c: ast.Call) -> None:
         if c.name.lower() not in PROCEDURES:
             raise self.err(f"unknown procedure {c.name!r}" + suggest(c.name, list(PROCEDURES)),
                            c.pos)
@@ -524,11 +528,12 @@ class _Compiler:
                                        seed=f"SELECT DISTINCT {new['id']} FROM {name}")
             elif isinstance(t.ref, RelVar):
                 new_r = {}
+                cols.append((t.ref.ident, f"{name_col(i)}_ident"))
                 for prop, (sql, typ) in t.ref.cols.items():
                     col = f"{name_col(i)}_{prop}"
                     cols.append((sql, col))
                     new_r[prop] = (f"{name}.{col}", typ)
-                scope[alias] = RelVar(t.ref.rel, new_r)
+                scope[alias] = RelVar(t.ref.rel, new_r, f"{name}.{name_col(i)}_ident")
             else:
                 col = name_col(i)
                 cols.append((t.sql, col))
@@ -562,7 +567,8 @@ class _Compiler:
         if isinstance(t.ref, RelVar):
             fields = ", ".join(f"{k} := {v}" for k, (v, _) in t.ref.cols.items())
             typ = self.bind(t.ref.rel.name)
-            return f"struct_pack(type := {typ}{', ' + fields if fields else ''})"
+            return (f"CASE WHEN {t.ref.ident} IS NULL THEN NULL ELSE "
+                    f"struct_pack(type := {typ}{', ' + fields if fields else ''}) END")
         return t.sql
 
     def select(self, ctx: Ctx, p: ast.Projection, items: list[tuple[str, T]],
@@ -661,8 +667,7 @@ class _Compiler:
         if isinstance(b, NodeVar):
             return T(b.id, "node", ref=b)
         if isinstance(b, RelVar):
-            first = next(iter(b.cols.values()), ("NULL", "null"))
-            return T(first[0], "rel", ref=b)
+            return T(b.ident, "rel", ref=b)
         return T(b.sql, b.type)
 
     def x_prop(self, ctx: Ctx, e: ast.Prop) -> T:

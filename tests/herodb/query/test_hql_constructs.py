@@ -331,3 +331,15 @@ def test_with_distinct_then_aggregate(hql_db):
     same(hql_db, "MATCH (o:Object) WITH o.room_id AS room, count(*) AS n "
                  "RETURN max(n) AS most, sum(n) AS total",
          "SELECT max(n), sum(n) FROM (SELECT room_id, count(*) n FROM objects GROUP BY 1)")
+
+
+def test_relationship_variables(hql_db):
+    same(hql_db, "MATCH (r:Room) OPTIONAL MATCH (r)-[c:CONTAINS]->(o:Object {label: 'bed'}) "
+                 "RETURN r.label, count(c) AS n",
+         "SELECT r.label, count(o.object_id) FROM rooms r LEFT JOIN objects o ON "
+         "o.room_id = r.room_id AND o.label = 'bed' GROUP BY r.label")
+    (row,) = hql_db.query("MATCH (n:NavNode {id: 50})-[p:PASSES]->(o) RETURN p").to_pylist()
+    assert row["p"] == {"type": "PASSES"}
+    got = rows(hql_db.query("MATCH (a:NavNode {id: 33})-[e:NAV]-(b:NavNode {id: 50}) "
+                            "WITH e RETURN e.kind, e.via_object"))
+    assert got == [("interacts", 23)]
