@@ -74,6 +74,7 @@ class NavNode:
     room_id: int | None = None
     object_id: int | None = None         # the obstacle an interactive node stands for
     clearance: float | None = None       # metres to the nearest occupied cell
+    name: str | None = None              # the source's own id (e.g. a Matterport viewpoint)
 
 
 @dataclass

@@ -29,7 +29,7 @@ TABLES: dict[str, str] = {
     "navnodes": """
         navnode_id BIGINT NOT NULL, floor_id BIGINT NOT NULL, room_id BIGINT,
         x DOUBLE NOT NULL, y DOUBLE NOT NULL, z DOUBLE NOT NULL, kind VARCHAR NOT NULL,
-        object_id BIGINT, clearance DOUBLE""",
+        object_id BIGINT, clearance DOUBLE, name VARCHAR""",
     "edges": """
         src BIGINT NOT NULL, dst BIGINT NOT NULL, kind VARCHAR NOT NULL, length DOUBLE,
         cost DOUBLE, via_object BIGINT""",

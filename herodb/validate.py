@@ -243,7 +243,8 @@ def _navnodes(rows: list[NavNode], ids: dict[str, set[int]]) -> pa.Table:
         "z": pa.array([float(n.z) for n in rows], pa.float64()),
         "kind": pa.array([n.kind for n in rows], pa.string()),
         "object_id": pa.array([n.object_id for n in rows], pa.int64()),
-        "clearance": pa.array([n.clearance for n in rows], pa.float64())})
+        "clearance": pa.array([n.clearance for n in rows], pa.float64()),
+        "name": pa.array([None if n.name is None else str(n.name) for n in rows], pa.string())})
 
 
 def _hierarchy_edges(layers: dict[str, list]) -> list[tuple[int, int]]:

@@ -19,7 +19,14 @@ def ingest(db, source, scene: str, format: str | None = None,
     """Ingest `source` (a path, or an opened source) into `db` as the next version of `scene`;
     returns the version. `config` is an IngestConfig, a {stage: {param: value}} dict or a TOML/JSON
     file. Nothing is written unless every stage succeeds."""
-    result = build(source, format=format, config=config, progress=progress)
+    from ingest.graph_source import is_graph_source, scene_from_nav_graph
+    from ingest.sources import open_source
+
+    if isinstance(source, (str, Path)):
+        source = open_source(source, format=format)
+    if is_graph_source(source):       # a navigation graph given as such: stored, not perceived
+        return db.write_scene(scene, scene_from_nav_graph(source))
+    result = build(source, config=config, progress=progress)
     return db.write_scene(scene, result.graph)
 
 
