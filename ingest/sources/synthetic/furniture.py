@@ -153,8 +153,8 @@ class _RoomFurnisher:
         w, d, h = self.size(label)
         cx, cy, _ = of.centroid
         ux, uy = round(math.cos(of.yaw)), round(math.sin(of.yaw))
-        half_depth = abs(ux) * (of.bbox_max[0] - of.bbox_min[0]) / 2 + abs(uy) * (of.bbox_max[1] - of.bbox_min[1]) / 2
-        off = half_depth + gap + d / 2
+        size_x, size_y = of.bbox_max[0] - of.bbox_min[0], of.bbox_max[1] - of.bbox_min[1]
+        off = (abs(ux) * size_x + abs(uy) * size_y) / 2 + gap + d / 2
         px, py = cx + ux * off, cy + uy * off
         hx, hy = (d / 2, w / 2) if ux else (w / 2, d / 2)
         return self.try_place(label, (px - hx, py - hy, px + hx, py + hy), h, of.yaw + math.pi)
@@ -179,7 +179,8 @@ class _RoomFurnisher:
         hx, hy = (w / 2, d / 2) if along_x else (d / 2, w / 2)
         for _ in range(10):
             px, py = cx + self.rng.uniform(-0.3, 0.3), cy + self.rng.uniform(-0.3, 0.3)
-            piece = self.try_place(label, (px - hx, py - hy, px + hx, py + hy), h, 0.0 if along_x else math.pi / 2)
+            piece = self.try_place(label, (px - hx, py - hy, px + hx, py + hy), h,
+                                   0.0 if along_x else math.pi / 2)
             if piece is not None:
                 return piece
         return None

@@ -81,11 +81,13 @@ def walkable(house: House, level: int, res: float = RESOLUTION) -> np.ndarray:
     for d in house.doors:
         if d.floor == level:
             (cx, cy), w = d.center, d.width / 2
-            g.fill(mask, (cx - w, cy - h, cx + w, cy + h) if d.axis == "x" else (cx - h, cy - w, cx + h, cy + w))
+            g.fill(mask, (cx - w, cy - h, cx + w, cy + h) if d.axis == "x"
+                   else (cx - h, cy - w, cx + h, cy + w))
     return mask
 
 
-def occupied(house: House, level: int, moved: Iterable[int] | str = (), res: float = RESOLUTION) -> np.ndarray:
+def occupied(house: House, level: int, moved: Iterable[int] | str = (),
+             res: float = RESOLUTION) -> np.ndarray:
     """Cells covered (top-down) by anything that blocks an agent on this floor."""
     g = grid(house, res)
     z = house.floors[level].z
@@ -180,14 +182,15 @@ def decode_mask(d: dict[str, Any]) -> np.ndarray:
     return bits[: shape[0] * shape[1]].reshape(shape).astype(bool)
 
 
-def export_ground_truth(house: House, *, res: float = RESOLUTION, radius: float = AGENT_RADIUS) -> dict[str, Any]:
+def export_ground_truth(house: House, *, res: float = RESOLUTION,
+                        radius: float = AGENT_RADIUS) -> dict[str, Any]:
     """Everything an evaluation needs, JSON-able. Free-space rasters come twice per floor: with
     every obstacle in place (`moved: "none"`) and with every movable one moved (`"all"`)."""
     objects = []
     for o in house.objects:
         d = asdict(o)
-        d.update(category_id=o.category_id, centroid=list(o.centroid),
-                 kind=("lookalike" if o.role == "lookalike" else "obstacle") if isinstance(o, Obstacle) else "furniture")
+        kind = "furniture" if not isinstance(o, Obstacle) else "lookalike" if o.role == "lookalike" else "obstacle"
+        d.update(category_id=o.category_id, centroid=list(o.centroid), kind=kind)
         objects.append(d)
     rasters = []
     for f in house.floors:
@@ -199,7 +202,8 @@ def export_ground_truth(house: House, *, res: float = RESOLUTION, radius: float 
         "seed": house.seed, "params": house.params, "footprint": list(house.footprint),
         "wall_thickness": house.wall_thickness,
         "floors": [asdict(f) for f in house.floors],
-        "rooms": [dict(asdict(r), polygon=r.polygon, center=list(r.center), area=r.area) for r in house.rooms],
+        "rooms": [dict(asdict(r), polygon=r.polygon, center=list(r.center), area=r.area)
+                  for r in house.rooms],
         "doors": [asdict(d) for d in house.doors],
         "stairs": [asdict(s) for s in house.stairs],
         "structure": [dict(asdict(s), category_id=s.category_id) for s in house.structure],
@@ -228,7 +232,8 @@ def save(house: House, directory: str | Path) -> Path:
 def load(directory: str | Path) -> House:
     path = Path(directory) / "house.json"
     if not path.is_file():
-        raise InvalidArgument("no house.json here (not a directory written by synthetic.save)", path=str(path))
+        raise InvalidArgument("no house.json here (not a directory written by synthetic.save)",
+                              path=str(path))
     try:
         return House.from_dict(json.loads(path.read_text()))
     except (ValueError, KeyError, TypeError) as e:
@@ -249,7 +254,8 @@ def describe(house: House) -> dict[str, Any]:
         "floors": len(house.floors), "rooms": len(house.rooms), "doors": len(house.doors),
         "stairs": len(house.stairs), "furniture": len(house.objects) - len(house.obstacles),
         "obstacles": [{"instance_id": o.instance_id, "label": o.label, "movable": o.movable,
-                       "role": o.role, "door": o.door_id, "between": [house.room(i).name for i in house.doors[o.door_id].rooms]}
+                       "role": o.role, "door": o.door_id,
+                       "between": [house.room(i).name for i in house.doors[o.door_id].rooms]}
                       for o in house.obstacles],
         "all_rooms_reachable_when_moved": all_rooms_connected(house, "all"),
         "all_rooms_reachable_as_is": all_rooms_connected(house, "none"),

@@ -193,7 +193,8 @@ def _shared_walls(rooms: list[Room]) -> list[tuple[int, int, str, float, float, 
 def _free_intervals(lo: float, hi: float, blocked: list[tuple[float, float]]) -> list[tuple[float, float]]:
     out = [(lo, hi)]
     for b0, b1 in blocked:
-        out = [piece for s, e in out for piece in ((s, min(e, b0)), (max(s, b1), e)) if piece[1] - piece[0] > 1e-6]
+        out = [piece for s, e in out for piece in ((s, min(e, b0)), (max(s, b1), e))
+               if piece[1] - piece[0] > 1e-6]
     return out
 
 

@@ -72,7 +72,8 @@ def choose_doors(rng: np.random.Generator, rooms: list[Room], doors: list[Door],
     order = [doors[i].id for i in rng.permutation(len(doors))]
     detour = detours(rooms, doors, stairs)
     jitter = rng.uniform(0.7, 1.3, len(doors))
-    longest_detour_first = sorted(order, key=lambda d: -detour[d] * jitter[d] if np.isfinite(detour[d]) else 0.0)
+    longest_detour_first = sorted(order, key=lambda d: -detour[d] * jitter[d] if np.isfinite(detour[d])
+                                  else 0.0)
 
     def connected(without: set[int]) -> bool:
         return nx.is_connected(_graph(rooms, doors, stairs, without))

@@ -91,7 +91,8 @@ class Renderer:
         self._inst = np.concatenate(inst + [[0]]).astype(np.int32)
         self._miss = len(t_all)
         self.scene = o3d.t.geometry.RaycastingScene()
-        self.scene.add_triangles(o3d.core.Tensor(v_all.astype(np.float32)), o3d.core.Tensor(t_all.astype(np.uint32)))
+        self.scene.add_triangles(o3d.core.Tensor(v_all.astype(np.float32)),
+                                 o3d.core.Tensor(t_all.astype(np.uint32)))
         u, v = np.meshgrid(np.arange(width), np.arange(height))
         self._dx = ((u - self.K[0, 2]) / self.K[0, 0]).ravel().astype(np.float32)
         self._dy = ((v - self.K[1, 2]) / self.K[1, 1]).ravel().astype(np.float32)
@@ -129,7 +130,8 @@ class Renderer:
         valid = np.isfinite(t)
         prim = np.minimum(hit["primitive_ids"].numpy(), self._miss)   # a miss is INVALID_ID = 2^32 - 1
         view = np.asarray(pose, np.float32)[:3, 2]
-        shade = 0.35 + 0.4 * np.abs(self._normals @ _LIGHT.astype(np.float32)) + 0.25 * np.abs(self._normals @ view)
+        n = self._normals
+        shade = 0.35 + 0.4 * np.abs(n @ _LIGHT.astype(np.float32)) + 0.25 * np.abs(n @ view)
         table = np.zeros((self._miss + 1, 3), np.uint8)
         table[:-1] = np.clip(self._colour * shade[:, None] * 255 + 0.5, 0, 255)
         color = table[prim].reshape(h, w, 3)

@@ -5,7 +5,7 @@ frame by frame on demand.
     open_source("synthetic:seed=3,rooms=4-7,obstacles=3,width=320,height=240,stride=4,noise=1")
     open_source("path/written/by/synthetic.save")       # a saved house (same options as kwargs)
 
-Spec keys (also accepted as keyword options, which win): seed, rooms (N or LO-HI), floors, mode,
+Spec keys (also accepted as keyword options, which win): seed (default 0), rooms (N or LO-HI), floors, mode,
 obstacles, lookalikes (house); width, height, hfov (degrees), stride (keep every n-th pose),
 noise (0/1: depth noise and holes, seeded per frame) (rendering).
 
@@ -134,7 +134,8 @@ def open_synthetic(path: str | Path, **options: Any) -> SyntheticSource:
     text = str(path)
     if text.startswith(PREFIX):
         opts = _typed({**parse_spec(text), **options}, text)
-        house = generate_house(opts.pop("seed", 0), **{k: opts.pop(k) for k in list(opts) if k in _HOUSE_KEYS})
+        house = generate_house(opts.pop("seed", 0),
+                               **{k: opts.pop(k) for k in list(opts) if k in _HOUSE_KEYS})
     else:
         opts = _typed(dict(options), text)
         unknown = set(opts) & _HOUSE_KEYS

@@ -2,7 +2,8 @@
 per step and turning 5 degrees per turn step. It visits every room (the most open spot near the
 room's centre), turns a full circle there, walks between rooms along shortest free-space paths
 through the doorways (fixed objects are avoided; movable obstacles are low enough for the camera
-to pass over them, which a path does only where the detour would be over 6 m longer) and climbs the stairs to the next floor.
+to pass over them, which a path does only where the detour would be over 6 m longer) and
+climbs the stairs to the next floor.
 
 Poses are 4x4 camera-to-world matrices of an OpenCV camera (x right, y down, z forward) in the
 z-up world of `ingest/sources/base.py`.
