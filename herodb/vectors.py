@@ -357,10 +357,9 @@ class VectorIndex:
         where = _filter(scene_id, version, layer, floor_id, room_id, node_ids)
         table = self._space(model_id, v.size)
         k = _as_k(k)
+        # The refine factor only acts once an IVF-PQ index exists (a flat search is exact).
         query = (table.search(v).distance_type("cosine").where(where, prefilter=True)
-                 .limit(k).select(_RESULT_COLUMNS + ["_distance"]))
-        if self._has_vector_index(table):
-            query = query.refine_factor(REFINE_FACTOR)
+                 .limit(k).refine_factor(REFINE_FACTOR).select(_RESULT_COLUMNS + ["_distance"]))
         with self._prune_lock.shared():
             hits = query.to_arrow()
         return _result(hits, pc.subtract(1.0, hits["_distance"]))
@@ -398,9 +397,7 @@ class VectorIndex:
         k = _as_k(k)
         query = (table.search(query_type="hybrid").vector(v).text(MatchQuery(text, "text"))
                  .distance_type("cosine").where(where, prefilter=True).limit(k)
-                 .rerank(RRFReranker()).select(_RESULT_COLUMNS))
-        if self._has_vector_index(table):
-            query = query.refine_factor(REFINE_FACTOR)
+                 .refine_factor(REFINE_FACTOR).rerank(RRFReranker()).select(_RESULT_COLUMNS))
         with self._prune_lock.shared():
             hits = query.to_arrow()
         return _result(hits, hits["_relevance_score"])
@@ -411,10 +408,6 @@ class VectorIndex:
             raise InvalidArgument(f"expected a string, got {type(query).__name__}",
                                   field="query")
         return query.strip()
-
-    @staticmethod
-    def _has_vector_index(table) -> bool:
-        return any("vector" in index.columns for index in table.list_indices())
 
     def rows(self, model_id: str, *, scene_id: int, version: int) -> pa.Table:
         """All rows of one scene version in a space (every column), ordered by node_id."""

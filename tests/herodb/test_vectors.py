@@ -78,7 +78,8 @@ def test_search_matches_numpy_brute_force_with_filters(index: VectorIndex) -> No
         assert got["node_id"].to_pylist() == ids.tolist(), filters
         np.testing.assert_allclose(got["score"].to_numpy(), scores, atol=1e-5)
     sub = index.search(MODEL, query, scene_id=1, version=1, k=400, layer="object")
-    assert set(sub["layer"].to_pylist()) == {"object"} and sub.num_rows == (layer == "object").sum()
+    assert set(sub["layer"].to_pylist()) == {"object"}
+    assert sub.num_rows == (layer == "object").sum()
 
 
 def test_ann_index_keeps_recall_and_exact_scores(tmp_path: Path) -> None:
@@ -96,7 +97,8 @@ def test_ann_index_keeps_recall_and_exact_scores(tmp_path: Path) -> None:
         ids, _ = brute_force(rows, vectors, query, 10, np.ones(3000, bool))
         recalls.append(len(set(ids) & set(got["node_id"].to_pylist())) / 10)
         node = got["node_id"].to_numpy()
-        exact = vectors[node] @ query / np.linalg.norm(vectors[node], axis=1) / np.linalg.norm(query)
+        unit = vectors[node] / np.linalg.norm(vectors[node], axis=1, keepdims=True)
+        exact = unit @ query / np.linalg.norm(query)
         np.testing.assert_allclose(got["score"].to_numpy(), exact, atol=1e-4)
     assert np.mean(recalls) >= 0.9
 
@@ -114,7 +116,8 @@ def test_spaces_and_errors(index: VectorIndex) -> None:
         index.search(MODEL, np.full(DIM, np.nan), scene_id=1, version=1)
     with pytest.raises(InvalidArgument, match="row 3, field 'vector'"):
         bad = make_rows(5, dim=DIM + 1)[0]
-        wrong = pa.array([[0.5] * DIM] * 3 + [[0.5] * (DIM + 1)] + [[0.5] * DIM], pa.list_(pa.float32()))
+        wrong = pa.array([[0.5] * DIM] * 3 + [[0.5] * (DIM + 1)] + [[0.5] * DIM],
+                         pa.list_(pa.float32()))
         index.add(MODEL, DIM, bad.set_column(8, "vector", wrong))
     nan = make_rows(3)[0]
     vec = np.ones((3, DIM), np.float32)
