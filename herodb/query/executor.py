@@ -5,12 +5,13 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import re
+import time
 
 import numpy as np
 import pyarrow as pa
 
 from herodb import sql as sqlguard
-from herodb.errors import InvalidArgument, QueryError
+from herodb.errors import DeadlineExceeded, InvalidArgument, QueryError
 from herodb.query import ast
 from herodb.query.compiler import CallRequest, Compiled, SimRequest, compile_query
 from herodb.query.parser import parse
@@ -34,7 +35,9 @@ def compile_text(text: str, params: dict[str, Any] | None = None) -> Compiled:
 def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
             max_rows: int = sqlguard.DEFAULT_MAX_ROWS,
             timeout: float = sqlguard.DEFAULT_TIMEOUT) -> pa.Table:
-    """Run one HQL query (docs/hql.md) and return its rows."""
+    """Run one HQL query (docs/hql.md) and return its rows. `timeout` bounds the whole query
+    (procedures, similarity candidates and the statement together)."""
+    deadline = time.monotonic() + timeout
     params = _check_params(params or {})
     tree = parse(text)
     compiled = compile_query(tree, params, text)
@@ -42,19 +45,27 @@ def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
         return pa.table({"sql": pa.array([compiled.sql], pa.string())})
     name, version = _scene_ref(tree, params)
     cur = db.cursor()
-    scene_id, version = _scene_key(cur, name, version) or _full(db, name, version)
-    bound = dict(compiled.params, scene=scene_id, version=version)
-    scene = db.scene(name, version) if compiled.calls or compiled.sims else None
     try:
+        scene_id, version = _scene_key(cur, name, version) or _full(db, name, version)
+        bound = dict(compiled.params, scene=scene_id, version=version)
+        scene = db.scene(name, version) if compiled.calls or compiled.sims else None
         for call in compiled.calls:
-            cur.register(call.table, _call(scene, call))
+            cur.register(call.table, _call(scene, call, deadline))
         for sim in compiled.sims:
-            cur.register(sim.table, _similarity(cur, scene, sim, bound, max_rows, timeout))
-        result = sqlguard.run_read_only(cur, compiled.sql, max_rows=max_rows, timeout=timeout,
-                                        params=_used(compiled.sql, bound))
+            found = _run(cur, sim.candidates_sql, bound, max_rows, deadline)
+            cur.register(sim.table, _similarity(scene, sim, found))
+        result = _run(cur, compiled.sql, bound, max_rows, deadline)
     finally:
         cur.close()
     return result.rename_columns(compiled.columns)
+
+
+def _run(cur, sql: str, params: dict[str, Any], max_rows: int, deadline: float) -> pa.Table:
+    left = deadline - time.monotonic()
+    if left <= 0:
+        raise DeadlineExceeded("the query ran past its timeout")
+    return sqlguard.run_read_only(cur, sql, max_rows=max_rows, timeout=left,
+                                  params=_used(sql, params))
 
 
 def _used(sql: str, params: dict[str, Any]) -> dict[str, Any]:
@@ -107,11 +118,9 @@ def _value(e: ast.Expr | None, params: dict, typ: type, message: str) -> Any:
 
 
 # -- similarity -----------------------------------------------------------------------------
-def _similarity(cur, scene: "Scene", sim: SimRequest, params: dict, max_rows: int,
-                timeout: float) -> pa.Table:
-    ids = sqlguard.run_read_only(cur, sim.candidates_sql, max_rows=max_rows, timeout=timeout,
-                                 params=_used(sim.candidates_sql, params)).column("node_id").to_pylist()
-    ids = [int(i) for i in ids if i is not None]
+def _similarity(scene: "Scene", sim: SimRequest, found: pa.Table) -> pa.Table:
+    """Scores of the candidate nodes (`found.node_id`) from the vector index."""
+    ids = [int(i) for i in found.column("node_id").to_pylist() if i is not None]
     scores: dict[int, float] = {}
     for start in range(0, len(ids), SEARCH_BATCH):
         batch = ids[start:start + SEARCH_BATCH]
@@ -127,8 +136,9 @@ def _similarity(cur, scene: "Scene", sim: SimRequest, params: dict, max_rows: in
 
 
 # -- procedures -----------------------------------------------------------------------------
-def _call(scene: "Scene", call: CallRequest) -> pa.Table:
-    rows = _ground(scene, *call.args) if call.name == "ground" else _path(scene, *call.args)
+def _call(scene: "Scene", call: CallRequest, deadline: float) -> pa.Table:
+    rows = _ground(scene, *call.args) if call.name == "ground" else \
+        _path(scene, deadline, *call.args)
     columns = PROCEDURES[call.name][1]
     schema = pa.schema([(c, _ARROW[t] if c not in _LIST_TYPES else _LIST_TYPES[c])
                         for c, t in columns.items()])
@@ -161,8 +171,12 @@ def _ground(scene: "Scene", text: Any, options: Any = None) -> list[dict]:
              "rank": i + 1} for i, h in enumerate(result.objects)]
 
 
-def _path(scene: "Scene", start: Any, goal: Any, options: Any = None) -> list[dict]:
+def _path(scene: "Scene", deadline: float, start: Any, goal: Any, options: Any = None
+          ) -> list[dict]:
     opts = dict(_options(options, None, "path"))
+    if "deadline" in opts:
+        raise QueryError("path() takes no deadline option; the query's timeout bounds it")
+    opts["deadline"] = deadline
     if "forbidden_categories" in opts and isinstance(opts["forbidden_categories"], list):
         opts["forbidden_categories"] = set(opts["forbidden_categories"])
     if "interaction_costs" in opts and isinstance(opts["interaction_costs"], dict):

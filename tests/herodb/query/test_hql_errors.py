@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import pytest
 
-from herodb.errors import InvalidArgument, NotFound, QueryError, ResourceExhausted
+from herodb.errors import (DeadlineExceeded, InvalidArgument, NotFound, QueryError,
+                           ResourceExhausted)
 from herodb.query import parse
 
 
@@ -80,6 +81,8 @@ def test_errors_are_invalid_arguments_and_limits_hold(hql_db):
         hql_db.query("USE SCENE house VERSION 9 MATCH (o:Object) RETURN o")
     with pytest.raises(ResourceExhausted):
         hql_db.query("MATCH (o:Object), (p:Object) RETURN o.id, p.id", max_rows=10)
+    with pytest.raises(DeadlineExceeded):      # the timeout covers the whole query
+        hql_db.query("MATCH (o:Object) RETURN similarity(o, [1, 0, 0, 0])", timeout=1e-6)
 
 
 def test_parse_is_pure_syntax():
