@@ -51,7 +51,7 @@ def footprint_size(rng: np.random.Generator, counts: list[int], hallway: bool, f
         length = max(length, (rooms / 2 + 0.5) * MIN_SIDE)
     if floors > 1:
         run = stair_steps(ceiling + SLAB) * TREAD
-        length = max(length, run + 2.6 if floors == 2 else 2 * run + 3.6)
+        length = max(length, run + 4.0 if floors == 2 else 2 * run + 3.6)
     return _q(length, 0.1), _q(depth, 0.1), hall_w
 
 
@@ -155,8 +155,8 @@ def plan_stairs(rooms: list[Room], floors: list[Floor], hall: Rect, rng: np.rand
         n = stair_steps(height)
         run = n * TREAD
         hx0, hy0, hx1, hy1 = halls[level].bounds
-        if len(floors) == 2:
-            a = _q(rng.uniform(hx0 + 1.0, hx1 - 1.0 - run))
+        if len(floors) == 2:      # at one end, so the rest of that wall can take doorways
+            a = _q(hx0 + 1.0) if rng.random() < 0.5 else _q(hx1 - 1.0 - run)
         else:
             a = _q(hx0 + 1.0) if level % 2 == 0 else _q(hx1 - 1.0 - run)
         side = level % 2
