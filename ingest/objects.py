@@ -207,7 +207,9 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     flat areas does not matter), and planar vertical ones taller than `wall_min_height`, longer
     than `wall_min_length`, whose top reaches the top of the scan around them (`wall_top_gap`;
     a wardrobe front has the wall rising behind it), and, for partly scanned ceilings, planar
-    near-horizontal ones with nothing above them `ceiling_min_height` over the floor."""
+    near-horizontal ones with nothing above them `ceiling_min_height` over the floor. Planar
+    neighbours of these in the same plane and colour, or tall, vertical and reaching the top,
+    join them (wall pieces beside doors and at wall ends)."""
     xyz, lab = sps.voxel_xyz, sps.voxel_labels
     n = sps.count
     cnt = np.bincount(lab, minlength=n).astype(np.float64)
@@ -247,7 +249,24 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     floor_z = mean[level, 2].min() if level.any() else xyz[:, 2].min()
     ceiling = planar & (np.abs(normal[:, 2]) > 0.8) & (hi[:, 2] >= reach - cfg.wall_top_gap) & \
         (mean[:, 2] >= floor_z + cfg.ceiling_min_height)
-    return level | wall | ceiling
+    structure = level | wall | ceiling
+    # pieces that region growing cut off a structural plane (beside doors, at wall ends): the
+    # same plane and colour as a structural neighbour, or tall and vertical, reaching the top
+    rgb = _mean_rows(sps.voxel_rgb, lab, n)
+    top_tall = vertical & (extent[:, 2] >= cfg.wall_min_height) & (hi[:, 2] >= reach - cfg.wall_top_gap)
+    c = sps.contacts.tocoo()
+    for _ in range(3):
+        i, j = c.row, c.col
+        grow = structure[i] & ~structure[j] & planar[j]
+        i, j = i[grow], j[grow]
+        coplanar = (np.abs(np.einsum("ij,ij->i", normal[i], normal[j])) > np.cos(np.radians(10)))
+        coplanar &= np.abs(np.einsum("ij,ij->i", mean[j] - mean[i], normal[i])) < 0.05
+        coplanar &= np.linalg.norm(rgb[j] - rgb[i], axis=1) < 0.1
+        joins = j[coplanar | top_tall[j]]
+        if not len(joins):
+            break
+        structure[joins] = True
+    return structure
 
 
 # --- affinities ----------------------------------------------------------------------------
