@@ -1,0 +1,286 @@
+"""Movable-obstacle recognition (the paper's Traversability Update ablation, appendix table).
+
+    python bench/recognition.py --houses 4 --seed 0 --out runs/recognition
+
+For each procedural house (`bench.navigation.house_for`, categories interleaved so that a few
+houses cover non-blocking, blocking and mixed): render its scan, build the scene from the frames
+(`ingest.api.build`, oracle labels: the renderer's category channel voted onto built objects),
+take the candidate obstacles the ingest found (built objects near the free-space skeleton) and
+run the planner's traversability update on them under each variant:
+
+    random               every candidate movable with probability 1/2 (seeded, mean of draws)
+    EF (K-shell / detour) efficiency filtering only (HERO KS^IF rank share, or the exact mean
+                          detour saving), every kept candidate taken as movable
+    SF (prior)           semantic filtering only: every candidate that joins the graph goes to
+                          the verifier
+    EF + SF              both (the paper's method)
+
+Truth: a built candidate is truly movable when it matches (top-down box IoU >= 0.25) a ground-
+truth object whose `movable` flag is set; unmatched candidates (wall fragments, clutter) are not.
+When the built candidates miss more than half of a house's movable obstacles, that house falls
+back to ground-truth candidates (GT objects near the skeleton of the GT free space, GT graph);
+the table says which. Recognition accuracy (RA) = share of predicted movable obstacles that are
+truly movable; calls = verifier invocations.
+
+The offline semantic verifier is `ingest.navigation.PriorVerifier`, a category prior over the
+(oracle) labels: it rejects the fixed look-alikes only because their labels ("storage box",
+"heavy cabinet", "pillar") say what they are; a look-alike labelled "carton" would pass.
+Writes DIR/recognition.csv, DIR/recognition.md and DIR/recognition.png.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+sys.path[:0] = [str(Path(__file__).resolve().parents[1])]
+
+import numpy as np  # noqa: E402
+from scipy import ndimage  # noqa: E402
+from skimage.morphology import disk  # noqa: E402
+
+from bench.matching import match_boxes  # noqa: E402
+from bench.navigation import house_for  # noqa: E402
+from bench.report import markdown_table, pyplot, write_csv  # noqa: E402
+from ingest.api import build  # noqa: E402
+from ingest.config import NavigationConfig  # noqa: E402
+from ingest.navigation import (FloorArea, PriorVerifier, _candidate,  # noqa: E402
+                               candidate_objects)
+from ingest.sources.synthetic import free_space  # noqa: E402
+from ingest.sources.synthetic.ground_truth import NAV_HEIGHT, grid  # noqa: E402
+from ingest.sources.synthetic.model import House  # noqa: E402
+from ingest.sources.synthetic.source import SyntheticSource  # noqa: E402
+from planner.navgraph import NavGraph  # noqa: E402
+from planner.traversability import Candidate, traversability_update  # noqa: E402
+from planner.voronoi import voronoi_graph  # noqa: E402
+
+# name, efficiency measure, semantic filtering
+VARIANTS = (("random", None, False), ("EF (K-shell)", "kshell", False),
+            ("EF (detour)", "detour", False), ("SF (prior)", None, True),
+            ("EF (K-shell) + SF", "kshell", True), ("EF (detour) + SF", "detour", True))
+RANDOM_DRAWS = 200
+HOUSE_ORDER = (0, 3, 6, 1, 4, 7, 2, 5)      # house_for indices: nb, blocking, mixed, ...
+MATCH_IOU = 0.25
+FIELDS = ("house", "category", "candidates_from", "variant", "candidates", "truly_movable",
+          "predicted", "correct", "ra", "recall", "calls")
+
+
+@dataclass
+class FloorCase:
+    """What the traversability update runs on for one floor."""
+
+    graph: NavGraph                  # free waypoints only
+    navigable: np.ndarray
+    resolution: float
+    origin: tuple[float, float]
+    candidates: list[Candidate]
+    truth: np.ndarray                # bool per candidate: truly movable
+
+
+@dataclass
+class Score:
+    predicted: float                 # mean number predicted movable (over draws)
+    correct: float                   # mean number of those truly movable
+    ra: float                        # recognition accuracy in %, NaN when nothing is predicted
+    recall: float                    # share (%) of truly movable candidates predicted
+
+
+def recognition_accuracy(predicted: np.ndarray, truth: np.ndarray) -> Score:
+    """`predicted`: D x N bool (D draws, or 1 row) of movable verdicts on N candidates whose
+    truth is `truth` (N bool). RA is averaged over the draws that predict anything."""
+    p = np.atleast_2d(np.asarray(predicted, bool))
+    t = np.asarray(truth, bool)
+    n_pred, n_ok = p.sum(axis=1), (p & t).sum(axis=1)
+    some = n_pred > 0
+    ra = float(np.mean(n_ok[some] / n_pred[some]) * 100) if some.any() else float("nan")
+    recall = float(np.mean(n_ok) / t.sum() * 100) if t.any() else float("nan")
+    return Score(float(n_pred.mean()), float(n_ok.mean()), ra, recall)
+
+
+# --- candidate sets --------------------------------------------------------------------------
+
+def built_cases(house: House, render: dict) -> tuple[list[FloorCase], int]:
+    """Cases from the ingest's own candidates, and how many GT movable obstacles they match."""
+    res = build(SyntheticSource(house, **render),
+                config={"navigation": {"verifier": "none", "efficiency": "none"}})
+    truth_objs = house.objects
+    boxes = [(o.bbox_min[0], o.bbox_min[1], o.bbox_max[0], o.bbox_max[1]) for o in truth_objs]
+    cases, found = [], set()
+    for nav in res.navigation:
+        if not nav.candidates:
+            continue
+        layout, floor = res.layouts[nav.floor], res.floors[nav.floor]
+        segs = [res.objects.objects[k] for k in nav.candidates]
+        match = match_boxes([(s.bbox_min[0], s.bbox_min[1], s.bbox_max[0], s.bbox_max[1])
+                             for s in segs], boxes, MATCH_IOU)
+        truth = np.array([m is not None and truth_objs[m].movable for m in match], bool)
+        found |= {truth_objs[m].instance_id for m, ok in zip(match, truth) if ok}
+        # as the ingest built them: footprints padded by the robot radius and one cell
+        pad = NavigationConfig().robot_radius + layout.grid.resolution
+        cands = [_candidate(res.cloud, s, k, floor, nav.floor, pad)
+                 for s, k in zip(segs, nav.candidates)]
+        graph = nav.graph.subgraph(nav.graph.kind == "free")
+        cases.append(FloorCase(graph, nav.area.navigable, layout.grid.resolution,
+                               tuple(layout.grid.origin), cands, truth))
+    return cases, len(found)
+
+
+def truth_cases(house: House) -> list[FloorCase]:
+    """Cases from the ground truth: GT free space and graph, GT objects near its skeleton."""
+    cfg = NavigationConfig()
+    g = grid(house)
+    cases = []
+    for floor in house.floors:
+        space = free_space(house, floor.level)
+        objs = [o for o in house.objects
+                if o.floor == floor.level and o.bbox_min[2] < floor.z + NAV_HEIGHT]
+        cells = {}
+        for k, o in enumerate(objs):
+            mask = np.zeros(g.shape, bool)
+            g.fill_object(mask, o)
+            cells[k] = mask
+        union = np.any(list(cells.values()), axis=0) if cells else np.zeros(g.shape, bool)
+        robot = disk(max(1, round(space.radius / space.resolution)))
+        open_area = space.mask | ndimage.binary_dilation(union, robot)
+        area = FloorArea(space.mask, np.zeros(g.shape, np.uint8), open_area, cells)
+        chosen = candidate_objects(area, space.resolution, cfg.candidate_distance)
+        if not chosen:
+            continue
+        graph = voronoi_graph(space.mask, space.resolution, space.origin, z=floor.z,
+                              floor=floor.level, spacing=cfg.waypoint_spacing, min_spur=cfg.min_branch)
+        pad = space.radius + space.resolution        # as the ingest pads built footprints
+        cands = [Candidate(objs[k].instance_id,
+                           np.array([*objs[k].centroid[:2], floor.z]),
+                           np.array([(objs[k].bbox_max[0] - objs[k].bbox_min[0]) / 2,
+                                     (objs[k].bbox_max[1] - objs[k].bbox_min[1]) / 2]) + pad,
+                           objs[k].label, floor=floor.level) for k in chosen]
+        cases.append(FloorCase(graph, space.mask, space.resolution, space.origin, cands,
+                               np.array([objs[k].movable for k in chosen], bool)))
+    return cases
+
+
+# --- variants --------------------------------------------------------------------------------
+
+def run_variant(case: FloorCase, efficiency: str | None, semantic: bool,
+                rng: np.random.Generator | None = None) -> tuple[np.ndarray, int]:
+    """(D x N movable verdicts, verifier calls) of one variant on one floor."""
+    n = len(case.candidates)
+    if efficiency is None and not semantic:
+        return (rng or np.random.default_rng(0)).random((RANDOM_DRAWS, n)) < 0.5, 0
+    verifier = PriorVerifier() if semantic else None
+    out = traversability_update(case.graph, case.candidates, case.navigable, case.resolution,
+                                case.origin, verifier=verifier, efficiency=efficiency,
+                                join_radius=NavigationConfig().join_radius)
+    return out.confirmed[None, :], out.verifier_calls
+
+
+def study_house(index: int, seed: int, render: dict) -> list[dict]:
+    category, house = house_for(index, seed)
+    cases, found = built_cases(house, render)
+    source = "built"
+    if found * 2 < len(house.movable_obstacles):
+        cases, source = truth_cases(house), "ground truth"
+    rng = np.random.default_rng([seed, index])
+    rows = []
+    truth = np.concatenate([c.truth for c in cases]) if cases else np.zeros(0, bool)
+    for name, efficiency, semantic in VARIANTS:
+        verdicts, calls = [], 0
+        for case in cases:
+            v, c = run_variant(case, efficiency, semantic, rng)
+            verdicts.append(v)
+            calls += c
+        pred = np.concatenate(verdicts, axis=1) if verdicts else np.zeros((1, 0), bool)
+        rows.append(dict(house=index + 1, category=category, candidates_from=source, variant=name,
+                         n=len(truth), calls=calls, pred=pred, truth=truth))
+    return rows
+
+
+def finish(row: dict) -> dict:
+    s = recognition_accuracy(row["pred"], row["truth"])
+    return {**{k: row[k] for k in ("house", "category", "candidates_from", "variant", "calls")},
+            "candidates": row["n"], "truly_movable": int(row["truth"].sum()),
+            "predicted": round(s.predicted, 2), "correct": round(s.correct, 2), "ra": s.ra,
+            "recall": s.recall}
+
+
+def pooled(rows: list[dict]) -> list[dict]:
+    """One row per variant over all houses (random: draws aligned across houses)."""
+    out = []
+    for name, _, _ in VARIANTS:
+        mine = [r for r in rows if r["variant"] == name]
+        d = max(r["pred"].shape[0] for r in mine)
+        pred = np.concatenate([np.broadcast_to(r["pred"], (d, r["pred"].shape[1])) for r in mine], axis=1)
+        truth = np.concatenate([r["truth"] for r in mine])
+        src = sorted({r["candidates_from"] for r in mine})
+        out.append(finish(dict(house="all", category="all", candidates_from="/".join(src),
+                               variant=name, n=len(truth), calls=sum(r["calls"] for r in mine),
+                               pred=pred, truth=truth)))
+    return out
+
+
+def plot(total: list[dict], out: Path) -> None:
+    plt = pyplot()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 3.8))
+    names = [r["variant"] for r in total]
+    x = np.arange(len(names))
+    a.bar(x, [np.nan_to_num(r["ra"]) for r in total], color="tab:blue")
+    a.set_ylabel("recognition accuracy (%)")
+    b.bar(x, [r["calls"] for r in total], color="tab:orange")
+    b.set_ylabel("verifier calls")
+    for ax in (a, b):
+        ax.set_xticks(x, names, rotation=25, ha="right", fontsize=8)
+    a.set_title("RA (all houses)")
+    b.set_title("semantic verifier calls")
+    fig.tight_layout()
+    fig.savefig(out / "recognition.png", dpi=110)
+    plt.close(fig)
+
+
+COLUMNS = (("house", "House"), ("category", "Category"), ("candidates_from", "Candidates"),
+           ("variant", "Variant"), ("candidates", "# Cand."), ("truly_movable", "# Movable"),
+           ("predicted", "# Pred."), ("correct", "# Correct"), ("ra", "RA (%)"),
+           ("recall", "Recall (%)"), ("calls", "# Calls"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--houses", type=int, default=4)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--width", type=int, default=160)
+    ap.add_argument("--height", type=int, default=120)
+    ap.add_argument("--stride", type=int, default=4)
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    render = dict(width=args.width, height=args.height, stride=args.stride)
+    raw = []
+    for index in HOUSE_ORDER[:args.houses]:
+        t0 = time.perf_counter()
+        raw += study_house(index, args.seed, render)
+        print(f"house {index + 1}: {time.perf_counter() - t0:.0f} s", flush=True)
+    rows = [finish(r) for r in raw]
+    total = pooled(raw)
+    write_csv(args.out / "recognition.csv", rows + total, FIELDS)
+    lines = ["# Movable-obstacle recognition (Traversability Update ablation)", "",
+             f"{args.houses} procedural houses (seed {args.seed}), frames {args.width}x"
+             f"{args.height}, every {args.stride}th pose. Candidates: 'built' = the ingest's "
+             "candidate obstacles (built objects near the free-space skeleton), truth from the "
+             f"GT object they overlap (top-down IoU >= {MATCH_IOU}); 'ground truth' = GT objects "
+             "near the GT skeleton (fallback when the built set misses over half the movable "
+             "obstacles). Semantic filter: category prior on oracle labels (no VLM offline). "
+             f"Random: each candidate movable with p = 1/2, mean of {RANDOM_DRAWS} seeded draws. "
+             "Paper (HM3D scene 3, Gemini): random 3.92, EF 14.71, SF 17.24 (121 calls), "
+             "EF+SF 41.67 (34 calls).", "", "## All houses", ""]
+    lines += markdown_table(total, COLUMNS)
+    lines += ["", "## Per house", ""] + markdown_table(rows, COLUMNS)
+    text = "\n".join(lines) + "\n"
+    (args.out / "recognition.md").write_text(text)
+    print(text)
+    plot(total, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
