@@ -77,7 +77,18 @@ def _check_params(params: dict[str, Any]) -> dict[str, Any]:
     if not isinstance(params, dict) or not all(isinstance(k, str) for k in params):
         raise InvalidArgument("query parameters are a mapping of names to values",
                               field="params")
-    return {k.lstrip("$"): v for k, v in params.items()}
+    return {k.lstrip("$"): _plain(v) for k, v in params.items()}
+
+
+def _plain(v: Any) -> Any:
+    """numpy scalars and arrays as Python values; everything else as given."""
+    if isinstance(v, (np.generic, np.ndarray)):
+        return v.tolist()
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    return v
 
 
 def _scene_ref(tree: ast.Query, params: dict[str, Any]) -> tuple[str | None, int | None]:

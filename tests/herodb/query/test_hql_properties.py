@@ -102,3 +102,24 @@ def valid_query(draw) -> str:
 def test_random_valid_queries_run(hql_db, text):
     t = hql_db.query(text)
     assert isinstance(t, pa.Table)
+
+
+@SETTINGS
+@given(st.text(max_size=30), st.text(max_size=30), st.integers(0, 2**40))
+def test_the_sql_does_not_depend_on_literal_values(hql_db, a, b, n):
+    from herodb.query import compile_text
+    q = "MATCH (o:Object) WHERE o.label = {} OR o.caption CONTAINS {} RETURN o.id, {} AS k"
+    one = compile_text(q.format(hql_string(a), hql_string(b), n))
+    two = compile_text(q.format(hql_string("x"), hql_string("y"), 0))
+    assert one.sql == two.sql
+    assert [v for v in one.params.values() if isinstance(v, str)] == [a, b]
+
+
+def test_parameter_values_of_other_types(hql_db):
+    import numpy as np
+    t = hql_db.query("MATCH (o:Object) WHERE o.id IN $ids AND o.n_points > $n RETURN o.id",
+                     {"ids": np.array([20, 22]), "n": np.int64(100)})
+    assert sorted(t["o.id"].to_pylist()) == [20, 22]
+    out = run(hql_db, "RETURN $x AS x", {"x": 2 ** 70})
+    assert isinstance(out, (pa.Table, HeroDBError))
+    assert isinstance(run(hql_db, "RETURN $x AS x", {"x": object()}), HeroDBError)
