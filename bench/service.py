@@ -50,8 +50,14 @@ def build(db_path: Path, house: str, scan: str) -> dict[str, str]:
     notes = {}
     with herodb.open(db_path) as db:
         t0 = time.perf_counter()
-        db.ingest(house, "house", config=INGEST)
-        notes["house"] = f"{house}, ingested in {time.perf_counter() - t0:.0f} s"
+        try:
+            db.ingest(house, "house", config=INGEST)
+            notes["house"] = f"{house}, ingested in {time.perf_counter() - t0:.0f} s"
+        except Exception as exc:  # noqa: BLE001 - fall back to a generated graph, say so
+            db.write_scene("house", factory_house())
+            notes["house"] = (f"tests/factories.small_house(n_extra_objects=300) with MiniLM "
+                              f"vectors (ingest of {house} failed: {type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0]})")
         path = MP3D / "connectivity" / f"{scan}_connectivity.json"
         try:
             db.ingest(path, "mp3d", format="mp3d-connectivity", config=INGEST)
@@ -61,6 +67,21 @@ def build(db_path: Path, house: str, scan: str) -> dict[str, str]:
             notes["mp3d"] = (f"{scan} (nav graph written directly: ingest of "
                              f"mp3d-connectivity failed: {type(exc).__name__})")
     return notes
+
+
+def factory_house():
+    """The hand-made two-room house with 300 extra random objects, its vectors embedded by
+    the shipped text embedder from labels and captions."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from factories import small_house
+    from herodb.embed import DEFAULT_TEXT_EMBEDDER, load_embedder
+    from herodb.model import EmbeddingSet
+    g = small_house(n_extra_objects=300)
+    nodes = [(n.id, " ".join(x for x in (n.label, n.caption) if x)) for n in g.rooms + g.objects]
+    embedder = load_embedder(DEFAULT_TEXT_EMBEDDER)
+    g.embeddings = [EmbeddingSet(embedder.model_id, np.array([i for i, _ in nodes]),
+                                 embedder.embed_text([t for _, t in nodes]))]
+    return g
 
 
 def write_nav_graph(db, path: Path, scan: str) -> None:
@@ -160,11 +181,32 @@ def serve(db_path: Path) -> tuple[subprocess.Popen, int]:
     return proc, int(line.rsplit(":", 1)[1])
 
 
+def report(args, notes: dict, local: dict, served: dict) -> bool:
+    print(f"{args.clients} concurrent clients, {args.seconds:g} s per call and mode; "
+          "baseline: the same calls embedded (threads on one herodb.Database)")
+    for name, note in notes.items():
+        print(f"  {name}: {note}")
+    print(f"{'scene':6} {'call':9} {'embedded QPS':>12} {'p50 ms':>7} {'p99 ms':>7} "
+          f"{'served QPS':>10} {'p50 ms':>7} {'p99 ms':>7} {'p50 x':>6} {'QPS x':>6} "
+          f"{'errors':>6}")
+    failed = False
+    for key, lo in local.items():
+        se = served[key]
+        (lq, l50, l99), (sq, s50, s99) = lo.row(), se.row()
+        errors = lo.errors + se.errors
+        print(f"{key[0]:6} {key[1]:9} {lq:12.1f} {l50:7.2f} {l99:7.2f} {sq:10.1f} "
+              f"{s50:7.2f} {s99:7.2f} {s50 / l50:6.2f} {sq / lq:6.2f} {len(errors):6d}")
+        for e in errors[:3]:
+            print(f"    error: {e}")
+        failed |= bool(errors)
+    return failed
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--clients", type=int, default=4)
     p.add_argument("--seconds", type=float, default=5.0, help="per call and mode")
-    p.add_argument("--house", default="synthetic:seed=3,rooms=5,width=128,height=96,stride=8")
+    p.add_argument("--house", default="synthetic:seed=1,rooms=4,width=128,height=96,stride=8")
     p.add_argument("--mp3d-scan", default="8WUmhLawc2A")
     p.add_argument("--db", type=Path, help="reuse (or create) this database directory")
     args = p.parse_args(argv)
@@ -176,45 +218,42 @@ def main(argv: list[str] | None = None) -> int:
     notes = {}
     if not (db_path / "herodb.duckdb").exists():
         notes = build(db_path, args.house, args.mp3d_scan)
+    # DuckDB lets one process hold the database: embedded first, then the server over it
+    db = herodb.open(db_path)
+    work = {scene: workloads(db, scene) for scene in ("house", "mp3d")}
+    for scene in work:
+        s, c = db.scene(scene), db.scene(scene).counts()
+        notes.setdefault(scene, f"source {s.source}")
+        notes[scene] += (f"; {c['rooms']} rooms, {c['objects']} objects, {c['navnodes']} nav "
+                         f"nodes, {c['edges']} edges")
+    local = {}
+    for scene, calls in work.items():
+        embedded = embedded_call(db, scene)          # one Scene shared, as in the server
+        for call, args_list in calls.items():
+            embedded[call](args_list[0])                                  # warm
+            local[scene, call] = hammer(lambda: embedded[call], args_list, args.clients,
+                                        args.seconds)
+    db.close()
     proc, port = serve(db_path)
-    failed = False
+    served = {}
     try:
-        db = herodb.open(db_path)
-        print(f"{args.clients} concurrent clients, {args.seconds:g} s per call and mode; "
-              "baseline: the same calls embedded (threads on one herodb.Database)")
-        for name, note in notes.items():
-            print(f"  {name}: {note}")
-        print(f"{'scene':6} {'call':9} {'embedded QPS':>12} {'p50 ms':>7} {'p99 ms':>7} "
-              f"{'served QPS':>10} {'p50 ms':>7} {'p99 ms':>7} {'p50 x':>6} {'QPS x':>6} "
-              f"{'errors':>6}")
         with Client(f"127.0.0.1:{port}", timeout=120) as warm:   # load embedders, graphs
-            for scene in ("house", "mp3d"):
-                for call, work in workloads(db, scene).items():
-                    embedded_call(db, scene)[call](work[0])
-                    remote_call(warm, scene)[call](work[0])
-        for scene in ("house", "mp3d"):
-            for call, work in workloads(db, scene).items():
-                local = hammer(lambda: embedded_call(db, scene)[call], work, args.clients,
-                               args.seconds)
+            for scene, calls in work.items():
+                for call, args_list in calls.items():
+                    remote_call(warm, scene)[call](args_list[0])
+        for scene, calls in work.items():
+            for call, args_list in calls.items():
                 clients = [Client(f"127.0.0.1:{port}", timeout=30)
                            for _ in range(args.clients)]
                 pool = iter(clients)
-                served = hammer(lambda: remote_call(next(pool), scene)[call], work,
-                                args.clients, args.seconds)
+                served[scene, call] = hammer(lambda: remote_call(next(pool), scene)[call],
+                                             args_list, args.clients, args.seconds)
                 for c in clients:
                     c.close()
-                (lq, l50, l99), (sq, s50, s99) = local.row(), served.row()
-                errors = len(local.errors) + len(served.errors)
-                print(f"{scene:6} {call:9} {lq:12.1f} {l50:7.2f} {l99:7.2f} {sq:10.1f} "
-                      f"{s50:7.2f} {s99:7.2f} {s50 / l50:6.2f} {sq / lq:6.2f} {errors:6d}",
-                      flush=True)
-                for e in (local.errors + served.errors)[:3]:
-                    print(f"    error: {e}")
-                failed |= errors > 0
-        db.close()
     finally:
         proc.terminate()
         proc.wait(30)
+    failed = report(args, notes, local, served)
     print("zero errors" if not failed else "ERRORS: see above")
     return 1 if failed else 0
 

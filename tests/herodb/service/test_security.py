@@ -57,8 +57,18 @@ def test_read_token_cannot_ingest_cancel_or_delete(fresh_server):
     assert fresh_server.jobs.get_all() == []
 
 
-def test_admin_deletes(fresh_server):
+def test_admin_deletes_a_version_then_the_scene(fresh_server):
+    from factories import small_house
+    assert fresh_server.db.write_scene("house", small_house(n_extra_objects=3)) == 2
     with client_for(fresh_server, "admin") as admin:
+        info = admin.get_scene("house")
+        assert info.current_version == 2 and info.counts["objects"] == 7
+        old = admin.get_scene("house", 1)
+        assert old.counted_version == 1 and old.counts["objects"] == 4
+        r = admin.delete_scene("house", 1)
+        assert not r.scene_deleted and r.remaining_versions == [2]
+        assert _code(admin.get_scene, "house", 1) == grpc.StatusCode.NOT_FOUND
+        assert len(admin.list_nodes("house", "object")) == 7
         r = admin.delete_scene("house")
         assert r.scene_deleted and r.remaining_versions == []
         assert [s.name for s in admin.list_scenes()] == ["words"]
