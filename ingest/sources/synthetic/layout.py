@@ -247,8 +247,10 @@ def plan_doors(rng: np.random.Generator, rooms: list[Room], stairs: list[Stair],
             a, b = w[0], w[1]
             if rooms[a].floor != level or not spans(w, 1.0):
                 continue
-            hall = "hallway" in (rooms[a].type, rooms[b].type)
-            g.add_edge(a, b, weight=rng.uniform(0, 0.1) if hall else 1 + rng.random(), wall=k)
+            types = (rooms[a].type, rooms[b].type)
+            weight = rng.uniform(0, 0.1) if "hallway" in types else 1 + rng.random()
+            # bathrooms open onto one room where they can (no walking through them)
+            g.add_edge(a, b, weight=weight + (3.0 if "bathroom" in types else 0.0), wall=k)
         if not nx.is_connected(g):
             raise Retry("rooms cannot all be joined by doorways")
         tree = nx.minimum_spanning_tree(g)
