@@ -33,8 +33,13 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     backend = open_backend(args)
     try:
-        emit(backend.query(args.text, dict(args.param), max_rows=args.max_rows,
-                           timeout=args.timeout), args)
+        result = backend.query(args.text, dict(args.param), max_rows=args.max_rows,
+                               timeout=args.timeout)
     finally:
         backend.close()
+    if args.format == "table" and args.text.lstrip()[:7].upper() == "EXPLAIN" and \
+            result.column_names == ["sql"]:
+        print(result.column("sql")[0].as_py())      # the whole statement, not a table cell
+    else:
+        emit(result, args)
     return 0

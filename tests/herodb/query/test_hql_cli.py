@@ -50,3 +50,10 @@ def test_query_error_exits_2_with_the_caret(dbdir, capsys):
 def test_bad_param_syntax_is_an_argparse_error(dbdir, capsys):
     with pytest.raises(SystemExit):
         main(["query", "--db", dbdir, "RETURN 1", "--param", "novalue"])
+
+
+def test_explain_prints_the_whole_statement(dbdir, capsys):
+    assert main(["query", "--db", dbdir, "EXPLAIN MATCH (a:NavNode {id: 30})-[:NAV*1..3]-(b) "
+                 "RETURN b.id"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("WITH RECURSIVE") and "$scene" in out and "..." not in out
