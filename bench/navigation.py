@@ -29,6 +29,7 @@ import numpy as np  # noqa: E402
 
 import herodb  # noqa: E402
 from bench.agent import Outcome, run_episode  # noqa: E402
+from bench.episode_plot import plot_episode  # noqa: E402
 from bench.tasks import Task, make_tasks  # noqa: E402
 from ingest.sources.synthetic import generate_house  # noqa: E402
 from ingest.sources.synthetic.source import SyntheticSource  # noqa: E402
@@ -72,8 +73,10 @@ def ingest_house(db: herodb.Database, name: str, house, render: RenderOptions,
 
 
 def run_house(db: herodb.Database, index: int, seed: int, tasks_per_house: int,
-              render: RenderOptions, config: dict | None = None, reuse: bool = False
-              ) -> tuple[list[dict], dict]:
+              render: RenderOptions, config: dict | None = None, reuse: bool = False,
+              plots: Path | None = None) -> tuple[list[dict], dict]:
+    """Ingest one house, run every task with both methods; with `plots`, render each episode
+    where the methods' outcomes differ or HeroDB fails."""
     category, house = house_for(index, seed)
     name = f"house{index + 1}-seed{house.seed}"
     ingest_s = math.nan
@@ -83,9 +86,13 @@ def run_house(db: herodb.Database, index: int, seed: int, tasks_per_house: int,
     tasks = make_tasks(house, tasks_per_house, seed)
     rows = []
     for task in tasks:
-        for method in METHODS:
-            out = run_episode(scene, house, task, interactive=method == "herodb")
-            rows.append(_row(index + 1, category, task, method, out))
+        outcomes = {m: run_episode(scene, house, task, interactive=m == "herodb")
+                    for m in METHODS}
+        rows += [_row(index + 1, category, task, m, o) for m, o in outcomes.items()]
+        if plots is not None and (not outcomes["herodb"].success or
+                                  outcomes["herodb"].success != outcomes["baseline"].success):
+            plot_episode(house, scene, task, outcomes,
+                         plots / f"house{index + 1}-task{task.index}.png")
     info = {"house": index + 1, "category": category, "seed": house.seed,
             "movable": len(house.movable_obstacles), "tasks": len(tasks), "ingest_s": ingest_s,
             "interactive_nodes": scene.table("navnodes")["kind"].to_pylist().count("interactive")}
@@ -182,16 +189,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--width", type=int, default=RenderOptions.width)
     ap.add_argument("--height", type=int, default=RenderOptions.height)
     ap.add_argument("--stride", type=int, default=RenderOptions.stride)
+    ap.add_argument("--plots", action="store_true",
+                    help="render episodes where HeroDB fails or the methods differ to OUT/episodes")
     ap.add_argument("--reuse", action="store_true",
                     help="keep houses already ingested into OUT/db by an earlier run")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     render = RenderOptions(args.width, args.height, args.stride)
     rows, infos = [], []
+    plots = args.out / "episodes" if args.plots else None
+    if plots:
+        plots.mkdir(exist_ok=True)
     with herodb.open(args.out / "db") as db:
         for i in range(args.houses):
             house_rows, info = run_house(db, i, args.seed, args.tasks_per_house, render,
-                                         reuse=args.reuse)
+                                         reuse=args.reuse, plots=plots)
             rows += house_rows
             infos.append(info)
             print(f"house {i + 1} ({info['category']}): {info['tasks']} tasks, ingest "
