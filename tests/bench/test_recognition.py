@@ -1,0 +1,98 @@
+"""Recognition study: the metric on hand-built verdicts, box matching on hand-built boxes, and
+the variants on the ground-truth candidates of one generated house (no rendering)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench import recognition as rec
+from bench.matching import box_iou, match_boxes
+from bench.navigation import house_for
+from ingest.navigation import PriorVerifier
+from ingest.sources.synthetic.model import Obstacle
+
+
+def test_recognition_accuracy_of_known_verdicts():
+    truth = np.array([1, 0, 1, 0], bool)
+    draws = np.array([[1, 1, 0, 0],      # 1 of 2 right
+                      [0, 0, 0, 0],      # predicts nothing: left out of RA
+                      [1, 0, 1, 0]], bool)  # 2 of 2 right
+    s = rec.recognition_accuracy(draws, truth)
+    assert s.ra == pytest.approx(75.0)                  # mean(1/2, 2/2)
+    assert s.predicted == pytest.approx(4 / 3)
+    assert s.correct == pytest.approx(1.0)
+    assert s.recall == pytest.approx(50.0)              # 1 of 2 movable on average
+    assert np.isnan(rec.recognition_accuracy(np.zeros((1, 4), bool), truth).ra)
+    one = rec.recognition_accuracy(np.array([0, 1, 1, 1], bool), truth)
+    assert (one.ra, one.recall) == (pytest.approx(100 / 3), pytest.approx(50.0))
+
+
+def test_box_matching():
+    assert box_iou((0, 0, 2, 2), (1, 0, 3, 2)) == pytest.approx(2 / 6)
+    assert box_iou((0, 0, 1, 1), (2, 2, 3, 3)) == 0.0
+    truth = [(0, 0, 2, 2), (5, 5, 6, 6)]
+    built = [(0.1, 0, 2, 2.1), (1.9, 0, 3, 2), (5.2, 5.1, 6, 6), (9, 9, 10, 10)]
+    assert match_boxes(built, truth) == [0, None, 1, None]   # second: IoU 0.1/2.9 too small
+
+
+def test_random_variant_is_seeded_and_fair():
+    case = rec.FloorCase(None, None, 0.05, (0, 0), [None] * 40, np.zeros(40, bool))
+    a, calls = rec.run_variant(case, None, False, np.random.default_rng(3))
+    b, _ = rec.run_variant(case, None, False, np.random.default_rng(3))
+    assert calls == 0 and a.shape == (rec.RANDOM_DRAWS, 40) and (a == b).all()
+    assert 0.45 < a.mean() < 0.55
+
+
+@pytest.fixture(scope="module")
+def cases():
+    _, house = house_for(0, 0)
+    return house, rec.truth_cases(house)
+
+
+def test_ground_truth_candidates_carry_the_movable_flags(cases):
+    house, floor_cases = cases
+    by_id = {o.instance_id: o for o in house.objects}
+    cands = [c for fc in floor_cases for c in fc.candidates]
+    truth = np.concatenate([fc.truth for fc in floor_cases])
+    assert [by_id[c.object_id].movable for c in cands] == truth.tolist()
+    # every obstacle stands in a doorway, on the skeleton: all are candidates
+    assert {o.instance_id for o in house.obstacles} <= {c.object_id for c in cands}
+
+
+def test_variants_on_one_house(cases):
+    house, floor_cases = cases
+    results = {name: [rec.run_variant(fc, eff, sem, np.random.default_rng(0)) for fc in floor_cases]
+               for name, eff, sem in rec.VARIANTS}
+    pred = {k: np.concatenate([v for v, _ in r], axis=1) for k, r in results.items()}
+    calls = {k: sum(c for _, c in r) for k, r in results.items()}
+    cands = [c for fc in floor_cases for c in fc.candidates]
+    prior = PriorVerifier()
+    movable_label = np.array([prior.is_movable(c) for c in cands])
+    # semantic filtering alone: verdict = the category prior on the oracle label (for every
+    # candidate that joined the graph, each verified once)
+    sf = pred["SF (prior)"][0]
+    assert not (sf & ~movable_label).any()
+    assert calls["SF (prior)"] >= sf.sum()
+    # EF + SF verifies exactly what EF kept, and confirms the prior's share of it
+    for eff in ("K-shell", "detour"):
+        kept, both = pred[f"EF ({eff})"][0], pred[f"EF ({eff}) + SF"][0]
+        assert calls[f"EF ({eff}) + SF"] == kept.sum()
+        assert (both == (kept & movable_label)).all()
+    # look-alikes are refused by their labels
+    look = np.array([isinstance(o, Obstacle) and o.role == "lookalike"
+                     for o in ({x.instance_id: x for x in house.objects}[c.object_id] for c in cands)])
+    assert not (sf & look).any()
+
+
+def test_pooled_rows_sum_over_houses():
+    t1, t2 = np.array([1, 0], bool), np.array([0, 0, 1], bool)
+    raw = []
+    for name, _, _ in rec.VARIANTS:
+        raw += [dict(house=1, category="a", candidates_from="built", variant=name, n=2, calls=2,
+                     pred=np.array([[1, 1]], bool), truth=t1),
+                dict(house=2, category="b", candidates_from="ground truth", variant=name, n=3,
+                     calls=1, pred=np.array([[0, 0, 1]], bool), truth=t2)]
+    total = rec.pooled(raw)[0]
+    assert (total["candidates"], total["truly_movable"], total["calls"]) == (5, 2, 3)
+    assert total["ra"] == pytest.approx(200 / 3)         # 2 right of 3 predicted
+    assert total["candidates_from"] == "built/ground truth"
