@@ -1,0 +1,122 @@
+import base64
+import io
+import json
+import threading
+from http.server import BaseHTTPRequestHandler, HTTPServer
+
+import networkx as nx
+import numpy as np
+import pytest
+from PIL import Image
+
+from herodb.errors import FailedPrecondition, InvalidArgument
+from ingest.config import NavigationConfig
+from ingest.navigation import ObstacleCandidate, PriorVerifier, VlmVerifier, make_verifier
+from ingest.sources.synthetic.categories import STRUCTURE
+
+
+def _candidate(label: str, crop=True) -> ObstacleCandidate:
+    rng = np.random.default_rng(0)
+    return ObstacleCandidate(object_id=1, position=np.zeros(3), half_extents=np.ones(2) * 0.2,
+                             label=label, crop=rng.integers(0, 255, (20, 30, 3), dtype=np.uint8) if crop else None,
+                             scene=rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+
+
+@pytest.fixture
+def fake_vlm():
+    """A local OpenAI-compatible endpoint answering '1' when the prompt's label is 'carton'."""
+    seen = []
+
+    class Handler(BaseHTTPRequestHandler):
+        def do_POST(self):
+            body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
+            seen.append((self.path, dict(self.headers), body))
+            text = body["messages"][0]["content"][0]["text"]
+            reply = {"choices": [{"message": {"role": "assistant",
+                                              "content": "1" if "'carton'" in text else "0"}}]}
+            data = json.dumps(reply).encode()
+            self.send_response(200)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(data)))
+            self.end_headers()
+            self.wfile.write(data)
+
+        def log_message(self, *args):
+            pass
+
+    server = HTTPServer(("127.0.0.1", 0), Handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{server.server_port}/v1", seen
+    server.shutdown()
+
+
+def test_vlm_verifier_sends_crop_and_scene_at_temperature_zero(fake_vlm):
+    url, seen = fake_vlm
+    v = VlmVerifier(url, "gemini-2.5-pro", api_key="k3y")
+    assert v.is_movable(_candidate("carton")) is True
+    assert v.is_movable(_candidate("pillar")) is False
+    assert v.is_movable(_candidate("carton", crop=False)) is False     # nothing to show: no call
+    assert v.calls == 2 and len(seen) == 2
+    path, headers, body = seen[0]
+    assert path == "/v1/chat/completions"
+    assert headers["Authorization"] == "Bearer k3y"
+    assert body["temperature"] == 0 and body["model"] == "gemini-2.5-pro"
+    images = [c["image_url"]["url"] for c in body["messages"][0]["content"] if c["type"] == "image_url"]
+    assert len(images) == 2
+    sizes = [Image.open(io.BytesIO(base64.b64decode(u.split(",", 1)[1]))).size for u in images]
+    assert sizes == [(30, 20), (64, 48)]       # the crop, then the scene view
+
+
+def test_vlm_verifier_errors_are_clear():
+    with pytest.raises(InvalidArgument, match="vlm_url"):
+        make_verifier(NavigationConfig(verifier="vlm"))
+    v = VlmVerifier("http://127.0.0.1:9/v1", "m", timeout=2)
+    with pytest.raises(FailedPrecondition, match="127.0.0.1:9"):
+        v.is_movable(_candidate("carton"))
+
+
+def test_prior_verifier():
+    v = PriorVerifier()
+    assert [v.is_movable(_candidate(x)) for x in ("carton", "Ball", "trolley", "screen", "cardboard box")] == [True] * 5
+    assert [v.is_movable(_candidate(x)) for x in ("wall", "pillar", "heavy cabinet", "bed", "", "storage box")] == [False] * 6
+    assert v.calls == 11
+    with pytest.raises(InvalidArgument, match="verifier"):
+        make_verifier(NavigationConfig(verifier="oracle"))
+
+
+def test_movable_obstacles_at_doorways_become_interactive_and_walls_never(house_result):
+    result, src = house_result
+    house = src.ground_truth()
+    g = result.graph
+    objects = {o.id: o for o in g.objects}
+    interactive = [objects[n.object_id] for n in g.navnodes if n.kind == "interactive"]
+    for ob in house.movable_obstacles:
+        near = [o for o in interactive if np.hypot(*(np.array(o.centroid[:2]) - ob.centroid[:2])) < 0.5]
+        assert near, f"movable {ob.label} at {ob.centroid[:2]} ({ob.role}) is not an interactive node"
+        assert all(o.movable and o.movability_source == "prior" for o in near)
+    structure = {i for i, name in result.cloud.label_names.items() if name in STRUCTURE}
+    for k, obj in enumerate(result.objects.objects):
+        if any(objects[n.object_id] is g.objects[k] for n in g.navnodes if n.kind == "interactive"):
+            labels = result.cloud.semantic[obj.points_idx]
+            assert np.isin(labels, list(structure)).mean() < 0.5, "a wall became interactive"
+    # no fixed look-alike is taken for movable
+    for ob in house.obstacles:
+        if not ob.movable:
+            assert not any(np.hypot(*(np.array(o.centroid[:2]) - ob.centroid[:2])) < 0.3 for o in interactive)
+
+
+def test_nav_graph_is_connected_and_lies_in_navigable_space(house_result):
+    result, _ = house_result
+    g = result.graph
+    nx_graph = nx.Graph()
+    nx_graph.add_nodes_from(n.id for n in g.navnodes)
+    nx_graph.add_edges_from((e.src, e.dst) for e in g.edges if e.kind in ("nav", "interacts", "stairs"))
+    assert len(g.navnodes) > 20
+    assert nx.number_connected_components(nx_graph) == 1
+    (fm,) = g.floor_maps
+    for n in g.navnodes:
+        if n.kind == "free":
+            r = int((n.y - fm.origin[1]) / fm.resolution)
+            c = int((n.x - fm.origin[0]) / fm.resolution)
+            assert fm.navigable[r, c]

@@ -1,0 +1,80 @@
+import json
+
+import numpy as np
+import pytest
+
+import herodb
+from herodb.errors import InvalidArgument
+from ingest.api import build, ingest
+from ingest.pipeline import STAGES
+
+
+def test_graph_has_unique_ids_and_consistent_layers(house_result):
+    result, src = house_result
+    g = result.graph
+    ids = [x.id for layer in (g.buildings, g.floors, g.rooms, g.objects, g.navnodes) for x in layer]
+    ids += [f.id for f in g.frames]
+    assert len(ids) == len(set(ids))
+    room_ids = {r.id for r in g.rooms}
+    assert all(o.room_id in room_ids for o in g.objects if o.room_id is not None)
+    assert sum(o.room_id is not None for o in g.objects) >= 0.8 * len(g.objects)
+    kinds = {e.kind for e in g.edges}
+    assert {"nav", "interacts", "adjacent"} <= kinds
+    # the rooms a doorway joins are adjacent
+    assert sum(e.kind == "adjacent" for e in g.edges) >= len(g.rooms) - 1
+    for n in g.navnodes:
+        if n.kind == "interactive":
+            assert next(o for o in g.objects if o.id == n.object_id).movable
+    assert len(g.frames) > 0 and all(0 <= f.visibility_weight <= 1 for f in g.frames)
+    s = g.stats
+    assert s["counts"]["rooms"] == len(g.rooms) and s["counts"]["interactive_nodes"] > 0
+    assert set(s["timings_s"]) == set(STAGES)
+    assert s["oracle_labels"] is True and s["verifier"] == "prior"
+    assert s["verifier_calls"] == sum(n.update.verifier_calls for n in result.navigation if n.update)
+    assert s["mask_provider"] and s["source_frames"] == len(src)
+    assert g.params["floors"]["bin_size"] == 0.01
+
+
+def test_rooms_are_captioned_from_their_objects(house_result):
+    result, src = house_result
+    house = src.ground_truth()
+    g = result.graph
+    assert all(r.caption for r in g.rooms)
+    bedroom = [r for r in g.rooms if r.caption and " a bed" in r.caption]
+    assert bedroom and all(r.label == "bedroom" for r in bedroom)
+    # the room type guessed from contents agrees with ground truth for most rooms
+    from ingest.rooms import match_rooms
+    right = 0
+    for room in g.rooms:
+        iou = match_rooms([room.polygon], [r.polygon for r in house.rooms])
+        right += room.label == house.rooms[int(np.argmax(iou))].type
+    assert right >= len(g.rooms) // 2
+
+
+def test_ingest_a_point_cloud_file_into_a_database(tmp_path, shared_data):
+    vert = np.load(shared_data / "scannet-scene0000_00" / "scene0000_00_vert_all.npy")
+    path = tmp_path / "room.npy"
+    np.save(path, vert[::6].astype(np.float64))
+    calls = []
+    with herodb.open(tmp_path / "db") as db:
+        version = ingest(db, path, "room", config={"embed": {"embedder": "none"}},
+                         progress=lambda *a: calls.append(a))
+        assert version == 1
+        scene = db.scene("room")
+        counts = scene.counts()
+        assert counts["floors"] == 1 and counts["rooms"] == 1 and counts["objects"] > 5
+        assert scene.stats["object_affinity"].startswith("geometry")
+        assert scene.stats["oracle_labels"] is False
+        assert ingest(db, path, "room", config={"embed": {"embedder": "none"}}) == 2
+    stages = [c[0] for c in calls]
+    assert [s for i, s in enumerate(stages) if s not in stages[:i]] == list(STAGES)
+    assert all(0 <= done <= total for _, done, total, _ in calls)
+
+
+def test_bad_sources_and_configs_are_refused_before_anything_is_written(tmp_path):
+    with herodb.open(tmp_path / "db") as db:
+        with pytest.raises(InvalidArgument):
+            ingest(db, tmp_path / "nothing-here", "x")
+        with pytest.raises(InvalidArgument, match="config"):
+            ingest(db, tmp_path, "x", config=3)
+        assert db.scenes() == []
