@@ -60,7 +60,8 @@ class ObjectConfig(SuperpointConfig):
     wall_min_length: float = 1.0      # metres of horizontal extent for a wall
     wall_top_gap: float = 0.25        # metres; a wall's top is this close to the scan's top nearby
     ceiling_min_height: float = 2.1   # metres over the floor of planes taken for (partial) ceiling
-    min_points: int = 50              # smaller segments are dropped
+    min_points: int = 100             # smaller segments join a touching object or are dropped
+                                      # (ScanNet benchmark's minimum instance size)
     views_per_object: int = 10        # views kept (and encoded) per object (paper)
     crop_scales: int = 5              # global context: scale steps (paper)
     crop_scale_ratio: float = 0.1     # ... growth per step (paper)
@@ -141,6 +142,7 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     t0 = time.perf_counter()
     region, score, merges = progressive_merge(sps.count, edges, affinity, cfg, report)
     region[structure] = -1
+    region = absorb_small(region, sps, cfg.min_points)
     timings["merging"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -446,6 +448,29 @@ def progressive_merge(n: int, edges: np.ndarray, affinity: Callable[[np.ndarray,
             report("merging", (stage + 1) / len(thresholds))
     score = np.where(join_n > 0, join_sum / np.maximum(join_n, 1), 1.0)
     return region, score, merges
+
+
+def absorb_small(region: np.ndarray, sps: Superpoints, min_points: int) -> np.ndarray:
+    """Regions under `min_points` points join the touching region (not structure, -1) they share
+    most voxel contacts with, if it is large enough itself; the rest stay small (and are then
+    dropped). Fragments of an object (a handle, a badly lit corner) thus stay with it."""
+    n_reg = region.max() + 1
+    ok = region >= 0
+    size = np.bincount(region[sps.labels][ok[sps.labels]], minlength=n_reg)
+    member = sp.coo_matrix((np.ones(ok.sum()), (region[ok], np.flatnonzero(ok))),
+                           shape=(n_reg, len(region))).tocsr()
+    touch = (member @ sps.contacts @ member.T).tolil()
+    touch.setdiag(0)
+    touch = touch.tocsr()
+    big = size >= min_points
+    touch = touch[:, big]
+    small = np.flatnonzero(~big & (np.diff(touch.indptr) > 0))
+    if not len(small):
+        return region
+    target = np.flatnonzero(big)[np.asarray(touch[small].argmax(axis=1)).ravel()]
+    remap = np.arange(n_reg)
+    remap[small] = target
+    return np.where(ok, remap[np.maximum(region, 0)], -1)
 
 
 # --- object nodes --------------------------------------------------------------------------

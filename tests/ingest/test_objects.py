@@ -157,3 +157,22 @@ def test_paper_literal_view_affinity_under_merges(two_boxes):
     literal = build_objects(two_boxes, ObjectConfig(weighted_mean=False, geometric_support=False))
     default = build_objects(two_boxes, ObjectConfig(geometric_support=False))
     assert len(literal.objects) > len(default.objects) == 2
+
+
+def test_small_regions_join_the_neighbour_they_touch_most():
+    from types import SimpleNamespace
+
+    import scipy.sparse as sp
+
+    from ingest.objects import absorb_small
+
+    # superpoints 0..4 with 200, 200, 30, 30, 30 points; regions = superpoints except 4 (-1,
+    # structure). Superpoint 2 touches 0 (5 contacts) and 1 (2); 3 touches only structure 4.
+    labels = np.repeat(np.arange(5), [200, 200, 30, 30, 30])
+    contacts = np.zeros((5, 5))
+    contacts[2, 0] = contacts[0, 2] = 5
+    contacts[2, 1] = contacts[1, 2] = 2
+    contacts[3, 4] = contacts[4, 3] = 9
+    sps = SimpleNamespace(labels=labels, contacts=sp.csr_matrix(contacts))
+    region = absorb_small(np.array([0, 1, 2, 3, -1]), sps, min_points=100)
+    assert region.tolist() == [0, 1, 0, 3, -1]
