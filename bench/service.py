@@ -114,7 +114,7 @@ def workloads(db, scene: str) -> dict[str, list]:
         out["Search"] = [(rng.choice(objects),) for _ in range(64)]
         out["Ground"] = [(f"find the {rng.choice(objects)} in the {rng.choice(rooms)['label']}",)
                          for _ in range(64)]
-    out["PlanPath"] = [(rng.choice(nav), rng.choice(nav)) for _ in range(64)]
+    out["PlanPath"] = [tuple(rng.sample(_largest_component(s, nav), 2)) for _ in range(64)]
     if rooms:
         out["Query"] = [(f"USE SCENE {scene} MATCH (r:Room)-[:CONTAINS]->(o:Object) WHERE "
                          "r.id = $room RETURN o.id, o.label, o.movable ORDER BY o.id",
@@ -124,6 +124,18 @@ def workloads(db, scene: str) -> dict[str, list]:
                          "a.id = $node RETURN b.id, r.hops ORDER BY b.id",
                          {"node": rng.choice(nav)}) for _ in range(64)]
     return out
+
+
+def _largest_component(scene, nav: list[int]) -> list[int]:
+    """Nav nodes of the biggest connected piece of the graph (random pairs across pieces
+    would time only the planner's early "unreachable")."""
+    import networkx as nx
+    e = scene.table("edges").to_pydict()
+    g = nx.Graph()
+    g.add_nodes_from(nav)
+    g.add_edges_from((a, b) for a, b, k in zip(e["src"], e["dst"], e["kind"])
+                     if k in ("nav", "interacts", "stairs"))
+    return sorted(max(nx.connected_components(g), key=len))
 
 
 def embedded_call(db, scene_name: str):
@@ -187,7 +199,7 @@ def report(args, notes: dict, local: dict, served: dict) -> bool:
     for name, note in notes.items():
         print(f"  {name}: {note}")
     print(f"{'scene':6} {'call':9} {'embedded QPS':>12} {'p50 ms':>7} {'p99 ms':>7} "
-          f"{'served QPS':>10} {'p50 ms':>7} {'p99 ms':>7} {'p50 x':>6} {'QPS x':>6} "
+          f"{'served QPS':>10} {'p50 ms':>7} {'p99 ms':>7} {'p50 x':>6} {'+ms':>6} {'QPS x':>6} "
           f"{'errors':>6}")
     failed = False
     for key, lo in local.items():
@@ -195,7 +207,8 @@ def report(args, notes: dict, local: dict, served: dict) -> bool:
         (lq, l50, l99), (sq, s50, s99) = lo.row(), se.row()
         errors = lo.errors + se.errors
         print(f"{key[0]:6} {key[1]:9} {lq:12.1f} {l50:7.2f} {l99:7.2f} {sq:10.1f} "
-              f"{s50:7.2f} {s99:7.2f} {s50 / l50:6.2f} {sq / lq:6.2f} {len(errors):6d}")
+              f"{s50:7.2f} {s99:7.2f} {s50 / l50:6.2f} {s50 - l50:6.2f} {sq / lq:6.2f} "
+              f"{len(errors):6d}")
         for e in errors[:3]:
             print(f"    error: {e}")
         failed |= bool(errors)
