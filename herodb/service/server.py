@@ -51,6 +51,7 @@ class Server:
     def __init__(self, config: ServerConfig) -> None:
         self.config = config
         _check(config)
+        creds = _credentials(config)
         interceptors = []
         if config.token_file is not None:
             interceptors.append(AuthInterceptor(TokenStore.load(config.token_file)))
@@ -74,11 +75,11 @@ class Server:
             (SERVICE_NAME, health_pb2.DESCRIPTOR.services_by_name["Health"].full_name,
              reflection.SERVICE_NAME), self._grpc)
         address = f"{_bracket(config.host)}:{config.port}"
-        creds = _credentials(config)
         try:
             self.port = (self._grpc.add_secure_port(address, creds) if creds
                          else self._grpc.add_insecure_port(address))
         except RuntimeError as exc:
+            self.jobs.shutdown(0)
             self.db.close()
             raise InvalidArgument(f"cannot bind {address}: {exc}", field="port") from None
         self._grpc.start()

@@ -156,3 +156,15 @@ def test_binds_loopback_by_default(tmp_path):
             assert len(c.list_scenes()) == 2
     finally:
         s.stop(1.0)
+
+
+def test_server_options_are_checked(tmp_path, pki):
+    with pytest.raises(InvalidArgument, match="go together"):
+        start(ServerConfig(db=tmp_path / "db", port=0, tls_cert=pki["server"].cert))
+    with pytest.raises(InvalidArgument, match="need server TLS"):
+        start(ServerConfig(db=tmp_path / "db", port=0, tls_client_ca=pki["ca"].cert))
+    with pytest.raises(InvalidArgument, match="token file"):
+        start(ServerConfig(db=tmp_path / "db", port=0, token_file=tmp_path / "missing"))
+    with pytest.raises(InvalidArgument, match="TLS key"):
+        start(ServerConfig(db=tmp_path / "db", port=0, tls_cert=pki["server"].cert,
+                           tls_key=tmp_path / "missing.key"))
