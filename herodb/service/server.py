@@ -66,7 +66,8 @@ class Server:
                                        thread_name_prefix="herodb-rpc"),
             interceptors=interceptors,
             options=[("grpc.max_receive_message_length", size),
-                     ("grpc.max_send_message_length", size)])
+                     ("grpc.max_send_message_length", size),
+                     ("grpc.so_reuseport", 0)])   # a second server on the port must fail
         self.servicer = HeroDBServicer(self.db, self.jobs, max_message_bytes=size)
         pb_grpc.add_HeroDBServicer_to_server(self.servicer, self._grpc)
         self.health = health.HealthServicer()

@@ -168,3 +168,8 @@ def test_server_options_are_checked(tmp_path, pki):
     with pytest.raises(InvalidArgument, match="TLS key"):
         start(ServerConfig(db=tmp_path / "db", port=0, tls_cert=pki["server"].cert,
                            tls_key=tmp_path / "missing.key"))
+
+
+def test_a_taken_port_is_refused(server, tmp_path):
+    with pytest.raises(InvalidArgument, match="cannot bind"):
+        start(ServerConfig(db=tmp_path / "other", port=server.port))
