@@ -59,14 +59,16 @@ def navigable_area(cloud: FusedCloud, floor: FloorInterval, layout: FloorLayout,
     band = (h > cfg.obstacle_min) & (h < cfg.obstacle_max)
     owner = point_object[idx]
     robot = disk(max(1, round(cfg.robot_radius / res)))
-    static = ndimage.binary_dilation(grid.rasterize(xyz[band & (owner < 0), :2]), robot)
+    walls = grid.rasterize(xyz[band & (owner < 0), :2])
+    static = ndimage.binary_dilation(walls, robot)
     cells: dict[int, np.ndarray] = {}
     for k in np.unique(owner[band & (owner >= 0)]):
         cells[int(k)] = grid.rasterize(xyz[band & (owner == k), :2])
     objects = np.zeros(grid.shape, bool)
     for mask in cells.values():
         objects |= mask
-    known = seen | support
+    # floor the scan missed but that free floor or walls enclose all round is floor too
+    known = ndimage.binary_fill_holes(seen | support | walls) & ~walls
     navigable = known & ~static & ~ndimage.binary_dilation(objects, robot) if cells else known & ~static
     # under an object the floor is unseen: free there if it were moved (holes closed by the object)
     open_area = (known | ndimage.binary_dilation(objects, robot)) & ~static
