@@ -51,7 +51,7 @@ class ObjectConfig(SuperpointConfig):
                                       # literal 1/m sum(w cos) (see ViewAffinity)
     geometric_support: bool = True    # view affinity: max(view, geometric), so faces of one
                                       # object split by weights-free masks still join
-    normal_sigma_deg: float = 20.0    # geometric affinity: concave-angle falloff
+    normal_sigma_deg: float = 25.0    # geometric affinity: concave-angle falloff
     color_sigma: float = 0.4          # geometric affinity: RGB distance falloff (RGB in [0, 1])
     plane_thickness: float = 0.03     # metres (PCA std) under which a superpoint is planar
     level_coverage: float = 0.25      # horizontal planes at one height covering this share of
@@ -283,7 +283,7 @@ class GeometricAffinity:
 
     def __init__(self, sps: Superpoints, cfg: ObjectConfig) -> None:
         n = sps.count
-        a = sp.triu(_voxel_adjacency(sps), k=1).tocoo()
+        a = sp.triu(sps.adjacency, k=1).tocoo()
         lab = sps.voxel_labels
         cross = lab[a.row] != lab[a.col]
         u, v = a.row[cross], a.col[cross]
@@ -385,18 +385,6 @@ def _in_frustum(xyz: np.ndarray, view: View) -> np.ndarray:
     uv = cam[front, :2] / z[front, None] * np.diag(view.intrinsics)[:2] + view.intrinsics[:2, 2]
     inside = (uv[:, 0] >= 0) & (uv[:, 0] < view.width) & (uv[:, 1] >= 0) & (uv[:, 1] < view.height)
     return np.flatnonzero(front)[inside]
-
-
-def _voxel_adjacency(sps: Superpoints) -> sp.csr_matrix:
-    """Voxel pairs of different superpoints that touch (the contacts' support)."""
-    tree = cKDTree(sps.voxel_xyz)
-    k = min(12, len(sps.voxel_xyz) - 1)
-    dist, nbr = tree.query(sps.voxel_xyz, k=k + 1)
-    rows = np.repeat(np.arange(len(nbr)), k)
-    cols, d = nbr[:, 1:].ravel(), dist[:, 1:].ravel()
-    near = d <= 3 * np.median(dist[:, 1])
-    return sp.coo_matrix((np.ones(near.sum()), (rows[near], cols[near])),
-                         shape=(len(nbr), len(nbr))).tocsr()
 
 
 def _mean_rows(values: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:

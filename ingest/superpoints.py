@@ -47,6 +47,7 @@ class Superpoints:
     voxel_rgb: np.ndarray     # (V, 3) float mean colour in [0, 1]
     voxel_normals: np.ndarray  # (V, 3) unit normals, oriented (see `_orient`)
     voxel_labels: np.ndarray  # (V,) superpoint id of every voxel
+    adjacency: sp.csr_matrix  # (V, V) symmetric 0/1 adjacency of voxels (KNN within 3 voxels)
     contacts: sp.csr_matrix   # (count, count) symmetric voxel-adjacency counts between superpoints
 
     def edges(self, order: int = 1) -> np.ndarray:
@@ -100,7 +101,8 @@ def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConf
     contacts = _contacts(labels, adjacency)
     return Superpoints(labels=labels[voxel_of_point], count=int(labels.max()) + 1,
                        voxel_of_point=voxel_of_point, voxel_xyz=v_xyz, voxel_rgb=v_rgb,
-                       voxel_normals=v_norm, voxel_labels=labels, contacts=contacts)
+                       voxel_normals=v_norm, voxel_labels=labels, adjacency=adjacency,
+                       contacts=contacts)
 
 
 def _voxelise(xyz: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
