@@ -63,8 +63,8 @@ VARIANTS = (("random", None, False), ("EF (K-shell)", "kshell", False),
 RANDOM_DRAWS = 200
 HOUSE_ORDER = (0, 3, 6, 1, 4, 7, 2, 5)      # house_for indices: nb, blocking, mixed, ...
 MATCH_IOU = 0.25
-FIELDS = ("house", "category", "candidates_from", "variant", "candidates", "truly_movable",
-          "predicted", "correct", "ra", "recall", "calls")
+FIELDS = ("house", "category", "candidates_from", "built_found", "variant", "candidates",
+          "truly_movable", "predicted", "correct", "ra", "recall", "calls")
 
 
 @dataclass
@@ -101,8 +101,9 @@ def recognition_accuracy(predicted: np.ndarray, truth: np.ndarray) -> Score:
 
 # --- candidate sets --------------------------------------------------------------------------
 
-def built_cases(house: House, render: dict) -> tuple[list[FloorCase], int]:
-    """Cases from the ingest's own candidates, and how many GT movable obstacles they match."""
+def built_cases(house: House, render: dict) -> tuple[list[FloorCase], int, dict[str, float]]:
+    """Cases from the ingest's own candidates, how many GT movable obstacles they match, and
+    the ingest's stage timings (s)."""
     res = build(SyntheticSource(house, **render),
                 config={"navigation": {"verifier": "none", "efficiency": "none"}})
     truth_objs = house.objects
@@ -124,7 +125,7 @@ def built_cases(house: House, render: dict) -> tuple[list[FloorCase], int]:
         graph = nav.graph.subgraph(nav.graph.kind == "free")
         cases.append(FloorCase(graph, nav.area.navigable, layout.grid.resolution,
                                tuple(layout.grid.origin), cands, truth))
-    return cases, len(found)
+    return cases, len(found), res.timings
 
 
 def truth_cases(house: House) -> list[FloorCase]:
@@ -176,9 +177,9 @@ def run_variant(case: FloorCase, efficiency: str | None, semantic: bool,
     return out.confirmed[None, :], out.verifier_calls
 
 
-def study_house(index: int, seed: int, render: dict) -> list[dict]:
+def study_house(index: int, seed: int, render: dict) -> tuple[list[dict], dict]:
     category, house = house_for(index, seed)
-    cases, found = built_cases(house, render)
+    cases, found, timings = built_cases(house, render)
     source = "built"
     if found * 2 < len(house.movable_obstacles):
         cases, source = truth_cases(house), "ground truth"
@@ -192,14 +193,18 @@ def study_house(index: int, seed: int, render: dict) -> list[dict]:
             verdicts.append(v)
             calls += c
         pred = np.concatenate(verdicts, axis=1) if verdicts else np.zeros((1, 0), bool)
-        rows.append(dict(house=index + 1, category=category, candidates_from=source, variant=name,
+        rows.append(dict(house=index + 1, category=category, candidates_from=source,
+                         built_found=f"{found}/{len(house.movable_obstacles)}", variant=name,
                          n=len(truth), calls=calls, pred=pred, truth=truth))
-    return rows
+    info = dict(house=index + 1, frames=len(SyntheticSource(house, **render)),
+                ingest_s=sum(timings.values()), timings=timings)
+    return rows, info
 
 
 def finish(row: dict) -> dict:
     s = recognition_accuracy(row["pred"], row["truth"])
-    return {**{k: row[k] for k in ("house", "category", "candidates_from", "variant", "calls")},
+    keys = ("house", "category", "candidates_from", "built_found", "variant", "calls")
+    return {**{k: row[k] for k in keys if k in row},
             "candidates": row["n"], "truly_movable": int(row["truth"].sum()),
             "predicted": round(s.predicted, 2), "correct": round(s.correct, 2), "ra": s.ra,
             "recall": s.recall}
@@ -239,6 +244,7 @@ def plot(total: list[dict], out: Path) -> None:
 
 
 COLUMNS = (("house", "House"), ("category", "Category"), ("candidates_from", "Candidates"),
+           ("built_found", "Built found movable"),
            ("variant", "Variant"), ("candidates", "# Cand."), ("truly_movable", "# Movable"),
            ("predicted", "# Pred."), ("correct", "# Correct"), ("ra", "RA (%)"),
            ("recall", "Recall (%)"), ("calls", "# Calls"))
@@ -255,10 +261,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     render = dict(width=args.width, height=args.height, stride=args.stride)
-    raw = []
+    raw, infos = [], []
     for index in HOUSE_ORDER[:args.houses]:
         t0 = time.perf_counter()
-        raw += study_house(index, args.seed, render)
+        house_rows, info = study_house(index, args.seed, render)
+        raw += house_rows
+        infos.append(info)
         print(f"house {index + 1}: {time.perf_counter() - t0:.0f} s", flush=True)
     rows = [finish(r) for r in raw]
     total = pooled(raw)
@@ -275,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
              "EF+SF 41.67 (34 calls).", "", "## All houses", ""]
     lines += markdown_table(total, COLUMNS)
     lines += ["", "## Per house", ""] + markdown_table(rows, COLUMNS)
+    lines += ["", "Ingest (build from frames, all stages) per house: " + "; ".join(
+        f"house {i['house']}: {i['frames']} frames, {i['ingest_s']:.1f} s ("
+        + ", ".join(f"{k} {v:.1f}" for k, v in i["timings"].items()) + ")" for i in infos)]
     text = "\n".join(lines) + "\n"
     (args.out / "recognition.md").write_text(text)
     print(text)
