@@ -54,7 +54,7 @@ def test_rooms_are_captioned_from_their_objects(house_result):
 def test_ingest_a_point_cloud_file_into_a_database(tmp_path, shared_data):
     vert = np.load(shared_data / "scannet-scene0000_00" / "scene0000_00_vert_all.npy")
     path = tmp_path / "room.npy"
-    np.save(path, vert[::6].astype(np.float64))
+    np.save(path, vert[::3].astype(np.float64))
     calls = []
     with herodb.open(tmp_path / "db") as db:
         version = ingest(db, path, "room", config={"embed": {"embedder": "none"}},
