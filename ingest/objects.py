@@ -59,7 +59,7 @@ class ObjectConfig(SuperpointConfig):
     wall_min_height: float = 1.5      # metres; taller planar vertical superpoints are walls
     wall_min_length: float = 1.0      # metres of horizontal extent for a wall
     wall_top_gap: float = 0.25        # metres; a wall's top is this close to the scan's top nearby
-    ceiling_min_height: float = 2.1   # metres over the floor of planes taken for (partial) ceiling
+    ceiling_min_height: float = 2.1   # metres over the floor of ceilings and upper storeys
     min_points: int = 100             # smaller segments join a touching object or are dropped
                                       # (ScanNet benchmark's minimum instance size)
     views_per_object: int = 10        # views kept (and encoded) per object (paper)
@@ -235,6 +235,12 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
         same = horizontal & (np.abs(mean[:, 2] - mean[i, 2]) < 0.1)
         covered = len(np.unique(bev_id[same[lab]]))
         level[i] = covered >= cfg.level_coverage * (bev_id.max() + 1)
+    # a level is the floor (the lowest, at the bottom of the scan) or a storey height above it:
+    # a big table top in a partial scan covers much of the footprint too
+    bottom = np.percentile(xyz[:, 2], 1)
+    floors = level & (mean[:, 2] <= bottom + 0.3)
+    floor_z = mean[floors, 2].min() if floors.any() else bottom
+    level &= (mean[:, 2] <= floor_z + 0.15) | (mean[:, 2] >= floor_z + cfg.ceiling_min_height)
 
     vertical = planar & (np.abs(normal[:, 2]) < 0.15)
     tall = vertical & (extent[:, 2] >= cfg.wall_min_height) & \
@@ -248,7 +254,6 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     np.maximum.at(reach, lab, local_top)
     wall = tall & (hi[:, 2] >= reach - cfg.wall_top_gap)
     # partly scanned ceilings: horizontal-ish planes with nothing above, high over the floor
-    floor_z = mean[level, 2].min() if level.any() else xyz[:, 2].min()
     ceiling = planar & (np.abs(normal[:, 2]) > 0.8) & (hi[:, 2] >= reach - cfg.wall_top_gap) & \
         (mean[:, 2] >= floor_z + cfg.ceiling_min_height)
     structure = level | wall | ceiling
