@@ -176,3 +176,19 @@ def test_small_regions_join_the_neighbour_they_touch_most():
     sps = SimpleNamespace(labels=labels, contacts=sp.csr_matrix(contacts))
     region = absorb_small(np.array([0, 1, 2, 3, -1]), sps, min_points=100)
     assert region.tolist() == [0, 1, 0, 3, -1]
+
+
+def test_big_table_top_is_not_floor():
+    """A table top covering most of a partial scan's footprint stays an object; the floor
+    below it is structure."""
+    g = np.arange(-1.0, 1.0, 0.02)
+    x, y = np.meshgrid(g, g)
+    floor = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
+    t = np.arange(-0.7, 0.7, 0.02)
+    tx, ty = np.meshgrid(t, t)
+    top = np.c_[tx.ravel(), ty.ravel(), np.full(tx.size, 0.75)]
+    xyz = np.concatenate([floor, top])
+    rgb = np.concatenate([np.full((len(floor), 3), 90), np.full((len(top), 3), 180)])
+    r = build_objects(FusedCloud(xyz=xyz, rgb=rgb.astype(np.uint8)))
+    assert (r.labels[:len(floor)] == -1).all()
+    assert (r.labels[len(floor):] >= 0).mean() > 0.95
