@@ -120,3 +120,30 @@ def test_nav_graph_is_connected_and_lies_in_navigable_space(house_result):
             r = int((n.y - fm.origin[1]) / fm.resolution)
             c = int((n.x - fm.origin[0]) / fm.resolution)
             assert fm.navigable[r, c]
+
+
+def test_stairs_join_the_floors_where_the_scan_climbed(two_floor_cloud):
+    from types import SimpleNamespace
+
+    from ingest.floors import detect_floors
+    from ingest.navigation import build_navigation, stairs_links
+    from ingest.rooms import segment_rooms
+
+    cloud, house = two_floor_cloud
+    floors = detect_floors(cloud)
+    layouts = segment_rooms(cloud, floors)
+    no_objects = SimpleNamespace(objects=[], labels=np.full(len(cloud), -1))
+    navs = build_navigation(cloud, floors, layouts, no_objects, NavigationConfig(), None)
+    assert [len(n.graph) > 10 for n in navs] == [True, True]
+    links = stairs_links(cloud, floors, navs)
+    assert links
+    floor_of = {int(i): n.floor for n in navs for i in n.graph.ids}
+    stair = house.stairs[0]
+    for a, b in links:
+        assert {floor_of[a], floor_of[b]} == {0, 1}
+        xy = [next(n.graph.xyz[n.graph.ids == i][0, :2] for n in navs if i in n.graph.ids) for i in (a, b)]
+        # the lower end near the stairs' foot, the upper near their head, as near as the kept
+        # poses allow (every 12th: a few metres apart)
+        low, high = sorted(((floor_of[i], p) for i, p in zip((a, b), xy)), key=lambda t: t[0])
+        assert np.linalg.norm(low[1] - np.array(stair.bottom[:2])) < 4.0
+        assert np.linalg.norm(high[1] - np.array(stair.top[:2])) < 4.0

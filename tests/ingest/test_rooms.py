@@ -71,3 +71,40 @@ def test_room_type_and_caption_from_contents():
         "a bedroom with a bed, a wardrobe and a desk"
     assert caption(["armchair"], None) == "a room with an armchair"
     assert caption([], None) is None
+
+
+class _OneHotEmbedder:
+    """A hand-checkable image-tower embedder: a text's vector is the one-hot of the vocabulary
+    word it contains."""
+
+    model_id, has_image_tower = "test:one-hot", True
+
+    def __init__(self, words):
+        self.words, self.dim = list(words), len(words)
+
+    def embed_text(self, texts):
+        return np.array([[float(w in t) for w in self.words] for t in texts], np.float32)
+
+    def embed_images(self, images):
+        raise AssertionError("not used")
+
+
+def test_zero_shot_room_labels_with_an_image_tower(two_floor_cloud):
+    from ingest.rooms import describe_rooms
+
+    cloud, _ = two_floor_cloud
+    layouts = segment_rooms(cloud, detect_floors(cloud))
+    rooms = [r for l in layouts for r in l.rooms]
+    vocab = ("bedroom", "kitchen", "bathroom")
+    emb = _OneHotEmbedder(vocab)
+    for i, room in enumerate(rooms):
+        room.embedding = np.eye(3, dtype=np.float32)[i % 3]
+    contents = [["toilet"] for _ in rooms]          # contents do not decide when images exist
+    assert describe_rooms(rooms, layouts, contents, vocab, emb) == "zero-shot"
+    assert [r.label for r in rooms] == [vocab[i % 3] for i in range(len(rooms))]
+    assert rooms[1].caption == "a kitchen with a toilet"
+    for room in rooms:
+        room.embedding = None
+    assert describe_rooms(rooms, layouts, contents, vocab, emb) == "contents"
+    assert all(r.label == "bathroom" for r in rooms)
+    assert describe_rooms(rooms, layouts, [[] for _ in rooms], vocab, None) == "none"

@@ -32,8 +32,8 @@ def test_views_belong_to_the_room_they_were_taken_in(house_result):
         if k < 0:
             continue
         x, y = view.pose[:2, 3]
-        truth = next(r for r in house.rooms if r.bounds[0] <= x <= r.bounds[2] and r.bounds[1] <= y <= r.bounds[3])
-        right += match_rooms([rooms[k].polygon], [truth.polygon])[0] > 0.5
+        truth = [r for r in house.rooms if r.cell[0] <= x <= r.cell[2] and r.cell[1] <= y <= r.cell[3]]
+        right += any(match_rooms([rooms[k].polygon], [t.polygon])[0] > 0.5 for t in truth)
     assert right >= 0.9 * (rv.room_of_view >= 0).sum()
     w = rv.weight[rv.room_of_view >= 0]
     assert (w > 0).all() and (w <= 1).all()
