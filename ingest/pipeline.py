@@ -6,7 +6,6 @@ per stage and the server streams it.
 """
 from __future__ import annotations
 
-import logging
 import time
 import tracemalloc
 from dataclasses import dataclass, field
@@ -23,7 +22,6 @@ from ingest.navigation import FloorNavigation, build_navigation, make_verifier, 
 from ingest.rooms import FloorLayout, RoomRegion, describe_rooms, segment_rooms
 from ingest.visibility import RoomViews, assign_views, room_embedding
 
-log = logging.getLogger(__name__)
 
 Progress = Callable[[str, int, int, str], None]
 STAGES = ("fusion", "floors", "rooms", "objects", "semantics", "navigation", "graph")

@@ -1,0 +1,56 @@
+import numpy as np
+import pytest
+
+from herodb.errors import InvalidArgument
+from ingest.config import FusionConfig
+from ingest.fusion import fuse, from_point_cloud
+from ingest.sources import open_source
+from ingest.sources.base import PointCloud
+
+
+def test_views_record_the_points_they_see(two_floor_cloud):
+    cloud, _ = two_floor_cloud
+    assert 0 < len(cloud.views) <= FusionConfig().max_views
+    for view in cloud.views[::7]:
+        pose = view.pose
+        cam = (cloud.xyz[view.point_idx] - pose[:3, 3]) @ pose[:3, :3]
+        u = np.round(cam[:, 0] / cam[:, 2] * view.intrinsics[0, 0] + view.intrinsics[0, 2])
+        v = np.round(cam[:, 1] / cam[:, 2] * view.intrinsics[1, 1] + view.intrinsics[1, 2])
+        assert np.array_equal((v * view.width + u).astype(np.int64), view.pixel)
+        depth = view.depth.ravel()[view.pixel]
+        assert np.all(np.abs(cam[:, 2] - depth) < np.maximum(0.05, 0.02 * depth))
+        assert len(view.point_idx) > 1000
+
+
+def test_one_point_per_voxel_and_labels_voted_per_voxel(two_floor_cloud):
+    cloud, house = two_floor_cloud
+    keys = np.floor(cloud.xyz / 0.05).astype(np.int64)
+    assert len(np.unique(keys, axis=0)) == len(cloud)
+    names = {v: k for k, v in cloud.label_names.items()} if cloud.label_names else None
+    floor_id = 2 if names is None else names["floor"]     # synthetic category ids
+    z = cloud.xyz[cloud.semantic == floor_id, 2]
+    heights = np.array([f.z for f in house.floors])
+    assert np.abs(z[:, None] - heights[None]).min(axis=1).max() < 0.05
+    assert len(np.unique(cloud.instance)) > 10
+    assert cloud.normals.shape == cloud.xyz.shape
+    assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1, atol=1e-6)
+
+
+def test_seven_scenes_views_are_thinned_evenly(shared_data):
+    src = open_source(shared_data / "7scenes-redkitchen", stride=25)     # 10 frames
+    cloud = fuse(src.frames(), FusionConfig(max_views=4))
+    assert len(cloud.camera_positions) == 10
+    # kept 0..100 (5 > 4: thinned to 0, 50, 100), then every 2nd: 150, 200 (5 again: thinned)
+    assert [v.index for v in cloud.views] == [0, 100, 200]
+    assert cloud.semantic is None and cloud.instance is None
+
+
+def test_bad_inputs():
+    with pytest.raises(InvalidArgument, match="no frames"):
+        fuse(iter([]))
+    xyz = np.zeros((4, 3))
+    xyz[2, 1] = np.nan
+    with pytest.raises(InvalidArgument, match="row 2"):
+        from_point_cloud(PointCloud(xyz=xyz, rgb=np.zeros((4, 3), np.uint8)))
+    with pytest.raises(InvalidArgument, match="N x 3"):
+        from_point_cloud(PointCloud(xyz=np.zeros((0, 3)), rgb=np.zeros((0, 3), np.uint8)))
