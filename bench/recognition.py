@@ -41,7 +41,7 @@ import numpy as np  # noqa: E402
 from scipy import ndimage  # noqa: E402
 from skimage.morphology import disk  # noqa: E402
 
-from bench.matching import match_boxes  # noqa: E402
+from bench.matching import box_iou, match_boxes  # noqa: E402
 from bench.navigation import house_for  # noqa: E402
 from bench.report import markdown_table, pyplot, write_csv  # noqa: E402
 from ingest.api import build  # noqa: E402
@@ -101,9 +101,10 @@ def recognition_accuracy(predicted: np.ndarray, truth: np.ndarray) -> Score:
 
 # --- candidate sets --------------------------------------------------------------------------
 
-def built_cases(house: House, render: dict) -> tuple[list[FloorCase], int, dict[str, float]]:
-    """Cases from the ingest's own candidates, how many GT movable obstacles they match, and
-    the ingest's stage timings (s)."""
+def built_cases(house: House, render: dict
+                ) -> tuple[list[FloorCase], set[int], dict[str, float], list[str]]:
+    """Cases from the ingest's own candidates, the GT movable obstacles they match, the ingest's
+    stage timings (s) and the movable obstacles missed (`_missed`)."""
     res = build(SyntheticSource(house, **render),
                 config={"navigation": {"verifier": "none", "efficiency": "none"}})
     truth_objs = house.objects
@@ -125,7 +126,19 @@ def built_cases(house: House, render: dict) -> tuple[list[FloorCase], int, dict[
         graph = nav.graph.subgraph(nav.graph.kind == "free")
         cases.append(FloorCase(graph, nav.area.navigable, layout.grid.resolution,
                                tuple(layout.grid.origin), cands, truth))
-    return cases, len(found), res.timings
+    return cases, found, res.timings, _missed(res, house, found)
+
+
+def _missed(res, house: House, found: set[int]) -> list[str]:
+    """For each movable obstacle the candidates missed: its label and the best top-down IoU of
+    any built object with it (low: not segmented as one object; high: not a candidate)."""
+    segs = [(s.bbox_min[0], s.bbox_min[1], s.bbox_max[0], s.bbox_max[1]) for s in res.objects.objects]
+    out = []
+    for o in house.movable_obstacles:
+        if o.instance_id not in found:
+            box = (o.bbox_min[0], o.bbox_min[1], o.bbox_max[0], o.bbox_max[1])
+            out.append(f"{o.label} {max((box_iou(box, s) for s in segs), default=0.0):.2f}")
+    return out
 
 
 def truth_cases(house: House) -> list[FloorCase]:
@@ -179,9 +192,9 @@ def run_variant(case: FloorCase, efficiency: str | None, semantic: bool,
 
 def study_house(index: int, seed: int, render: dict) -> tuple[list[dict], dict]:
     category, house = house_for(index, seed)
-    cases, found, timings = built_cases(house, render)
+    cases, found, timings, missed = built_cases(house, render)
     source = "built"
-    if found * 2 < len(house.movable_obstacles):
+    if len(found) * 2 < len(house.movable_obstacles):
         cases, source = truth_cases(house), "ground truth"
     rng = np.random.default_rng([seed, index])
     rows = []
@@ -194,10 +207,10 @@ def study_house(index: int, seed: int, render: dict) -> tuple[list[dict], dict]:
             calls += c
         pred = np.concatenate(verdicts, axis=1) if verdicts else np.zeros((1, 0), bool)
         rows.append(dict(house=index + 1, category=category, candidates_from=source,
-                         built_found=f"{found}/{len(house.movable_obstacles)}", variant=name,
+                         built_found=f"{len(found)}/{len(house.movable_obstacles)}", variant=name,
                          n=len(truth), calls=calls, pred=pred, truth=truth))
     info = dict(house=index + 1, frames=len(SyntheticSource(house, **render)),
-                ingest_s=sum(timings.values()), timings=timings)
+                ingest_s=sum(timings.values()), timings=timings, missed=missed)
     return rows, info
 
 
@@ -286,6 +299,9 @@ def main(argv: list[str] | None = None) -> int:
     lines += ["", "Ingest (build from frames, all stages) per house: " + "; ".join(
         f"house {i['house']}: {i['frames']} frames, {i['ingest_s']:.1f} s ("
         + ", ".join(f"{k} {v:.1f}" for k, v in i["timings"].items()) + ")" for i in infos)]
+    lines += ["", "Movable obstacles the built candidates missed (label, best top-down IoU of any "
+              "built object): " + "; ".join(f"house {i['house']}: {', '.join(i['missed']) or 'none'}"
+                                           for i in infos)]
     text = "\n".join(lines) + "\n"
     (args.out / "recognition.md").write_text(text)
     print(text)
