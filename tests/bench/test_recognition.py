@@ -8,6 +8,7 @@ import pytest
 from bench import recognition as rec
 from bench.matching import box_iou, match_boxes
 from bench.navigation import house_for
+from ingest.config import NavigationConfig, RoomsConfig
 from ingest.navigation import PriorVerifier
 from ingest.sources.synthetic.model import Obstacle
 
@@ -96,3 +97,27 @@ def test_pooled_rows_sum_over_houses():
     assert (total["candidates"], total["truly_movable"], total["calls"]) == (5, 2, 3)
     assert total["ra"] == pytest.approx(200 / 3)         # 2 right of 3 predicted
     assert total["candidates_from"] == "built/ground truth"
+
+
+@pytest.fixture(scope="module")
+def built():
+    _, house = house_for(3, 0)                       # a blocking house
+    return house, rec.built_cases(house, dict(width=160, height=120, stride=8))
+
+
+def test_built_candidates_truth_is_their_best_overlap(built):
+    house, (floor_cases, found, timings, missed) = built
+    assert floor_cases and set(timings) >= {"fusion", "objects", "navigation"}
+    movable_ids = {o.instance_id for o in house.movable_obstacles}
+    assert found <= movable_ids
+    assert len(found) + len(missed) == len(movable_ids)
+    for fc in floor_cases:
+        for cand, truth in zip(fc.candidates, fc.truth):
+            # the footprint is the built box padded by robot radius + one cell
+            half = np.asarray(cand.half_extents) - (NavigationConfig().robot_radius +
+                                                    RoomsConfig().resolution)
+            box = (*(cand.position[:2] - half), *(cand.position[:2] + half))
+            ious = [box_iou(box, (o.bbox_min[0], o.bbox_min[1], o.bbox_max[0], o.bbox_max[1]))
+                    for o in house.objects]
+            best = int(np.argmax(ious))
+            assert truth == (ious[best] >= rec.MATCH_IOU and house.objects[best].movable)
