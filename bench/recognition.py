@@ -3,7 +3,8 @@
     python bench/recognition.py --houses 4 --seed 0 --out runs/recognition
 
 For each procedural house (`bench.navigation.house_for`, categories interleaved so that a few
-houses cover non-blocking, blocking and mixed): render its scan, build the scene from the frames
+houses cover non-blocking, blocking and mixed): render its scan (by default as the navigation
+benchmark does: 320 x 240, every 2nd pose), build the scene from the frames
 (`ingest.api.build`, oracle labels: the renderer's category channel voted onto built objects),
 take the candidate obstacles the ingest found (built objects near the free-space skeleton) and
 run the planner's traversability update on them under each variant:
@@ -42,7 +43,7 @@ from scipy import ndimage  # noqa: E402
 from skimage.morphology import disk  # noqa: E402
 
 from bench.matching import box_iou, match_boxes  # noqa: E402
-from bench.navigation import house_for  # noqa: E402
+from bench.navigation import RenderOptions, house_for  # noqa: E402
 from bench.report import markdown_table, pyplot, write_csv  # noqa: E402
 from ingest.api import build  # noqa: E402
 from ingest.config import NavigationConfig  # noqa: E402
@@ -268,9 +269,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--houses", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--width", type=int, default=160)
-    ap.add_argument("--height", type=int, default=120)
-    ap.add_argument("--stride", type=int, default=4)
+    # defaults: the navigation benchmark's rendering (bench.navigation.RenderOptions)
+    ap.add_argument("--width", type=int, default=RenderOptions.width)
+    ap.add_argument("--height", type=int, default=RenderOptions.height)
+    ap.add_argument("--stride", type=int, default=RenderOptions.stride)
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     render = dict(width=args.width, height=args.height, stride=args.stride)
