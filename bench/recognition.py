@@ -288,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     write_csv(args.out / "recognition.csv", rows + total, FIELDS)
     lines = ["# Movable-obstacle recognition (Traversability Update ablation)", "",
              f"{args.houses} procedural houses (seed {args.seed}), frames {args.width}x"
-             f"{args.height}, every {args.stride}th pose. Candidates: 'built' = the ingest's "
+             f"{args.height}, pose stride {args.stride}. Candidates: 'built' = the ingest's "
              "candidate obstacles (built objects near the free-space skeleton), truth from the "
              f"GT object they overlap (top-down IoU >= {MATCH_IOU}); 'ground truth' = GT objects "
              "near the GT skeleton (fallback when the built set misses over half the movable "

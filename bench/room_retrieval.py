@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarise(rows)
     lines = ["# Room retrieval (Visibility Purification ablation)", "",
              f"{len(infos)} procedural houses (seeds {', '.join(str(i['seed']) for i in infos)}), "
-             f"frames {args.width}x{args.height}, every {args.stride}th pose, up to "
+             f"frames {args.width}x{args.height}, pose stride {args.stride}, up to "
              f"{args.max_views} kept views. Embedder: {EMBEDDER} (text only; no image tower "
              "offline). Pipeline rows: room vectors = caption embeddings from oracle object "
              "labels; view-caption rows: per-view captions of the oracle category channel, "
