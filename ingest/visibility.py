@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 from sklearn.cluster import KMeans
 
 from ingest.config import VisibilityConfig
@@ -60,7 +61,8 @@ def coverage(view: View, layout: FloorLayout, room_mask: np.ndarray, floor: Floo
     v, u = np.nonzero(depth > 0)
     xyz = pixels_to_world(u * stride, v * stride, depth[v, u], view.intrinsics, view.pose)
     xyz = xyz[(xyz[:, 2] >= floor.z_floor - 0.1) & (xyz[:, 2] <= floor.z_ceiling + 0.1)]
-    seen = layout.grid.rasterize(xyz[:, :2])
+    # close the gaps between the sparse samples' cells
+    seen = ndimage.binary_dilation(layout.grid.rasterize(xyz[:, :2]), np.ones((3, 3), bool))
     return float((seen & room_mask).sum() / max(1, room_mask.sum()))
 
 

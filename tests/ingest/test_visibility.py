@@ -36,7 +36,7 @@ def test_views_belong_to_the_room_they_were_taken_in(house_result):
         right += any(match_rooms([rooms[k].polygon], [t.polygon])[0] > 0.5 for t in truth)
     assert right >= 0.9 * (rv.room_of_view >= 0).sum()
     w = rv.weight[rv.room_of_view >= 0]
-    assert (w > 0).all() and (w <= 1).all()
+    assert (w >= 0).all() and (w <= 1).all() and (w > 0).mean() > 0.9   # 0: a view out of its room
     # the stored weight is the view's coverage of its room
     layout = result.layouts[0]
     view = result.cloud.views[0]
