@@ -296,9 +296,14 @@ def caption(labels: list[str], kind: str | None) -> str | None:
     head = f"a {kind}" if kind else "a room"
     if not names:
         return head if kind else None
-    items = [f"{_article(n)} {n}" for n in names[:6]]
+    items = [n if _plural(n) else f"{_article(n)} {n}" for n in names[:6]]
     listed = items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
     return f"{head} with {listed}"
+
+
+def _plural(noun: str) -> bool:
+    """NYU40 has plural names ('shelves', 'blinds', 'books'): no article for those."""
+    return noun.endswith("s") and not noun.endswith(("ss", "us", "is"))
 
 
 def _article(noun: str) -> str:

@@ -70,6 +70,7 @@ def test_room_type_and_caption_from_contents():
     assert caption(["bed", "wardrobe", "desk", "bed", "wall"], "bedroom") == \
         "a bedroom with a bed, a wardrobe and a desk"
     assert caption(["armchair"], None) == "a room with an armchair"
+    assert caption(["shelves", "bathtub"], None) == "a room with shelves and a bathtub"
     assert caption([], None) is None
 
 
