@@ -1,0 +1,47 @@
+"""`herodb ingest` and `herodb demo` end to end through the CLI entry point."""
+import json
+
+import numpy as np
+
+import herodb
+from herodb.cli import main
+
+
+def test_ingest_a_point_cloud_with_config_file_and_overrides(tmp_path, shared_data, capsys):
+    vert = np.load(shared_data / "scannet-scene0000_00" / "scene0000_00_vert_all.npy")
+    source = tmp_path / "room.npy"
+    np.save(source, vert[::3].astype(np.float64))
+    cfg = tmp_path / "ingest.toml"
+    cfg.write_text('[embed]\nembedder = "none"\n[floors]\npeak_ratio = 0.5\n')
+    argv = ["ingest", str(source), "--db", str(tmp_path / "db"), "--scene", "room",
+            "--format", "pointcloud", "--format", "json", "--config", str(cfg),
+            "--set", "rooms.min_room_area=2.0"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["scene"] == "room" and summary["version"] == 1 and summary["floors"] == 1
+    with herodb.open(tmp_path / "db") as db:
+        scene = db.scene("room")
+        assert scene.params["floors"]["peak_ratio"] == 0.5
+        assert scene.params["rooms"]["min_room_area"] == 2.0
+        assert scene.counts()["objects"] == summary["objects"] > 0
+
+
+def test_ingest_refuses_bad_arguments(tmp_path, capsys):
+    db = str(tmp_path / "db")
+    assert main(["ingest", str(tmp_path), "--db", db, "--scene", "x", "--set", "floors.nope=1"]) == 2
+    assert "floors.nope" in capsys.readouterr().err
+    assert main(["ingest", str(tmp_path), "--db", db, "--scene", "x", "--format", "json",
+                 "--format", "csv"]) == 2
+
+
+def test_demo_builds_queries_and_draws_a_house(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    assert main(["demo", "--quick", "--rooms", "3", "--seed", "5", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    db_dir = tmp_path / "data" / "herodb"
+    png = db_dir / "demo-house-5.png"
+    assert png.is_file() and png.stat().st_size > 10_000
+    assert "search 'bedroom' (rooms)" in out and "plan " in out
+    with herodb.open(db_dir) as db:
+        counts = db.scene("demo-house-5").counts()
+        assert counts["rooms"] >= 3 and counts["navnodes"] > 10
