@@ -147,3 +147,30 @@ def test_stairs_join_the_floors_where_the_scan_climbed(two_floor_cloud):
         low, high = sorted(((floor_of[i], p) for i, p in zip((a, b), xy)), key=lambda t: t[0])
         assert np.linalg.norm(low[1] - np.array(stair.bottom[:2])) < 4.0
         assert np.linalg.norm(high[1] - np.array(stair.top[:2])) < 4.0
+
+
+class _ColourEmbedder:
+    """Image tower by hand: an image's vector is its mean colour; the 'movable' prompt is red."""
+
+    model_id, dim, has_image_tower = "test:colour", 3, True
+
+    def embed_text(self, texts):
+        return np.array([[1.0, 0, 0] if "movable" in t else [0, 0, 1.0] for t in texts], np.float32)
+
+    def embed_images(self, images):
+        v = np.array([im.reshape(-1, 3).mean(axis=0) for im in images], np.float32) + 1e-3
+        return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def test_clip_verifier_compares_the_crop_with_movable_and_fixed_prompts():
+    from ingest.navigation import ClipVerifier
+
+    v = ClipVerifier(_ColourEmbedder())
+    red, blue = _candidate("x"), _candidate("x")
+    red.crop = np.zeros((8, 8, 3), np.uint8) + np.array([200, 0, 0], np.uint8)
+    blue.crop = np.zeros((8, 8, 3), np.uint8) + np.array([0, 0, 200], np.uint8)
+    assert v.is_movable(red) and not v.is_movable(blue)
+    assert v.score(red) > 0.99 and v.calls == 3
+    assert not v.is_movable(_candidate("x", crop=False))
+    with pytest.raises(FailedPrecondition, match="image tower"):
+        make_verifier(NavigationConfig(verifier="clip"), embedder=None)

@@ -78,3 +78,38 @@ def test_bad_sources_and_configs_are_refused_before_anything_is_written(tmp_path
         with pytest.raises(InvalidArgument, match="config"):
             ingest(db, tmp_path, "x", config=3)
         assert db.scenes() == []
+
+
+def test_an_image_tower_embeds_rooms_by_visibility_purified_views(house_result, tmp_path):
+    from ingest.config import IngestConfig
+    from ingest.pipeline import _embeddings, _room_semantics
+
+    class Colours:
+        model_id, dim, has_image_tower = "test:colour-histogram", 8, True
+
+        def embed_images(self, images):
+            hists = [np.histogramdd(im.reshape(-1, 3) // 128, bins=(2, 2, 2), range=[(0, 2)] * 3)[0].ravel()
+                     for im in images]
+            v = np.array(hists, np.float32) + 1e-3
+            return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+        def embed_text(self, texts):
+            v = np.array([[len(t) % (i + 2) + 1 for i in range(8)] for t in texts], np.float32)
+            return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+    result, _ = house_result
+    rooms = [r for layout in result.layouts for r in layout.rooms]
+    emb = Colours()
+    before = [(r.label, r.caption) for r in rooms]
+    _room_semantics(result.cloud, result.floors, result.layouts, rooms, result.objects,
+                    result.object_rooms, IngestConfig(), emb)
+    with_views = set(result.room_views.room_of_view[result.room_views.room_of_view >= 0].tolist())
+    assert {i for i, r in enumerate(rooms) if r.embedding is not None} == with_views
+    assert all(r.label in IngestConfig().rooms.vocabulary for r in rooms if r.embedding is not None)
+    (space,) = _embeddings(rooms, [r.id for r in result.graph.rooms], result.objects.objects,
+                           [o.id for o in result.graph.objects], result.graph, emb)
+    assert space.model_id == emb.model_id and space.vectors.shape[1] == 8
+    assert np.allclose(np.linalg.norm(space.vectors, axis=1), 1, atol=1e-5)
+    assert set(space.node_ids.tolist()) <= {r.id for r in result.graph.rooms}
+    for r, (label, text) in zip(rooms, before):      # leave the shared fixture as it was
+        r.embedding, r.label, r.caption = None, label, text
