@@ -26,7 +26,8 @@ truly movable; calls = verifier invocations.
 The offline semantic verifier is `ingest.navigation.PriorVerifier`, a category prior over the
 (oracle) labels: it rejects the fixed look-alikes only because their labels ("storage box",
 "heavy cabinet", "pillar") say what they are; a look-alike labelled "carton" would pass.
-Writes DIR/recognition.csv, DIR/recognition.md and DIR/recognition.png.
+Writes DIR/recognition.csv, DIR/recognition_candidates.csv (one row per candidate: label, the
+GT object it is, truth, each variant's verdict), DIR/recognition.md and DIR/recognition.png.
 """
 from __future__ import annotations
 
@@ -78,6 +79,7 @@ class FloorCase:
     origin: tuple[float, float]
     candidates: list[Candidate]
     truth: np.ndarray                # bool per candidate: truly movable
+    matched: list[str]               # per candidate: label of the GT object it is ("" = none)
 
 
 @dataclass
@@ -126,7 +128,8 @@ def built_cases(house: House, render: dict
                  for s, k in zip(segs, nav.candidates)]
         graph = nav.graph.subgraph(nav.graph.kind == "free")
         cases.append(FloorCase(graph, nav.area.navigable, layout.grid.resolution,
-                               tuple(layout.grid.origin), cands, truth))
+                               tuple(layout.grid.origin), cands, truth,
+                               ["" if m is None else truth_objs[m].label for m in match]))
     return cases, found, res.timings, _missed(res, house, found)
 
 
@@ -172,7 +175,8 @@ def truth_cases(house: House) -> list[FloorCase]:
                                      (objs[k].bbox_max[1] - objs[k].bbox_min[1]) / 2]) + pad,
                            objs[k].label, floor=floor.level) for k in chosen]
         cases.append(FloorCase(graph, space.mask, space.resolution, space.origin, cands,
-                               np.array([objs[k].movable for k in chosen], bool)))
+                               np.array([objs[k].movable for k in chosen], bool),
+                               [objs[k].label for k in chosen]))
     return cases
 
 
@@ -210,9 +214,21 @@ def study_house(index: int, seed: int, render: dict) -> tuple[list[dict], dict]:
         rows.append(dict(house=index + 1, category=category, candidates_from=source,
                          built_found=f"{len(found)}/{len(house.movable_obstacles)}", variant=name,
                          n=len(truth), calls=calls, pred=pred, truth=truth))
-    info = dict(house=index + 1, frames=len(SyntheticSource(house, **render)),
+    info = dict(house=index + 1, candidates=_candidate_rows(index + 1, source, cases, rows), frames=len(SyntheticSource(house, **render)),
                 ingest_s=sum(timings.values()), timings=timings, missed=missed)
     return rows, info
+
+
+def _candidate_rows(house: int, source: str, cases: list[FloorCase], rows: list[dict]
+                    ) -> list[dict]:
+    """One row per candidate: its label, the GT object it is, truth, and each variant's verdict
+    (random: share of draws)."""
+    out = [dict(house=house, candidates_from=source, label=c.label, gt_label=m, truly_movable=int(t))
+           for case in cases for c, m, t in zip(case.candidates, case.matched, case.truth)]
+    for r in rows:
+        for row, v in zip(out, r["pred"].mean(axis=0)):
+            row[r["variant"]] = round(float(v), 3)
+    return out
 
 
 def finish(row: dict) -> dict:
@@ -286,6 +302,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = [finish(r) for r in raw]
     total = pooled(raw)
     write_csv(args.out / "recognition.csv", rows + total, FIELDS)
+    write_csv(args.out / "recognition_candidates.csv", [c for i in infos for c in i["candidates"]],
+              ("house", "candidates_from", "label", "gt_label", "truly_movable") +
+              tuple(name for name, _, _ in VARIANTS))
     lines = ["# Movable-obstacle recognition (Traversability Update ablation)", "",
              f"{args.houses} procedural houses (seed {args.seed}), frames {args.width}x"
              f"{args.height}, pose stride {args.stride}. Candidates: 'built' = the ingest's "

@@ -37,7 +37,7 @@ def test_box_matching():
 
 
 def test_random_variant_is_seeded_and_fair():
-    case = rec.FloorCase(None, None, 0.05, (0, 0), [None] * 40, np.zeros(40, bool))
+    case = rec.FloorCase(None, None, 0.05, (0, 0), [None] * 40, np.zeros(40, bool), [""] * 40)
     a, calls = rec.run_variant(case, None, False, np.random.default_rng(3))
     b, _ = rec.run_variant(case, None, False, np.random.default_rng(3))
     assert calls == 0 and a.shape == (rec.RANDOM_DRAWS, 40) and (a == b).all()
