@@ -25,6 +25,7 @@ import argparse
 import csv
 import json
 import sys
+import time
 from collections import Counter
 from pathlib import Path
 from typing import Callable
@@ -142,11 +143,14 @@ def main(argv: list[str] | None = None) -> int:
     utterances = load_utterances(args.data / "nr3d_utterances.json")[:args.limit]
     table = raw_to_nyu40(args.data / "scannetv2-labels.combined.tsv")
     with herodb.open(args.out / "db") as db:
-        if SCENE not in [s if isinstance(s, str) else s["name"] for s in _names(db)]:
-            db.ingest(str(args.data), scene=SCENE, format="scannet-pointcloud")
+        t0 = time.perf_counter()
+        db.ingest(str(args.data), scene=SCENE, format="scannet-pointcloud")
+        ingest_s = time.perf_counter() - t0
         scene = db.scene(SCENE)
         labels = scene.table("objects").column("label").to_pylist()
+        t0 = time.perf_counter()
         rows = evaluate(scene, utterances, lambda c: table.get(c, c))
+        per_query_ms = 1000 * (time.perf_counter() - t0) / max(len(rows), 1)
     write_csv(args.out / "grounding_nr3d.csv", rows, FIELDS)
     classes = sorted({c for c, _ in utterances})
     summary = summarise(rows, labels)
@@ -158,6 +162,9 @@ def main(argv: list[str] | None = None) -> int:
              "label captions. Success = top-1 object has the target's NYU40 class. Target "
              "classes -> NYU40: " + ", ".join(f"{c} -> {table.get(c, c)}" for c in classes) + ".",
              "", "Built objects per label: " + ", ".join(f"{k} {v}" for k, v in counts.most_common()),
+             "", f"Ingest (store write included): {ingest_s:.1f} s "
+             f"(stages: {', '.join(f'{k} {v:.1f}' for k, v in scene.stats['timings_s'].items())}); "
+             f"mean time per grounding query: {per_query_ms:.0f} ms.",
              "", "Accuracy (%) per target class:", ""]
     lines += markdown_table(summary, [("method", "Method"), ("query", "Query"), ("n", "N"),
                                       ("all", "All")] + [(c, c) for c in classes])
@@ -166,10 +173,6 @@ def main(argv: list[str] | None = None) -> int:
     print(text)
     plot(summary, classes, args.out)
     return 0
-
-
-def _names(db) -> list:
-    return list(db.scenes())
 
 
 if __name__ == "__main__":
