@@ -30,7 +30,9 @@ def test_one_point_per_voxel_and_labels_voted_per_voxel(two_floor_cloud):
     floor_id = 2 if names is None else names["floor"]     # synthetic category ids
     z = cloud.xyz[cloud.semantic == floor_id, 2]
     heights = np.array([f.z for f in house.floors])
-    assert np.abs(z[:, None] - heights[None]).min(axis=1).max() < 0.05
+    off = np.abs(z[:, None] - heights[None]).min(axis=1)
+    # the floor surfaces, and at the stair opening the slab's 0.2 m thick edge face
+    assert np.percentile(off, 99) < 0.02 and off.max() < 0.2
     assert len(np.unique(cloud.instance)) > 10
     assert cloud.normals.shape == cloud.xyz.shape
     assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1, atol=1e-6)
