@@ -214,8 +214,9 @@ def study_house(index: int, seed: int, render: dict) -> tuple[list[dict], dict]:
         rows.append(dict(house=index + 1, category=category, candidates_from=source,
                          built_found=f"{len(found)}/{len(house.movable_obstacles)}", variant=name,
                          n=len(truth), calls=calls, pred=pred, truth=truth))
-    info = dict(house=index + 1, candidates=_candidate_rows(index + 1, source, cases, rows), frames=len(SyntheticSource(house, **render)),
-                ingest_s=sum(timings.values()), timings=timings, missed=missed)
+    info = dict(house=index + 1, candidates=_candidate_rows(index + 1, source, cases, rows),
+                frames=len(SyntheticSource(house, **render)), ingest_s=sum(timings.values()),
+                timings=timings, missed=missed)
     return rows, info
 
 

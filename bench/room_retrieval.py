@@ -10,7 +10,8 @@ Procedural houses with several rooms of one type (seeds searched from `--seed`);
 Built rooms are matched to ground-truth rooms by top-down IoU (polygon vs. room rectangle).
 
 What the embeddings are made from (no image tower offline, only the MiniLM text embedder):
-- pipeline, VPS on / off: the ingest with `visibility.purify` true / false; room vectors are the
+- pipeline, VPS on / off: the ingest with `visibility.purify` true / false, each committed to a
+  store under DIR/db and queried with `Scene.search(text, layer="room")`; room vectors are the
   text embeddings of the room captions ("a bedroom with a bed, a wardrobe and a desk"), made
   from the oracle labels of the objects in the room. Purification only acts on image
   embeddings, so these two are expected to be identical; the table reports the largest
@@ -35,6 +36,7 @@ sys.path[:0] = [str(Path(__file__).resolve().parents[1])]
 
 import numpy as np  # noqa: E402
 
+import herodb  # noqa: E402
 from bench.matching import region_iou  # noqa: E402
 from bench.report import markdown_table, pyplot, write_csv  # noqa: E402
 from ingest.api import build  # noqa: E402
@@ -129,6 +131,13 @@ def pipeline_vectors(result: IngestResult) -> dict[int, np.ndarray]:
     return out
 
 
+def store_ranking(scene, result: IngestResult, text: str) -> list[int]:
+    """Flat room indices of the committed scene's rooms, ranked by `Scene.search`."""
+    index = {r.id: i for i, r in enumerate(result.graph.rooms)}
+    hits = scene.search(text, layer="room", k=max(len(index), 1))
+    return [index[n] for n in hits.column("node_id").to_pylist()]
+
+
 def view_caption(labels: np.ndarray) -> str:
     """'a view of a bed and a desk' from a view's category-id image (furniture only)."""
     ids, counts = np.unique(labels, return_counts=True)
@@ -153,23 +162,32 @@ def view_vectors(result: IngestResult, embedder, purify: bool) -> dict[int, np.n
     return out
 
 
-def study_house(house: House, embedder, render: dict, max_views: int) -> tuple[list[dict], dict]:
-    results = {}
+def study_house(house: House, embedder, render: dict, max_views: int, db
+                ) -> tuple[list[dict], dict]:
+    """Build the house twice (purify on / off), commit both to `db`, answer every query with
+    each method."""
+    results, scenes = {}, {}
     for purify in (True, False):
         cfg = from_dict({"visibility": {"purify": purify}, "fusion": {"max_views": max_views}})
         results[purify] = build(SyntheticSource(house, **render), config=cfg, embedder=embedder)
+        name = f"house{house.seed}-{'vps' if purify else 'plain'}"
+        db.write_scene(name, results[purify].graph)
+        scenes[purify] = db.scene(name)
     match = match_rooms(results[True], house)
-    vectors = {METHODS[0]: pipeline_vectors(results[True]), METHODS[1]: pipeline_vectors(results[False]),
-               METHODS[2]: view_vectors(results[True], embedder, True),
-               METHODS[3]: view_vectors(results[True], embedder, False)}
-    a, b = vectors[METHODS[0]], vectors[METHODS[1]]
+    a, b = pipeline_vectors(results[True]), pipeline_vectors(results[False])
     diff = max((float(np.abs(a[k] - b[k]).max()) for k in a.keys() & b.keys()), default=float("nan"))
+    views = {METHODS[2]: view_vectors(results[True], embedder, True),
+             METHODS[3]: view_vectors(results[True], embedder, False)}
+    rankers = {METHODS[0]: lambda text, vec: store_ranking(scenes[True], results[True], text),
+               METHODS[1]: lambda text, vec: store_ranking(scenes[False], results[False], text),
+               METHODS[2]: lambda text, vec: rank(views[METHODS[2]], vec),
+               METHODS[3]: lambda text, vec: rank(views[METHODS[3]], vec)}
     queries = make_queries(house)
     qvec = embedder.embed_text([q.text for q in queries]).astype(np.float64)
     rows = []
     for q, v in zip(queries, qvec):
         for method in METHODS:
-            ranking = rank(vectors[method], v)
+            ranking = rankers[method](q.text, v)
             top = ranking[0] if ranking else None
             rows.append(dict(house=house.seed, seed=house.seed, kind=q.kind, query=q.text,
                              method=method, success=int(top1_success(ranking, match, q.accepted)),
@@ -228,13 +246,14 @@ def main(argv: list[str] | None = None) -> int:
     embedder = load_embedder(EMBEDDER)
     render = dict(width=args.width, height=args.height, stride=args.stride)
     rows, infos = [], []
-    for house in pick_houses(args.houses, args.seed):
-        t0 = time.perf_counter()
-        r, info = study_house(house, embedder, render, args.max_views)
-        rows += r
-        infos.append(info)
-        print(f"house seed {house.seed}: {len(r) // len(METHODS)} queries, "
-              f"{time.perf_counter() - t0:.0f} s", flush=True)
+    with herodb.open(args.out / "db") as db:
+        for house in pick_houses(args.houses, args.seed):
+            t0 = time.perf_counter()
+            r, info = study_house(house, embedder, render, args.max_views, db)
+            rows += r
+            infos.append(info)
+            print(f"house seed {house.seed}: {len(r) // len(METHODS)} queries, "
+                  f"{time.perf_counter() - t0:.0f} s", flush=True)
     write_csv(args.out / "room_retrieval.csv", rows, FIELDS)
     summary = summarise(rows)
     lines = ["# Room retrieval (Visibility Purification ablation)", "",
@@ -244,8 +263,9 @@ def main(argv: list[str] | None = None) -> int:
              "offline). Pipeline rows: room vectors = caption embeddings from oracle object "
              "labels; view-caption rows: per-view captions of the oracle category channel, "
              "aggregated by `room_embedding` with visibility weights (VPS on) or plain K-means "
-             "(VPS off). Top-1 success. Paper (2 HM3D scenes, CLIP): w/o VPS 8/10, 6/10, "
-             "14/20; w/ VPS 10/10, 10/10, 20/20.", ""]
+             "(VPS off). Pipeline rows rank with `Scene.search` on the committed scenes. Top-1 "
+             "success. Paper (2 HM3D scenes, CLIP): w/o VPS 8/10, 6/10, 14/20; w/ VPS 10/10, "
+             "10/10, 20/20.", ""]
     lines += markdown_table(summary, (("method", "Method"), ("simple", "Simple"),
                                       ("complex", "Complex"), ("all", "All")))
     lines += ["", "| House seed | GT rooms | Built rooms (matched) | Room types | Views | "
