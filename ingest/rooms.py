@@ -156,7 +156,7 @@ def _watershed_rooms(edf: np.ndarray, free: np.ndarray, cfg: RoomsConfig) -> np.
     rest, n_rest = ndimage.label(free & (labels == 0))
     labels[rest > 0] = rest[rest > 0] + labels.max()
     labels = _merge_open(labels, edf, cfg)
-    return _merge_small(labels, cfg.min_room_area / cfg.resolution ** 2)
+    return _merge_small(labels, edf, cfg.min_room_area / cfg.resolution ** 2, cfg.door_width / 2)
 
 
 def _merge_open(labels: np.ndarray, edf: np.ndarray, cfg: RoomsConfig) -> np.ndarray:
@@ -187,15 +187,19 @@ def _merge_open(labels: np.ndarray, edf: np.ndarray, cfg: RoomsConfig) -> np.nda
     return np.array([root(i) for i in range(n + 1)])[labels]
 
 
-def _merge_small(labels: np.ndarray, min_cells: float) -> np.ndarray:
-    """Join each region smaller than `min_cells` to the neighbour it borders most (through a
-    one-cell gap, e.g. a thin wall), or drop it when it has none; renumber 1..K."""
+def _merge_small(labels: np.ndarray, edf: np.ndarray, min_cells: float, min_peak: float) -> np.ndarray:
+    """Join each region smaller than `min_cells`, or nowhere wider than a door (EDF peak below
+    `min_peak`: a strip along a counter, not a room), to the neighbour it borders most (through
+    a one-cell gap, e.g. a thin wall), or drop it when it has none; renumber 1..K."""
     labels = labels.copy()
     while True:
-        sizes = np.bincount(labels.ravel())
-        small = [k for k in np.argsort(sizes) if k > 0 and 0 < sizes[k] < min_cells]
-        if not small:
-            break
+        ids = np.arange(labels.max() + 1)
+        sizes = np.bincount(labels.ravel(), minlength=len(ids))
+        peaks = ndimage.maximum(edf, labels, index=ids)
+        small = [k for k in np.argsort(sizes) if k > 0 and sizes[k] > 0
+                 and (sizes[k] < min_cells or peaks[k] < min_peak)]
+        if not small or (len(small) == 1 and (sizes[1:] > 0).sum() == 1):
+            break                       # a lone region stays, however narrow
         k = small[0]
         ring = ndimage.binary_dilation(labels == k, structure=np.ones((3, 3)), iterations=2)
         around = labels[ring & (labels != k) & (labels > 0)]

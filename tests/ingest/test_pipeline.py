@@ -113,3 +113,23 @@ def test_an_image_tower_embeds_rooms_by_visibility_purified_views(house_result, 
     assert set(space.node_ids.tolist()) <= {r.id for r in result.graph.rooms}
     for r, (label, text) in zip(rooms, before):      # leave the shared fixture as it was
         r.embedding, r.label, r.caption = None, label, text
+
+
+def test_seven_scenes_kitchen(shared_data, tmp_path):
+    import networkx as nx
+
+    from ingest.render import render_result
+
+    from ingest.sources import open_source
+
+    result = build(open_source(shared_data / "7scenes-redkitchen", stride=10),
+                   config={"embed": {"embedder": "none"}})
+    g = result.graph
+    assert len(g.floors) == 1 and 1 <= len(g.rooms) <= 2      # one kitchen, seen in part
+    assert 5 < sum(r.area for r in g.rooms) < 40 and len(g.objects) > 10
+    nav = nx.Graph((e.src, e.dst) for e in g.edges if e.kind in ("nav", "interacts"))
+    assert nav.number_of_nodes() >= 3 and nx.is_connected(nav)
+    # the hand-held camera rides 1.2-1.8 m above the floor found
+    cams = result.cloud.camera_positions[:, 2] - g.floors[0].z_floor
+    assert 1.2 < np.median(cams) < 1.8
+    assert render_result(result, tmp_path / "kitchen.png").stat().st_size > 10_000
