@@ -1,6 +1,6 @@
 """Room retrieval with and without the Visibility Purification Strategy (paper appendix table).
 
-    python bench/room_retrieval.py --houses 3 --seed 0 --out runs/rooms
+    python bench/room_retrieval.py --houses 6 --seed 0 --out runs/rooms
 
 Procedural houses with several rooms of one type (seeds searched from `--seed`); queries:
 - simple: a room type ("bedroom"), one per type present; success when the top-1 room is any
@@ -234,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     from herodb.embed import load_embedder
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--houses", type=int, default=3)
+    ap.add_argument("--houses", type=int, default=6)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--width", type=int, default=160)
