@@ -61,3 +61,36 @@ def test_evaluate_scores_each_method_and_query():
     ground_noun = next(s for s in summary if s["method"] == "ground" and s["query"] == "class noun")
     assert (ground_noun["all"], ground_noun["table"], ground_noun["kitchen cabinets"]) == (50.0, 100.0, 0.0)
     assert summary[-1]["all"] == pytest.approx(100 * (1 / 4 + 2 / 4) / 2)   # chance
+
+
+@pytest.fixture(scope="module")
+def small_study(scannet, tmp_path_factory):
+    """The study on the real ingest of the ScanNet cloud, first five utterances."""
+    import herodb
+
+    db = herodb.open(tmp_path_factory.mktemp("nr3d") / "db")
+    db.ingest(str(scannet), scene=g.SCENE, format="scannet-pointcloud")
+    scene = db.scene(g.SCENE)
+    table = g.raw_to_nyu40(scannet / "scannetv2-labels.combined.tsv")
+    utterances = g.load_utterances(scannet / "nr3d_utterances.json")[:5]
+    rows = g.evaluate(scene, utterances, lambda c: table.get(c, c))
+    labels = scene.table("objects").column("label").to_pylist()
+    yield scene, utterances, rows, labels
+    db.close()
+
+
+def test_small_study_on_the_real_scan(small_study):
+    scene, utterances, rows, labels = small_study
+    assert scene.stats["oracle_labels"] is True
+    assert len(rows) == len(utterances) * len(g.METHODS) * len(g.QUERIES)
+    for r in rows:
+        assert r["top1_label"] in labels                 # an object of this scene
+        assert r["success"] == int(r["top1_label"] == r["nyu40_class"])
+    # the top-1 of plain object search is the best-scoring object of the scene for that text
+    r = next(r for r in rows if r["method"] == "object search" and r["query"] == "class noun")
+    hits = scene.search(r["text"], layer="object", k=len(labels))
+    assert hits.column("label").to_pylist()[0] == r["top1_label"]
+    summary = g.summarise(rows, labels)
+    for s in summary[:-1]:
+        mine = [x["success"] for x in rows if x["method"] == s["method"] and x["query"] == s["query"]]
+        assert s["all"] == pytest.approx(100 * sum(mine) / len(mine))

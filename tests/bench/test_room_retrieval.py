@@ -103,3 +103,32 @@ def test_summary_counts_successes():
     s = rr.summarise(rows)[0]
     assert (s["simple"], s["complex"], s["all"]) == ("1/2", "1/1", "2/3")
     assert s["all_rate"] == pytest.approx(200 / 3)
+
+
+@pytest.fixture(scope="module")
+def small_study(tmp_path_factory):
+    """One house, rendered small, built with purify on and off and committed."""
+    import herodb
+    from herodb.embed import load_embedder
+
+    (house,) = rr.pick_houses(1, 0)
+    db = herodb.open(tmp_path_factory.mktemp("rooms") / "db")
+    rows, info = rr.study_house(house, load_embedder(rr.EMBEDDER),
+                                dict(width=160, height=120, stride=12), 30, db)
+    yield house, db, rows, info
+    db.close()
+
+
+def test_small_study_on_one_house(small_study):
+    house, db, rows, info = small_study
+    queries = rr.make_queries(house)
+    assert len(rows) == len(queries) * len(rr.METHODS)
+    # text-only room vectors do not depend on purification (it acts on image embeddings)
+    assert info["pipeline_max_diff"] == 0.0
+    assert {s.name for s in db.scenes()} == {f"house{house.seed}-vps", f"house{house.seed}-plain"}
+    for r in rows:
+        q = next(q for q in queries if q.text == r["query"])
+        assert r["success"] == int(r["top1_gt"] is not None and r["top1_gt"] in q.accepted)
+    on = {r["query"]: r["success"] for r in rows if r["method"] == "pipeline, VPS on"}
+    off = {r["query"]: r["success"] for r in rows if r["method"] == "pipeline, VPS off"}
+    assert on == off
