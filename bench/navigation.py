@@ -38,7 +38,8 @@ from planner.metrics import Episode, compare  # noqa: E402
 CATEGORIES = ("non-blocking",) * 3 + ("blocking",) * 3 + ("mixed",) * 2
 METHODS = ("baseline", "herodb")
 FIELDS = ("house", "category", "task", "method", "success", "path_length", "nav_error", "spl",
-          "instruction", "oracle_length", "grounded_label", "pushes", "failed_pushes", "replans",
+          "instruction", "kind", "oracle_length", "static_length", "grounded_label", "pushes",
+          "failed_pushes", "replans",
           "note")
 # The paper's Table 4 (HM3D): per scene ID (PL, NE, SPL, SR) baseline then HERO.
 PAPER = {1: ("non-blocking", (19.0, 1.2, 40.6, 80.0), (13.1, 1.4, 72.1, 100.0)),
@@ -103,7 +104,9 @@ def _row(house: int, category: str, task: Task, method: str, out: Outcome) -> di
     return {"house": house, "category": category, "task": task.index, "method": method,
             "success": int(out.success), "path_length": round(out.path_length, 3),
             "nav_error": round(out.nav_error, 3), "spl": round(out.spl, 4),
-            "instruction": task.instruction, "oracle_length": round(task.oracle_length, 3),
+            "instruction": task.instruction, "kind": task.kind,
+            "oracle_length": round(task.oracle_length, 3),
+            "static_length": round(task.static_length, 3),
             "grounded_label": out.grounded_label or "", "pushes": out.pushes,
             "failed_pushes": out.failed_pushes, "replans": out.replans, "note": out.note}
 

@@ -4,7 +4,11 @@ A target is a piece of furniture whose (label, room type) pair is unique in the 
 instruction names exactly one object. Start points are free cells (agent radius, obstacles in
 place) in rooms other than the target's, drawn with a seeded generator. The reference ("oracle")
 path length for SPL is the geodesic in the ground-truth free space with every movable obstacle
-moved away, to the nearest cell within the success radius of the target."""
+moved away, to the nearest cell within the success radius of the target.
+
+As in the paper, most tasks are chosen to need an interaction: a task is `blocked` when no path
+exists with the obstacles in place, `shortcut` when moving them saves more than SHORTCUT metres,
+else `open`; blocked and shortcut tasks are taken first."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,6 +20,8 @@ from ingest.sources.synthetic import free_space
 from ingest.sources.synthetic.model import Furniture, House, Obstacle
 
 SUCCESS_RADIUS = 1.5
+SHORTCUT = 1.0
+CANDIDATES_PER_TASK = 4
 
 
 @dataclass
@@ -28,6 +34,13 @@ class Task:
     start: tuple[float, float, float]    # x, y, z (floor height)
     floor: int
     oracle_length: float                 # geodesic with all movable obstacles moved (inf: none)
+    static_length: float                 # geodesic with the obstacles in place (inf: none)
+
+    @property
+    def kind(self) -> str:
+        if not np.isfinite(self.static_length):
+            return "blocked"
+        return "shortcut" if self.static_length - self.oracle_length > SHORTCUT else "open"
 
 
 def box_distance(x: float, y: float, obj: Furniture) -> float:
@@ -47,9 +60,9 @@ def targets(house: House) -> list[tuple[Furniture, str]]:
     return [(objs[0], rt) for (label, rt), objs in sorted(pairs.items()) if len(objs) == 1]
 
 
-def oracle_length(house: House, floor: int, start_xy: tuple[float, float], target: Furniture
-                  ) -> float:
-    space = free_space(house, floor, "all")
+def oracle_length(house: House, floor: int, start_xy: tuple[float, float], target: Furniture,
+                  moved: str = "all") -> float:
+    space = free_space(house, floor, moved)
     r, c = space.cell(*start_xy)
     if not space.is_free(*start_xy):
         return float("inf")
@@ -71,33 +84,31 @@ def oracle_length(house: House, floor: int, start_xy: tuple[float, float], targe
 
 def make_tasks(house: House, n_tasks: int, seed: int, starts_per_target: int = 3) -> list[Task]:
     """Up to `n_tasks` tasks: targets in a seeded order, each from up to `starts_per_target`
-    start points in other rooms; tasks whose goal no agent could reach are dropped."""
+    start points in other rooms; tasks no agent could solve are dropped, and blocked or
+    shortcut tasks come before open ones."""
     rng = np.random.default_rng([seed, house.seed])
     pool = targets(house)
-    order = rng.permutation(len(pool))
-    tasks: list[Task] = []
     spaces = {f.level: free_space(house, f.level, ()) for f in house.floors}
-    for ti in order:
+    found: list[Task] = []
+    for ti in rng.permutation(len(pool)):
         target, room_type = pool[ti]
         floor = target.floor
-        space = spaces[floor]
         others = [r for r in house.rooms_on(floor) if r.id != target.room_id]
-        for _ in range(starts_per_target):
-            if len(tasks) >= n_tasks or not others:
-                break
-            room = others[rng.integers(len(others))]
-            start = _free_point(space, room.bounds, rng)
+        for _ in range(starts_per_target if others else 0):
+            start = _free_point(spaces[floor], others[rng.integers(len(others))].bounds, rng)
             if start is None:
                 continue
             length = oracle_length(house, floor, start, target)
-            if not np.isfinite(length):
-                continue
-            tasks.append(Task(house.seed, len(tasks),
-                              f"Find the {target.label} in the {room_type}", target, room_type,
-                              (start[0], start[1], house.floors[floor].z), floor, length))
-        if len(tasks) >= n_tasks:
+            if np.isfinite(length):
+                found.append(Task(house.seed, 0, f"Find the {target.label} in the {room_type}",
+                                  target, room_type, (start[0], start[1], house.floors[floor].z),
+                                  floor, length, oracle_length(house, floor, start, target, "none")))
+        if len(found) >= CANDIDATES_PER_TASK * n_tasks:
             break
-    return tasks
+    chosen = sorted(found, key=lambda t: t.kind == "open")[:n_tasks]   # stable: seeded order
+    for i, t in enumerate(chosen):
+        t.index = i
+    return chosen
 
 
 def _free_point(space, bounds, rng: np.random.Generator) -> tuple[float, float] | None:

@@ -243,8 +243,11 @@ def build_navigation(cloud: FusedCloud, floors: list[FloorInterval], layouts: li
     for f, (floor, layout) in enumerate(zip(floors, layouts)):
         area = navigable_area(cloud, floor, layout, point_object, cfg)
         grid = layout.grid
+        # the navigable mask is already eroded by the robot radius: any ridge cell inside it
+        # fits the robot, so clearance is not asked twice (that broke graphs at doorways)
         graph = voronoi_graph(area.navigable, grid.resolution, grid.origin, z=floor.z_floor, floor=f,
-                              spacing=cfg.waypoint_spacing, min_spur=cfg.min_branch, id_start=next_id)
+                              spacing=cfg.waypoint_spacing, min_spur=cfg.min_branch,
+                              min_clearance=grid.resolution, id_start=next_id)
         next_id += len(graph)
         chosen = [k for k in candidate_objects(area, grid.resolution, cfg.candidate_distance)
                   if _liftable(objects.objects[k], floor, cfg)]
