@@ -93,7 +93,9 @@ class NavigationConfig:
     # paper's KS-IF rank share >= threshold); threshold NaN = the planner's default
     efficiency: str = "none"
     efficiency_threshold: float = float("nan")
-    join_radius: float = 1.0          # metres; interactive nodes join waypoints this far (+ extent)
+    join_radius: float = 2.0          # metres; interactive nodes join waypoints this far (+ extent):
+                                      # far enough to reach the far side of a doorway whose skeleton
+                                      # spur was pruned (line of sight still checked)
 
 
 @dataclass
