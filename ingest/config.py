@@ -79,6 +79,7 @@ class NavigationConfig:
     robot_radius: float = 0.2         # metres; obstacles are dilated by this much
     waypoint_spacing: float = 0.5     # metres between nav-graph samples along ridges
     min_branch: float = 0.5           # metres; shorter skeleton spurs are pruned
+    min_fragment: float = 1.0         # metres; skeleton fragments with less ridge are dropped
     candidate_max_height: float = 1.8  # metres; taller objects are never candidates
     candidate_distance: float = 0.3   # metres; objects this close to the free-space skeleton are candidates
     verifier: str = "prior"           # prior | clip | vlm | none

@@ -247,7 +247,8 @@ def build_navigation(cloud: FusedCloud, floors: list[FloorInterval], layouts: li
         # fits the robot, so clearance is not asked twice (that broke graphs at doorways)
         graph = voronoi_graph(area.navigable, grid.resolution, grid.origin, z=floor.z_floor, floor=f,
                               spacing=cfg.waypoint_spacing, min_spur=cfg.min_branch,
-                              min_clearance=grid.resolution, id_start=next_id)
+                              min_clearance=grid.resolution, min_fragment=cfg.min_fragment,
+                              id_start=next_id)
         next_id += len(graph)
         chosen = [k for k in candidate_objects(area, grid.resolution, cfg.candidate_distance)
                   if _liftable(objects.objects[k], floor, cfg)]
