@@ -13,7 +13,10 @@ different masks) the view affinity is max'ed with the geometric one (`geometric_
 
 Floor, walls and ceiling are removed before merging by geometry alone (planar horizontal
 superpoints at a height level covering much of the footprint; tall planar vertical ones reaching
-the top of the scan; high planes with nothing above), never by labels. Source labels (oracle setting) only name the built objects.
+the top of the scan; high planes with nothing above; the reveals of openings, door jambs and
+lintel soffits, lying between a wall's two faces), never by labels, and the superpoint graph is
+built among the rest only: two things standing on the floor, or in one doorway, are not
+neighbours through it. Source labels (oracle setting) only name the built objects.
 
 Pipeline note: `ObjectConfig` is flat (scalars only, superpoint parameters inherited from
 `SuperpointConfig`) so that it can be nested as `IngestConfig.objects` in `ingest/config.py` and
@@ -59,6 +62,7 @@ class ObjectConfig(SuperpointConfig):
     wall_min_height: float = 1.5      # metres; taller planar vertical superpoints are walls
     wall_min_length: float = 1.0      # metres of horizontal extent for a wall
     wall_top_gap: float = 0.25        # metres; a wall's top is this close to the scan's top nearby
+    wall_max_thickness: float = 0.5   # metres between a wall's two faces (door jambs, lintels)
     ceiling_min_height: float = 2.1   # metres over the floor of ceilings and upper storeys
     min_points: int = 100             # smaller segments join a touching object or are dropped
                                       # (ScanNet benchmark's minimum instance size)
@@ -124,8 +128,7 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     t0 = time.perf_counter()
     structure = structural_superpoints(sps, cfg)
     keep = ~structure
-    edges = sps.edges(cfg.neighbourhood_order)
-    edges = edges[keep[edges[:, 0]] & keep[edges[:, 1]]]
+    edges = sps.edges(cfg.neighbourhood_order, among=keep)
     geo = GeometricAffinity(sps, cfg)
     provider = None
     if cloud.views:
@@ -258,7 +261,8 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
         (mean[:, 2] >= floor_z + cfg.ceiling_min_height)
     structure = level | wall | ceiling
     # pieces that region growing cut off a structural plane (beside doors, at wall ends): the
-    # same plane and colour as a structural neighbour, or tall and vertical, reaching the top
+    # same plane and colour as a structural neighbour, or tall and vertical, reaching the top;
+    # and the reveals of openings (door jambs, lintel soffits), which lie between a wall's faces
     rgb = _mean_rows(sps.voxel_rgb, lab, n)
     top_tall = vertical & (extent[:, 2] >= cfg.wall_min_height) & (hi[:, 2] >= reach - cfg.wall_top_gap)
     c = sps.contacts.tocoo()
@@ -269,11 +273,41 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
         coplanar = (np.abs(np.einsum("ij,ij->i", normal[i], normal[j])) > np.cos(np.radians(10)))
         coplanar &= np.abs(np.einsum("ij,ij->i", mean[j] - mean[i], normal[i])) < 0.05
         coplanar &= np.linalg.norm(rgb[j] - rgb[i], axis=1) < 0.1
-        joins = j[coplanar | top_tall[j]]
+        joins = np.r_[j[coplanar | top_tall[j]],
+                      np.flatnonzero(_reveals(sps, structure & vertical, mean, normal, cfg))]
         if not len(joins):
             break
         structure[joins] = True
     return structure
+
+
+def _reveals(sps: Superpoints, faces: np.ndarray, mean: np.ndarray, normal: np.ndarray,
+             cfg: ObjectConfig) -> np.ndarray:
+    """(count,) True for non-face superpoints that touch two parallel wall `faces` at most
+    `wall_max_thickness` apart and lie between them: door jambs and lintel soffits span a
+    wall's thickness, while an obstacle standing in the doorway sticks out of it. Unsigned
+    plane normals: normals of voxels no kept view saw are oriented by guesswork."""
+    lab, xyz = sps.voxel_labels, sps.voxel_xyz
+    n = sps.count
+    c = sps.contacts.tocsr()
+    by_sp = np.split(np.argsort(lab, kind="stable"), np.cumsum(np.bincount(lab, minlength=n))[:-1])
+    out = np.zeros(n, dtype=bool)
+    for j in np.flatnonzero(~faces):
+        near = c.indices[c.indptr[j]:c.indptr[j + 1]]
+        near = near[faces[near]]
+        a, b = np.triu_indices(len(near), k=1)
+        a, b = near[a], near[b]
+        cos = np.einsum("ij,ij->i", normal[a], normal[b])
+        gap = np.einsum("ij,ij->i", normal[a], mean[b] - mean[a])
+        pair = (np.abs(cos) > np.cos(np.radians(10))) & (np.abs(gap) > cfg.voxel_size) & \
+            (np.abs(gap) <= cfg.wall_max_thickness)
+        p = xyz[by_sp[j]]
+        for fa, g in zip(a[pair], gap[pair]):
+            t = (p - mean[fa]) @ normal[fa] * np.sign(g)     # 0 at face a, |g| at face b
+            if np.mean((t >= -cfg.voxel_size) & (t <= abs(g) + cfg.voxel_size)) >= 0.9:
+                out[j] = True
+                break
+    return out
 
 
 # --- affinities ----------------------------------------------------------------------------

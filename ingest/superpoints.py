@@ -50,11 +50,17 @@ class Superpoints:
     adjacency: sp.csr_matrix  # (V, V) symmetric 0/1 adjacency of voxels (KNN within 3 voxels)
     contacts: sp.csr_matrix   # (count, count) symmetric voxel-adjacency counts between superpoints
 
-    def edges(self, order: int = 1) -> np.ndarray:
-        """(E, 2) superpoint pairs i < j within neighbourhood order `order` (1 = touching)."""
+    def edges(self, order: int = 1, among: np.ndarray | None = None) -> np.ndarray:
+        """(E, 2) superpoint pairs i < j within neighbourhood order `order` (1 = touching).
+        With `among` ((count,) bool), only those superpoints and paths through them count: two
+        things standing on the floor are not neighbours through the floor."""
         if order < 1:
             raise InvalidArgument("neighbourhood order must be >= 1", field="neighbourhood_order")
         step = (self.contacts > 0).astype(np.int32)
+        if among is not None:
+            keep = sp.diags(np.asarray(among, dtype=np.float64))
+            step = (keep @ step @ keep).astype(np.int32).tocsr()
+            step.eliminate_zeros()
         reach = step.copy()
         for _ in range(order - 1):
             reach = ((reach + reach @ step) > 0).astype(np.int32)
@@ -96,7 +102,7 @@ def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConf
     v_norm = _orient(v_xyz, v_norm, v_view)
     adjacency = _adjacency(nbr, v_xyz, 3.0 * config.voxel_size)
     vccs = _vccs(v_xyz, v_rgb, v_norm, adjacency, config)
-    region = _region_growing(v_norm, curvature, adjacency, config)
+    region = _region_growing(v_xyz, v_norm, curvature, adjacency, config)
     labels = _majority_merge(vccs, region)
     contacts = _contacts(labels, adjacency)
     return Superpoints(labels=labels[voxel_of_point], count=int(labels.max()) + 1,
@@ -184,7 +190,21 @@ def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, adjacency: sp.c
         s_norm = _mean_by(normals * np.where(sign == 0, 1, sign), label, len(used))
         s_norm /= np.maximum(np.linalg.norm(s_norm, axis=1, keepdims=True), 1e-12)
         k = min(8, len(used))
-    return _split_connected(label, adjacency)
+    return _split_connected(label, _surface_links(xyz, normals, adjacency, cfg.voxel_size))
+
+
+def _surface_links(xyz: np.ndarray, normals: np.ndarray, adjacency: sp.csr_matrix,
+                   voxel_size: float) -> sp.csr_matrix:
+    """The voxel adjacency links along a surface: touching voxels (26-neighbourhood), or
+    farther ones (adjacency reaches 3 voxels, bridging sampling holes) on each other's tangent
+    plane; parallel faces a few centimetres apart (a box's side beside a door jamb) stay apart."""
+    a = adjacency.tocoo()
+    d = xyz[a.col] - xyz[a.row]
+    touching = np.linalg.norm(d, axis=1) <= np.sqrt(3) * voxel_size
+    tangent = (np.abs(np.einsum("ij,ij->i", normals[a.row], d)) <= voxel_size) & \
+        (np.abs(np.einsum("ij,ij->i", normals[a.col], d)) <= voxel_size)
+    keep = touching | tangent
+    return sp.coo_matrix((a.data[keep], (a.row[keep], a.col[keep])), shape=adjacency.shape).tocsr()
 
 
 def _split_connected(label: np.ndarray, adjacency: sp.csr_matrix) -> np.ndarray:
@@ -194,14 +214,18 @@ def _split_connected(label: np.ndarray, adjacency: sp.csr_matrix) -> np.ndarray:
     return connected_components(g, directed=False)[1]
 
 
-def _region_growing(normals: np.ndarray, curvature: np.ndarray, adjacency: sp.csr_matrix,
-                    cfg: SuperpointConfig) -> np.ndarray:
+def _region_growing(xyz: np.ndarray, normals: np.ndarray, curvature: np.ndarray,
+                    adjacency: sp.csr_matrix, cfg: SuperpointConfig) -> np.ndarray:
     """Region label per voxel, -1 where no region (too small). Order-free formulation of PCL's
     region growing: smooth voxels (curvature below threshold) form regions through agreeing
-    neighbours; a rough voxel joins the region of its most agreeing smooth neighbour."""
+    neighbours; a rough voxel joins the region of its most agreeing smooth neighbour. Agreeing
+    neighbours also lie on one another's tangent plane: adjacency reaches 3 voxels, so two
+    parallel faces a few centimetres apart (a box's side and the door jamb beside it) would
+    otherwise grow into one region."""
     a = adjacency.tocoo()
     cos = np.abs(np.einsum("ij,ij->i", normals[a.row], normals[a.col]))
-    agree = cos >= np.cos(np.radians(cfg.rg_angle_deg))
+    off = np.abs(np.einsum("ij,ij->i", normals[a.row], xyz[a.col] - xyz[a.row]))
+    agree = (cos >= np.cos(np.radians(cfg.rg_angle_deg))) & (off <= cfg.voxel_size / 2)
     smooth = curvature <= cfg.rg_curvature
     both = agree & smooth[a.row] & smooth[a.col]
     g = sp.coo_matrix((np.ones(both.sum()), (a.row[both], a.col[both])), shape=adjacency.shape)

@@ -192,3 +192,44 @@ def test_big_table_top_is_not_floor():
     r = build_objects(FusedCloud(xyz=xyz, rgb=rgb.astype(np.uint8)))
     assert (r.labels[:len(floor)] == -1).all()
     assert (r.labels[len(floor):] >= 0).mean() > 0.95
+
+
+def _box_surface(lo, hi, step: float = 0.02) -> np.ndarray:
+    """Points on a box's faces but its bottom, on a `step` grid."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    faces = []
+    for axis in range(3):
+        u, v = [a for a in range(3) if a != axis]
+        gu, gv = np.meshgrid(np.arange(lo[u], hi[u] + 1e-9, step), np.arange(lo[v], hi[v] + 1e-9, step))
+        for side in ((hi,) if axis == 2 else (lo, hi)):
+            p = np.empty((gu.size, 3))
+            p[:, u], p[:, v], p[:, axis] = gu.ravel(), gv.ravel(), side[axis]
+            faces.append(p)
+    return np.unique(np.concatenate(faces).round(4), axis=0)
+
+
+def test_box_in_a_doorway_is_its_own_object():
+    """A box standing in a 0.9 m gap between two 14 cm walls, 3 cm from each jamb: the jambs
+    (the walls' end faces, between their two faces) are structure, so the box does not grow
+    into them (it did, into a 2.4 m tall 'object' no navigation stage would call movable)."""
+    box = ((-0.42, -0.25, 0.0), (0.42, 0.25, 0.6))
+    walls = [_box_surface((-2.0, -0.07, 0.0), (-0.45, 0.07, 2.4)),
+             _box_surface((0.45, -0.07, 0.0), (2.0, 0.07, 2.4))]
+    g = np.arange(-2.0, 2.0, 0.02)
+    floor = np.c_[np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2), np.zeros(g.size ** 2)]
+    floor = floor[(np.abs(floor[:, 1]) > 0.07) &
+                  ((np.abs(floor[:, 0]) > 0.42) | (np.abs(floor[:, 1]) > 0.25))]
+    xyz = np.concatenate([floor, *walls, _box_surface(*box)])
+    part = np.repeat([0, 1, 1, 2], [len(floor), len(walls[0]), len(walls[1]), len(xyz) - len(floor)
+                                    - len(walls[0]) - len(walls[1])])
+    rgb = np.array([[120, 120, 120], [200, 190, 170], [170, 120, 70]], dtype=np.uint8)[part]
+    cams = np.array([[a, b, 1.5] for a in (-1.2, 0.0, 1.2) for b in (-1.2, 1.2)])
+    r = build_objects(FusedCloud(xyz=xyz, rgb=rgb, camera_positions=cams))
+    k = np.bincount(r.labels[(part == 2) & (r.labels >= 0)]).argmax()
+    ob = r.objects[k]
+    assert (r.labels[part == 2] == k).mean() > 0.95
+    assert (part[r.labels == k] == 1).mean() < 0.02              # hardly any wall in it
+    np.testing.assert_allclose(ob.bbox_min, box[0], atol=0.05)
+    np.testing.assert_allclose(ob.bbox_max, box[1], atol=0.05)
+    jamb = (part == 1) & np.isclose(np.abs(xyz[:, 0]), 0.45)
+    assert (r.labels[jamb] >= 0).mean() < 0.5                    # the jambs are mostly structure
