@@ -56,6 +56,7 @@ class Database:
             raise InvalidArgument("a HeroDB database is a directory", path=str(self.path))
         self.path.mkdir(parents=True, exist_ok=True)
         self._con = _connect(self.path / DB_FILE)
+        self._con_lock = threading.Lock()
         ensure_schema(self._con, str(self.path / DB_FILE))
         self._write_lock = threading.Lock()
         self._vectors = None
@@ -72,10 +73,14 @@ class Database:
 
     def cursor(self) -> duckdb.DuckDBPyConnection:
         """A connection of its own (its own transaction), for one reader thread."""
-        return self._con.cursor()
+        # the parent connection refuses concurrent calls instead of waiting: serialise the
+        # (short) cursor creation against other threads and against close()
+        with self._con_lock:
+            return self._con.cursor()
 
     def close(self) -> None:
-        self._con.close()
+        with self._con_lock:
+            self._con.close()
 
     def __enter__(self) -> "Database":
         return self
