@@ -64,17 +64,16 @@ def house_for(index: int, seed: int, rooms: tuple[int, int] = (5, 7)):
     return category, generate_house(seed * 1000 + index, rooms=rooms, mode=category)
 
 
-def ingest_house(db: herodb.Database, name: str, house, render: RenderOptions,
-                 config: dict | None = None) -> float:
+def ingest_house(db: herodb.Database, name: str, house, render: RenderOptions) -> float:
     source = SyntheticSource(house, width=render.width, height=render.height,
                              stride=render.stride)
     t0 = time.perf_counter()
-    db.ingest(source, scene=name, config=config)
+    db.ingest(source, scene=name)
     return time.perf_counter() - t0
 
 
 def run_house(db: herodb.Database, index: int, seed: int, tasks_per_house: int,
-              render: RenderOptions, config: dict | None = None, reuse: bool = False,
+              render: RenderOptions, reuse: bool = False,
               plots: Path | None = None) -> tuple[list[dict], dict]:
     """Ingest one house, run every task with both methods; with `plots`, render each episode
     where the methods' outcomes differ or HeroDB fails."""
@@ -82,7 +81,7 @@ def run_house(db: herodb.Database, index: int, seed: int, tasks_per_house: int,
     name = f"house{index + 1}-seed{house.seed}"
     ingest_s = math.nan
     if not (reuse and name in {s.name for s in db.scenes()}):
-        ingest_s = ingest_house(db, name, house, render, config)
+        ingest_s = ingest_house(db, name, house, render)
     scene = db.scene(name)
     tasks = make_tasks(house, tasks_per_house, seed)
     rows = []

@@ -63,7 +63,7 @@ def resolve_endpoint(scene: "Scene", value: Any, field: str) -> int | np.ndarray
         return np.asarray(hits.objects[0].centroid, np.float64)
     if isinstance(value, (int, np.integer)):
         graph = scene.nav_graph()
-        if int(value) in set(graph.ids.tolist()):
+        if (graph.ids == int(value)).any():
             return int(value)
         rows = scene.db.cursor().execute(
             "SELECT position FROM store.nodes WHERE scene_id = ? AND version = ? AND node_id = ?",

@@ -27,6 +27,14 @@ def emit(result, args: argparse.Namespace) -> None:
     print(render(result, args.format))
 
 
+def add_limit_arguments(parser: argparse.ArgumentParser) -> None:
+    """--max-rows and --timeout of the query commands, with the store's defaults."""
+    from herodb.sql import DEFAULT_MAX_ROWS, DEFAULT_TIMEOUT
+
+    parser.add_argument("--max-rows", type=int, default=DEFAULT_MAX_ROWS)
+    parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds")
+
+
 def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
     """--db DIR (embedded) or --server HOST:PORT (remote), plus --format."""
     where = parser.add_mutually_exclusive_group(required=True)

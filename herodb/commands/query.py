@@ -4,7 +4,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from herodb.commands._common import add_backend_arguments, emit, open_backend
+from herodb.commands._common import (add_backend_arguments, add_limit_arguments, emit,
+                                     open_backend)
 
 NAME = "query"
 HELP = "run an HQL graph query (MATCH ... RETURN ..., CALL ground/path, EXPLAIN)"
@@ -25,8 +26,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("text", help="the HQL query")
     parser.add_argument("--param", action="append", type=_param, default=[], metavar="K=V",
                         help="bind $K (VALUE is JSON, or else a string); repeatable")
-    parser.add_argument("--max-rows", type=int, default=100_000)
-    parser.add_argument("--timeout", type=float, default=30.0, help="seconds")
+    add_limit_arguments(parser)
     add_backend_arguments(parser)
 
 

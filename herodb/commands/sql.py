@@ -1,7 +1,8 @@
 """herodb sql: one read-only SQL statement over the scene tables."""
 from __future__ import annotations
 
-from herodb.commands._common import add_backend_arguments, emit, open_backend
+from herodb.commands._common import (add_backend_arguments, add_limit_arguments, emit,
+                                     open_backend)
 
 NAME = "sql"
 HELP = "run one read-only SQL statement (SELECT/EXPLAIN) over the scene tables"
@@ -9,8 +10,7 @@ HELP = "run one read-only SQL statement (SELECT/EXPLAIN) over the scene tables"
 
 def add_arguments(parser) -> None:
     parser.add_argument("statement", help="the SQL text")
-    parser.add_argument("--max-rows", type=int, default=100_000)
-    parser.add_argument("--timeout", type=float, default=30.0, help="seconds")
+    add_limit_arguments(parser)
     add_backend_arguments(parser)
 
 
