@@ -1,11 +1,19 @@
 """Read-only SQL for users.
 
-Three independent walls: the engine itself has no file or network access (set when the
-database is opened, locked), DuckDB's own parser must classify the text as one SELECT or
-EXPLAIN statement, and the statement runs inside a READ ONLY transaction that is rolled
-back. A row limit and a time limit (an interrupt from a timer) bound the work."""
+Independent walls: the engine itself has no file or network access (set when the database is
+opened, locked); DuckDB's own parser must classify the text as one SELECT (or EXPLAIN of one,
+never EXPLAIN ANALYZE); the parsed statement may call no function that reads files or runs
+other SQL (DuckDB always lets `read_blob` read its own database file) nor the scalar
+generators that build one unbounded value; and it runs inside a READ ONLY transaction that is
+rolled back. A row limit, a time limit (DuckDB's `max_execution_time` on the cursor, with an
+`interrupt()` from a timer as a second stop) and a memory cap on query intermediates
+(`operator_memory_limit` on the cursor: sorts and hash tables beyond it spill) bound the
+work."""
 from __future__ import annotations
 
+import functools
+import json
+import re
 import threading
 
 import duckdb
@@ -15,28 +23,114 @@ from herodb.errors import (DeadlineExceeded, PermissionDenied, QueryError, Resou
 
 DEFAULT_MAX_ROWS = 100_000
 DEFAULT_TIMEOUT = 30.0
-_ALLOWED = {duckdb.StatementType.SELECT, duckdb.StatementType.EXPLAIN}
+DEFAULT_MEMORY = "512MB"          # per query, for sorts, hash tables and other intermediates
+# the per-cursor settings user SQL runs under (allowed to change on a locked configuration)
+CURSOR_SETTINGS = ["max_execution_time", "operator_memory_limit"]
+# table functions a query may call; every other one reads files, runs SQL or changes state
+TABLE_FUNCTIONS = {"range", "generate_series", "unnest"}
+# scalar functions whose output size is not bounded by the data (one value DuckDB cannot
+# interrupt while it is being built or sorted)
+UNBOUNDED_SCALARS = {"range", "generate_series", "repeat", "list_resize", "array_resize",
+                     "lpad", "rpad", "query", "query_table"}
+_PLAIN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_parser = duckdb.connect(":memory:", config={"enable_external_access": False,
+                                            "lock_configuration": True})
+_parser_lock = threading.Lock()
 
 
 def check_read_only(text: str) -> str:
     """Return the single statement in `text` if it only reads; refuse anything else."""
+    st = _one_statement(text)
+    if st.type == duckdb.StatementType.EXPLAIN:
+        inner = _explained(st.query)
+        if _one_statement(inner).type != duckdb.StatementType.SELECT:
+            raise PermissionDenied("EXPLAIN is allowed of a SELECT only")
+        _check_calls(inner)
+        return st.query
+    if st.type != duckdb.StatementType.SELECT:
+        raise PermissionDenied(f"only SELECT and EXPLAIN are allowed; this is a "
+                               f"{st.type.name} statement")
+    _check_calls(st.query)
+    return st.query
+
+
+def _one_statement(text: str):
     try:
         statements = duckdb.extract_statements(text)
     except duckdb.Error as exc:
         raise QueryError(_message(exc)) from None
     if len(statements) != 1:
         raise QueryError(f"expected exactly one SQL statement, got {len(statements)}")
-    st = statements[0]
-    if st.type not in _ALLOWED:
-        raise PermissionDenied(f"only SELECT and EXPLAIN are allowed; this is a "
-                               f"{st.type.name} statement")
-    return st.query
+    return statements[0]
+
+
+def _explained(statement: str) -> str:
+    """The statement after EXPLAIN; EXPLAIN ANALYZE (which executes it) is refused."""
+    starts = [pos for pos, kind in duckdb.tokenize(statement)
+              if kind != duckdb.token_type.comment]
+    if len(starts) < 2:
+        raise QueryError("EXPLAIN of nothing")
+    rest = statement[starts[1]:]
+    if re.match(r"ANALY[SZ]E\b", rest, re.IGNORECASE):
+        raise PermissionDenied("EXPLAIN ANALYZE runs the statement; use EXPLAIN")
+    return rest
+
+
+@functools.lru_cache(maxsize=1024)
+def _calls(statement: str) -> tuple[tuple[str, str], ...]:
+    """(kind, name) of every function call and ("table", name) of every table the parsed
+    statement names; kind is "table" for table functions, "scalar" otherwise."""
+    with _parser_lock:
+        tree = json.loads(_parser.execute("SELECT json_serialize_sql(?)", [statement]
+                                          ).fetchall()[0][0])
+    if tree.get("error"):
+        raise QueryError(tree.get("error_message", "cannot parse the statement"))
+    found: list[tuple[str, str]] = []
+
+    def walk(node, table_call: bool = False) -> None:
+        if isinstance(node, list):
+            for item in node:
+                walk(item)
+        elif isinstance(node, dict):
+            if node.get("type") == "TABLE_FUNCTION":
+                walk(node.get("function"), table_call=True)
+                walk([v for k, v in node.items() if k != "function"])
+                return
+            if node.get("type") == "BASE_TABLE":
+                found.append(("relation", str(node.get("table_name", ""))))
+            if "function_name" in node:
+                found.append(("table" if table_call else "scalar",
+                              str(node["function_name"]).lower()))
+            for value in node.values():
+                walk(value)
+
+    walk(tree.get("statements", []))
+    return tuple(found)
+
+
+def _check_calls(statement: str) -> None:
+    for kind, name in _calls(statement):
+        if kind == "relation" and not _PLAIN_NAME.fullmatch(name):
+            raise PermissionDenied(f"{name!r} is not a table of this database (files cannot "
+                                   "be read from SQL)")
+        if kind == "table" and name not in TABLE_FUNCTIONS:
+            raise PermissionDenied(f"table function {name}() is not allowed; allowed: "
+                                   f"{', '.join(sorted(TABLE_FUNCTIONS))}")
+        if kind == "scalar" and name in UNBOUNDED_SCALARS:
+            raise PermissionDenied(f"function {name}() is not allowed in read-only SQL (its "
+                                   "result size is unbounded); use the table function "
+                                   "`FROM range(n)` and aggregate")
 
 
 def run_read_only(cur: duckdb.DuckDBPyConnection, text: str, *, max_rows: int, timeout: float,
-                  params: list | None = None) -> pa.Table:
-    statement = check_read_only(text)
-    timer = threading.Timer(timeout, cur.interrupt)
+                  params: list | dict | None = None, memory: str = DEFAULT_MEMORY,
+                  trusted: bool = False) -> pa.Table:
+    """Run `text` on `cur` read-only under the limits. `trusted` statements (compiled by
+    HeroDB itself, e.g. from HQL) skip the function check, never the other walls."""
+    statement = text if trusted else check_read_only(text)
+    timer = threading.Timer(timeout + 0.05, cur.interrupt)
+    cur.execute(f"SET max_execution_time = {max(1, int(timeout * 1000))}")
+    cur.execute(f"SET operator_memory_limit = '{_memory(memory)}'")
     cur.execute("BEGIN TRANSACTION READ ONLY")
     timer.start()
     try:
@@ -52,6 +146,9 @@ def run_read_only(cur: duckdb.DuckDBPyConnection, text: str, *, max_rows: int, t
         return pa.Table.from_batches(batches, schema=reader.schema)
     except duckdb.InterruptException:
         raise DeadlineExceeded(f"the statement ran longer than {timeout:g} s") from None
+    except duckdb.OutOfMemoryException as exc:
+        raise ResourceExhausted(f"the statement needs more memory than allowed: "
+                                f"{_message(exc)}") from None
     except duckdb.PermissionException as exc:
         raise PermissionDenied(_message(exc)) from None
     except duckdb.TransactionException as exc:  # a write inside the READ ONLY transaction
@@ -64,6 +161,12 @@ def run_read_only(cur: duckdb.DuckDBPyConnection, text: str, *, max_rows: int, t
             cur.execute("ROLLBACK")
         except duckdb.Error:
             pass  # the transaction was already aborted by the error
+
+
+def _memory(value: str) -> str:
+    if not re.fullmatch(r"\d+(\.\d+)?\s*[KMGT]i?B", str(value)):
+        raise QueryError(f"memory limit {value!r} is not like 512MB")
+    return str(value)
 
 
 def _message(exc: Exception) -> str:

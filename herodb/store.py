@@ -46,7 +46,8 @@ def _connect(path: Path) -> duckdb.DuckDBPyConnection:
     # out through Arrow, so this costs nothing and makes user SQL unable to escape.
     return duckdb.connect(str(path), config={
         "enable_external_access": False, "autoinstall_known_extensions": False,
-        "autoload_known_extensions": False, "lock_configuration": True})
+        "autoload_known_extensions": False, "lock_configuration": True,
+        "allowed_configs": sqlguard.CURSOR_SETTINGS})
 
 
 class Database:

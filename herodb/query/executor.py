@@ -65,7 +65,7 @@ def _run(cur, sql: str, params: dict[str, Any], max_rows: int, deadline: float) 
     if left <= 0:
         raise DeadlineExceeded("the query ran past its timeout")
     return sqlguard.run_read_only(cur, sql, max_rows=max_rows, timeout=left,
-                                  params=_used(sql, params))
+                                  params=_used(sql, params), trusted=True)
 
 
 def _used(sql: str, params: dict[str, Any]) -> dict[str, Any]:

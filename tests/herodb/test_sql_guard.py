@@ -36,7 +36,7 @@ def _unchanged(db):
     ("SET enable_external_access = true", PermissionDenied),
     ("PRAGMA enable_profiling", PermissionDenied),
     ("SELECT 1; DROP TABLE store.objects", QueryError),
-    ("SELECT * FROM query('DROP TABLE store.objects')", QueryError),
+    ("SELECT * FROM query('DROP TABLE store.objects')", PermissionDenied),
 ])
 def test_refused_and_nothing_changed(db, statement, error, tmp_path):
     with pytest.raises(error):
@@ -77,3 +77,49 @@ def test_time_limit(db):
 def test_syntax_error_is_a_query_error(db):
     with pytest.raises(QueryError, match="syntax error"):
         db.sql("SELEC * FROM objects")
+
+
+@pytest.mark.parametrize("statement", [
+    "SELECT octet_length(content) AS n FROM read_blob('{db}/herodb.duckdb')",
+    "SELECT content FROM read_text('{db}/herodb.duckdb')",
+    "SELECT * FROM \"read_blob\"('{db}/herodb.duckdb')",
+    "SELECT count(*) FROM '{db}/herodb.duckdb'",
+    "SELECT count(*) FROM read_duckdb('{db}/herodb.duckdb')",
+    "SELECT * FROM glob('{db}/*')",
+    "WITH x AS (SELECT 1) SELECT (SELECT count(*) FROM read_blob('{db}/herodb.duckdb')) FROM x",
+    "SELECT * FROM objects WHERE label IN (SELECT content FROM read_text('{db}/herodb.duckdb'))",
+    "EXPLAIN SELECT * FROM read_blob('{db}/herodb.duckdb')",
+    "SELECT len(list_sort(range(30000000))) AS n",
+    "SELECT length(repeat('x', 1000000000)) AS n",
+])
+def test_own_database_file_and_unbounded_values_are_refused(db, statement):
+    with pytest.raises(PermissionDenied):
+        db.sql(statement.format(db=db.path))
+    _unchanged(db)
+
+
+@pytest.mark.parametrize("statement", [
+    "EXPLAIN ANALYZE CREATE TEMP TABLE t AS SELECT 1",
+    "EXPLAIN ANALYZE SELECT 1",
+    "explain /* c */ analyse VACUUM",
+    "EXPLAIN COMMIT",
+    "EXPLAIN CREATE TEMP TABLE t AS SELECT 1",
+])
+def test_explain_analyze_and_explain_of_writes_are_refused(db, statement):
+    with pytest.raises((PermissionDenied, QueryError)):
+        db.sql(statement)
+    _unchanged(db)
+
+
+def test_time_limit_stops_a_long_aggregate_promptly(db):
+    import time
+    start = time.monotonic()
+    with pytest.raises(DeadlineExceeded):
+        db.sql("SELECT len(list_sort(list(range))) AS n FROM range(300000000)", timeout=0.2)
+    assert time.monotonic() - start < 10   # not the minutes the whole aggregate takes
+    assert db.sql("SELECT count(*) AS n FROM range(10)")["n"][0].as_py() == 10
+
+
+def test_table_functions_that_generate_rows_still_work(db):
+    assert db.sql("SELECT count(*) AS n FROM range(1000)")["n"][0].as_py() == 1000
+    assert db.sql("SELECT sum(x) AS s FROM unnest([1, 2, 3]) t(x)")["s"][0].as_py() == 6
