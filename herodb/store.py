@@ -25,7 +25,7 @@ from herodb import sql as sqlguard
 from herodb.errors import FailedPrecondition, InvalidArgument, NotFound, ValidationError
 from herodb.model import SceneGraph
 from herodb.schema import TABLES, ensure_schema
-from herodb.validate import node_layers, validate, validate_embeddings
+from herodb.validate import check_scene_name, node_layers, validate, validate_embeddings
 
 log = logging.getLogger(__name__)
 DB_FILE = "herodb.duckdb"
@@ -161,9 +161,7 @@ class Database:
     # -- writing ----------------------------------------------------------------------------
     def write_scene(self, name: str, graph: SceneGraph) -> int:
         """Validate `graph` and commit it as the next version of scene `name`; returns it."""
-        if not isinstance(name, str) or not name.strip() or len(name) > 200:
-            raise InvalidArgument("scene name must be a non-empty string of at most 200 "
-                                  "characters", field="name")
+        check_scene_name(name)
         tables = validate(graph)
         nodes = node_layers(tables)
         embeddings = validate_embeddings(graph.embeddings, nodes)

@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import unicodedata
 from typing import Any, Iterable
 
 import numpy as np
 import pyarrow as pa
 
-from herodb.errors import ValidationError
+from herodb.errors import InvalidArgument, ValidationError
 from herodb.model import (EDGE_KINDS, NAVNODE_KINDS, Building, EmbeddingSet, Edge, Floor,
                           FloorMap, FrameRecord, NavNode, Object, Room, SceneGraph)
 
@@ -21,6 +22,26 @@ LAYER_CLASSES: dict[str, type] = {
 }
 ID_LAYER = {"buildings": "building", "floors": "floor", "rooms": "room", "objects": "object",
             "navnodes": "navnode"}
+
+
+MAX_SCENE_NAME = 200
+
+
+def check_scene_name(name: object, field: str = "name") -> str:
+    """A scene name prints as itself: a non-empty string of at most 200 characters without
+    control or format characters (NUL, newlines, bidi overrides, zero-width marks) and without
+    leading or trailing whitespace."""
+    if not isinstance(name, str) or not name.strip() or len(name) > MAX_SCENE_NAME:
+        raise InvalidArgument(f"scene name must be a non-empty string of at most "
+                              f"{MAX_SCENE_NAME} characters", field=field)
+    for i, ch in enumerate(name):
+        if unicodedata.category(ch)[0] in "CZ" and ch != " ":
+            raise InvalidArgument(f"scene name has a control, format or separator character "
+                                  f"U+{ord(ch):04X} at position {i}; use printable "
+                                  "characters and plain spaces", field=field)
+    if name != name.strip():
+        raise InvalidArgument("scene name may not start or end with a space", field=field)
+    return name
 
 
 def as_rows(table: str, items: Any) -> list:

@@ -18,6 +18,7 @@ from herodb.errors import (DeadlineExceeded, HeroDBError, InvalidArgument, NotFo
 from herodb.service import convert
 from herodb.service.frames import ClientFrames, decode_frame
 from herodb.service.jobs import JobQueue
+from herodb.validate import check_scene_name
 from herodb_client.pb import herodb_pb2 as pb
 from herodb_client.pb import herodb_pb2_grpc as pb_grpc
 from planner.errors import PlanDeadline, PlannerInputError
@@ -372,7 +373,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
 def _scene_name(name: str, field: str) -> str:
     if not name.strip():
         raise InvalidArgument("name the scene to ingest into", field=field)
-    return name
+    return check_scene_name(name, field)
 
 
 def _whole(value: Any) -> Any:
