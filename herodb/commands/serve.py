@@ -21,6 +21,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-message-bytes", type=int, default=DEFAULT_MAX_MESSAGE_BYTES,
                         metavar="N", help="largest request or response message")
     parser.add_argument("--workers", type=int, default=16, help="RPC worker threads")
+    parser.add_argument("--config", metavar="FILE", help="operator settings (TOML): ingest "
+                        "defaults, named VLM verifier endpoints, embedders clients may pick")
+    parser.add_argument("--ingest-root", metavar="DIR", help="StartIngest reads server-side "
+                        "sources only under this directory (without it: none)")
     parser.add_argument("--grace", type=float, default=10.0,
                         help="seconds to let calls and the running ingest job finish on "
                              "shutdown")
@@ -30,5 +34,6 @@ def run(args) -> int:
     return serve(ServerConfig(db=args.db, host=args.host, port=args.port,
                               token_file=args.token_file, tls_cert=args.tls_cert,
                               tls_key=args.tls_key, tls_client_ca=args.tls_client_ca,
-                              max_message_bytes=args.max_message_bytes, workers=args.workers),
+                              max_message_bytes=args.max_message_bytes, workers=args.workers,
+                              config=args.config, ingest_root=args.ingest_root),
                  grace=args.grace)

@@ -23,6 +23,7 @@ from herodb.errors import InvalidArgument
 from herodb.service.auth import AuthInterceptor, TokenStore
 from herodb.service.jobs import JobQueue
 from herodb.service.servicer import HeroDBServicer
+from herodb.service.settings import ServiceSettings
 from herodb_client.pb import herodb_pb2 as pb
 from herodb_client.pb import herodb_pb2_grpc as pb_grpc
 
@@ -43,6 +44,8 @@ class ServerConfig:
     tls_client_ca: str | Path | None = None      # require client certificates signed by it
     max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES
     workers: int = 16
+    config: str | Path | None = None             # operator settings (service/settings.py)
+    ingest_root: str | Path | None = None        # StartIngest reads server paths only here
 
 
 class Server:
@@ -58,6 +61,8 @@ class Server:
         elif config.host not in ("127.0.0.1", "localhost", "::1"):
             log.warning("serving on %s without a token file: anyone who can reach the port "
                         "may read, ingest and delete", config.host)
+        settings = ServiceSettings.load(config.config)
+        ingest_root = _ingest_root(config.ingest_root)
         self.db = herodb.open(config.db)
         self.jobs = JobQueue()
         size = int(config.max_message_bytes)
@@ -68,7 +73,8 @@ class Server:
             options=[("grpc.max_receive_message_length", size),
                      ("grpc.max_send_message_length", size),
                      ("grpc.so_reuseport", 0)])   # a second server on the port must fail
-        self.servicer = HeroDBServicer(self.db, self.jobs, max_message_bytes=size)
+        self.servicer = HeroDBServicer(self.db, self.jobs, max_message_bytes=size,
+                                       settings=settings, ingest_root=ingest_root)
         pb_grpc.add_HeroDBServicer_to_server(self.servicer, self._grpc)
         self.health = health.HealthServicer()
         health_pb2_grpc.add_HealthServicer_to_server(self.health, self._grpc)
@@ -138,6 +144,16 @@ def _check(c: ServerConfig) -> None:
     if not 1024 <= int(c.max_message_bytes) <= 2**31 - 1:
         raise InvalidArgument("max message bytes must be between 1024 and 2^31 - 1",
                               field="max_message_bytes")
+
+
+def _ingest_root(root: str | Path | None) -> Path | None:
+    if root is None:
+        return None
+    p = Path(root)
+    if not p.is_dir():
+        raise InvalidArgument("the ingest root must be an existing directory", path=str(p),
+                              field="ingest_root")
+    return p.resolve()
 
 
 def _read(path: str | Path, what: str) -> bytes:

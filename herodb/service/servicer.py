@@ -7,6 +7,7 @@ import logging
 import threading
 import time
 from collections import OrderedDict
+from pathlib import Path
 from typing import Any, Callable
 
 import grpc
@@ -18,6 +19,7 @@ from herodb.errors import (DeadlineExceeded, HeroDBError, InvalidArgument, NotFo
 from herodb.service import convert
 from herodb.service.frames import ClientFrames, decode_frame
 from herodb.service.jobs import JobQueue
+from herodb.service.settings import ServiceSettings, resolve_ingest_path
 from herodb.validate import check_scene_name
 from herodb_client.pb import herodb_pb2 as pb
 from herodb_client.pb import herodb_pb2_grpc as pb_grpc
@@ -98,8 +100,11 @@ def deadline_of(context: grpc.ServicerContext) -> float | None:
 # -- the servicer ---------------------------------------------------------------------------
 class HeroDBServicer(pb_grpc.HeroDBServicer):
     def __init__(self, db, jobs: JobQueue, *, max_message_bytes: int,
-                 max_ingest_bytes: int = 2 << 30, max_rows: int = DEFAULT_MAX_ROWS) -> None:
+                 max_ingest_bytes: int = 2 << 30, max_rows: int = DEFAULT_MAX_ROWS,
+                 settings: ServiceSettings | None = None, ingest_root: Path | None = None
+                 ) -> None:
         self.db, self.jobs = db, jobs
+        self.settings, self.ingest_root = settings or ServiceSettings(), ingest_root
         self.max_message_bytes, self.max_ingest_bytes = max_message_bytes, max_ingest_bytes
         self.max_rows = max_rows
         self._scenes: OrderedDict[tuple[str, int], Any] = OrderedDict()
@@ -317,8 +322,9 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         scene = _scene_name(request.scene, "scene")
         if not request.path:
             raise InvalidArgument("give the server-side path of the source", field="path")
-        source = open_source(request.path, format=request.format or None)
-        config = _config(request.config) if request.HasField("config") else None
+        config = self._config(request.config if request.HasField("config") else None)
+        source = open_source(resolve_ingest_path(self.ingest_root, request.path),
+                             format=request.format or None)
         status = self.jobs.submit("path", scene, self._ingest(source, scene, config),
                                   frames=_length(source))
         return convert.job(status)
@@ -330,7 +336,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
             raise InvalidArgument("the first message must be a start (scene and options)",
                                   field="start")
         scene = _scene_name(first.start.scene, "start.scene")
-        config = _config(first.start.config) if first.start.HasField("config") else None
+        config = self._config(first.start.config if first.start.HasField("config") else None)
         frames, size = [], 0
         for i, msg in enumerate(request_iterator):
             if msg.WhichOneof("body") != "frame":
@@ -348,7 +354,12 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
                                   frames=len(frames))
         return convert.job(status)
 
-    def _ingest(self, source, scene: str, config: dict | None):
+    def _config(self, struct: struct_pb2.Struct | None):
+        """The operator's ingest config with the client's (checked) choices."""
+        return self.settings.ingest_config(
+            _whole(json_format.MessageToDict(struct)) if struct is not None else None)
+
+    def _ingest(self, source, scene: str, config):
         def work(progress) -> int:
             version = self.db.ingest(source, scene, config=config, progress=progress)
             self.forget_scenes()
@@ -386,10 +397,6 @@ def _whole(value: Any) -> Any:
     if isinstance(value, list):
         return [_whole(v) for v in value]
     return value
-
-
-def _config(struct: struct_pb2.Struct) -> dict:
-    return json_format.MessageToDict(struct)
 
 
 def _length(source) -> int:

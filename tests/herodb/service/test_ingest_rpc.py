@@ -87,8 +87,8 @@ def test_frames_round_trip_exactly(frames):
 def test_start_ingest_from_server_path(fresh_server):
     with client_for(fresh_server, "write") as c:
         with pytest.raises(HeroDBClientError) as e:
-            c.start_ingest("/no/such/capture", "x")
-        assert e.value.code in (grpc.StatusCode.INVALID_ARGUMENT, grpc.StatusCode.NOT_FOUND)
+            c.start_ingest("/no/such/capture", "x")   # no --ingest-root: no server paths
+        assert e.value.code == grpc.StatusCode.PERMISSION_DENIED
         with pytest.raises(HeroDBClientError) as e:
             c.start_ingest(SYNTHETIC, "x", format="no-such-format")
         assert e.value.code == grpc.StatusCode.INVALID_ARGUMENT
