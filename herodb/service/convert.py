@@ -20,7 +20,7 @@ LAYER_ENUM = {name: getattr(pb, f"LAYER_{name.upper()}") for name in
               ("building", "floor", "room", "object", "navnode", "frame")}
 _JOB_STATE = {"queued": pb.JOB_STATE_QUEUED, "running": pb.JOB_STATE_RUNNING,
               "succeeded": pb.JOB_STATE_SUCCEEDED, "failed": pb.JOB_STATE_FAILED,
-              "cancelled": pb.JOB_STATE_CANCELLED}
+              "cancelled": pb.JOB_STATE_CANCELLED, "lost": pb.JOB_STATE_LOST}
 _JOB_KIND = {"path": pb.JOB_KIND_INGEST_PATH, "frames": pb.JOB_KIND_INGEST_FRAMES}
 
 
@@ -234,6 +234,9 @@ def path_response(r) -> pb.PlanPathResponse:
 def stage(s: Stage) -> pb.StageProgress:
     return pb.StageProgress(stage=s.stage, fraction=s.fraction, message=s.message,
                             done=s.done, total=s.total)
+
+
+JOB_STATE_NAMES = {v: k for k, v in _JOB_STATE.items()}
 
 
 def job(s: JobStatus) -> pb.Job:

@@ -21,7 +21,7 @@ from grpc_reflection.v1alpha import reflection
 import herodb
 from herodb.errors import InvalidArgument
 from herodb.service.auth import AuthInterceptor, TokenStore
-from herodb.service.jobs import JobQueue
+from herodb.service.jobs import JobQueue, JobStore
 from herodb.service.servicer import HeroDBServicer
 from herodb.service.settings import ServiceSettings
 from herodb_client.pb import herodb_pb2 as pb
@@ -64,7 +64,7 @@ class Server:
         settings = ServiceSettings.load(config.config)
         ingest_root = _ingest_root(config.ingest_root)
         self.db = herodb.open(config.db)
-        self.jobs = JobQueue()
+        self.jobs = JobQueue(JobStore(self.db))
         size = int(config.max_message_bytes)
         self._grpc = grpc.server(
             futures.ThreadPoolExecutor(max_workers=config.workers,

@@ -380,6 +380,17 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     def CancelJob(self, request, context):
         return convert.job(self.jobs.cancel(request.job_id))
 
+    @rpc
+    def ListJobs(self, request, context):
+        state = convert.JOB_STATE_NAMES.get(request.state) if request.state else None
+        if request.state and state is None:
+            raise InvalidArgument("unknown job state", field="state")
+        limit = request.limit or 100
+        if not 1 <= limit <= 1000:
+            raise InvalidArgument("limit must be between 1 and 1000", field="limit")
+        return pb.ListJobsResponse(jobs=[convert.job(s) for s in self.jobs.list(
+            state, request.scene or None, limit)])
+
 
 def _scene_name(name: str, field: str) -> str:
     if not name.strip():

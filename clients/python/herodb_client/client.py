@@ -317,6 +317,14 @@ class Client:
         return convert.job(self._call("CancelJob", pb.CancelJobRequest(job_id=job_id),
                                       timeout))
 
+    def list_jobs(self, *, state: str | None = None, scene: str | None = None,
+                  limit: int = 100, timeout: float | None = None) -> list[t.Job]:
+        """Jobs of the server's database, newest first (earlier server runs included)."""
+        req = pb.ListJobsRequest(scene=scene or "", limit=limit)
+        if state:
+            req.state = pb.JobState.Value(f"JOB_STATE_{state.upper()}")
+        return [convert.job(j) for j in self._call("ListJobs", req, timeout).jobs]
+
 
 def _layer(name: str | None) -> int:
     if name not in _LAYERS:

@@ -141,7 +141,7 @@ class StageProgress:
 class Job:
     job_id: str
     kind: str                     # ingest_path or ingest_frames
-    state: str                    # queued, running, succeeded, failed, cancelled
+    state: str                    # queued, running, succeeded, failed, cancelled, lost
     scene: str
     version: int
     error: str
@@ -154,7 +154,7 @@ class Job:
 
     @property
     def done(self) -> bool:
-        return self.state in ("succeeded", "failed", "cancelled")
+        return self.state in ("succeeded", "failed", "cancelled", "lost")
 
 
 @dataclass

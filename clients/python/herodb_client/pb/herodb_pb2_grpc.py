@@ -116,6 +116,11 @@ class HeroDBStub:
                 request_serializer=herodb_dot_v1_dot_herodb__pb2.CancelJobRequest.SerializeToString,
                 response_deserializer=herodb_dot_v1_dot_herodb__pb2.Job.FromString,
                 _registered_method=True)
+        self.ListJobs = channel.unary_unary(
+                '/herodb.v1.HeroDB/ListJobs',
+                request_serializer=herodb_dot_v1_dot_herodb__pb2.ListJobsRequest.SerializeToString,
+                response_deserializer=herodb_dot_v1_dot_herodb__pb2.ListJobsResponse.FromString,
+                _registered_method=True)
 
 
 class HeroDBServicer:
@@ -234,6 +239,13 @@ class HeroDBServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def ListJobs(self, request, context):
+        """Jobs of this database, newest first, also those of earlier server runs (role read).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_HeroDBServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -316,6 +328,11 @@ def add_HeroDBServicer_to_server(servicer, server):
                     servicer.CancelJob,
                     request_deserializer=herodb_dot_v1_dot_herodb__pb2.CancelJobRequest.FromString,
                     response_serializer=herodb_dot_v1_dot_herodb__pb2.Job.SerializeToString,
+            ),
+            'ListJobs': grpc.unary_unary_rpc_method_handler(
+                    servicer.ListJobs,
+                    request_deserializer=herodb_dot_v1_dot_herodb__pb2.ListJobsRequest.FromString,
+                    response_serializer=herodb_dot_v1_dot_herodb__pb2.ListJobsResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -751,6 +768,33 @@ class HeroDB:
             '/herodb.v1.HeroDB/CancelJob',
             herodb_dot_v1_dot_herodb__pb2.CancelJobRequest.SerializeToString,
             herodb_dot_v1_dot_herodb__pb2.Job.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def ListJobs(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/herodb.v1.HeroDB/ListJobs',
+            herodb_dot_v1_dot_herodb__pb2.ListJobsRequest.SerializeToString,
+            herodb_dot_v1_dot_herodb__pb2.ListJobsResponse.FromString,
             options,
             channel_credentials,
             insecure,
