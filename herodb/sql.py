@@ -38,19 +38,20 @@ _parser = duckdb.connect(":memory:", config={"enable_external_access": False,
 _parser_lock = threading.Lock()
 
 
-def check_read_only(text: str) -> str:
-    """Return the single statement in `text` if it only reads; refuse anything else."""
+def check_read_only(text: str, hidden: frozenset[str] = frozenset()) -> str:
+    """Return the single statement in `text` if it only reads (and names none of the
+    `hidden` tables); refuse anything else."""
     st = _one_statement(text)
     if st.type == duckdb.StatementType.EXPLAIN:
         inner = _explained(st.query)
         if _one_statement(inner).type != duckdb.StatementType.SELECT:
             raise PermissionDenied("EXPLAIN is allowed of a SELECT only")
-        _check_calls(inner)
+        _check_calls(inner, hidden)
         return st.query
     if st.type != duckdb.StatementType.SELECT:
         raise PermissionDenied(f"only SELECT and EXPLAIN are allowed; this is a "
                                f"{st.type.name} statement")
-    _check_calls(st.query)
+    _check_calls(st.query, hidden)
     return st.query
 
 
@@ -108,11 +109,13 @@ def _calls(statement: str) -> tuple[tuple[str, str], ...]:
     return tuple(found)
 
 
-def _check_calls(statement: str) -> None:
+def _check_calls(statement: str, hidden: frozenset[str]) -> None:
     for kind, name in _calls(statement):
         if kind == "relation" and not _PLAIN_NAME.fullmatch(name):
             raise PermissionDenied(f"{name!r} is not a table of this database (files cannot "
                                    "be read from SQL)")
+        if kind == "relation" and name.lower() in hidden:
+            raise PermissionDenied(f"table {name} is not readable with this token's role")
         if kind == "table" and name not in TABLE_FUNCTIONS:
             raise PermissionDenied(f"table function {name}() is not allowed; allowed: "
                                    f"{', '.join(sorted(TABLE_FUNCTIONS))}")
@@ -124,10 +127,11 @@ def _check_calls(statement: str) -> None:
 
 def run_read_only(cur: duckdb.DuckDBPyConnection, text: str, *, max_rows: int, timeout: float,
                   params: list | dict | None = None, memory: str = DEFAULT_MEMORY,
-                  trusted: bool = False) -> pa.Table:
+                  trusted: bool = False, hidden: frozenset[str] = frozenset()) -> pa.Table:
     """Run `text` on `cur` read-only under the limits. `trusted` statements (compiled by
-    HeroDB itself, e.g. from HQL) skip the function check, never the other walls."""
-    statement = text if trusted else check_read_only(text)
+    HeroDB itself, e.g. from HQL) skip the function check, never the other walls; `hidden`
+    names tables the statement may not read."""
+    statement = text if trusted else check_read_only(text, hidden)
     timer = threading.Timer(timeout + 0.05, cur.interrupt)
     cur.execute(f"SET max_execution_time = {max(1, int(timeout * 1000))}")
     cur.execute(f"SET operator_memory_limit = '{_memory(memory)}'")

@@ -142,10 +142,12 @@ class Database:
                      embeddings=json.loads(embeddings or "[]"))
 
     def sql(self, text: str, *, max_rows: int = sqlguard.DEFAULT_MAX_ROWS,
-            timeout: float = sqlguard.DEFAULT_TIMEOUT, params: list | None = None) -> pa.Table:
-        """Run one read-only statement; see `herodb.sql`."""
+            timeout: float = sqlguard.DEFAULT_TIMEOUT, params: list | None = None,
+            hidden: frozenset[str] = frozenset()) -> pa.Table:
+        """Run one read-only statement (naming none of the `hidden` tables); see
+        `herodb.sql`."""
         return sqlguard.run_read_only(self.cursor(), text, max_rows=max_rows, timeout=timeout,
-                                      params=params)
+                                      params=params, hidden=hidden)
 
     def query(self, text: str, params: dict[str, Any] | None = None, **options) -> pa.Table:
         """Run an HQL query (docs/hql.md)."""

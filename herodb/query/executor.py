@@ -29,7 +29,7 @@ _PARAM = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
 def compile_text(text: str, params: dict[str, Any] | None = None) -> Compiled:
     """Parse and compile without touching a database (the scene is bound at execution)."""
     params = _check_params(params or {})
-    return compile_query(parse(text), params, text)
+    return _compile(parse(text), params, text)
 
 
 def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
@@ -40,7 +40,7 @@ def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
     deadline = time.monotonic() + timeout
     params = _check_params(params or {})
     tree = parse(text)
-    compiled = compile_query(tree, params, text)
+    compiled = _compile(tree, params, text)
     if compiled.explain:
         return pa.table({"sql": pa.array([compiled.sql], pa.string())})
     name, version = _scene_ref(tree, params)
@@ -58,6 +58,14 @@ def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
     finally:
         cur.close()
     return result.rename_columns(compiled.columns)
+
+
+def _compile(tree: ast.Query, params: dict[str, Any], text: str) -> Compiled:
+    try:
+        return compile_query(tree, params, text)
+    except RecursionError:   # a chain of thousands of operators
+        raise QueryError("the query's expressions nest too deeply to compile; split it"
+                         ) from None
 
 
 def _run(cur, sql: str, params: dict[str, Any], max_rows: int, deadline: float) -> pa.Table:

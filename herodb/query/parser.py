@@ -7,12 +7,14 @@ import re
 from pathlib import Path
 
 from lark import Lark, Token, Transformer, v_args
-from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+from lark.exceptions import (UnexpectedCharacters, UnexpectedEOF, UnexpectedInput,
+                             UnexpectedToken, VisitError)
 
-from herodb.errors import QueryError
+from herodb.errors import HeroDBError, QueryError
 from herodb.query import ast
 
 MAX_QUERY_CHARS = 100_000
+MAX_NESTING = 64            # brackets inside brackets (the parse tree is walked recursively)
 _ESCAPES = {"n": "\n", "t": "\t", "r": "\r", "b": "\b", "f": "\f", "0": "\0"}
 # readable names of the grammar's terminals, for "expected ..." messages
 _TERMINALS = {"LPAR": "'('", "RPAR": "')'", "LSQB": "'['", "RSQB": "']'", "LBRACE": "'{'",
@@ -37,11 +39,36 @@ def parse(text: str) -> ast.Query:
         raise QueryError(f"the query is longer than {MAX_QUERY_CHARS} characters")
     if not text.strip():
         raise QueryError("the query is empty")
+    _check_nesting(text)
     try:
-        tree = _lark().parse(text)
+        return _Build(text).transform(_lark().parse(text))
     except UnexpectedInput as exc:
         raise _syntax_error(text, exc) from None
-    return _Build(text).transform(tree)
+    except VisitError as exc:   # an error raised while building the AST
+        if isinstance(exc.orig_exc, HeroDBError):
+            raise exc.orig_exc from None
+        if isinstance(exc.orig_exc, (RecursionError, ValueError, OverflowError)):
+            raise QueryError(f"cannot compile the query: {exc.orig_exc}") from None
+        raise
+    except RecursionError:
+        raise QueryError(f"the query nests too deeply (at most {MAX_NESTING} levels)") from None
+
+
+def _check_nesting(text: str) -> None:
+    """Refuse brackets nested deeper than MAX_NESTING (brackets inside strings count too:
+    stricter, never looser)."""
+    depth, line, column = 0, 1, 0
+    for ch in text:
+        column += 1
+        if ch == "\n":
+            line, column = line + 1, 0
+        elif ch in "([{":
+            depth += 1
+            if depth > MAX_NESTING:
+                raise QueryError(f"the query nests brackets deeper than {MAX_NESTING} levels",
+                                 line=line, column=column, snippet=caret(text, line, column))
+        elif ch in ")]}":
+            depth = max(0, depth - 1)
 
 
 def caret(text: str, line: int | None, column: int | None) -> str | None:

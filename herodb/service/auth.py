@@ -5,8 +5,11 @@ read < write < admin. Tokens are compared with `hmac.compare_digest` against eve
 early exit, so timing reveals neither a match nor a prefix) and never logged."""
 from __future__ import annotations
 
+import contextvars
 import hmac
 import logging
+import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -27,6 +30,9 @@ REQUIRED_ROLE = {
 # Open to anyone: load balancers probe health without credentials, and reflection only
 # describes the public contract.
 PUBLIC_PREFIXES = ("/grpc.health.v1.Health/", "/grpc.reflection.")
+# The role of the call being served (None: the server authenticates nobody, all is open).
+CALLER_ROLE: contextvars.ContextVar[str | None] = contextvars.ContextVar("herodb_role",
+                                                                        default=None)
 
 
 @dataclass(frozen=True)
@@ -92,6 +98,7 @@ class AuthInterceptor(grpc.ServerInterceptor):
 
     def __init__(self, tokens: TokenStore) -> None:
         self.tokens = tokens
+        self.refusals = RateLimitedLog(log)
 
     def intercept_service(self, continuation: Callable, details: grpc.HandlerCallDetails):
         needed = required_role(details.method)
@@ -102,16 +109,74 @@ class AuthInterceptor(grpc.ServerInterceptor):
             return _refusal(continuation(details), grpc.StatusCode.UNAUTHENTICATED,
                             "missing `authorization: Bearer TOKEN` metadata")
         role = self.tokens.role_of(token)
+        method = details.method[:120]
         if role is None:
-            log.warning("refused %s: unknown token", details.method)
+            self.refusals.warning("refused %r: unknown token", method)
             return _refusal(continuation(details), grpc.StatusCode.UNAUTHENTICATED,
                             "the bearer token is not valid")
         if not allows(role, needed):
-            log.warning("refused %s: role %s, needs %s", details.method, role, needed)
+            self.refusals.warning("refused %r: role %s, needs %s", method, role, needed)
             return _refusal(continuation(details), grpc.StatusCode.PERMISSION_DENIED,
                             f"{details.method.rsplit('/', 1)[-1]} needs role {needed!r}; this "
                             f"token has role {role!r}")
-        return continuation(details)
+        return _with_role(continuation(details), role)
+
+
+class RateLimitedLog:
+    """At most `burst` warnings per `window` seconds; the next one allowed says how many were
+    suppressed (a client hammering bad tokens cannot flood the log)."""
+
+    def __init__(self, logger: logging.Logger, burst: int = 10, window: float = 60.0) -> None:
+        self.logger, self.burst, self.window = logger, burst, window
+        self._lock = threading.Lock()
+        self._start, self._count, self._suppressed = 0.0, 0, 0
+
+    def warning(self, message: str, *args) -> None:
+        with self._lock:
+            now = time.monotonic()
+            if now - self._start >= self.window:
+                self._start, self._count = now, 0
+            self._count += 1
+            if self._count > self.burst:
+                self._suppressed += 1
+                return
+            suppressed, self._suppressed = self._suppressed, 0
+        if suppressed:
+            message += f" ({suppressed} similar refusals not logged)"
+        self.logger.warning(message, *args)
+
+
+def _with_role(handler, role: str):
+    """`handler` with CALLER_ROLE set to `role` while each of its behaviours runs."""
+    if handler is None:
+        return None
+
+    def unary(behaviour):
+        def run(request, context):
+            CALLER_ROLE.set(role)
+            return behaviour(request, context)
+        return run
+
+    def streaming(behaviour):
+        def run(request, context):
+            CALLER_ROLE.set(role)
+            yield from behaviour(request, context)
+        return run
+
+    if handler.request_streaming and handler.response_streaming:
+        return grpc.stream_stream_rpc_method_handler(
+            streaming(handler.stream_stream), handler.request_deserializer,
+            handler.response_serializer)
+    if handler.request_streaming:
+        return grpc.stream_unary_rpc_method_handler(
+            unary(handler.stream_unary), handler.request_deserializer,
+            handler.response_serializer)
+    if handler.response_streaming:
+        return grpc.unary_stream_rpc_method_handler(
+            streaming(handler.unary_stream), handler.request_deserializer,
+            handler.response_serializer)
+    return grpc.unary_unary_rpc_method_handler(
+        unary(handler.unary_unary), handler.request_deserializer, handler.response_serializer)
 
 
 def _refusal(handler, code: grpc.StatusCode, message: str):

@@ -40,18 +40,27 @@ def point(xyz: Any) -> pb.Point3:
 
 
 # -- scenes ---------------------------------------------------------------------------------
-def versions_by_scene(db) -> dict[int, list[pb.SceneVersion]]:
+def versions_by_scene(db, redact: bool = False) -> dict[int, list[pb.SceneVersion]]:
+    """Committed versions per scene id; `redact` shows a source path by its last part only
+    (what a read token may know of the server's file system)."""
     rows = db.cursor().execute(
         "SELECT scene_id, version, created_at, source, embeddings FROM store.scene_versions "
         "WHERE status = 'committed' ORDER BY scene_id, version").fetchall()
     out: dict[int, list[pb.SceneVersion]] = defaultdict(list)
     for sid, version, created, source, spaces in rows:
         out[int(sid)].append(pb.SceneVersion(
-            version=int(version), created_at=timestamp(created), source=source or "",
+            version=int(version), created_at=timestamp(created),
+            source=_redacted(source or "") if redact else source or "",
             spaces=[pb.EmbeddingSpace(model_id=s["model_id"], dim=int(s["dim"]),
                                       rows=int(s.get("rows", 0)))
                     for s in json.loads(spaces or "[]")]))
     return out
+
+
+def _redacted(source: str) -> str:
+    if source.startswith("synthetic:") or ("/" not in source and "\\" not in source):
+        return source
+    return source.replace("\\", "/").rstrip("/").rsplit("/", 1)[-1]
 
 
 def scene_info(info, versions: list[pb.SceneVersion], counted: int,

@@ -17,6 +17,7 @@ from google.protobuf import json_format, struct_pb2
 from herodb.errors import (DeadlineExceeded, HeroDBError, InvalidArgument, NotFound,
                            QueryError, ResourceExhausted)
 from herodb.service import convert
+from herodb.service.auth import CALLER_ROLE
 from herodb.service.frames import ClientFrames, decode_frame
 from herodb.service.jobs import JobQueue
 from herodb.service.settings import ServiceSettings, resolve_ingest_path
@@ -30,6 +31,10 @@ log = logging.getLogger(__name__)
 DEFAULT_MAX_ROWS = 100_000
 DEFAULT_TIMEOUT = 30.0           # seconds, for a query without a client deadline
 MAX_DEPTH = 16
+MAX_REFINE_TIME = 10.0           # seconds of OMPL refinement a PlanPath may ask for
+PATH_TIMEOUT = 30.0              # seconds a PlanPath may take without a client deadline
+# tables read tokens may not query: version sources (server paths), ingest params, jobs
+READER_HIDDEN = frozenset({"scene_versions", "jobs"})
 _LAYER_NAMES = {getattr(pb, f"LAYER_{n.upper()}"): n for n in
                 ("building", "floor", "room", "object", "navnode", "frame")}
 _MODES = {pb.SEARCH_MODE_UNSPECIFIED: "vector", pb.SEARCH_MODE_VECTOR: "vector",
@@ -158,7 +163,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def ListScenes(self, request, context):
         infos = self.db.scenes()
-        versions = convert.versions_by_scene(self.db)
+        versions = convert.versions_by_scene(self.db, redact=_reader())
         return pb.ListScenesResponse(scenes=[
             convert.scene_info(i, versions.get(i.scene_id, []), i.current_version, i.counts)
             for i in infos])
@@ -167,7 +172,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     def GetScene(self, request, context):
         scene = self.scene(request.scene)
         info = next(i for i in self.db.scenes() if i.name == scene.name)
-        return convert.scene_info(info, convert.versions_by_scene(self.db).get(
+        return convert.scene_info(info, convert.versions_by_scene(self.db, _reader()).get(
             scene.scene_id, []), scene.version, scene.counts())
 
     @rpc
@@ -223,11 +228,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         size = request.page_size or 1000
         if not 1 <= size <= 10_000:
             raise InvalidArgument("page_size must be between 1 and 10000", field="page_size")
-        try:
-            offset = int(request.page_token or 0)
-        except ValueError:
-            raise InvalidArgument("page_token is not one this server issued",
-                                  field="page_token") from None
+        offset = _page_offset(request.page_token)
         cond = " AND ".join(where)
         total = convert.count_nodes(scene, cond, args)
         nodes = convert.nodes(scene, cond, args, limit=size, offset=offset)
@@ -286,11 +287,16 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         if o.interaction_costs:
             options["interaction_costs"] = {int(k): float(v)
                                             for k, v in o.interaction_costs.items()}
+        refine_time = request.refine_time or 1.0
+        if not 0 < refine_time <= MAX_REFINE_TIME:
+            raise InvalidArgument(f"refine_time must be in (0, {MAX_REFINE_TIME:g}] seconds",
+                                  field="refine_time")
+        deadline = deadline_of(context) or time.monotonic() + PATH_TIMEOUT
         result = scene.plan_path(
             convert.endpoint(request.start, "start"), convert.endpoint(request.goal, "goal"),
             interactive=request.mode != pb.PATH_MODE_STATIC, refine=request.refine,
-            deadline=deadline_of(context), robot_radius=request.robot_radius or 0.2,
-            refine_time=request.refine_time or 1.0, **options)
+            deadline=deadline, robot_radius=request.robot_radius or 0.2,
+            refine_time=refine_time, **options)
         return convert.path_response(result)
 
     # -- query languages --------------------------------------------------------------------
@@ -313,7 +319,8 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         rows, timeout = self._limits(request.max_rows, context)
         params = [_whole(json_format.MessageToDict(v)) for v in request.params]
         return self._arrow(self.db.sql(request.statement, max_rows=rows, timeout=timeout,
-                                       params=params or None))
+                                       params=params or None,
+                                       hidden=READER_HIDDEN if _reader() else frozenset()))
 
     # -- ingest jobs ------------------------------------------------------------------------
     @rpc
@@ -396,6 +403,20 @@ def _scene_name(name: str, field: str) -> str:
     if not name.strip():
         raise InvalidArgument("name the scene to ingest into", field=field)
     return check_scene_name(name, field)
+
+
+def _reader() -> bool:
+    """Whether the caller holds a read token (sees no server paths or ingest configs)."""
+    return CALLER_ROLE.get() == "read"
+
+
+def _page_offset(token: str) -> int:
+    """The offset a ListNodes page token stands for (tokens are decimal offsets)."""
+    if not token:
+        return 0
+    if not token.isascii() or not token.isdigit() or len(token) > 15:
+        raise InvalidArgument("page_token is not one this server issued", field="page_token")
+    return int(token)
 
 
 def _whole(value: Any) -> Any:

@@ -30,7 +30,7 @@ def detect(path: Path) -> bool:
         return False
     try:
         return isinstance(json.loads(p.read_text()).get("frames"), list)
-    except (ValueError, AttributeError, UnicodeDecodeError):
+    except (ValueError, AttributeError, UnicodeDecodeError, RecursionError):
         return False
 
 
@@ -102,7 +102,7 @@ def open_manifest(path: Path, *, stride: int = 1, max_frames: int | None = None,
         raise InvalidArgument("file is missing", path=str(where))
     try:
         spec = json.loads(where.read_text())
-    except (ValueError, UnicodeDecodeError) as e:
+    except (ValueError, UnicodeDecodeError, RecursionError) as e:
         raise InvalidArgument(f"not valid JSON: {e}", path=str(where)) from None
     if not isinstance(spec, dict) or not isinstance(spec.get("frames"), list):
         raise InvalidArgument("needs a 'frames' list", path=str(where), field="frames")

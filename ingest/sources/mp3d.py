@@ -77,7 +77,7 @@ def read_connectivity(file: Path) -> NavGraphData:
     """Parse one connectivity file into NavGraphData (node order = file order of included viewpoints)."""
     try:
         records = json.loads(file.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError, RecursionError) as exc:   # ValueError: JSON, UTF-8
         raise InvalidArgument(f"cannot read connectivity JSON: {exc}", path=str(file)) from None
     if not isinstance(records, list) or not records:
         raise InvalidArgument("expected a non-empty JSON array of viewpoints", path=str(file))

@@ -74,7 +74,7 @@ def read_intrinsic_json(path: Path) -> np.ndarray:
     try:
         data = json.loads(path.read_text())
         k = np.array(data["intrinsic_matrix"], dtype=np.float64).reshape(3, 3).T
-    except (ValueError, KeyError, TypeError) as e:
+    except (ValueError, KeyError, TypeError, RecursionError) as e:
         raise InvalidArgument(f"not an Open3D camera intrinsic: {e}", path=str(path),
                               field="intrinsic_matrix") from None
     return k

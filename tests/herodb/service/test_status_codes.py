@@ -73,7 +73,7 @@ def test_oversize_request_and_result(tmp_path, token_file):
         with client_for(s) as c:
             e = _code(c.sql, "SELECT 1 -- " + "x" * (100 << 10))
             assert e.code == grpc.StatusCode.RESOURCE_EXHAUSTED
-            e = _code(c.sql, "SELECT repeat('y', 1000) AS s FROM range(200)")
+            e = _code(c.sql, "SELECT md5(range::VARCHAR) AS s FROM range(5000)")
             assert e.code == grpc.StatusCode.RESOURCE_EXHAUSTED
             assert "message limit" in e.details
             assert c.sql("SELECT 1 AS one")["one"].to_pylist() == [1]     # still serving
