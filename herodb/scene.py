@@ -81,14 +81,13 @@ class Scene:
             f"spaces: {', '.join(s['model_id'] for s in self.embeddings)}")
 
     def embed_text(self, text: str, space: str | None = None) -> np.ndarray:
-        from herodb.embed import load_embedder
         s = self.space(space)
         if s["model_id"].startswith("precomputed:"):
             raise FailedPrecondition(
                 f"space {s['model_id']!r} holds client-supplied vectors; HeroDB cannot embed "
                 "text into it: pass a query vector, or use text (full-text) search")
-        vec = load_embedder(s["model_id"]).embed_text([text])[0]
-        return np.asarray(vec, dtype=np.float32)
+        from herodb.embed import load_embedder
+        return embed_cached(load_embedder(s["model_id"]), text)
 
     # -- search -----------------------------------------------------------------------------
     def search(self, text: str | None = None, vector: Sequence[float] | None = None, *,
@@ -126,6 +125,13 @@ class Scene:
             if not text:
                 raise InvalidArgument("hybrid search needs a text", field="text")
             return self.db.vectors.hybrid_search(s["model_id"], vector, text, **filters)
+        matrix = self.db.derived.get(self.scene_id, self.version, ("matrix", s["model_id"]),
+                                     lambda: self.db.vectors.version_matrix(
+                                         s["model_id"], scene_id=self.scene_id,
+                                         version=self.version))
+        if matrix is not None:
+            del filters["scene_id"], filters["version"]
+            return matrix.search(vector, **filters)
         return self.db.vectors.search(s["model_id"], vector, **filters)
 
     def similarity(self, text: str, node_ids: Sequence[int], space: str | None = None
@@ -142,14 +148,12 @@ class Scene:
         return ground(self, text, k_rooms=k_rooms, k_objects=k_objects, space=space)
 
     # -- paths ------------------------------------------------------------------------------
-    @functools.cached_property
-    def _nav_graph(self):
-        from herodb.navigation import load_nav_graph
-        return load_nav_graph(self)
-
     def nav_graph(self):
-        """The planner's NavGraph of this version (built once per Scene object)."""
-        return self._nav_graph
+        """The planner's NavGraph of this version (built once per database handle, shared by
+        every Scene object of the version)."""
+        from herodb.navigation import load_nav_graph
+        return self.db.derived.get(self.scene_id, self.version, "nav_graph",
+                                   lambda: load_nav_graph(self))
 
     def plan_path(self, start: Any, goal: Any, interactive: bool = True, refine: bool = False,
                   **options):
@@ -157,6 +161,15 @@ class Scene:
         (grounded to its best object)."""
         from herodb.navigation import plan_path
         return plan_path(self, start, goal, interactive=interactive, refine=refine, **options)
+
+
+@functools.lru_cache(maxsize=4096)
+def embed_cached(embedder, text: str) -> np.ndarray:
+    """The embedding of `text` by `embedder` (read-only; repeated texts, such as a robot's
+    standing instructions, are embedded once per process and embedder)."""
+    vec = np.asarray(embedder.embed_text([text])[0], dtype=np.float32)
+    vec.flags.writeable = False
+    return vec
 
 
 def graph_from_tables(tables: dict[str, pa.Table], *, source: str | None, params: dict,

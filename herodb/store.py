@@ -22,6 +22,7 @@ import numpy as np
 import pyarrow as pa
 
 from herodb import sql as sqlguard
+from herodb.derived import DerivedCache
 from herodb.errors import FailedPrecondition, InvalidArgument, NotFound, ValidationError
 from herodb.model import SceneGraph
 from herodb.schema import TABLES, ensure_schema
@@ -60,6 +61,7 @@ class Database:
         self._con_lock = threading.Lock()
         ensure_schema(self._con, str(self.path / DB_FILE))
         self._write_lock = threading.Lock()
+        self.derived = DerivedCache()
         self._vectors = None
         if (self.path / "vectors").exists():
             self.vectors.retain(self._committed_versions())
@@ -96,23 +98,19 @@ class Database:
 
     # -- reading ----------------------------------------------------------------------------
     def scenes(self) -> list[SceneInfo]:
-        cur = self.cursor()
-        names = [r[0] for r in cur.execute("SELECT name FROM store.scenes ORDER BY name"
-                                           ).fetchall()]
-        return [self._info(cur, n) for n in names]
-
-    def _info(self, cur: duckdb.DuckDBPyConnection, name: str) -> SceneInfo:
-        row = cur.execute("SELECT scene_id, current_version, created_at FROM store.scenes "
-                          "WHERE name = ?", [name]).fetchall()
-        if not row:
-            raise NotFound(f"no scene named {name!r}")
-        sid, cur_v, created = row[0]
-        versions = tuple(v for (v,) in cur.execute(
-            "SELECT version FROM store.scene_versions WHERE scene_id = ? AND status = "
-            "'committed' ORDER BY version", [sid]).fetchall())
-        counts = {t: cur.execute(f"SELECT count(*) FROM store.{t} WHERE scene_id = ? AND "
-                                 "version = ?", [sid, cur_v]).fetchall()[0][0] for t in TABLES}
-        return SceneInfo(int(sid), name, int(cur_v), versions, created, counts)
+        """Every scene with its committed versions and the row counts of its current version,
+        in one query."""
+        counts = ", ".join(
+            f"(SELECT count(*) FROM store.{t} x WHERE x.scene_id = s.scene_id AND "
+            f"x.version = s.current_version) AS {t}" for t in TABLES)
+        rows = self.cursor().execute(
+            f"SELECT s.scene_id, s.name, s.current_version, s.created_at, "
+            f"(SELECT list(v.version ORDER BY v.version) FROM store.scene_versions v WHERE "
+            f"v.scene_id = s.scene_id AND v.status = 'committed') AS versions, {counts} "
+            f"FROM store.scenes s ORDER BY s.name").fetchall()
+        return [SceneInfo(int(sid), name, int(cur_v), tuple(versions or ()), created,
+                          dict(zip(TABLES, (int(n) for n in rest))))
+                for sid, name, cur_v, created, versions, *rest in rows]
 
     def scene(self, name: str | None = None, version: int | None = None):
         """The scene `name` (or the only scene) at `version` (default: current)."""
@@ -295,6 +293,7 @@ class Database:
             cur.execute("UPDATE store.scenes SET current_version = ? WHERE scene_id = ? AND "
                         "current_version = ?", [new_current, sid, version])
         cur.execute("COMMIT")
+        self.derived.forget(sid, version)
         self._reclaim_vectors(sid, version)
 
     def _reclaim_vectors(self, sid: int, version: int | None) -> None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import operator
+from dataclasses import dataclass
 import re
 import threading
 import warnings
@@ -45,6 +46,10 @@ LAYERS = ("building", "floor", "room", "object", "navnode", "frame")
 # version usually leaves far fewer rows than the table holds, so ANN pays off only beyond
 # 100k rows, where its one-off training cost is amortised.
 ANN_MIN_ROWS = 100_000
+# A scene version with at most this many rows in a space is searched in memory: its matrix is
+# read once (a committed version never changes) and a query is one matrix-vector product,
+# where a LanceDB call on a tiny prefiltered table costs milliseconds.
+EXACT_MAX_ROWS = 50_000
 ROWS_PER_PARTITION = 1024
 REFINE_FACTOR = 10
 MAX_K = 10_000
@@ -139,6 +144,68 @@ def _result(table: pa.Table, score: pa.Array) -> pa.Table:
 def _empty_result() -> pa.Table:
     return row_schema(1).empty_table().select(_RESULT_COLUMNS).append_column(
         "score", pa.array([], pa.float32()))
+
+
+@dataclass(frozen=True)
+class VersionMatrix:
+    """One scene version's rows of one space, in memory, for exact search."""
+
+    node_id: np.ndarray        # int64
+    layer: np.ndarray          # object (str)
+    floor_id: np.ndarray       # float64, NaN for none (ids are far below 2^53)
+    room_id: np.ndarray        # float64, NaN for none
+    label: np.ndarray          # object (str)
+    unit: np.ndarray           # float32 (n, dim), rows of unit length
+
+    @classmethod
+    def of(cls, rows: pa.Table) -> "VersionMatrix":
+        vec = pc.list_flatten(rows["vector"]).to_numpy(zero_copy_only=False).astype(np.float32)
+        vec = vec.reshape(rows.num_rows, -1)
+        vec /= np.linalg.norm(vec, axis=1, keepdims=True)
+
+        def ids(name: str) -> np.ndarray:
+            return np.asarray(rows[name].to_numpy(zero_copy_only=False), np.float64)
+
+        return cls(rows["node_id"].to_numpy(), np.asarray(rows["layer"].to_pylist(), object),
+                   ids("floor_id"), ids("room_id"),
+                   np.asarray(rows["label"].to_pylist(), object), vec)
+
+    def search(self, vector: Sequence[float] | np.ndarray, *, k: int = 10,
+               layer: str | None = None, floor_id: int | None = None,
+               room_id: int | None = None, node_ids: Iterable[int] | None = None) -> pa.Table:
+        """What `VectorIndex.search` returns for this version (exact cosine scores)."""
+        v, k = _query_vector(vector), _as_k(k)
+        if v.size != self.unit.shape[1]:
+            raise InvalidArgument(f"expected {self.unit.shape[1]} values, got {v.size}",
+                                  field="vector")
+        keep = np.ones(len(self.node_id), bool)
+        if layer is not None:
+            keep &= self.layer == _as_layer(layer)
+        if floor_id is not None:
+            keep &= self.floor_id == _as_int(floor_id, "floor_id")
+        if room_id is not None:
+            keep &= self.room_id == _as_int(room_id, "room_id")
+        if node_ids is not None:
+            wanted = np.fromiter((_as_int(i, "node_ids") for i in node_ids), np.int64)
+            keep &= np.isin(self.node_id, wanted)
+        rows = np.flatnonzero(keep)
+        scores = self.unit[rows] @ v
+        if len(rows) > k:   # the k best, ties broken by node id as `_result` sorts
+            cut = np.partition(scores, len(scores) - k)[len(scores) - k]
+            top = scores >= cut
+            rows, scores = rows[top], scores[top]
+        order = np.lexsort((self.node_id[rows], -scores))[:k]
+        rows, scores = rows[order], scores[order]
+
+        def ids(values: np.ndarray) -> pa.Array:
+            return pa.array(values, pa.float64(), mask=np.isnan(values)).cast(pa.int64())
+
+        return pa.table({"node_id": pa.array(self.node_id[rows], pa.int64()),
+                         "layer": pa.array(self.layer[rows].tolist(), pa.string()),
+                         "floor_id": ids(self.floor_id[rows]),
+                         "room_id": ids(self.room_id[rows]),
+                         "label": pa.array(self.label[rows].tolist(), pa.string()),
+                         "score": pa.array(scores, pa.float32())})
 
 
 class VectorIndex:
@@ -363,6 +430,18 @@ class VectorIndex:
         with self._prune_lock.shared():
             hits = query.to_arrow()
         return _result(hits, pc.subtract(1.0, hits["_distance"]))
+
+    def version_matrix(self, model_id: str, *, scene_id: int, version: int
+                       ) -> "VersionMatrix | None":
+        """One scene version's rows of a space in memory for exact search, or None if it has
+        more than EXACT_MAX_ROWS (then `search` it). The store caches it per committed
+        version (which never changes)."""
+        table = self._space(model_id)
+        with self._prune_lock.shared():
+            n = table.count_rows(_filter(scene_id, version, None, None, None, None).to_sql())
+        if not 0 < n <= EXACT_MAX_ROWS:
+            return None
+        return VersionMatrix.of(self.rows(model_id, scene_id=scene_id, version=version))
 
     def text_search(self, model_id: str, query: str, *, scene_id: int, version: int,
                     k: int = 10, layer: str | None = None, floor_id: int | None = None,

@@ -1,0 +1,47 @@
+"""Values derived from a committed scene version (nav graphs, ...), computed once per
+database handle: a committed version never changes, so nothing derived from it goes stale.
+Entries of a scene are dropped when the scene or a version of it is deleted (its id and
+version numbers may be given out again)."""
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from typing import Any, Callable, Hashable
+
+
+class DerivedCache:
+    def __init__(self, capacity: int = 64) -> None:
+        self.capacity = capacity
+        self._values: OrderedDict[tuple, Any] = OrderedDict()
+        self._lock = threading.Lock()
+        self._building: dict[tuple, threading.Lock] = {}
+
+    def get(self, scene_id: int, version: int, what: Hashable, build: Callable[[], Any]):
+        """The value `what` of (scene_id, version), built by `build()` on first use (by one
+        thread; concurrent callers wait for it)."""
+        key = (int(scene_id), int(version), what)
+        with self._lock:
+            if key in self._values:
+                self._values.move_to_end(key)
+                return self._values[key]
+            gate = self._building.setdefault(key, threading.Lock())
+        with gate:
+            with self._lock:
+                if key in self._values:
+                    return self._values[key]
+            try:
+                value = build()
+            finally:
+                with self._lock:
+                    self._building.pop(key, None)
+            with self._lock:
+                self._values[key] = value
+                while len(self._values) > self.capacity:
+                    self._values.popitem(last=False)
+            return value
+
+    def forget(self, scene_id: int, version: int | None = None) -> None:
+        with self._lock:
+            for key in [k for k in self._values if k[0] == scene_id
+                        and (version is None or k[1] == version)]:
+                del self._values[key]
