@@ -9,11 +9,10 @@ from __future__ import annotations
 import random
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Iterator, Sequence
 
 import grpc
 import numpy as np
-import pyarrow as pa
 from google.protobuf import json_format, struct_pb2
 
 from herodb_client import convert
@@ -21,6 +20,9 @@ from herodb_client import types as t
 from herodb_client.frames import frame_message
 from herodb_client.pb import herodb_pb2 as pb
 from herodb_client.pb import herodb_pb2_grpc as pb_grpc
+
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 _LAYERS = {None: pb.LAYER_UNSPECIFIED, "building": pb.LAYER_BUILDING, "floor": pb.LAYER_FLOOR,
            "room": pb.LAYER_ROOM, "object": pb.LAYER_OBJECT, "navnode": pb.LAYER_NAVNODE,
@@ -136,7 +138,11 @@ class Client:
 
     def health(self, service: str = "", timeout: float | None = None) -> str:
         """The server's health status name (SERVING, NOT_SERVING, ...)."""
-        from grpc_health.v1 import health_pb2, health_pb2_grpc
+        try:
+            from grpc_health.v1 import health_pb2, health_pb2_grpc
+        except ImportError:
+            raise ImportError("Client.health() needs grpcio-health-checking: "
+                              "pip install 'herodb-client[health]'") from None
         stub = health_pb2_grpc.HealthStub(self._channel)
         try:
             r = stub.Check(health_pb2.HealthCheckRequest(service=service),
@@ -334,4 +340,9 @@ def _endpoint(value: Any) -> pb.Endpoint:
 
 
 def _table(r: pb.ArrowResult) -> pa.Table:
+    try:
+        import pyarrow as pa
+    except ImportError:
+        raise ImportError("query and SQL results are Arrow tables: pip install "
+                          "'herodb-client[arrow]'") from None
     return pa.ipc.open_stream(r.arrow_ipc).read_all()
