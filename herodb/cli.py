@@ -1,6 +1,9 @@
-"""`herodb` command line. Each subcommand lives in `herodb/commands/<name>.py` and defines
-NAME, HELP, add_arguments(parser) and run(args) -> int; this module only discovers and
-dispatches them, and renders project errors as one readable line."""
+"""`herodb` command line: ingest scenes, query them (search, ground, path, HQL, SQL, an
+interactive shell) embedded or through a server, serve them, export and import them.
+
+Each subcommand lives in `herodb/commands/<name>.py` and defines NAME, HELP,
+add_arguments(parser) and run(args) -> int; this module only discovers and dispatches them,
+and renders project errors as one readable line."""
 from __future__ import annotations
 
 import argparse
@@ -8,14 +11,27 @@ import importlib
 import logging
 import os
 import pkgutil
+import re
 import sys
 
+import herodb
 from herodb import commands
 from herodb.errors import HeroDBError
 
 
+class Parser(argparse.ArgumentParser):
+    """Arguments that start with a minus and a digit are values, not options: `--from
+    -1.5,2,0`, `--vector -0.3,0.1` (no HeroDB option looks like a number)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-\.?\d[\d.,eE+-]*$")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="herodb", description=__doc__.split("\n")[0])
+    parser = Parser(prog="herodb", description=__doc__.split("\n\n")[0],
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"herodb {herodb.__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for mod in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):

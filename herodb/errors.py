@@ -80,3 +80,12 @@ class QueryError(InvalidArgument):
                 text += "\n" + snippet
         super().__init__(text)
         self.line, self.column, self.snippet = line, column, snippet
+
+
+class DatabaseLocked(FailedPrecondition):
+    """Another process holds the database directory; `holder` has what is known of it
+    (`pid`, and `address` when it is a HeroDB server)."""
+
+    def __init__(self, message: str, *, holder: dict | None = None) -> None:
+        super().__init__(message)
+        self.holder = holder or {}

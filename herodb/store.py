@@ -22,13 +22,14 @@ import numpy as np
 import pyarrow as pa
 
 from herodb import sql as sqlguard
-from herodb.errors import FailedPrecondition, InvalidArgument, NotFound, ValidationError
+from herodb.dbdir import DB_FILE, locked_error, require_database
+from herodb.errors import (FailedPrecondition, InvalidArgument, NotFound, PermissionDenied,
+                           ValidationError)
 from herodb.model import SceneGraph
 from herodb.schema import TABLES, ensure_schema
 from herodb.validate import node_layers, validate, validate_embeddings
 
 log = logging.getLogger(__name__)
-DB_FILE = "herodb.duckdb"
 
 
 @dataclass(frozen=True)
@@ -41,26 +42,43 @@ class SceneInfo:
     counts: dict[str, int]            # rows per layer table in the current version
 
 
-def _connect(path: Path) -> duckdb.DuckDBPyConnection:
+def _connect(path: Path, read_only: bool = False) -> duckdb.DuckDBPyConnection:
     # No file or network access from inside the engine, for anyone: HeroDB moves data in and
     # out through Arrow, so this costs nothing and makes user SQL unable to escape.
-    return duckdb.connect(str(path), config={
-        "enable_external_access": False, "autoinstall_known_extensions": False,
-        "autoload_known_extensions": False, "lock_configuration": True})
+    try:
+        return duckdb.connect(str(path), read_only=read_only, config={
+            "enable_external_access": False, "autoinstall_known_extensions": False,
+            "autoload_known_extensions": False, "lock_configuration": True})
+    except duckdb.IOException as exc:
+        if "lock" not in str(exc).lower():
+            raise
+        raise locked_error(path.parent, str(exc)) from None
+    except duckdb.ConnectionException as exc:
+        # this process already holds the file read-write (an in-process server, say): share
+        # that instance; the Database refuses writes itself
+        if not read_only or "different configuration" not in str(exc):
+            raise
+        return _connect(path)
 
 
 class Database:
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
+    """A database directory, opened for reading and writing (one process at a time) or, with
+    read_only=True, for reading only (any number of processes while no writer holds it)."""
+
+    def __init__(self, path: str | Path, read_only: bool = False) -> None:
+        self.path, self.read_only = Path(path), read_only
         if self.path.exists() and not self.path.is_dir():
             raise InvalidArgument("a HeroDB database is a directory", path=str(self.path))
-        self.path.mkdir(parents=True, exist_ok=True)
-        self._con = _connect(self.path / DB_FILE)
+        if read_only:
+            require_database(self.path)
+        else:
+            self.path.mkdir(parents=True, exist_ok=True)
+        self._con = _connect(self.path / DB_FILE, read_only)
         self._con_lock = threading.Lock()
         ensure_schema(self._con, str(self.path / DB_FILE))
         self._write_lock = threading.Lock()
         self._vectors = None
-        if (self.path / "vectors").exists():
+        if (self.path / "vectors").exists() and not read_only:
             self.vectors.retain(self._committed_versions())
 
     # -- plumbing ---------------------------------------------------------------------------
@@ -163,6 +181,7 @@ class Database:
         if not isinstance(name, str) or not name.strip() or len(name) > 200:
             raise InvalidArgument("scene name must be a non-empty string of at most 200 "
                                   "characters", field="name")
+        self._check_writable()
         tables = validate(graph)
         nodes = node_layers(tables)
         embeddings = validate_embeddings(graph.embeddings, nodes)
@@ -181,6 +200,10 @@ class Database:
         if embeddings:
             self.vectors.optimize()
         return version
+
+    def _check_writable(self) -> None:
+        if self.read_only:
+            raise PermissionDenied(f"database {self.path} is open read-only")
 
     def _check_spaces(self, embeddings: list) -> None:
         if not embeddings:
@@ -283,6 +306,7 @@ class Database:
     def _delete(self, cur, sid: int, version: int | None, new_current: int | None = None
                 ) -> None:
         """Delete a whole scene (version None) or one version, then its vector rows."""
+        self._check_writable()
         where, args = ("scene_id = ?", [sid]) if version is None else (
             "scene_id = ? AND version = ?", [sid, version])
         cur.execute("BEGIN TRANSACTION")
@@ -355,6 +379,6 @@ def _node_texts(tables: dict[str, pa.Table]) -> dict[int, tuple[str, str]]:
     return out
 
 
-def open(path: str | Path) -> Database:  # noqa: A001 - the public name is herodb.open
-    """Open (creating if missing) the HeroDB database directory at `path`."""
-    return Database(path)
+def open(path: str | Path, read_only: bool = False) -> Database:  # noqa: A001 - herodb.open
+    """Open (creating if missing, unless read_only) the HeroDB database directory at `path`."""
+    return Database(path, read_only)

@@ -4,7 +4,8 @@ from __future__ import annotations
 from herodb.commands._common import add_common, emit, open_db
 
 NAME = "export"
-HELP = "export a scene version as a bundle (Parquet tables, vectors, manifest with checksums)"
+HELP = ("export a scene version as a bundle (Parquet tables, vectors, manifest with checksums; "
+        "embedded only: no RPC carries bundles)")
 
 
 def add_arguments(parser) -> None:
@@ -15,7 +16,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    with open_db(args) as db:
+    with open_db(args, read_only=True) as db:
         path = db.export_scene(args.scene, args.out, version=args.version)
         emit({"scene": args.scene, "bundle": str(path)}, args)
     return 0

@@ -1,7 +1,7 @@
 """herodb ground: "find the X in the Y": rooms first, then the objects in them."""
 from __future__ import annotations
 
-from herodb.commands._common import add_backend_arguments, emit, open_backend
+from herodb.commands._common import add_backend_arguments, emit, open_connection
 
 NAME = "ground"
 HELP = "ground an instruction to rooms and objects (embedded with --db, remote with --server)"
@@ -17,10 +17,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    backend = open_backend(args)
-    try:
-        emit(backend.ground(args.scene, args.text, k_rooms=args.k_rooms,
-                            k_objects=args.k_objects, space=args.space), args)
-    finally:
-        backend.close()
+    with open_connection(args) as conn:
+        emit(conn.ground(args.scene, args.text, k_rooms=args.k_rooms,
+                         k_objects=args.k_objects, space=args.space), args)
     return 0

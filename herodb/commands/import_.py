@@ -4,7 +4,7 @@ from __future__ import annotations
 from herodb.commands._common import add_common, emit, open_db
 
 NAME = "import"
-HELP = "import a bundle written by `herodb export` (checksums verified)"
+HELP = "import a bundle written by `herodb export` (checksums verified; embedded only)"
 
 
 def add_arguments(parser) -> None:
@@ -14,7 +14,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    with open_db(args) as db:
+    with open_db(args, create=True) as db:
         name, version = db.import_scene(args.bundle, name=args.scene)
         emit({"scene": name, "version": version}, args)
     return 0

@@ -1,7 +1,7 @@
 """herodb path: interaction-aware shortest path between two places of a scene."""
 from __future__ import annotations
 
-from herodb.commands._common import add_backend_arguments, emit, open_backend, parse_point
+from herodb.commands._common import add_backend_arguments, emit, open_connection, parse_point
 
 NAME = "path"
 HELP = "plan a path, moving obstacles where it pays (embedded with --db, remote with --server)"
@@ -31,11 +31,8 @@ def run(args) -> int:
         options["forbidden_categories"] = args.forbid
     if args.cost_scale is not None:
         options["cost_scale"] = args.cost_scale
-    backend = open_backend(args)
-    try:
-        emit(backend.plan_path(args.scene, parse_point(args.start, "--from"),
-                               parse_point(args.goal, "--to"), interactive=not args.static,
-                               refine=args.refine, **options), args)
-    finally:
-        backend.close()
+    with open_connection(args) as conn:
+        emit(conn.plan_path(args.scene, parse_point(args.start, "--from"),
+                            parse_point(args.goal, "--to"), interactive=not args.static,
+                            refine=args.refine, **options), args)
     return 0

@@ -5,7 +5,7 @@ import argparse
 import json
 
 from herodb.commands._common import (add_backend_arguments, add_limit_arguments, emit,
-                                     open_backend)
+                                     open_connection, read_statement)
 
 NAME = "query"
 HELP = "run an HQL graph query (MATCH ... RETURN ..., CALL ground/path, EXPLAIN)"
@@ -23,7 +23,9 @@ def _param(text: str) -> tuple[str, object]:
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("text", help="the HQL query")
+    parser.add_argument("text", nargs="?", help="the HQL query (or -f FILE, or standard input)")
+    parser.add_argument("-f", "--file", metavar="FILE", help="read the query from FILE ('-': "
+                        "standard input)")
     parser.add_argument("--param", action="append", type=_param, default=[], metavar="K=V",
                         help="bind $K (VALUE is JSON, or else a string); repeatable")
     add_limit_arguments(parser)
@@ -31,13 +33,11 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    backend = open_backend(args)
-    try:
-        result = backend.query(args.text, dict(args.param), max_rows=args.max_rows,
-                               timeout=args.timeout)
-    finally:
-        backend.close()
-    if args.format == "table" and args.text.lstrip()[:7].upper() == "EXPLAIN" and \
+    text = read_statement(args, "text")
+    with open_connection(args) as conn:
+        result = conn.query(text, dict(args.param), max_rows=args.max_rows,
+                            timeout=args.timeout)
+    if args.format == "table" and text.lstrip()[:7].upper() == "EXPLAIN" and \
             result.column_names == ["sql"]:
         print(result.column("sql")[0].as_py())      # the whole statement, not a table cell
     else:

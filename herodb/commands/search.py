@@ -1,7 +1,7 @@
 """herodb search: top-k nodes of a scene by similarity to a text or a vector."""
 from __future__ import annotations
 
-from herodb.commands._common import add_backend_arguments, emit, open_backend
+from herodb.commands._common import add_backend_arguments, emit, open_connection
 from herodb.errors import InvalidArgument
 from herodb.scene import SEARCH_LAYERS
 
@@ -32,11 +32,8 @@ def run(args) -> int:
             raise InvalidArgument("expected comma-separated numbers", field="--vector") from None
     if not args.text and vector is None:
         raise InvalidArgument("give a query text or --vector", field="text")
-    backend = open_backend(args)
-    try:
-        emit(backend.search(args.scene, args.text, vector, layer=args.layer, k=args.k,
-                            floor_id=args.floor_id, room_id=args.room_id, space=args.space,
-                            mode=args.mode), args)
-    finally:
-        backend.close()
+    with open_connection(args) as conn:
+        emit(conn.search(args.scene, args.text, vector, layer=args.layer, k=args.k,
+                         floor_id=args.floor_id, room_id=args.room_id, space=args.space,
+                         mode=args.mode), args)
     return 0

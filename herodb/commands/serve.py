@@ -1,6 +1,7 @@
 """herodb serve: run the gRPC server over a database directory."""
 from __future__ import annotations
 
+from herodb.commands._common import add_db_argument, database_path
 from herodb.service.server import DEFAULT_MAX_MESSAGE_BYTES, ServerConfig, serve
 
 NAME = "serve"
@@ -8,7 +9,7 @@ HELP = "serve a database over gRPC (herodb.v1, health, reflection) until SIGTERM
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--db", required=True, metavar="DIR", help="database directory")
+    add_db_argument(parser)
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default: "
                         "loopback only)")
     parser.add_argument("--port", type=int, default=50051, help="port (0: pick a free one)")
@@ -27,7 +28,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    return serve(ServerConfig(db=args.db, host=args.host, port=args.port,
+    return serve(ServerConfig(db=database_path(args), host=args.host, port=args.port,
                               token_file=args.token_file, tls_cert=args.tls_cert,
                               tls_key=args.tls_key, tls_client_ca=args.tls_client_ca,
                               max_message_bytes=args.max_message_bytes, workers=args.workers),

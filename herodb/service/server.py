@@ -113,9 +113,14 @@ def start(config: ServerConfig) -> Server:
 
 
 def serve(config: ServerConfig, grace: float = 10.0) -> int:
-    """Run until SIGTERM or SIGINT, then shut down gracefully."""
+    """Run until SIGTERM or SIGINT, then shut down gracefully. While it runs, the database
+    directory names the server (`server.json`), so a locked database can say where to ask."""
+    from herodb.dbdir import remove_server_file, write_server_file
+
     server = start(config)
-    print(f"herodb serving on {config.host}:{server.port}", flush=True)
+    address = f"{_bracket(config.host)}:{server.port}"
+    write_server_file(config.db, address, tls=config.tls_cert is not None)
+    print(f"herodb serving on {address}", flush=True)
     stop = threading.Event()
 
     def on_signal(signum, frame):
@@ -124,8 +129,11 @@ def serve(config: ServerConfig, grace: float = 10.0) -> int:
 
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
-    stop.wait()
-    server.stop(grace)
+    try:
+        stop.wait()
+        server.stop(grace)
+    finally:
+        remove_server_file(config.db)
     return 0
 
 

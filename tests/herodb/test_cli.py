@@ -49,9 +49,10 @@ def test_export_import_delete(dbdir, tmp_path, capsys):
     out = _json(capsys, ["import", str(tmp_path / "b"), "--scene", "copy", "--db", dbdir,
                          "--format", "json"])
     assert out == {"scene": "copy", "version": 1}
-    _json(capsys, ["delete", "house", "--version", "2", "--db", dbdir, "--format", "json"])
+    _json(capsys, ["delete", "house", "--version", "2", "--db", dbdir, "--format", "json",
+                   "--yes"])
     rows = _json(capsys, ["scenes", "--db", dbdir, "--format", "json"])
     assert {r["name"]: r["versions"] for r in rows} == {"copy": [1], "house": [1]}
-    _json(capsys, ["delete", "house", "--db", dbdir, "--format", "json"])
+    _json(capsys, ["delete", "house", "--db", dbdir, "--format", "json", "--yes"])
     assert [r["name"] for r in _json(capsys, ["scenes", "--db", dbdir, "--format", "json"])] \
         == ["copy"]

@@ -37,7 +37,7 @@ def test_cli_path_between_points(tmp_path, shared_data, r2r, capsys):
     scan = r2r[0]["scan"]
     db = str(tmp_path / "db")
     assert main(["ingest", str(folder / f"{scan}_connectivity.json"), "--db", db, "--scene",
-                 "b", "--format", "mp3d-connectivity"]) == 0
+                 "b", "--source-format", "mp3d-connectivity"]) == 0
     capsys.readouterr()
     with herodb.open(db) as d:
         t = d.sql("SELECT x, y, z FROM navnodes ORDER BY navnode_id LIMIT 2").to_pylist()

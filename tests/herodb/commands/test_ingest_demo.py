@@ -2,6 +2,7 @@
 import json
 
 import numpy as np
+import pytest
 
 import herodb
 from herodb.cli import main
@@ -14,7 +15,7 @@ def test_ingest_a_point_cloud_with_config_file_and_overrides(tmp_path, shared_da
     cfg = tmp_path / "ingest.toml"
     cfg.write_text('[embed]\nembedder = "none"\n[floors]\npeak_ratio = 0.5\n')
     argv = ["ingest", str(source), "--db", str(tmp_path / "db"), "--scene", "room",
-            "--format", "pointcloud", "--format", "json", "--config", str(cfg),
+            "--source-format", "pointcloud", "--format", "json", "--config", str(cfg),
             "--set", "rooms.min_room_area=2.0"]
     assert main(argv) == 0
     summary = json.loads(capsys.readouterr().out)
@@ -30,8 +31,8 @@ def test_ingest_refuses_bad_arguments(tmp_path, capsys):
     db = str(tmp_path / "db")
     assert main(["ingest", str(tmp_path), "--db", db, "--scene", "x", "--set", "floors.nope=1"]) == 2
     assert "floors.nope" in capsys.readouterr().err
-    assert main(["ingest", str(tmp_path), "--db", db, "--scene", "x", "--format", "json",
-                 "--format", "csv"]) == 2
+    with pytest.raises(SystemExit):     # an output format only; the source's is --source-format
+        main(["ingest", str(tmp_path), "--db", db, "--scene", "x", "--format", "pointcloud"])
 
 
 def test_demo_builds_queries_and_draws_a_house(tmp_path, monkeypatch, capsys):

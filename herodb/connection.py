@@ -1,0 +1,314 @@
+"""`herodb.connect`: one API over an embedded database and a remote server, in the manner of
+`lancedb.connect`.
+
+    db = herodb.connect("DB")                          # a directory: embedded
+    db = herodb.connect("grpc://127.0.0.1:50051")      # a server (grpcs:// for TLS)
+    db.scenes(); house = db.scene("house")
+    house.ground("find the bed in the bedroom").objects[0]
+    house.plan_path((1, 1, 0), "the bed", refine=True).waypoints
+    db.query("USE SCENE house MATCH (o:Object) RETURN o.label")    # pyarrow.Table
+
+Both kinds return the same types (`herodb_client.types`: SceneInfo, SearchHit, GroundResult,
+PathResult, DeleteResult; `pyarrow.Table` for HQL and SQL) and raise the same `herodb.errors`
+classes: a remote failure is re-raised as the class the server raised.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Sequence
+
+import numpy as np
+
+from herodb import errors
+from herodb_client import types as t
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+    from herodb.store import Database
+    from herodb_client import Client, HeroDBClientError
+
+Progress = Callable[[str, int, int, str], None]      # (stage, done, total, message)
+Point = Any          # a node id, an (x, y, z) point, or a text grounded to its best object
+REMOTE_SCHEMES = ("grpc://", "grpcs://")
+
+
+def connect(target: str | os.PathLike[str], token: str | None = None, read_only: bool = False,
+            *, create: bool = True, **client_options: Any) -> Connection:
+    """Open a database directory (embedded) or a server ("grpc://HOST:PORT", "grpcs://" for
+    TLS with the system roots or `root_certificates=`).
+
+    token: bearer token of a server. read_only: open for reading only (several processes may
+    read a directory while no writer holds it; a remote connection refuses writes itself).
+    create: a missing directory becomes a new database (embedded, not read-only); with
+    create=False a directory that is not a HeroDB database is refused. client_options go to
+    `herodb_client.Client` (timeout, root_certificates, client_cert, client_key, ...)."""
+    text = os.fspath(target)
+    if text.startswith(REMOTE_SCHEMES):
+        scheme, _, address = text.partition("://")
+        if not address:
+            raise errors.InvalidArgument(f"expected {scheme}://HOST:PORT, got {text!r}",
+                                         field="target")
+        if scheme == "grpcs" and not client_options.get("root_certificates"):
+            client_options.setdefault("tls", True)
+        return RemoteConnection(address, token=token, read_only=read_only, **client_options)
+    if token is not None or client_options:
+        raise errors.InvalidArgument("a token and client options are for a server "
+                                     "(grpc://HOST:PORT); an embedded database takes none",
+                                     field="token" if token is not None else "client_options")
+    return EmbeddedConnection(text, read_only=read_only, create=create)
+
+
+class Connection:
+    """What both kinds of connection offer (see `connect`)."""
+
+    read_only: bool
+
+    # -- scenes -----------------------------------------------------------------------------
+    def scenes(self) -> list[t.SceneInfo]:
+        raise NotImplementedError
+
+    def scene(self, name: str | None = None, version: int | None = None) -> SceneHandle:
+        """The scene `name` (or the only one) at `version` (default: its current one)."""
+        return SceneHandle(self, name, version)
+
+    def delete(self, scene: str, version: int | None = None) -> t.DeleteResult:
+        """Delete a whole scene, or one version of it."""
+        raise NotImplementedError
+
+    # -- search, grounding, paths -----------------------------------------------------------
+    def search(self, scene: str | None, text: str | None = None,
+               vector: Sequence[float] | np.ndarray | None = None, *, layer: str | None = None,
+               k: int = 10, floor_id: int | None = None, room_id: int | None = None,
+               space: str | None = None, mode: str = "vector", version: int | None = None
+               ) -> list[t.SearchHit]:
+        raise NotImplementedError
+
+    def ground(self, scene: str | None, text: str, *, k_rooms: int = 3, k_objects: int = 5,
+               space: str | None = None, version: int | None = None) -> t.GroundResult:
+        raise NotImplementedError
+
+    def plan_path(self, scene: str | None, start: Point, goal: Point, *,
+                  interactive: bool = True, refine: bool = False,
+                  version: int | None = None, **options: Any) -> t.PathResult:
+        """options: max_interactions, forbidden_categories, cost_scale, interaction_costs,
+        robot_radius, refine_time."""
+        raise NotImplementedError
+
+    # -- query languages --------------------------------------------------------------------
+    def query(self, text: str, params: dict[str, Any] | None = None, *,
+              max_rows: int | None = None, timeout: float | None = None) -> pa.Table:
+        """An HQL query (docs/hql.md)."""
+        raise NotImplementedError
+
+    def sql(self, statement: str, *, max_rows: int | None = None,
+            timeout: float | None = None) -> pa.Table:
+        """One read-only SQL statement over the scene tables."""
+        raise NotImplementedError
+
+    # -- writing ----------------------------------------------------------------------------
+    # (typed scene updates, issue 11, belong here beside ingest and delete)
+    def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
+               config: Any = None, progress: Progress | None = None) -> int:
+        """Ingest a source into the next version of `scene`; returns the version. Remote, the
+        path is read by the server from its own file system."""
+        raise NotImplementedError
+
+    def _check_writable(self) -> None:
+        if self.read_only:
+            raise errors.PermissionDenied(f"{self} is open read-only")
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Connection:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class SceneHandle:
+    """One scene of a connection (current version unless pinned): the connection's scene
+    calls with the scene filled in."""
+
+    def __init__(self, connection: Connection, name: str | None, version: int | None) -> None:
+        self.connection, self.name, self.version = connection, name, version
+
+    def search(self, text: str | None = None, vector: Sequence[float] | None = None,
+               **options: Any) -> list[t.SearchHit]:
+        return self.connection.search(self.name, text, vector, version=self.version, **options)
+
+    def ground(self, text: str, **options: Any) -> t.GroundResult:
+        return self.connection.ground(self.name, text, version=self.version, **options)
+
+    def plan_path(self, start: Point, goal: Point, **options: Any) -> t.PathResult:
+        return self.connection.plan_path(self.name, start, goal, version=self.version,
+                                         **options)
+
+    def __repr__(self) -> str:
+        return f"SceneHandle({self.name!r}, version={self.version})"
+
+
+class EmbeddedConnection(Connection):
+    def __init__(self, path: str | Path, *, read_only: bool = False, create: bool = True
+                 ) -> None:
+        from herodb.dbdir import require_database
+        from herodb.store import Database
+
+        self.path, self.read_only = Path(path), read_only
+        if not create:
+            require_database(self.path)
+        self.db: Database = Database(self.path, read_only=read_only)
+
+    def __repr__(self) -> str:
+        return f"EmbeddedConnection({str(self.path)!r})"
+
+    def scenes(self) -> list[t.SceneInfo]:
+        # through the wire messages, so both kinds build SceneInfo the same way
+        from herodb.service import convert
+        from herodb_client import convert as client_convert
+
+        versions = convert.versions_by_scene(self.db)
+        return [client_convert.scene_info(convert.scene_info(
+            i, versions.get(i.scene_id, []), i.current_version, i.counts))
+            for i in self.db.scenes()]
+
+    def delete(self, scene: str, version: int | None = None) -> t.DeleteResult:
+        self._check_writable()
+        if version is None:
+            self.db.delete_scene(scene)
+        else:
+            self.db.delete_version(scene, int(version))
+        remaining = [list(i.versions) for i in self.db.scenes() if i.name == scene]
+        return t.DeleteResult(not remaining, remaining[0] if remaining else [])
+
+    def search(self, scene, text=None, vector=None, *, layer=None, k=10, floor_id=None,
+               room_id=None, space=None, mode="vector", version=None) -> list[t.SearchHit]:
+        table = self.db.scene(scene, version).search(
+            text, vector, layer=layer, k=k, floor_id=floor_id, room_id=room_id, space=space,
+            mode=mode)
+        return [t.SearchHit(r["node_id"], r["layer"], r["floor_id"], r["room_id"], r["label"],
+                            float(r["score"])) for r in table.to_pylist()]
+
+    def ground(self, scene, text, *, k_rooms=3, k_objects=5, space=None, version=None
+               ) -> t.GroundResult:
+        g = self.db.scene(scene, version).ground(text, k_rooms=k_rooms, k_objects=k_objects,
+                                                 space=space)
+        return t.GroundResult(
+            g.target, g.room_phrase,
+            [t.RoomHit(r.room_id, r.label, float(r.score)) for r in g.rooms],
+            [t.ObjectHit(o.object_id, o.room_id, o.label, [float(c) for c in o.centroid],
+                         float(o.score), float(o.object_score)) for o in g.objects])
+
+    def plan_path(self, scene, start, goal, *, interactive=True, refine=False, version=None,
+                  **options) -> t.PathResult:
+        r = self.db.scene(scene, version).plan_path(start, goal, interactive=interactive,
+                                                    refine=refine, **options)
+        return t.PathResult(
+            bool(r.reachable), float(r.length), float(r.cost),
+            np.asarray(r.waypoints, np.float64).reshape(-1, 3), [int(n) for n in r.node_ids],
+            [t.Interaction(int(i.object_id), i.label, float(i.cost), int(i.node_id),
+                           np.asarray(i.position, np.float64)) for i in r.interactions],
+            float(r.start_snap), float(r.goal_snap), bool(r.refined), bool(r.refine_failed),
+            r.message or "")
+
+    def query(self, text, params=None, *, max_rows=None, timeout=None) -> pa.Table:
+        return self.db.query(text, params or {}, **_limits(max_rows, timeout))
+
+    def sql(self, statement, *, max_rows=None, timeout=None) -> pa.Table:
+        return self.db.sql(statement, **_limits(max_rows, timeout))
+
+    def ingest(self, source, scene, *, format=None, config=None, progress=None) -> int:
+        self._check_writable()
+        return self.db.ingest(source, scene, format=format, config=config, progress=progress)
+
+    def close(self) -> None:
+        self.db.close()
+
+
+class RemoteConnection(Connection):
+    def __init__(self, address: str, *, token: str | None = None, read_only: bool = False,
+                 **client_options: Any) -> None:
+        from herodb_client import Client
+
+        self.address, self.read_only = address, read_only
+        self.client: Client = Client(address, token=token, **client_options)
+
+    def __repr__(self) -> str:
+        return f"RemoteConnection({self.address!r})"
+
+    def _do(self, method: str, *args: Any, **kwargs: Any) -> Any:
+        from herodb_client import HeroDBClientError
+        try:
+            return getattr(self.client, method)(*args, **kwargs)
+        except HeroDBClientError as exc:
+            raise as_herodb_error(exc) from None
+
+    def scenes(self) -> list[t.SceneInfo]:
+        return self._do("list_scenes")
+
+    def delete(self, scene: str, version: int | None = None) -> t.DeleteResult:
+        self._check_writable()
+        return self._do("delete_scene", scene, int(version or 0))
+
+    def search(self, scene, text=None, vector=None, *, version=None, **options
+               ) -> list[t.SearchHit]:
+        return self._do("search", scene, text, vector, version=version or 0, **options)
+
+    def ground(self, scene, text, *, version=None, **options) -> t.GroundResult:
+        return self._do("ground", scene, text, version=version or 0, **options)
+
+    def plan_path(self, scene, start, goal, *, version=None, **options) -> t.PathResult:
+        return self._do("plan_path", scene, start, goal, version=version or 0, **options)
+
+    def query(self, text, params=None, *, max_rows=None, timeout=None) -> pa.Table:
+        return self._do("query", text, params, max_rows=max_rows or 0, timeout=timeout)
+
+    def sql(self, statement, *, max_rows=None, timeout=None) -> pa.Table:
+        return self._do("sql", statement, max_rows=max_rows or 0, timeout=timeout)
+
+    def ingest(self, source, scene, *, format=None, config=None, progress=None) -> int:
+        self._check_writable()
+        if config is not None and hasattr(config, "to_dict"):
+            config = config.to_dict()
+        job = self._do("start_ingest", os.fspath(source), scene, format=format, config=config)
+
+        def on_event(event: t.JobEvent) -> None:
+            if progress is not None and event.progress is not None:
+                p = event.progress
+                progress(p.stage, p.done, p.total, p.message)
+
+        job = self._do("wait_job", job.job_id, on_event=on_event)
+        if job.state != "succeeded":
+            raise _error_class(None, job.error_code or "INTERNAL")(
+                f"ingest job {job.job_id} {job.state}: {job.error}")
+        return int(job.version)
+
+    def close(self) -> None:
+        self.client.close()
+
+
+def _limits(max_rows: int | None, timeout: float | None) -> dict[str, Any]:
+    """The embedded calls' keyword limits; None keeps the store's defaults."""
+    return {k: v for k, v in (("max_rows", max_rows), ("timeout", timeout)) if v is not None}
+
+
+def _error_class(name: str | None, status: str) -> type[errors.HeroDBError]:
+    cls = getattr(errors, name or "", None)
+    if isinstance(cls, type) and issubclass(cls, errors.HeroDBError):
+        return cls
+    return next((c for c in vars(errors).values() if isinstance(c, type)
+                 and issubclass(c, errors.HeroDBError) and c.grpc_status == status),
+                errors.HeroDBError)
+
+
+def as_herodb_error(exc: HeroDBClientError) -> errors.HeroDBError:
+    """The herodb.errors class the server raised (by name), carrying the server's message."""
+    cls = _error_class(exc.error_type, exc.code.name)
+    out = cls.__new__(cls)
+    Exception.__init__(out, exc.details)
+    if isinstance(out, errors.QueryError):
+        out.line, out.column, out.snippet = exc.line, exc.column, None
+    return out
