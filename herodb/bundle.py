@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from herodb.errors import InvalidArgument, ValidationError
@@ -51,7 +52,7 @@ def export_bundle(scene: "Scene", out: Path) -> Path:
     for name in TABLES:
         t = scene.table(name)
         if name == "edges":
-            t = t.filter(pa.compute.not_equal(t.column("kind"), "contains"))
+            t = t.filter(pc.not_equal(t.column("kind"), "contains"))
         rel = f"tables/{name}.parquet"
         pq.write_table(t, tmp / rel)
         files[rel] = {"rows": t.num_rows}

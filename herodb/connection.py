@@ -14,6 +14,7 @@ classes: a remote failure is re-raised as the class the server raised.
 """
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Sequence
@@ -166,14 +167,18 @@ class EmbeddedConnection(Connection):
         return f"EmbeddedConnection({str(self.path)!r})"
 
     def scenes(self) -> list[t.SceneInfo]:
-        # through the wire messages, so both kinds build SceneInfo the same way
-        from herodb.service import convert
-        from herodb_client import convert as client_convert
-
-        versions = convert.versions_by_scene(self.db)
-        return [client_convert.scene_info(convert.scene_info(
-            i, versions.get(i.scene_id, []), i.current_version, i.counts))
-            for i in self.db.scenes()]
+        rows = self.db.cursor().execute(
+            "SELECT scene_id, version, created_at, source, embeddings FROM store.scene_versions "
+            "WHERE status = 'committed' ORDER BY scene_id, version").fetchall()
+        versions: dict[int, list[t.SceneVersion]] = {}
+        for sid, version, created, source, spaces in rows:
+            versions.setdefault(int(sid), []).append(t.SceneVersion(
+                int(version), created, source or "",
+                [t.EmbeddingSpace(s["model_id"], int(s["dim"]), int(s.get("rows", 0)))
+                 for s in json.loads(spaces or "[]")]))
+        return [t.SceneInfo(i.name, i.scene_id, i.current_version, versions.get(i.scene_id, []),
+                            i.current_version, dict(i.counts), i.created_at)
+                for i in self.db.scenes()]
 
     def delete(self, scene: str, version: int | None = None) -> t.DeleteResult:
         self._check_writable()

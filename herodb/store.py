@@ -23,8 +23,7 @@ import pyarrow as pa
 
 from herodb import sql as sqlguard
 from herodb.dbdir import DB_FILE, locked_error, require_database
-from herodb.errors import (FailedPrecondition, InvalidArgument, NotFound, PermissionDenied,
-                           ValidationError)
+from herodb.errors import InvalidArgument, NotFound, PermissionDenied, ValidationError
 from herodb.model import SceneGraph
 from herodb.schema import TABLES, ensure_schema
 from herodb.validate import node_layers, validate, validate_embeddings

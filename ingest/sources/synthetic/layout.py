@@ -254,7 +254,7 @@ def plan_doors(rng: np.random.Generator, rooms: list[Room], stairs: list[Stair],
         if not nx.is_connected(g):
             raise Retry("rooms cannot all be joined by doorways")
         tree = nx.minimum_spanning_tree(g)
-        for a, b, d in sorted(tree.edges(data=True), key=lambda e: e[2]["wall"]):
+        for _a, _b, d in sorted(tree.edges(data=True), key=lambda e: e[2]["wall"]):
             if not add(walls[d["wall"]]):
                 raise Retry("no room for a doorway")
         for a, b, d in sorted(g.edges(data=True), key=lambda e: e[2]["wall"]):
@@ -287,7 +287,6 @@ def build_structure(rooms: list[Room], doors: list[Door], stairs: list[Stair], f
     out: list[Surface] = []
     h = t / 2
     for fl in floors:
-        ceiling_h = fl.ceiling - fl.z
         lines: dict[tuple[str, float], list[tuple[float, float]]] = {}
         for r in rooms:
             if r.floor != fl.level:
