@@ -189,16 +189,19 @@ class EmbeddedConnection(Connection):
         remaining = [list(i.versions) for i in self.db.scenes() if i.name == scene]
         return t.DeleteResult(not remaining, remaining[0] if remaining else [])
 
-    def search(self, scene, text=None, vector=None, *, layer=None, k=10, floor_id=None,
-               room_id=None, space=None, mode="vector", version=None) -> list[t.SearchHit]:
+    def search(self, scene: str | None, text: str | None = None,
+               vector: Sequence[float] | np.ndarray | None = None, *, layer: str | None = None,
+               k: int = 10, floor_id: int | None = None, room_id: int | None = None,
+               space: str | None = None, mode: str = "vector", version: int | None = None
+               ) -> list[t.SearchHit]:
         table = self.db.scene(scene, version).search(
             text, vector, layer=layer, k=k, floor_id=floor_id, room_id=room_id, space=space,
             mode=mode)
         return [t.SearchHit(r["node_id"], r["layer"], r["floor_id"], r["room_id"], r["label"],
                             float(r["score"])) for r in table.to_pylist()]
 
-    def ground(self, scene, text, *, k_rooms=3, k_objects=5, space=None, version=None
-               ) -> t.GroundResult:
+    def ground(self, scene: str | None, text: str, *, k_rooms: int = 3, k_objects: int = 5,
+               space: str | None = None, version: int | None = None) -> t.GroundResult:
         g = self.db.scene(scene, version).ground(text, k_rooms=k_rooms, k_objects=k_objects,
                                                  space=space)
         return t.GroundResult(
@@ -207,8 +210,9 @@ class EmbeddedConnection(Connection):
             [t.ObjectHit(o.object_id, o.room_id, o.label, [float(c) for c in o.centroid],
                          float(o.score), float(o.object_score)) for o in g.objects])
 
-    def plan_path(self, scene, start, goal, *, interactive=True, refine=False, version=None,
-                  **options) -> t.PathResult:
+    def plan_path(self, scene: str | None, start: Point, goal: Point, *,
+                  interactive: bool = True, refine: bool = False,
+                  version: int | None = None, **options: Any) -> t.PathResult:
         r = self.db.scene(scene, version).plan_path(start, goal, interactive=interactive,
                                                     refine=refine, **options)
         return t.PathResult(
@@ -219,13 +223,16 @@ class EmbeddedConnection(Connection):
             float(r.start_snap), float(r.goal_snap), bool(r.refined), bool(r.refine_failed),
             r.message or "")
 
-    def query(self, text, params=None, *, max_rows=None, timeout=None) -> pa.Table:
+    def query(self, text: str, params: dict[str, Any] | None = None, *,
+              max_rows: int | None = None, timeout: float | None = None) -> pa.Table:
         return self.db.query(text, params or {}, **_limits(max_rows, timeout))
 
-    def sql(self, statement, *, max_rows=None, timeout=None) -> pa.Table:
+    def sql(self, statement: str, *, max_rows: int | None = None,
+            timeout: float | None = None) -> pa.Table:
         return self.db.sql(statement, **_limits(max_rows, timeout))
 
-    def ingest(self, source, scene, *, format=None, config=None, progress=None) -> int:
+    def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
+               config: Any = None, progress: Progress | None = None) -> int:
         self._check_writable()
         return self.db.ingest(source, scene, format=format, config=config, progress=progress)
 
@@ -258,23 +265,29 @@ class RemoteConnection(Connection):
         self._check_writable()
         return self._do("delete_scene", scene, int(version or 0))
 
-    def search(self, scene, text=None, vector=None, *, version=None, **options
-               ) -> list[t.SearchHit]:
+    def search(self, scene: str | None, text: str | None = None,
+               vector: Sequence[float] | np.ndarray | None = None, *,
+               version: int | None = None, **options: Any) -> list[t.SearchHit]:
         return self._do("search", scene, text, vector, version=version or 0, **options)
 
-    def ground(self, scene, text, *, version=None, **options) -> t.GroundResult:
+    def ground(self, scene: str | None, text: str, *, version: int | None = None,
+               **options: Any) -> t.GroundResult:
         return self._do("ground", scene, text, version=version or 0, **options)
 
-    def plan_path(self, scene, start, goal, *, version=None, **options) -> t.PathResult:
+    def plan_path(self, scene: str | None, start: Point, goal: Point, *,
+                  version: int | None = None, **options: Any) -> t.PathResult:
         return self._do("plan_path", scene, start, goal, version=version or 0, **options)
 
-    def query(self, text, params=None, *, max_rows=None, timeout=None) -> pa.Table:
+    def query(self, text: str, params: dict[str, Any] | None = None, *,
+              max_rows: int | None = None, timeout: float | None = None) -> pa.Table:
         return self._do("query", text, params, max_rows=max_rows or 0, timeout=timeout)
 
-    def sql(self, statement, *, max_rows=None, timeout=None) -> pa.Table:
+    def sql(self, statement: str, *, max_rows: int | None = None,
+            timeout: float | None = None) -> pa.Table:
         return self._do("sql", statement, max_rows=max_rows or 0, timeout=timeout)
 
-    def ingest(self, source, scene, *, format=None, config=None, progress=None) -> int:
+    def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
+               config: Any = None, progress: Progress | None = None) -> int:
         self._check_writable()
         if config is not None and hasattr(config, "to_dict"):
             config = config.to_dict()

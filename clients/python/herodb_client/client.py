@@ -71,8 +71,9 @@ class Client:
                  max_backoff: float = 2.0, max_message_bytes: int = 64 << 20) -> None:
         self.target, self.timeout = target, float(timeout)
         self.retries, self.backoff, self.max_backoff = int(retries), backoff, max_backoff
-        options = [("grpc.max_receive_message_length", max_message_bytes),
-                   ("grpc.max_send_message_length", max_message_bytes)]
+        options: list[tuple[str, int | str]] = [
+            ("grpc.max_receive_message_length", max_message_bytes),
+            ("grpc.max_send_message_length", max_message_bytes)]
         if server_name:
             options.append(("grpc.ssl_target_name_override", server_name))
         if tls or root_certificates is not None or client_cert is not None:
@@ -90,11 +91,11 @@ class Client:
     def __enter__(self) -> "Client":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # -- plumbing ---------------------------------------------------------------------------
-    def _call(self, method: str, request, timeout: float | None = None):
+    def _call(self, method: str, request: Any, timeout: float | None = None) -> Any:
         fn = getattr(self._stub, method)
         budget = self.timeout if timeout is None else float(timeout)
         end = time.monotonic() + budget
@@ -112,7 +113,7 @@ class Client:
                 time.sleep(pause)
         raise AssertionError("unreachable")
 
-    def _stream(self, method: str, request, timeout: float | None) -> Iterator:
+    def _stream(self, method: str, request: Any, timeout: float | None) -> Iterator[Any]:
         """A server stream; UNAVAILABLE before the first message is retried."""
         budget = self.timeout if timeout is None else float(timeout)
         end = time.monotonic() + budget
@@ -285,7 +286,7 @@ class Client:
         if config:
             start.config.update(config)
 
-        def messages():
+        def messages() -> Iterator[pb.IngestFramesRequest]:
             yield pb.IngestFramesRequest(start=start)
             for f in frames:
                 msg = f if isinstance(f, pb.FrameData) else frame_message(
@@ -324,7 +325,7 @@ class Client:
                                       timeout))
 
 
-def _layer(name: str | None) -> int:
+def _layer(name: str | None) -> pb.Layer:
     if name not in _LAYERS:
         raise ValueError(f"unknown layer {name!r}; layers: "
                          f"{', '.join(k for k in _LAYERS if k)}")

@@ -1,14 +1,19 @@
 """herodb.v1 messages to the client's dataclasses."""
 from __future__ import annotations
 
+from datetime import datetime
+from typing import Any
+
 import numpy as np
 from google.protobuf import json_format
+from google.protobuf.message import Message
+from google.protobuf.timestamp_pb2 import Timestamp
 
 from herodb_client import types as t
 from herodb_client.pb import herodb_pb2 as pb
 
 
-def _enum_name(enum, value: int, prefix: str) -> str:
+def _enum_name(enum: Any, value: int, prefix: str) -> str:
     return enum.Name(value)[len(prefix):].lower()
 
 
@@ -16,11 +21,11 @@ def layer(value: int) -> str:
     return _enum_name(pb.Layer, value, "LAYER_")
 
 
-def _opt(msg, name: str):
+def _opt(msg: Message, name: str) -> Any:
     return getattr(msg, name) if msg.HasField(name) else None
 
 
-def _time(ts):
+def _time(ts: Timestamp) -> datetime | None:
     return ts.ToDatetime() if ts.seconds or ts.nanos else None
 
 
@@ -81,7 +86,7 @@ def job(m: pb.Job) -> t.Job:
                  _time(m.started_at), _time(m.finished_at))
 
 
-def point(value) -> pb.Point3:
+def point(value: Any) -> pb.Point3:
     """(the server checks the values: the same error embedded and remote)"""
     x, y, z = (float(v) for v in np.asarray(value, np.float64).reshape(3))
     return pb.Point3(x=x, y=y, z=z)
