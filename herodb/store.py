@@ -26,7 +26,7 @@ from herodb.dbdir import DB_FILE, locked_error, require_database
 from herodb.errors import InvalidArgument, NotFound, PermissionDenied, ValidationError
 from herodb.model import SceneGraph
 from herodb.schema import TABLES, ensure_schema
-from herodb.validate import node_layers, validate, validate_embeddings
+from herodb.validate import check_scene_name, node_layers, validate, validate_embeddings
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +47,8 @@ def _connect(path: Path, read_only: bool = False) -> duckdb.DuckDBPyConnection:
     try:
         return duckdb.connect(str(path), read_only=read_only, config={
             "enable_external_access": False, "autoinstall_known_extensions": False,
-            "autoload_known_extensions": False, "lock_configuration": True})
+            "autoload_known_extensions": False, "lock_configuration": True,
+            "allowed_configs": sqlguard.CURSOR_SETTINGS})
     except duckdb.IOException as exc:
         if "lock" not in str(exc).lower():
             raise
@@ -158,10 +159,12 @@ class Database:
                      embeddings=json.loads(embeddings or "[]"))
 
     def sql(self, text: str, *, max_rows: int = sqlguard.DEFAULT_MAX_ROWS,
-            timeout: float = sqlguard.DEFAULT_TIMEOUT, params: list | None = None) -> pa.Table:
-        """Run one read-only statement; see `herodb.sql`."""
+            timeout: float = sqlguard.DEFAULT_TIMEOUT, params: list | None = None,
+            hidden: frozenset[str] = frozenset()) -> pa.Table:
+        """Run one read-only statement (naming none of the `hidden` tables); see
+        `herodb.sql`."""
         return sqlguard.run_read_only(self.cursor(), text, max_rows=max_rows, timeout=timeout,
-                                      params=params)
+                                      params=params, hidden=hidden)
 
     def query(self, text: str, params: dict[str, Any] | None = None, **options) -> pa.Table:
         """Run an HQL query (docs/hql.md)."""
@@ -177,9 +180,7 @@ class Database:
     # -- writing ----------------------------------------------------------------------------
     def write_scene(self, name: str, graph: SceneGraph) -> int:
         """Validate `graph` and commit it as the next version of scene `name`; returns it."""
-        if not isinstance(name, str) or not name.strip() or len(name) > 200:
-            raise InvalidArgument("scene name must be a non-empty string of at most 200 "
-                                  "characters", field="name")
+        check_scene_name(name)
         self._check_writable()
         tables = validate(graph)
         nodes = node_layers(tables)
