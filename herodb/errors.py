@@ -44,6 +44,13 @@ class FailedPrecondition(HeroDBError):
     grpc_status = "FAILED_PRECONDITION"
 
 
+class Aborted(HeroDBError):
+    """A write lost a race: the scene moved past the version it expected (retry on the new
+    one); nothing was written."""
+
+    grpc_status = "ABORTED"
+
+
 class ResourceExhausted(HeroDBError):
     """A result or request exceeds a configured limit (rows, bytes)."""
 

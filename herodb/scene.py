@@ -35,13 +35,15 @@ class Scene:
             raise InvalidArgument(f"unknown table {name!r}; tables: {', '.join(TABLES)}",
                                   field="table")
         return self.db.cursor().sql(
-            f"SELECT * EXCLUDE (scene_id, version) FROM store.{name} WHERE scene_id = ? AND "
-            "version = ?", params=[self.scene_id, self.version]).to_arrow_table()
+            f"SELECT * EXCLUDE (scene_id, from_version, to_version) FROM store.{name}_rows "
+            "WHERE scene_id = ? AND from_version <= ? AND to_version > ?",
+            params=[self.scene_id, self.version, self.version]).to_arrow_table()
 
     def counts(self) -> dict[str, int]:
         cur = self.db.cursor()
-        return {t: cur.execute(f"SELECT count(*) FROM store.{t} WHERE scene_id = ? AND "
-                               "version = ?", [self.scene_id, self.version]).fetchall()[0][0]
+        return {t: cur.execute(f"SELECT count(*) FROM store.{t}_rows WHERE scene_id = ? AND "
+                               "from_version <= ? AND to_version > ?",
+                               [self.scene_id, self.version, self.version]).fetchall()[0][0]
                 for t in TABLES}
 
     def graph(self) -> SceneGraph:
@@ -59,8 +61,9 @@ class Scene:
 
     def floor_map(self, floor_id: int) -> FloorMap:
         rows = self.db.cursor().sql(
-            "SELECT * FROM store.floor_maps WHERE scene_id = ? AND version = ? AND floor_id = ?",
-            params=[self.scene_id, self.version, int(floor_id)]).to_arrow_table().to_pylist()
+            "SELECT * FROM store.floor_maps_rows WHERE scene_id = ? AND from_version <= ? AND "
+            "to_version > ? AND floor_id = ?",
+            params=[self.scene_id, self.version, self.version, int(floor_id)]).to_arrow_table().to_pylist()
         if not rows:
             raise NotFound(f"scene {self.name!r} v{self.version} has no floor map for floor "
                            f"{floor_id}")

@@ -1,13 +1,17 @@
-"""The DuckDB schema: physical tables in schema `store` hold every committed version; views in
-`main` with the same names show each scene's current version only (what SQL users want by
-default). `schema_info.schema_version` is checked on open."""
+"""The DuckDB schema. Physical tables `store.<layer>_rows` hold every row once with its validity
+range `[from_version, to_version)` (`OPEN` while still current), so a version that changes k rows
+adds k rows. Views `store.<layer>` expand the ranges to one row per committed version (columns
+scene_id, version, ...: every committed version readable exactly as it was), and views in `main`
+with the same names show each scene's current version only (what SQL users want by default).
+`schema_info.schema_version` is checked on open; older stores are migrated."""
 from __future__ import annotations
 
 import duckdb
 
 from herodb.errors import FailedPrecondition
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+OPEN = 2**31 - 1          # to_version of a row still valid in the newest version
 
 # Layer tables, in dependency order. Every row also carries scene_id and version.
 TABLES: dict[str, str] = {
@@ -43,6 +47,10 @@ TABLES: dict[str, str] = {
         occupancy BLOB NOT NULL, navigable BLOB NOT NULL""",
 }
 
+# The layer tables of schema version 1 (what migration 1 -> 2 converts).
+V1_TABLES = ("buildings", "floors", "rooms", "objects", "navnodes", "edges", "frames",
+             "floor_maps")
+
 _META_DDL = f"""
 CREATE SCHEMA IF NOT EXISTS store;
 CREATE TABLE store.schema_info (key VARCHAR PRIMARY KEY, value VARCHAR NOT NULL);
@@ -52,8 +60,9 @@ CREATE TABLE store.scenes (
 CREATE TABLE store.scene_versions (
     scene_id INTEGER NOT NULL, version INTEGER NOT NULL, status VARCHAR NOT NULL,
     created_at TIMESTAMP NOT NULL, source VARCHAR, params JSON, stats JSON,
-    embeddings JSON, PRIMARY KEY (scene_id, version));
+    embeddings JSON, changes JSON, PRIMARY KEY (scene_id, version));
 INSERT INTO store.schema_info VALUES ('schema_version', '{SCHEMA_VERSION}');
+INSERT INTO store.schema_info VALUES ('vector_ranges', '1');
 """
 
 # node id column and label expression per layer, for the `nodes` view.
@@ -66,30 +75,66 @@ NODE_LAYERS = {
 }
 
 
-def _ddl() -> str:
-    parts = [_META_DDL]
-    for name, cols in TABLES.items():
-        parts.append(f"CREATE TABLE store.{name} (scene_id INTEGER NOT NULL, "
-                     f"version INTEGER NOT NULL, {cols});")
+def _rows_ddl(name: str) -> str:
+    return (f"CREATE TABLE store.{name}_rows (scene_id INTEGER NOT NULL, "
+            f"from_version INTEGER NOT NULL, to_version INTEGER NOT NULL, {TABLES[name]});")
+
+
+def _views_ddl(tables=None) -> str:
+    """The per-version and current-version views over the ranged tables."""
+    parts = []
     current = ("JOIN store.scenes s ON t.scene_id = s.scene_id "
                "AND t.version = s.current_version")
-    parts.append("CREATE VIEW main.scenes AS SELECT * FROM store.scenes;")
-    parts.append("CREATE VIEW main.scene_versions AS SELECT * FROM store.scene_versions;")
-    for name in TABLES:
-        parts.append(f"CREATE VIEW main.{name} AS SELECT t.* FROM store.{name} t {current};")
+    for name in tables or TABLES:
+        parts.append(
+            f"CREATE OR REPLACE VIEW store.{name} AS SELECT r.scene_id, v.version, "
+            f"r.* EXCLUDE (scene_id, from_version, to_version) FROM store.{name}_rows r "
+            "JOIN store.scene_versions v ON r.scene_id = v.scene_id "
+            "AND r.from_version <= v.version AND v.version < r.to_version "
+            "WHERE v.status = 'committed';")
+        parts.append(f"CREATE OR REPLACE VIEW main.{name} AS SELECT t.* FROM store.{name} t "
+                     f"{current};")
     unions = [
         f"SELECT scene_id, version, {idc} AS node_id, '{layer}' AS layer, "
         f"CAST({label} AS VARCHAR) AS label, CAST({fl} AS BIGINT) AS floor_id, "
         f"CAST({room} AS BIGINT) AS room_id, CAST({pos} AS DOUBLE[]) AS position FROM store.{tab}"
         for layer, (tab, idc, label, fl, room, pos) in NODE_LAYERS.items()]
-    parts.append("CREATE VIEW store.nodes AS " + " UNION ALL ".join(unions) + ";")
-    parts.append(f"CREATE VIEW main.nodes AS SELECT t.* FROM store.nodes t {current};")
+    parts.append("CREATE OR REPLACE VIEW store.nodes AS " + " UNION ALL ".join(unions) + ";")
+    parts.append(f"CREATE OR REPLACE VIEW main.nodes AS SELECT t.* FROM store.nodes t "
+                 f"{current};")
     return "\n".join(parts)
 
 
-# Migrations from an older schema version to the next one: {old_version: ddl}. Version 1 is
-# the first released schema, so there is nothing to migrate from yet.
-MIGRATIONS: dict[int, str] = {}
+def _ddl() -> str:
+    parts = [_META_DDL]
+    parts.extend(_rows_ddl(name) for name in TABLES)
+    parts.append("CREATE VIEW main.scenes AS SELECT * FROM store.scenes;")
+    parts.append("CREATE VIEW main.scene_versions AS SELECT * FROM store.scene_versions;")
+    parts.append(_views_ddl())
+    return "\n".join(parts)
+
+
+def _ranges_from_copies() -> str:
+    """1 -> 2: every version was a full copy; each copy becomes valid for its own version only,
+    except each scene's newest copy, which stays open for the next (delta) write."""
+    parts = ["DROP VIEW main.nodes; DROP VIEW store.nodes;"]
+    for name in V1_TABLES:
+        parts.append(f"DROP VIEW main.{name};")
+        parts.append(_rows_ddl(name))
+        parts.append(
+            f"INSERT INTO store.{name}_rows SELECT t.scene_id, t.version, CASE WHEN t.version "
+            f"= s.last_version THEN {OPEN} ELSE t.version + 1 END, t.* EXCLUDE (scene_id, "
+            f"version) FROM store.{name} t JOIN store.scenes s USING (scene_id);")
+        parts.append(f"DROP TABLE store.{name};")
+    parts.append("DROP VIEW main.scene_versions;")
+    parts.append("ALTER TABLE store.scene_versions ADD COLUMN changes JSON;")
+    parts.append("CREATE VIEW main.scene_versions AS SELECT * FROM store.scene_versions;")
+    parts.append(_views_ddl(V1_TABLES))
+    return "\n".join(parts)
+
+
+# Migrations from an older schema version to the next one: {old_version: ddl}.
+MIGRATIONS: dict[int, str] = {1: _ranges_from_copies()}
 
 
 def ensure_schema(con: duckdb.DuckDBPyConnection, path: str) -> None:

@@ -3,9 +3,14 @@
 Invariants:
 - a scene version is written in one DuckDB transaction that also moves
   `scenes.current_version`, so readers see all of it or none of it;
-- vector rows are written before that commit and are only ever read for committed versions;
-  rows of a write that never committed are purged when the store is next opened;
-- one writer at a time (a lock); readers use their own cursors and are never blocked.
+- a version stores only the rows that differ from the version it follows: each row is valid
+  for `[from_version, to_version)` (docs/store.md), and a committed version never changes;
+- vector rows are written (and replaced ones closed at the new version) before that commit and
+  are only ever read for committed versions; what a write that never committed left is purged
+  when the store is next opened;
+- one writer at a time per database directory in a process (a lock shared by every handle on
+  it; DuckDB's file lock keeps other processes out); readers use their own cursors and are
+  never blocked.
 """
 from __future__ import annotations
 
@@ -24,7 +29,7 @@ import pyarrow as pa
 from herodb import sql as sqlguard
 from herodb.errors import FailedPrecondition, InvalidArgument, NotFound, ValidationError
 from herodb.model import SceneGraph
-from herodb.schema import TABLES, ensure_schema
+from herodb.schema import OPEN, TABLES, ensure_schema
 from herodb.validate import node_layers, validate, validate_embeddings
 
 log = logging.getLogger(__name__)
@@ -39,6 +44,19 @@ class SceneInfo:
     versions: tuple[int, ...]
     created_at: datetime
     counts: dict[str, int]            # rows per layer table in the current version
+
+
+NODE_TABLES = {"buildings": "building_id", "floors": "floor_id", "rooms": "room_id",
+               "objects": "object_id", "navnodes": "navnode_id"}
+
+_WRITE_LOCKS: dict[str, threading.RLock] = {}
+_WRITE_LOCKS_GUARD = threading.Lock()
+
+
+def _write_lock(path: Path) -> threading.RLock:
+    """The writer lock of one database directory, shared by every handle in this process."""
+    with _WRITE_LOCKS_GUARD:
+        return _WRITE_LOCKS.setdefault(str(path.resolve()), threading.RLock())
 
 
 def _connect(path: Path) -> duckdb.DuckDBPyConnection:
@@ -58,10 +76,11 @@ class Database:
         self._con = _connect(self.path / DB_FILE)
         self._con_lock = threading.Lock()
         ensure_schema(self._con, str(self.path / DB_FILE))
-        self._write_lock = threading.Lock()
+        self._write_lock = _write_lock(self.path)
         self._vectors = None
         if (self.path / "vectors").exists():
-            self.vectors.retain(self._committed_versions())
+            with self._write_lock:
+                self._repair_vectors()
 
     # -- plumbing ---------------------------------------------------------------------------
     @property
@@ -88,10 +107,16 @@ class Database:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _committed_versions(self) -> set[tuple[int, int]]:
-        rows = self.cursor().execute("SELECT scene_id, version FROM store.scene_versions "
-                                     "WHERE status = 'committed'").fetchall()
-        return {(int(a), int(b)) for a, b in rows}
+    def _repair_vectors(self) -> None:
+        """Upgrade schema-1 vector tables once, then purge what uncommitted writes left."""
+        cur = self.cursor()
+        last = {int(a): int(b) for a, b in cur.execute(
+            "SELECT scene_id, last_version FROM store.scenes").fetchall()}
+        if not cur.execute("SELECT count(*) FROM store.schema_info WHERE key = "
+                           "'vector_ranges'").fetchall()[0][0]:
+            self.vectors.upgrade(last)
+            cur.execute("INSERT INTO store.schema_info VALUES ('vector_ranges', '1')")
+        self.vectors.retain(last)
 
     # -- reading ----------------------------------------------------------------------------
     def scenes(self) -> list[SceneInfo]:
@@ -109,8 +134,9 @@ class Database:
         versions = tuple(v for (v,) in cur.execute(
             "SELECT version FROM store.scene_versions WHERE scene_id = ? AND status = "
             "'committed' ORDER BY version", [sid]).fetchall())
-        counts = {t: cur.execute(f"SELECT count(*) FROM store.{t} WHERE scene_id = ? AND "
-                                 "version = ?", [sid, cur_v]).fetchall()[0][0] for t in TABLES}
+        counts = {t: cur.execute(f"SELECT count(*) FROM store.{t}_rows WHERE scene_id = ? AND "
+                                 "from_version <= ? AND to_version > ?",
+                                 [sid, cur_v, cur_v]).fetchall()[0][0] for t in TABLES}
         return SceneInfo(int(sid), name, int(cur_v), versions, created, counts)
 
     def scene(self, name: str | None = None, version: int | None = None):
@@ -159,7 +185,8 @@ class Database:
 
     # -- writing ----------------------------------------------------------------------------
     def write_scene(self, name: str, graph: SceneGraph) -> int:
-        """Validate `graph` and commit it as the next version of scene `name`; returns it."""
+        """Validate `graph` and commit it as the next version of scene `name`; returns it.
+        Only rows that differ from the current version are stored anew."""
         if not isinstance(name, str) or not name.strip() or len(name) > 200:
             raise InvalidArgument("scene name must be a non-empty string of at most 200 "
                                   "characters", field="name")
@@ -169,18 +196,42 @@ class Database:
         self._check_spaces(embeddings)
         meta = (_dumps(graph.params, "params"), _dumps(graph.stats, "stats"))
         with self._write_lock:
-            cur = self.cursor()
-            sid, version, new = self._allocate(cur, name)
-            try:
-                spaces = self._write_vectors(sid, version, embeddings, nodes, tables)
-                self._commit_tables(cur, sid, version, name, new, tables, graph.source, meta,
-                                    spaces)
-            except BaseException:
-                self._abandon(cur, sid, version)
-                raise
-        if embeddings:
+            return self._commit(name, tables, nodes, embeddings, graph.source, meta,
+                                ops=["write_scene"])
+
+    def _commit(self, name: str, tables: dict[str, pa.Table], nodes: dict, embeddings: list,
+                source: str, meta: tuple[str, str], *, ops: list[str],
+                expected_version: int | None = None, base_version: int | None = None) -> int:
+        """Commit validated tables as the next version (the caller holds the write lock).
+        `base_version`: the version the tables were derived from; refused if no longer
+        current, like a stale `expected_version`."""
+        from herodb.errors import Aborted
+        cur = self.cursor()
+        sid, version, new, base = self._allocate(cur, name)
+        current = None if new else self._current(cur, sid)
+        for wanted, what in ((expected_version, "expected"), (base_version, "read")):
+            if wanted is not None and wanted != current:
+                raise Aborted(f"scene {name!r} is at version {current}, not the {what} "
+                              f"version {wanted}; re-read it and retry")
+        try:
+            cur.execute("BEGIN TRANSACTION")
+            spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables)
+            changed: set[int] = set()
+            for table, data in tables.items():
+                changed |= self._write_rows(cur, table, sid, version, base, data)
+            self._finish(cur, sid, version, name, new, source, meta, spaces,
+                         {"ops": ops, "nodes": sorted(changed)})
+        except BaseException:
+            self._abandon(cur, sid, version)
+            raise
+        if (self.path / "vectors").exists():
             self.vectors.optimize()
         return version
+
+    @staticmethod
+    def _current(cur, sid: int) -> int:
+        return int(cur.execute("SELECT current_version FROM store.scenes WHERE scene_id = ?",
+                               [sid]).fetchall()[0][0])
 
     def _check_spaces(self, embeddings: list) -> None:
         if not embeddings:
@@ -193,25 +244,67 @@ class Database:
                     f"vectors have {vec.shape[1]}", table=f"embeddings ({s.model_id})",
                     field="vectors")
 
-    def _allocate(self, cur, name: str) -> tuple[int, int, bool]:
-        row = cur.execute("SELECT scene_id, last_version FROM store.scenes WHERE name = ?",
-                          [name]).fetchall()
+    def _allocate(self, cur, name: str) -> tuple[int, int, bool, int | None]:
+        """(scene id, new version, new scene?, base): base is the version whose open rows the
+        new one is a delta against, None for a full write (a new scene, or one whose newest
+        versions were deleted so its open rows are not the current version's)."""
+        row = cur.execute("SELECT scene_id, current_version, last_version FROM store.scenes "
+                          "WHERE name = ?", [name]).fetchall()
         if row:
-            return int(row[0][0]), int(row[0][1]) + 1, False
+            sid, current, last = (int(x) for x in row[0])
+            return sid, last + 1, False, current if current == last else None
         sid = cur.execute("SELECT coalesce(max(scene_id), 0) + 1 FROM store.scenes"
                           ).fetchall()[0][0]
-        return int(sid), 1, True
+        return int(sid), 1, True, None
 
-    def _write_vectors(self, sid: int, version: int, embeddings: list, nodes: dict,
-                       tables: dict[str, pa.Table]) -> list[dict]:
+    def _write_rows(self, cur, table: str, sid: int, version: int, base: int | None,
+                    data: pa.Table) -> set[int]:
+        """Close the open rows of `table` that `data` no longer has, insert the rows it adds;
+        returns the node ids whose rows changed."""
+        cols = data.column_names
+        changed: set[int] = set()
+        if base is None:
+            cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE scene_id = ? AND "
+                        "to_version = ?", [version, sid, OPEN])
+            fresh = list(range(data.num_rows))
+        else:
+            old = cur.sql(f"SELECT rowid AS _rid, {', '.join(cols)} FROM store.{table}_rows "
+                          "WHERE scene_id = ? AND to_version = ?", params=[sid, OPEN]
+                          ).to_arrow_table()
+            gone, fresh = _diff(old.select(cols), data)
+            if gone:
+                if table in NODE_TABLES:
+                    changed |= set(old.column(NODE_TABLES[table]).take(gone).to_pylist())
+                cur.register("_closing", _take(old.select(["_rid"]), gone))
+                cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE rowid IN "
+                            "(SELECT _rid FROM _closing)", [version])
+                cur.unregister("_closing")
+        if fresh:
+            rows = _take(data, fresh)
+            if table in NODE_TABLES:
+                changed |= set(rows.column(NODE_TABLES[table]).to_pylist())
+            n = rows.num_rows
+            rows = rows.add_column(0, "scene_id", pa.array(np.full(n, sid), pa.int32()))
+            rows = rows.add_column(1, "from_version", pa.array(np.full(n, version), pa.int32()))
+            rows = rows.add_column(2, "to_version", pa.array(np.full(n, OPEN), pa.int32()))
+            cur.register("_incoming", rows)
+            cur.execute(f"INSERT INTO store.{table}_rows BY NAME SELECT * FROM _incoming")
+            cur.unregister("_incoming")
+        return changed
+
+    def _write_vectors(self, sid: int, version: int, base: int | None, embeddings: list,
+                       nodes: dict, tables: dict[str, pa.Table]) -> list[dict]:
+        """Add the vector rows that differ from the open ones and close those they replace,
+        in every space (spaces the new version lacks are closed for this scene)."""
         text_of = _node_texts(tables)
         spaces = []
+        kept = set()
         for s, vec in embeddings:
             ids = np.asarray(s.node_ids, dtype=np.int64).reshape(-1)
             info = [nodes[int(i)] for i in ids]
             rows = pa.table({
-                "scene_id": pa.array(np.full(ids.size, sid), pa.int32()),
-                "version": pa.array(np.full(ids.size, version), pa.int32()),
+                "scene_id": pa.array(np.full(ids.size, sid), pa.int64()),
+                "version": pa.array(np.full(ids.size, version), pa.int64()),
                 "layer": pa.array([x[0] for x in info], pa.string()),
                 "node_id": pa.array(ids, pa.int64()),
                 "floor_id": pa.array([x[1] for x in info], pa.int64()),
@@ -221,34 +314,44 @@ class Database:
                 "vector": pa.FixedSizeListArray.from_arrays(
                     pa.array(vec.reshape(-1), pa.float32()), vec.shape[1]),
             })
+            known = self._dim_of(s.model_id)
+            if known is not None and base is not None:
+                old = self.vectors.open_rows(s.model_id, sid)
+                same = _VECTOR_SAME
+                gone, fresh = _diff(old.select(same), rows.select(same))
+                gone_ids = old.column("node_id").take(gone).to_pylist() if gone else []
+                self.vectors.close(s.model_id, sid, version, gone_ids)
+                rows = _take(rows, fresh)
+            elif known is not None:
+                self.vectors.close(s.model_id, sid, version, None)
             self.vectors.add(s.model_id, int(vec.shape[1]), rows)
+            kept.add(s.model_id)
             spaces.append({"model_id": s.model_id, "dim": int(vec.shape[1]),
                            "rows": int(ids.size)})
+        if (self.path / "vectors").exists():
+            for space in self.vectors.spaces():
+                if space["model_id"] not in kept:
+                    self.vectors.close(space["model_id"], sid, version, None)
         return spaces
 
-    def _commit_tables(self, cur, sid: int, version: int, name: str, new: bool,
-                       tables: dict[str, pa.Table], source: str, meta: tuple[str, str],
-                       spaces: list) -> None:
+    def _dim_of(self, model_id: str) -> int | None:
+        if not (self.path / "vectors").exists():
+            return None
+        return {s["model_id"]: s["dim"] for s in self.vectors.spaces()}.get(model_id)
+
+    def _finish(self, cur, sid: int, version: int, name: str, new: bool, source: str,
+                meta: tuple[str, str], spaces: list, changes: dict) -> None:
         now = datetime.now(timezone.utc).replace(tzinfo=None)
-        cur.execute("BEGIN TRANSACTION")
         if new:
             cur.execute("INSERT INTO store.scenes VALUES (?, ?, ?, ?, ?, ?)",
                         [sid, name, version, version, now, json.dumps({})])
         else:
             cur.execute("UPDATE store.scenes SET current_version = ?, last_version = ? "
                         "WHERE scene_id = ?", [version, version, sid])
-        cur.execute("INSERT INTO store.scene_versions VALUES (?, ?, 'committed', ?, ?, ?, ?, ?)",
-                    [sid, version, now, source, *meta, json.dumps(spaces)])
-        for table, data in tables.items():
-            if data.num_rows == 0:
-                continue
-            keyed = data.add_column(0, "scene_id", pa.array(np.full(data.num_rows, sid),
-                                                            pa.int32()))
-            keyed = keyed.add_column(1, "version", pa.array(np.full(data.num_rows, version),
-                                                            pa.int32()))
-            cur.register("_incoming", keyed)
-            cur.execute(f"INSERT INTO store.{table} BY NAME SELECT * FROM _incoming")
-            cur.unregister("_incoming")
+        cur.execute("INSERT INTO store.scene_versions (scene_id, version, status, created_at, "
+                    "source, params, stats, embeddings, changes) VALUES "
+                    "(?, ?, 'committed', ?, ?, ?, ?, ?, ?)",
+                    [sid, version, now, source, *meta, json.dumps(spaces), json.dumps(changes)])
         cur.execute("COMMIT")
 
     def _abandon(self, cur, sid: int, version: int) -> None:
@@ -257,13 +360,21 @@ class Database:
         except duckdb.Error:
             pass  # no transaction was open
         if (self.path / "vectors").exists():
-            self.vectors.delete(sid, version)
+            self.vectors.abandon(sid, version)
 
     def delete_scene(self, name: str) -> None:
         with self._write_lock:
             cur = self.cursor()
             sid = self._scene_id(cur, name)
-            self._delete(cur, sid, None)
+            cur.execute("BEGIN TRANSACTION")
+            for table in TABLES:
+                cur.execute(f"DELETE FROM store.{table}_rows WHERE scene_id = ?", [sid])
+            cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ?", [sid])
+            cur.execute("DELETE FROM store.scenes WHERE scene_id = ?", [sid])
+            cur.execute("COMMIT")
+            if (self.path / "vectors").exists():
+                self.vectors.delete(sid)
+                self.vectors.optimize()
 
     def delete_version(self, name: str, version: int) -> None:
         """Delete one version; deleting the current one makes the newest remaining current,
@@ -271,35 +382,55 @@ class Database:
         with self._write_lock:
             cur = self.cursor()
             sid = self._scene_id(cur, name)
-            versions = [v for (v,) in cur.execute(
-                "SELECT version FROM store.scene_versions WHERE scene_id = ? ORDER BY version",
-                [sid]).fetchall()]
+            versions = self._versions(cur, sid)
             if version not in versions:
                 raise NotFound(f"scene {name!r} has no version {version}")
             remaining = [v for v in versions if v != version]
-            self._delete(cur, sid, version if remaining else None,
-                         new_current=max(remaining) if remaining else None)
+            if not remaining:
+                self.delete_scene(name)
+                return
+            self._drop_versions(cur, sid, [version], max(remaining))
 
-    def _delete(self, cur, sid: int, version: int | None, new_current: int | None = None
-                ) -> None:
-        """Delete a whole scene (version None) or one version, then its vector rows."""
-        where, args = ("scene_id = ?", [sid]) if version is None else (
-            "scene_id = ? AND version = ?", [sid, version])
+    def compact(self, name: str, keep: int) -> dict[str, int]:
+        """Drop all but the newest `keep` versions of a scene and the rows and vector rows
+        only they read; returns {"versions": dropped, "rows": table rows deleted}."""
+        if isinstance(keep, bool) or not isinstance(keep, int) or keep < 1:
+            raise InvalidArgument(f"keep must be a positive integer, got {keep!r}", field="keep")
+        with self._write_lock:
+            cur = self.cursor()
+            sid = self._scene_id(cur, name)
+            versions = self._versions(cur, sid)
+            drop = versions[:-keep]
+            if not drop:
+                return {"versions": 0, "rows": 0}
+            return {"versions": len(drop),
+                    "rows": self._drop_versions(cur, sid, drop, versions[-1])}
+
+    @staticmethod
+    def _versions(cur, sid: int) -> list[int]:
+        return [int(v) for (v,) in cur.execute(
+            "SELECT version FROM store.scene_versions WHERE scene_id = ? ORDER BY version",
+            [sid]).fetchall()]
+
+    def _drop_versions(self, cur, sid: int, drop: list[int], newest: int) -> int:
+        """Delete versions `drop` (the newest remaining, `newest`, becomes current if the
+        current one goes) and every row no remaining version reads; returns rows deleted."""
         cur.execute("BEGIN TRANSACTION")
-        for table in (*TABLES, "scene_versions"):
-            cur.execute(f"DELETE FROM store.{table} WHERE {where}", args)
-        if version is None:
-            cur.execute("DELETE FROM store.scenes WHERE scene_id = ?", [sid])
-        else:
-            cur.execute("UPDATE store.scenes SET current_version = ? WHERE scene_id = ? AND "
-                        "current_version = ?", [new_current, sid, version])
+        cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ? AND version IN "
+                    f"({', '.join('?' * len(drop))})", [sid, *drop])
+        cur.execute("UPDATE store.scenes SET current_version = ? WHERE scene_id = ? AND "
+                    f"current_version IN ({', '.join('?' * len(drop))})", [newest, sid, *drop])
+        deleted = 0
+        for table in TABLES:
+            deleted += cur.execute(
+                f"DELETE FROM store.{table}_rows r WHERE scene_id = ? AND NOT EXISTS (SELECT 1 "
+                "FROM store.scene_versions v WHERE v.scene_id = r.scene_id AND v.version >= "
+                "r.from_version AND v.version < r.to_version)", [sid]).fetchall()[0][0]
         cur.execute("COMMIT")
-        self._reclaim_vectors(sid, version)
-
-    def _reclaim_vectors(self, sid: int, version: int | None) -> None:
         if (self.path / "vectors").exists():
-            self.vectors.delete(sid, version)
+            self.vectors.collect(sid, self._versions(cur, sid))
             self.vectors.optimize()
+        return int(deleted)
 
     def _scene_id(self, cur, name: str) -> int:
         row = cur.execute("SELECT scene_id FROM store.scenes WHERE name = ?", [name]).fetchall()
@@ -341,6 +472,48 @@ def _json_default(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         return value.tolist()
     raise TypeError(f"{type(value).__name__} is not JSON-serialisable")
+
+
+_VECTOR_SAME = ["node_id", "layer", "floor_id", "room_id", "label", "text", "vector"]
+
+
+def _diff(old: pa.Table, new: pa.Table) -> tuple[list[int], list[int]]:
+    """Rows of `old` that `new` lacks and rows of `new` that `old` lacks, as indices (equal
+    columns, as multisets: duplicate rows are matched one to one)."""
+    pool: dict[tuple, list[int]] = {}
+    for i, key in enumerate(_row_keys(old)):
+        pool.setdefault(key, []).append(i)
+    fresh = []
+    for i, key in enumerate(_row_keys(new)):
+        matches = pool.get(key)
+        if matches:
+            matches.pop()
+        else:
+            fresh.append(i)
+    gone = sorted(i for rows in pool.values() for i in rows)
+    return gone, fresh
+
+
+def _take(table: pa.Table, rows: list[int]) -> pa.Table:
+    return table.take(pa.array(rows, pa.int64()))
+
+
+def _row_keys(table: pa.Table) -> list[tuple]:
+    columns = [_column_keys(table.column(c)) for c in table.column_names]
+    return list(zip(*columns)) if columns else []
+
+
+def _column_keys(column: pa.ChunkedArray) -> list:
+    if pa.types.is_fixed_size_list(column.type):   # vectors: compare their bytes
+        flat = column.combine_chunks().flatten().to_numpy(zero_copy_only=False)
+        return [r.tobytes() for r in flat.reshape(len(column), column.type.list_size)]
+    return [_frozen(v) for v in column.to_pylist()]
+
+
+def _frozen(value: Any) -> Any:
+    if isinstance(value, list):
+        return tuple(_frozen(v) for v in value)
+    return value
 
 
 def _node_texts(tables: dict[str, pa.Table]) -> dict[int, tuple[str, str]]:

@@ -1,9 +1,13 @@
 """LanceDB vector index: one table per embedding space (model id + dimension).
 
 Rows are keyed by (scene_id, version, layer, node_id) and carry floor/room ids for filtering
-and a `text` column (label + caption) for full-text search. The DuckDB store owns visibility:
-it writes vector rows before committing a scene version and calls `retain` on open, so rows of
-crashed writes are purged; every query is pinned to one committed (scene_id, version).
+and a `text` column (label + caption) for full-text search. Like the DuckDB tables, a row is
+valid for the versions `[version, to_version)` (`OPEN`: still current), so a new scene version
+adds rows only for the nodes whose vector row changed and closes their previous rows. The DuckDB
+store owns visibility: it writes and closes vector rows before committing a scene version (a
+close only ever names the uncommitted new version, so no committed version's rows change) and
+calls `retain` on open, so rows of crashed writes are purged and rows they closed reopened;
+every query is pinned to one committed (scene_id, version).
 
 Filters are built with `lancedb.expr` (typed column/literal nodes), never by formatting
 caller strings into SQL: ids are checked to be integers and layers to be one of `LAYERS`.
@@ -35,6 +39,7 @@ from lancedb.query import MatchQuery
 from lancedb.rerankers import RRFReranker
 
 from herodb.errors import InvalidArgument, NotFound
+from herodb.schema import OPEN
 
 LAYERS = ("building", "floor", "room", "object", "navnode", "frame")
 
@@ -52,7 +57,7 @@ MAX_K = 10_000
 _META_MODEL = b"herodb.model_id"
 _META_DIM = b"herodb.dim"
 _RESULT_COLUMNS = ["node_id", "layer", "floor_id", "room_id", "label"]
-_BTREE_COLUMNS = ("node_id", "floor_id", "room_id")
+_BTREE_COLUMNS = ("node_id", "floor_id", "room_id", "to_version")
 _BITMAP_COLUMNS = ("scene_id", "version", "layer")
 
 
@@ -68,6 +73,7 @@ def row_schema(dim: int) -> pa.Schema:
         pa.field("label", pa.string(), nullable=False),
         pa.field("text", pa.string(), nullable=False),
         pa.field("vector", pa.list_(pa.float32(), dim), nullable=False),
+        pa.field("to_version", pa.int64(), nullable=False),
     ])
 
 
@@ -115,8 +121,9 @@ def _query_vector(vector: object) -> np.ndarray:
 
 def _filter(scene_id: int, version: int, layer: str | None, floor_id: int | None,
             room_id: int | None, node_ids: Iterable[int] | None) -> Expr:
-    expr = (col("scene_id") == lit(_as_int(scene_id, "scene_id"))) & (
-        col("version") == lit(_as_int(version, "version")))
+    version = _as_int(version, "version")
+    expr = ((col("scene_id") == lit(_as_int(scene_id, "scene_id")))
+            & (col("version") <= lit(version)) & (col("to_version") > lit(version)))
     if layer is not None:
         expr = expr & (col("layer") == lit(_as_layer(layer)))
     if floor_id is not None:
@@ -154,7 +161,7 @@ class VectorIndex:
         self._tables: dict[str, lancedb.table.Table] = {}
         self._models: dict[str, tuple[int, str]] = {}  # model_id -> (dim, table name)
         self._lock = threading.Lock()
-        self._prune_lock = _SharedExclusiveLock()
+        self._prune_lock = _prune_lock(self.root)
 
     # ---- spaces -------------------------------------------------------------------------
 
@@ -238,6 +245,9 @@ class VectorIndex:
                 if field.name == "text" and "label" in rows.column_names:
                     columns.append(columns[schema.names.index("label")])  # label alone
                     continue
+                if field.name == "to_version":
+                    columns.append(pa.array(np.full(rows.num_rows, OPEN), pa.int64()))
+                    continue
                 raise InvalidArgument("missing column", field=field.name)
             columns.append(self._column(rows[field.name], field, dim))
         data = pa.table(columns, schema=schema)
@@ -280,25 +290,84 @@ class VectorIndex:
         # Stored as given (cosine ignores the norm), so exported vectors round-trip bit-exact.
         return pa.chunked_array([pa.FixedSizeListArray.from_arrays(pa.array(flat), dim)])
 
-    def delete(self, scene_id: int, version: int | None = None) -> int:
-        """Delete the rows of a scene (or one version of it) in every space and reclaim
-        their disk space; returns rows deleted."""
-        expr = col("scene_id") == lit(_as_int(scene_id, "scene_id"))
-        if version is not None:
-            expr = expr & (col("version") == lit(_as_int(version, "version")))
-        return self._delete_where(expr)
+    def close(self, model_id: str, scene_id: int, version: int, node_ids: Iterable[int] | None
+              ) -> None:
+        """End the open rows of a scene in one space (of `node_ids`, or all) at `version`."""
+        expr = ((col("scene_id") == lit(_as_int(scene_id, "scene_id")))
+                & (col("to_version") == lit(OPEN)))
+        if node_ids is not None:
+            ids = sorted({_as_int(n, "node_ids") for n in node_ids})
+            if not ids:
+                return
+            expr = expr & col("node_id").isin([lit(n) for n in ids])
+        self._space(model_id).update(where=expr.to_sql(),
+                                     values={"to_version": _as_int(version, "version")})
 
-    def retain(self, committed: set[tuple[int, int]]) -> int:
-        """Delete the rows of every (scene_id, version) not in `committed` (rows of writes
-        that never committed); returns rows deleted."""
-        by_scene: dict[int, set[int]] = defaultdict(set)
-        for scene_id, version in committed:
-            by_scene[_as_int(scene_id, "scene_id")].add(_as_int(version, "version"))
-        keep: Expr = lit(False)
-        for scene_id, versions in sorted(by_scene.items()):
-            keep = keep | ((col("scene_id") == lit(scene_id))
-                           & col("version").isin([lit(v) for v in sorted(versions)]))
-        return self._delete_where(~keep)
+    def open_rows(self, model_id: str, scene_id: int) -> pa.Table:
+        """The open rows of a scene in one space (what the next version starts from)."""
+        expr = ((col("scene_id") == lit(_as_int(scene_id, "scene_id")))
+                & (col("to_version") == lit(OPEN)))
+        with self._prune_lock.shared():
+            return self._space(model_id).search().where(expr).select(
+                row_schema(1).names).to_arrow()
+
+    def delete(self, scene_id: int) -> int:
+        """Delete every row of a scene and reclaim the disk space; returns rows deleted."""
+        return self._delete_where(col("scene_id") == lit(_as_int(scene_id, "scene_id")))
+
+    def abandon(self, scene_id: int, version: int) -> None:
+        """Undo an uncommitted write of `version`: drop its rows, reopen the rows it closed."""
+        sid, version = _as_int(scene_id, "scene_id"), _as_int(version, "version")
+        self._delete_where((col("scene_id") == lit(sid)) & (col("version") >= lit(version)))
+        self._reopen((col("scene_id") == lit(sid)) & (col("to_version") >= lit(version))
+                     & (col("to_version") < lit(OPEN)))
+
+    def _reopen(self, expr: Expr) -> None:
+        for space in self.spaces():
+            table = self._open(space["table"])
+            if table.count_rows(expr.to_sql()):
+                table.update(where=expr.to_sql(), values={"to_version": OPEN})
+
+    def retain(self, last_versions: dict[int, int]) -> int:
+        """Purge what writes that never committed left (`last_versions`: scene_id -> its
+        newest committed version): rows of unknown scenes or newer versions are deleted, rows
+        closed by a newer version reopened; returns rows deleted."""
+        stale: Expr = lit(True)
+        for sid, last in sorted(last_versions.items()):
+            stale = stale & (col("scene_id") != lit(_as_int(sid, "scene_id")))
+        for sid, last in sorted(last_versions.items()):
+            stale = stale | ((col("scene_id") == lit(sid)) & (col("version") > lit(int(last))))
+        deleted = self._delete_where(stale)
+        for sid, last in sorted(last_versions.items()):
+            self._reopen((col("scene_id") == lit(sid)) & (col("to_version") > lit(int(last)))
+                         & (col("to_version") < lit(OPEN)))
+        return deleted
+
+    def collect(self, scene_id: int, committed: Sequence[int]) -> int:
+        """Delete the rows of a scene that no version in `committed` reads; returns rows
+        deleted."""
+        sid = _as_int(scene_id, "scene_id")
+        read: Expr = lit(False)
+        for lo, hi in _runs(sorted(_as_int(v, "version") for v in committed)):
+            read = read | ((col("version") <= lit(hi)) & (col("to_version") > lit(lo)))
+        return self._delete_where((col("scene_id") == lit(sid)) & ~read)
+
+    def upgrade(self, last_versions: dict[int, int]) -> None:
+        """Schema 1 -> 2: tables without `to_version` held one full copy per version; each
+        copy becomes valid for its own version, each scene's newest copy stays open."""
+        for name in self._db.list_tables().tables:
+            table = self._open(name)
+            if _META_MODEL not in (table.schema.metadata or {}):
+                continue
+            if "to_version" not in table.schema.names:
+                table.add_columns({"to_version": f"CAST({OPEN} AS BIGINT)"})
+            # idempotent, so a crash before the store records the upgrade just repeats it
+            newest = lit(False)
+            for sid, last in sorted(last_versions.items()):
+                newest = newest | ((col("scene_id") == lit(int(sid)))
+                                   & (col("version") >= lit(int(last))))
+            table.update(where=(~newest).to_sql(), values_sql={"to_version": "version + 1"})
+        self._tables.clear()
 
     def _delete_where(self, expr: Expr) -> int:
         deleted = 0
@@ -453,6 +522,28 @@ class _SharedExclusiveLock:
             with self._cond:
                 self._writer = False
                 self._cond.notify_all()
+
+
+_PRUNE_LOCKS: dict[str, _SharedExclusiveLock] = {}
+_PRUNE_LOCKS_GUARD = threading.Lock()
+
+
+def _prune_lock(root: Path) -> _SharedExclusiveLock:
+    """One lock per vector directory in this process, so every handle on it sees the
+    others' searches before pruning files."""
+    with _PRUNE_LOCKS_GUARD:
+        return _PRUNE_LOCKS.setdefault(str(root.resolve()), _SharedExclusiveLock())
+
+
+def _runs(values: Sequence[int]) -> list[tuple[int, int]]:
+    """Sorted integers as maximal runs of consecutive values [(lo, hi), ...]."""
+    runs: list[tuple[int, int]] = []
+    for v in values:
+        if runs and v == runs[-1][1] + 1:
+            runs[-1] = (runs[-1][0], v)
+        else:
+            runs.append((v, v))
+    return runs
 
 
 def _sub_vectors(dim: int) -> int:

@@ -34,13 +34,13 @@ HOOKED_WRITER = textwrap.dedent("""
         def __getattr__(self, name): return getattr(self.cur, name)
         def execute(self, q, *a):
             r = self.cur.execute(q, *a)
-            if q.startswith("INSERT INTO store.navnodes"):
+            if q.startswith("INSERT INTO store.edges"):
                 print("MID-COMMIT", flush=True)
                 time.sleep(120)
             return r
 
-    original = st.Database._commit_tables
-    st.Database._commit_tables = lambda self, cur, *a: original(self, Proxy(cur), *a)
+    original = st.Database._write_rows
+    st.Database._write_rows = lambda self, cur, *a: original(self, Proxy(cur), *a)
     db = herodb.open(sys.argv[1])
     db.write_scene("house", small_house(20000, seed=1))
 """)
@@ -89,7 +89,8 @@ def test_sigkill_mid_commit_leaves_previous_version(tmp_path):
         assert db.sql("SELECT count(*) AS n FROM store.objects")["n"][0].as_py() == 54
         assert db.sql("SELECT max(version) AS v FROM store.navnodes")["v"][0].as_py() == 1
         # the partial version's vector rows, written before the kill, are gone
-        assert len(db.vectors.rows(SPACE, scene_id=1, version=2)) == 0
+        assert db.vectors._space(SPACE).count_rows("version >= 2") == 0
+        assert db.vectors._space(SPACE).count_rows("to_version < 2147483647") == 0
         hits = db.scene("house").search(vector=[0, 1, 0, 0], layer="room", k=5)
         assert hits["node_id"].to_pylist()[0] == 11
         assert db.write_scene("house", small_house(5)) == 2
@@ -119,5 +120,8 @@ def test_sigkill_at_random_moments_never_exposes_partial_versions(tmp_path, seed
         stored = set(db.sql("SELECT DISTINCT version FROM store.objects")["version"]
                      .to_pylist())
         assert stored == committed
-        vec = db.vectors.rows(SPACE, scene_id=info.scene_id, version=max(committed) + 1)
-        assert len(vec) == 0
+        # no vector row of the killed write is left, and none it closed stays closed
+        space = db.vectors._space(SPACE)
+        assert space.count_rows(f"version > {max(committed)}") == 0
+        assert space.count_rows(f"to_version > {max(committed)} AND "
+                                "to_version < 2147483647") == 0

@@ -70,9 +70,10 @@ def test_delete_version_and_scene_reclaim_vectors(db):
     db.write_scene("other", small_house(1))
     sid = db.scene("house").scene_id
     assert len(db.vectors.rows(SPACE, scene_id=sid, version=2)) == 12
+    assert _stored_vector_rows(db, sid) == 12        # the 6 unchanged rows are shared
     db.delete_version("house", 2)
     assert db.scene("house").version == 1            # newest remaining becomes current
-    assert len(db.vectors.rows(SPACE, scene_id=sid, version=2)) == 0
+    assert _stored_vector_rows(db, sid) == 6         # what only version 2 read is gone
     assert db.scene("house").search(vector=[1, 0, 0, 0], layer="room", k=1)["node_id"][0] \
         .as_py() == 10
     db.delete_scene("house")
@@ -82,6 +83,10 @@ def test_delete_version_and_scene_reclaim_vectors(db):
                   params=[sid])["n"][0].as_py() == 0
     with pytest.raises(NotFound):
         db.delete_scene("house")
+
+
+def _stored_vector_rows(db, sid: int) -> int:
+    return db.vectors._space(SPACE).count_rows(f"scene_id = {sid}")
 
 
 def test_deleting_last_version_deletes_scene(db):

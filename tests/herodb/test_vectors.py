@@ -33,6 +33,7 @@ def make_rows(n: int, *, scene_id: int = 1, version: int = 1, seed: int = 0, dim
         "label": labels,
         "text": [CAPTIONS[i % len(CAPTIONS)] for i in ids],
         "vector": pa.FixedSizeListArray.from_arrays(pa.array(vectors.ravel()), dim),
+        "to_version": pa.array(np.full(n, version + 1), pa.int64()),  # valid for `version`
     })
     return table, vectors
 
@@ -146,12 +147,13 @@ def test_retain_purges_uncommitted_versions(index: VectorIndex) -> None:
     index.add(MODEL, DIM, make_rows(20, version=2)[0])
     index.add(MODEL, DIM, make_rows(20, scene_id=2, version=1)[0])
     index.add("test:other", 8, make_rows(5, version=3, dim=8)[0])
-    assert index.retain({(1, 1), (2, 1)}) == 25
-    assert index.search(MODEL, np.ones(DIM), scene_id=1, version=2).num_rows == 0
+    assert index.retain({1: 1, 2: 1}) == 25
+    # the rows version 2 closed are open again: the next write starts from version 1
+    assert index._space(MODEL).count_rows("to_version = 2") == 0
     assert index.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=100).num_rows == 20
     assert index.search(MODEL, np.ones(DIM), scene_id=2, version=1, k=100).num_rows == 20
     assert {s["model_id"]: s["rows"] for s in index.spaces()} == {MODEL: 40, "test:other": 0}
-    assert index.retain(set()) == 40
+    assert index.retain({}) == 40
 
 
 def test_delete_reclaims_rows_and_disk(index: VectorIndex) -> None:
@@ -161,7 +163,7 @@ def test_delete_reclaims_rows_and_disk(index: VectorIndex) -> None:
                                             node_start=part * 2000)[0])
     index.optimize()
     before = disk_bytes(index.root)
-    assert index.delete(1, version=1) == 6000
+    assert index.collect(1, [2]) == 6000
     assert index.spaces()[0]["rows"] == 6000
     assert index.search(MODEL, np.ones(DIM), scene_id=1, version=1).num_rows == 0
     assert index.search(MODEL, np.ones(DIM), scene_id=1, version=2).num_rows == 10
