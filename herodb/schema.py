@@ -117,16 +117,16 @@ def _ddl() -> str:
 def _ranges_from_copies() -> str:
     """1 -> 2: every version was a full copy; each copy becomes valid for its own version only,
     except each scene's newest copy, which stays open for the next (delta) write."""
-    parts = ["DROP VIEW main.nodes; DROP VIEW store.nodes;"]
+    parts = ["DROP VIEW IF EXISTS main.nodes; DROP VIEW IF EXISTS store.nodes;"]
     for name in V1_TABLES:
-        parts.append(f"DROP VIEW main.{name};")
+        parts.append(f"DROP VIEW IF EXISTS main.{name};")
         parts.append(_rows_ddl(name))
         parts.append(
             f"INSERT INTO store.{name}_rows SELECT t.scene_id, t.version, CASE WHEN t.version "
             f"= s.last_version THEN {OPEN} ELSE t.version + 1 END, t.* EXCLUDE (scene_id, "
             f"version) FROM store.{name} t JOIN store.scenes s USING (scene_id);")
         parts.append(f"DROP TABLE store.{name};")
-    parts.append("DROP VIEW main.scene_versions;")
+    parts.append("DROP VIEW IF EXISTS main.scene_versions;")
     parts.append("ALTER TABLE store.scene_versions ADD COLUMN changes JSON;")
     parts.append("CREATE VIEW main.scene_versions AS SELECT * FROM store.scene_versions;")
     parts.append(_views_ddl(V1_TABLES))
