@@ -144,6 +144,26 @@ class Scene:
         from herodb.grounding import ground
         return ground(self, text, k_rooms=k_rooms, k_objects=k_objects, space=space)
 
+    # -- updates ----------------------------------------------------------------------------
+    def report_interaction(self, object_id: int, succeeded: bool,
+                           new_centroid: Sequence[float] | None = None) -> int:
+        """What a robot found when it pushed `object_id`: a failed push makes it impassable
+        (movable false, source `interaction`), a successful one marks it movable (verified by
+        interaction) and moves it to `new_centroid` if given. Commits a new version of the
+        scene on top of its current one and returns it."""
+        if not isinstance(succeeded, bool):
+            raise InvalidArgument(f"expected true or false, got {succeeded!r}", field="succeeded")
+        ops: list[dict] = []
+        if new_centroid is not None:
+            if not succeeded:
+                raise InvalidArgument("a failed push does not move the object",
+                                      field="new_centroid")
+            ops.append({"op": "move_object", "object_id": object_id,
+                        "centroid": list(new_centroid)})
+        ops.append({"op": "set_movable", "object_id": object_id, "movable": succeeded,
+                    "score": 1.0 if succeeded else 0.0, "source": "interaction"})
+        return self.db.update(self.name, ops)
+
     # -- paths ------------------------------------------------------------------------------
     @functools.cached_property
     def _nav_graph(self):

@@ -199,6 +199,29 @@ class Database:
             return self._commit(name, tables, nodes, embeddings, graph.source, meta,
                                 ops=["write_scene"])
 
+    def update(self, scene: str, ops: list[dict], expected_version: int | None = None) -> int:
+        """Apply typed ops (herodb.updates) to the current version of `scene` and commit the
+        result as one new version; returns it. A stale `expected_version` raises Aborted."""
+        from herodb.errors import Aborted
+        from herodb.updates import apply_ops
+        if expected_version is not None and (isinstance(expected_version, bool) or
+                                             not isinstance(expected_version, int)):
+            raise InvalidArgument(f"expected an integer version, got {expected_version!r}",
+                                  field="expected_version")
+        with self._write_lock:
+            base = self.scene(scene)
+            if expected_version is not None and expected_version != base.version:
+                raise Aborted(f"scene {scene!r} is at version {base.version}, not the expected "
+                              f"version {expected_version}; re-read it and retry")
+            graph, parsed, _ = apply_ops(base, ops)
+            graph.source = base.source or "client"
+            tables = validate(graph)
+            nodes = node_layers(tables)
+            embeddings = validate_embeddings(graph.embeddings, nodes)
+            meta = (_dumps(graph.params, "params"), _dumps(graph.stats, "stats"))
+            return self._commit(base.name, tables, nodes, embeddings, graph.source, meta,
+                                ops=[op.kind for op in parsed], base_version=base.version)
+
     def _commit(self, name: str, tables: dict[str, pa.Table], nodes: dict, embeddings: list,
                 source: str, meta: tuple[str, str], *, ops: list[str],
                 expected_version: int | None = None, base_version: int | None = None) -> int:

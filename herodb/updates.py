@@ -1,0 +1,432 @@
+"""Typed, batched updates of one scene version (`Database.update`, docs/store.md).
+
+Every op is checked before anything changes (errors name `ops[i].field`); then the ops are
+applied in order to the current version's graph, and what they imply is recomputed locally in
+the same commit:
+- room membership of a moved or added object (the room polygon of its floor containing its
+  centre; `contains` edges follow from it, as on every write);
+- the floor map: the object's footprint (cells whose centre lies in its bbox) is cleared from
+  the occupancy where it was and marked where it is; navigable cells within the robot radius of
+  the new footprint are cleared, freed cells become navigable again where they are free and no
+  occupied cell is within the robot radius; nav edges that saw through the new footprint
+  before and do not now are dropped;
+- the obstacle's interactive nav node: kept at its footprint's centre and joined to waypoints
+  by the ingest's own rule (`planner.traversability.join_candidate`, footprint padded by the
+  robot radius and a cell), removed when the object is fixed or gone.
+Scenes without a floor map (built from a connectivity graph) take the ops that need no raster;
+the others are refused with FailedPrecondition.
+"""
+from __future__ import annotations
+
+import math
+import operator
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy import ndimage
+from skimage.draw import disk as _disk
+from skimage.measure import points_in_poly
+
+from herodb.errors import FailedPrecondition, InvalidArgument, NotFound
+from herodb.model import Edge, NavNode, Object, SceneGraph
+from planner.costs import interaction_cost
+from planner.navgraph import NavGraph
+from planner.traversability import Candidate, join_candidate, line_of_sight
+
+if TYPE_CHECKING:
+    from herodb.scene import Scene
+
+# op -> (required fields, optional fields)
+OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "move_object": (("object_id",), ("centroid", "bbox_min", "bbox_max")),
+    "set_movable": (("object_id", "movable"), ("score", "source")),
+    "add_object": (("label", "bbox_min", "bbox_max"), ("room_id", "floor_id", "caption",
+                                                        "movable", "centroid")),
+    "remove_object": (("object_id",), ()),
+    "set_label": (("object_id",), ("label", "caption")),
+    "block_nav": (("src", "dst"), ()),
+    "unblock_nav": (("src", "dst"), ()),
+}
+SOURCES = ("interaction", "verifier", "user", "client", "prior", "clip", "vlm", "ground_truth")
+ROBOT_RADIUS = 0.2          # the ingest's defaults, used when the version's params lack them
+JOIN_RADIUS = 2.0
+
+
+@dataclass(frozen=True)
+class Op:
+    index: int
+    kind: str
+    args: dict[str, Any]
+
+
+def _err(i: int, field: str, message: str) -> InvalidArgument:
+    return InvalidArgument(message, field=f"ops[{i}].{field}")
+
+
+def parse_ops(ops: Any) -> list[Op]:
+    """Check the shape and types of every op; nothing is looked up in the scene yet."""
+    if not isinstance(ops, (list, tuple)) or not ops:
+        raise InvalidArgument("ops must be a non-empty list of op objects", field="ops")
+    out = []
+    for i, raw in enumerate(ops):
+        if not isinstance(raw, dict):
+            raise InvalidArgument(f"expected an object, got {type(raw).__name__}",
+                                  field=f"ops[{i}]")
+        kind = raw.get("op")
+        if kind not in OPS:
+            raise _err(i, "op", f"unknown op {kind!r}; one of {', '.join(OPS)}")
+        required, optional = OPS[kind]
+        extra = sorted(set(raw) - {"op", *required, *optional})
+        if extra:
+            raise _err(i, extra[0], f"{kind} takes no field {extra[0]!r}; fields: "
+                                    f"{', '.join(required + optional)}")
+        args = {}
+        for name in required + optional:
+            if name not in raw or raw[name] is None:
+                if name in required:
+                    raise _err(i, name, f"{kind} needs {name!r}")
+                continue
+            args[name] = _typed(i, name, raw[name])
+        if kind == "move_object" and ("centroid" in args) == ("bbox_min" in args):
+            raise _err(i, "centroid", "give a new centroid, or bbox_min and bbox_max")
+        if ("bbox_min" in args) != ("bbox_max" in args):
+            raise _err(i, "bbox_max" if "bbox_min" in args else "bbox_min",
+                       "bbox_min and bbox_max go together")
+        if "bbox_min" in args and not (np.asarray(args["bbox_min"]) <=
+                                       np.asarray(args["bbox_max"])).all():
+            raise _err(i, "bbox_max", "bbox_max must be >= bbox_min in every axis")
+        if kind == "set_label" and not ({"label", "caption"} & set(args)):
+            raise _err(i, "label", "set_label needs a label or a caption")
+        out.append(Op(i, kind, args))
+    return out
+
+
+def _typed(i: int, name: str, value: Any) -> Any:
+    if name in ("object_id", "room_id", "floor_id", "src", "dst"):
+        if isinstance(value, bool):
+            raise _err(i, name, f"expected an integer id, got {value!r}")
+        try:
+            return operator.index(value)
+        except TypeError:
+            raise _err(i, name, f"expected an integer id, got {value!r}") from None
+    if name == "movable":
+        if not isinstance(value, bool):
+            raise _err(i, name, f"expected true or false, got {value!r}")
+        return value
+    if name in ("centroid", "bbox_min", "bbox_max"):
+        try:
+            v = [float(x) for x in value]
+        except (TypeError, ValueError):
+            raise _err(i, name, f"expected [x, y, z], got {value!r}") from None
+        if len(v) != 3 or not all(math.isfinite(x) for x in v):
+            raise _err(i, name, f"expected 3 finite numbers, got {value!r}")
+        return v
+    if name == "score":
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                0.0 <= float(value) <= 1.0):
+            raise _err(i, name, f"expected a number in [0, 1], got {value!r}")
+        return float(value)
+    if name == "source":
+        if value not in SOURCES:
+            raise _err(i, name, f"unknown source {value!r}; one of {', '.join(SOURCES)}")
+        return value
+    if not isinstance(value, str) or len(value) > 1000:      # label, caption
+        raise _err(i, name, "expected a string of at most 1000 characters")
+    return value
+
+
+class _World:
+    """The graph of one version being edited by a batch of ops."""
+
+    def __init__(self, graph: SceneGraph, params: dict) -> None:
+        self.g = graph
+        nav = params.get("navigation", {}) if isinstance(params, dict) else {}
+        self.robot_radius = float(nav.get("robot_radius") or ROBOT_RADIUS)
+        self.join_radius = float(nav.get("join_radius") or JOIN_RADIUS)
+        self.next_id = 1 + max([0] + [x.id for layer in (graph.buildings, graph.floors,
+                                                         graph.rooms, graph.objects,
+                                                         graph.navnodes, graph.frames)
+                                      for x in layer])
+        self.changed: set[int] = set()
+        self.relabelled: set[int] = set()
+
+    # -- lookups ------------------------------------------------------------------------
+    def obj(self, op: Op) -> Object:
+        oid = op.args["object_id"]
+        for o in self.g.objects:
+            if o.id == oid:
+                return o
+        raise NotFound(f"ops[{op.index}].object_id: scene has no object {oid}")
+
+    def floor_map(self, floor_id: int):
+        return next((m for m in self.g.floor_maps if m.floor_id == floor_id), None)
+
+    def need_map(self, op: Op, floor_id: int, what: str):
+        fm = self.floor_map(floor_id)
+        if fm is None:
+            raise FailedPrecondition(
+                f"ops[{op.index}] ({op.kind}): {what} needs the floor map of floor {floor_id}, "
+                "and this scene has none (built from a connectivity graph)")
+        return fm
+
+    def interactive_node(self, oid: int) -> NavNode | None:
+        return next((n for n in self.g.navnodes if n.kind == "interactive"
+                     and n.object_id == oid), None)
+
+    def room_at(self, floor_id: int, xy: np.ndarray) -> int | None:
+        for r in self.g.rooms:
+            if r.floor_id == floor_id and points_in_poly(xy.reshape(1, 2),
+                                                         np.asarray(r.polygon, float))[0]:
+                return r.id
+        return None
+
+    # -- ops ----------------------------------------------------------------------------
+    def apply(self, op: Op) -> None:
+        getattr(self, op.kind)(op)
+
+    def move_object(self, op: Op) -> None:
+        o = self.obj(op)
+        lo, hi = np.asarray(o.bbox_min, float), np.asarray(o.bbox_max, float)
+        if "centroid" in op.args:
+            shift = np.asarray(op.args["centroid"]) - np.asarray(o.centroid, float)
+            new_lo, new_hi, centroid = lo + shift, hi + shift, np.asarray(op.args["centroid"])
+        else:
+            new_lo, new_hi = np.asarray(op.args["bbox_min"]), np.asarray(op.args["bbox_max"])
+            centroid = (new_lo + new_hi) / 2
+        node = self.interactive_node(o.id)
+        if node is not None:
+            self.need_map(op, o.floor_id, "moving an obstacle with an interactive node")
+        self._footprint_change(o.floor_id, (lo, hi), (new_lo, new_hi))
+        o.bbox_min, o.bbox_max, o.centroid = new_lo.tolist(), new_hi.tolist(), centroid.tolist()
+        o.room_id = self.room_at(o.floor_id, centroid[:2])
+        self.changed.add(o.id)
+        if node is not None:
+            self._drop_node(node)
+            self._add_interactive(op, o)
+
+    def set_movable(self, op: Op) -> None:
+        o = self.obj(op)
+        movable = op.args["movable"]
+        o.movable = movable
+        o.movability_score = op.args.get("score", 1.0 if movable else 0.0)
+        o.movability_source = op.args.get("source", "user")
+        o.interaction_cost = (o.interaction_cost or interaction_cost(o.label or "")
+                              ) if movable else None
+        self.changed.add(o.id)
+        node = self.interactive_node(o.id)
+        if not movable and node is not None:
+            self._drop_node(node)
+        elif movable and node is None:
+            self.need_map(op, o.floor_id, "making an obstacle passable")
+            self._add_interactive(op, o)
+
+    def add_object(self, op: Op) -> None:
+        a = op.args
+        lo, hi = np.asarray(a["bbox_min"]), np.asarray(a["bbox_max"])
+        centroid = np.asarray(a.get("centroid", (lo + hi) / 2), float)
+        floor_id = self._floor_of(op, lo)
+        room_id = a.get("room_id")
+        if room_id is None:
+            room_id = self.room_at(floor_id, centroid[:2])
+        elif not any(r.id == room_id and r.floor_id == floor_id for r in self.g.rooms):
+            raise NotFound(f"ops[{op.index}].room_id: no room {room_id} on floor {floor_id}")
+        o = Object(self.next_id, room_id, floor_id, centroid.tolist(), lo.tolist(), hi.tolist(),
+                   label=a["label"], caption=a.get("caption"), movable=False,
+                   movability_source="user")
+        self.next_id += 1
+        self.g.objects.append(o)
+        self.changed.add(o.id)
+        self._footprint_change(floor_id, None, (lo, hi))
+        if a.get("movable"):
+            self.set_movable(Op(op.index, "set_movable", {"object_id": o.id, "movable": True}))
+
+    def remove_object(self, op: Op) -> None:
+        o = self.obj(op)
+        node = self.interactive_node(o.id)
+        if node is not None:
+            self._drop_node(node)
+        self._footprint_change(o.floor_id, (np.asarray(o.bbox_min), np.asarray(o.bbox_max)),
+                               None)
+        self.g.objects.remove(o)
+        for e in self.g.embeddings:
+            keep = e.node_ids != o.id
+            e.node_ids, e.vectors = e.node_ids[keep], e.vectors[keep]
+        self.changed.add(o.id)
+
+    def set_label(self, op: Op) -> None:
+        o = self.obj(op)
+        o.label = op.args.get("label", o.label)
+        o.caption = op.args.get("caption", o.caption)
+        self.changed.add(o.id)
+        self.relabelled.add(o.id)
+
+    def block_nav(self, op: Op) -> None:
+        a, b = op.args["src"], op.args["dst"]
+        before = len(self.g.edges)
+        self.g.edges = [e for e in self.g.edges if not (
+            e.kind in ("nav", "stairs", "interacts") and {e.src, e.dst} == {a, b})]
+        if len(self.g.edges) == before:
+            raise NotFound(f"ops[{op.index}]: no nav edge between {a} and {b}")
+        self.changed |= {a, b}
+
+    def unblock_nav(self, op: Op) -> None:
+        a, b = op.args["src"], op.args["dst"]
+        nodes = {n.id: n for n in self.g.navnodes}
+        for name, nid in (("src", a), ("dst", b)):
+            if nid not in nodes:
+                raise NotFound(f"ops[{op.index}].{name}: no nav node {nid}")
+        if any({e.src, e.dst} == {a, b} for e in self.g.edges):
+            raise FailedPrecondition(f"ops[{op.index}]: nodes {a} and {b} are already joined")
+        na, nb = nodes[a], nodes[b]
+        kind = "interacts" if "interactive" in (na.kind, nb.kind) else (
+            "nav" if na.floor_id == nb.floor_id else "stairs")
+        length = float(np.linalg.norm([na.x - nb.x, na.y - nb.y, na.z - nb.z]))
+        self.g.edges.append(Edge(a, b, kind, length))
+        self.changed |= {a, b}
+
+    # -- derived structure --------------------------------------------------------------
+    def _floor_of(self, op: Op, lo: np.ndarray) -> int:
+        if "floor_id" in op.args:
+            if not any(f.id == op.args["floor_id"] for f in self.g.floors):
+                raise NotFound(f"ops[{op.index}].floor_id: no floor {op.args['floor_id']}")
+            return op.args["floor_id"]
+        if "room_id" in op.args:
+            room = next((r for r in self.g.rooms if r.id == op.args["room_id"]), None)
+            if room is None:
+                raise NotFound(f"ops[{op.index}].room_id: no room {op.args['room_id']}")
+            return room.floor_id
+        for f in self.g.floors:
+            if f.z_floor - 0.5 <= lo[2] < f.z_ceiling:
+                return f.id
+        raise _err(op.index, "bbox_min", f"z = {lo[2]} is on no floor of the scene; give "
+                                         "floor_id")
+
+    def _footprint_change(self, floor_id: int, old, new) -> None:
+        fm = self.floor_map(floor_id)
+        if fm is None:
+            return
+        robot = np.zeros((2 * self._r(fm) + 1,) * 2, bool)
+        robot[_disk((self._r(fm), self._r(fm)), self._r(fm) + 0.5, shape=robot.shape)] = True
+        before = fm.navigable.copy()
+        occ, nav = fm.occupancy.copy(), fm.navigable.copy()
+        if old is not None:
+            freed = self._cells(fm, *old)
+            occ[freed] = 0
+            zone = ndimage.binary_dilation(freed, robot)
+            clear = (occ == 0) & ~ndimage.binary_dilation(occ == 1, robot)
+            nav[zone] |= clear[zone]
+        if new is not None:
+            taken = self._cells(fm, *new)
+            occ[taken] = 1
+            nav[ndimage.binary_dilation(taken, robot)] = False
+        fm.occupancy, fm.navigable = occ, nav
+        self._drop_blocked_edges(fm, before)
+
+    def _r(self, fm) -> int:
+        return max(1, round(self.robot_radius / fm.resolution))
+
+    @staticmethod
+    def _cells(fm, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Cells whose centre lies in the bbox's x-y extent."""
+        h, w = fm.occupancy.shape
+        xs = fm.origin[0] + (np.arange(w) + 0.5) * fm.resolution
+        ys = fm.origin[1] + (np.arange(h) + 0.5) * fm.resolution
+        cols = (xs >= lo[0]) & (xs <= hi[0])
+        rows = (ys >= lo[1]) & (ys <= hi[1])
+        return rows[:, None] & cols[None, :]
+
+    def _drop_blocked_edges(self, fm, before: np.ndarray) -> None:
+        """Nav edges that saw through before the change and are blocked now."""
+        if (before == fm.navigable).all():
+            return
+        nodes = {n.id: n for n in self.g.navnodes if n.floor_id == fm.floor_id}
+        keep = []
+        for e in self.g.edges:
+            if e.kind == "nav" and e.src in nodes and e.dst in nodes:
+                a = np.array([nodes[e.src].x, nodes[e.src].y])
+                b = np.array([nodes[e.dst].x, nodes[e.dst].y])
+                args = (fm.resolution, fm.origin)
+                if line_of_sight(a, b, before, *args) and not line_of_sight(
+                        a, b, fm.navigable, *args):
+                    self.changed |= {e.src, e.dst}
+                    continue
+            keep.append(e)
+        self.g.edges = keep
+
+    def _drop_node(self, node: NavNode) -> None:
+        self.g.navnodes.remove(node)
+        self.g.edges = [e for e in self.g.edges if node.id not in (e.src, e.dst)]
+        for e in self.g.embeddings:
+            keep = e.node_ids != node.id
+            e.node_ids, e.vectors = e.node_ids[keep], e.vectors[keep]
+        self.changed.add(node.id)
+
+    def _add_interactive(self, op: Op, o: Object) -> None:
+        """The obstacle's interactive node, joined by the ingest's rule (none if it joins no
+        waypoint, as the ingest keeps no such candidate)."""
+        fm = self.floor_map(o.floor_id)
+        floor = next(f for f in self.g.floors if f.id == o.floor_id)
+        lo, hi = np.asarray(o.bbox_min, float), np.asarray(o.bbox_max, float)
+        pad = self.robot_radius + fm.resolution
+        cand = Candidate(object_id=o.id, position=np.array([(lo[0] + hi[0]) / 2,
+                                                            (lo[1] + hi[1]) / 2, floor.z_floor]),
+                         half_extents=(hi[:2] - lo[:2]) / 2 + pad, label=o.label or "",
+                         floor=o.floor_id, interaction_cost=o.interaction_cost)
+        free = [n for n in self.g.navnodes if n.floor_id == o.floor_id and n.kind == "free"]
+        if not free:
+            return
+        graph = NavGraph.from_arrays([n.id for n in free], [[n.x, n.y, n.z] for n in free],
+                                     [n.floor_id for n in free], np.zeros((0, 2), np.int64),
+                                     kind=["free"] * len(free))
+        joins = join_candidate(graph, cand, fm.navigable, fm.resolution, fm.origin,
+                               self.join_radius).tolist()
+        if not joins:
+            return
+        node = NavNode(self.next_id, o.floor_id, float(cand.position[0]),
+                       float(cand.position[1]), float(cand.position[2]), kind="interactive",
+                       room_id=self.room_at(o.floor_id, cand.position[:2]), object_id=o.id)
+        self.next_id += 1
+        self.g.navnodes.append(node)
+        by_id = {n.id: n for n in free}
+        for w in joins:
+            n = by_id[w]
+            length = float(np.linalg.norm([n.x - node.x, n.y - node.y, n.z - node.z]))
+            self.g.edges.append(Edge(node.id, w, "interacts", length, via_object=o.id))
+        self.changed.add(node.id)
+
+
+def apply_ops(scene: "Scene", ops: Any) -> tuple[SceneGraph, list[Op], set[int]]:
+    """The graph of `scene` with `ops` applied, the parsed ops and the node ids they touched.
+    Raises before returning on the first bad op; nothing is written here."""
+    parsed = parse_ops(ops)
+    world = _World(scene.graph(), scene.params)
+    for op in parsed:
+        world.apply(op)
+    _reembed(scene, world)
+    return world.g, parsed, world.changed
+
+
+def _reembed(scene: "Scene", world: _World) -> None:
+    """New texts of relabelled or added objects in every space HeroDB can embed text into;
+    client-supplied (`precomputed:`) spaces keep the vectors they have."""
+    from herodb.embed import load_embedder
+    objects = {o.id: o for o in world.g.objects}
+    for es in world.g.embeddings:
+        if es.model_id.startswith("precomputed:"):
+            continue
+        have = set(es.node_ids.tolist())
+        todo = sorted(i for i in world.relabelled | (world.changed & set(objects))
+                      if i in objects and (i in world.relabelled or i not in have))
+        if not todo:
+            continue
+        texts = [" ".join(x for x in (objects[i].label, objects[i].caption) if x) for i in todo]
+        vecs = np.asarray(load_embedder(es.model_id).embed_text(texts), np.float32)
+        for i, v in zip(todo, vecs):
+            where = np.flatnonzero(es.node_ids == i)
+            if where.size:
+                es.vectors[where[0]] = v
+            else:
+                es.node_ids = np.append(es.node_ids, i)
+                es.vectors = np.vstack([es.vectors, v[None, :]])
+
