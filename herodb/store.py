@@ -172,9 +172,22 @@ class Database:
         return sqlguard.run_read_only(self.cursor(), text, max_rows=max_rows, timeout=timeout,
                                       params=params)
 
-    def query(self, text: str, params: dict[str, Any] | None = None, **options) -> pa.Table:
-        """Run an HQL query (docs/hql.md)."""
+    def query(self, text: str, params: dict[str, Any] | None = None, write: bool = False,
+              **options) -> pa.Table | int:
+        """Run an HQL query (docs/hql.md). A write (SET, DELETE, CREATE) runs only with
+        `write=True`; it commits one new version and returns it."""
+        from herodb.errors import PermissionDenied
         from herodb.query import execute
+        from herodb.query.writes import compile_write, is_write
+        if isinstance(text, str) and is_write(text):
+            if not write:
+                raise PermissionDenied("this HQL query writes (SET, DELETE or CREATE); "
+                                       "run it with write=True")
+            scene, ops = compile_write(text, params or {})
+            return self.update(self.scene(scene).name, ops)
+        if write:
+            raise InvalidArgument("write=True needs a write clause (SET, DELETE or CREATE)",
+                                  field="write")
         return execute(self, text, params or {}, **options)
 
     def ingest(self, source, scene: str, format: str | None = None, config=None,

@@ -188,3 +188,31 @@ def test_connectivity_graph_scene_takes_what_needs_no_floor_map(tmp_path):
         with pytest.raises(FailedPrecondition, match=r"ops\[0\].*floor map"):
             db.update("graph", [{"op": "set_movable", "object_id": 22, "movable": True}])
         assert db.scenes()[0].versions == (1, 2)
+
+
+def test_hql_writes_compile_to_the_same_ops(db):
+    with pytest.raises(herodb.errors.PermissionDenied, match="write=True"):
+        db.query("MATCH (o:Object {id: 23}) SET o.movable = false")
+    assert db.scenes()[0].versions == (1,)
+    assert db.query("MATCH (o:Object {id: 23}) SET o.movable = false", write=True) == 2
+    carton = _rows(db.scene("house"), "objects", "object_id")[23]
+    assert (carton["movable"], carton["movability_source"]) == (False, "user")
+    v = db.query("USE SCENE 'house' MATCH (o:Object {id: $id}) SET o.label = 'desk', "
+                 "o.centroid = [6.0, 0.8, 0.4]", {"id": 21}, write=True)
+    desk = _rows(db.scene("house", v), "objects", "object_id")[21]
+    assert (desk["label"], desk["room_id"], desk["centroid"]) == ("desk", 11, [6.0, 0.8, 0.4])
+    assert db.query("MATCH (o:Object {id: 20}) DELETE o", write=True) == 4
+    assert 20 not in _rows(db.scene("house"), "objects", "object_id")
+    v = db.query("CREATE (o:Object {label: 'chair', bbox_min: [5.8, 1.3, 0.0], "
+                 "bbox_max: [6.2, 1.7, 0.9]})", write=True)
+    assert [o["room_id"] for o in db.scene("house", v).table("objects").to_pylist()
+            if o["label"] == "chair"] == [11]
+    # a read that merely mentions a keyword in a string is a read
+    got = db.query("MATCH (o:Object) WHERE o.label = 'SET' RETURN count(*) AS n")
+    assert got["n"].to_pylist() == [0]
+    with pytest.raises(InvalidArgument, match="write clause"):
+        db.query("MATCH (o:Object) RETURN count(*)", write=True)
+    with pytest.raises(herodb.errors.QueryError, match="settable"):
+        db.query("MATCH (o:Object {id: 21}) SET o.n_points = 3", write=True)
+    with pytest.raises(InvalidArgument, match=r"ops\[0\]\.movable"):
+        db.query("MATCH (o:Object {id: 21}) SET o.movable = 'yes'", write=True)
