@@ -146,7 +146,8 @@ class Scene:
 
     # -- updates ----------------------------------------------------------------------------
     def report_interaction(self, object_id: int, succeeded: bool,
-                           new_centroid: Sequence[float] | None = None) -> int:
+                           new_centroid: Sequence[float] | None = None, *,
+                           expected_version: int | None = None) -> int:
         """What a robot found when it pushed `object_id`: a failed push makes it impassable
         (movable false, source `interaction`), a successful one marks it movable (verified by
         interaction) and moves it to `new_centroid` if given. Commits a new version of the
@@ -162,7 +163,7 @@ class Scene:
                         "centroid": list(new_centroid)})
         ops.append({"op": "set_movable", "object_id": object_id, "movable": succeeded,
                     "score": 1.0 if succeeded else 0.0, "source": "interaction"})
-        return self.db.update(self.name, ops)
+        return self.db.update(self.name, ops, expected_version=expected_version)
 
     # -- paths ------------------------------------------------------------------------------
     @functools.cached_property

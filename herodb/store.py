@@ -166,6 +166,38 @@ class Database:
                      params=json.loads(params or "{}"), stats=json.loads(stats or "{}"),
                      embeddings=json.loads(embeddings or "[]"))
 
+    def changes(self, name: str, after_version: int = 0, limit: int = 1000) -> list[dict]:
+        """The committed versions of scene `name` newer than `after_version`, oldest first:
+        {version, ops, nodes (changed node ids), created_at} (the change feed)."""
+        cur = self.cursor()
+        sid = self._scene_id(cur, name)
+        rows = cur.execute(
+            "SELECT version, changes, created_at FROM store.scene_versions WHERE scene_id = ? "
+            "AND version > ? AND status = 'committed' ORDER BY version LIMIT ?",
+            [sid, int(after_version), int(limit)]).fetchall()
+        out = []
+        for version, changes, created in rows:
+            c = json.loads(changes) if changes else {"ops": ["write_scene"], "nodes": []}
+            out.append({"version": int(version), "ops": c["ops"], "nodes": c["nodes"],
+                        "created_at": created})
+        return out
+
+    def watch(self, name: str, from_version: int | None = None, *, poll: float = 0.1,
+              stop: threading.Event | None = None, active=None):
+        """Yield each new committed version of `name` (as `changes` gives it), exactly once
+        and in order: those after `from_version` (default: the current one), then each one
+        as it commits, until `stop` is set or `active()` turns false."""
+        after = self._info(self.cursor(), name).current_version if from_version is None \
+            else int(from_version)
+        stop = stop or threading.Event()
+        while not stop.is_set() and (active is None or active()):
+            batch = self.changes(name, after)
+            for change in batch:
+                yield change
+                after = change["version"]
+            if not batch:
+                stop.wait(poll)
+
     def sql(self, text: str, *, max_rows: int = sqlguard.DEFAULT_MAX_ROWS,
             timeout: float = sqlguard.DEFAULT_TIMEOUT, params: list | None = None) -> pa.Table:
         """Run one read-only statement; see `herodb.sql`."""
@@ -234,6 +266,12 @@ class Database:
             meta = (_dumps(graph.params, "params"), _dumps(graph.stats, "stats"))
             return self._commit(base.name, tables, nodes, embeddings, graph.source, meta,
                                 ops=[op.kind for op in parsed], base_version=base.version)
+
+    def report_interaction(self, scene: str, object_id: int, succeeded: bool,
+                           new_centroid=None, expected_version: int | None = None) -> int:
+        """`Scene.report_interaction` on the current version of `scene`."""
+        return self.scene(scene).report_interaction(object_id, succeeded, new_centroid,
+                                                    expected_version=expected_version)
 
     def _commit(self, name: str, tables: dict[str, pa.Table], nodes: dict, embeddings: list,
                 source: str, meta: tuple[str, str], *, ops: list[str],

@@ -22,6 +22,7 @@ _SERVICE = "/herodb.v1.HeroDB/"
 # The role each method needs; anything of herodb.v1 not listed needs `read`.
 REQUIRED_ROLE = {
     "StartIngest": "write", "IngestFrames": "write", "CancelJob": "write",
+    "UpdateScene": "write", "ReportInteraction": "write",
     "DeleteScene": "admin",
 }
 # Open to anyone: load balancers probe health without credentials, and reflection only

@@ -97,6 +97,7 @@ class Server:
         if self._stopped.is_set():
             return
         self._stopped.set()
+        self.servicer.stopping.set()          # change feeds end their streams
         self.health.enter_graceful_shutdown()
         done = self._grpc.stop(grace)
         self.jobs.shutdown(grace)

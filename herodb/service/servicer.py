@@ -103,6 +103,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         self.max_rows = max_rows
         self._scenes: OrderedDict[tuple[str, int], Any] = OrderedDict()
         self._lock = threading.Lock()
+        self.stopping = threading.Event()      # set on shutdown: change feeds end cleanly
 
     # -- helpers ----------------------------------------------------------------------------
     def scene(self, ref: pb.SceneRef):
@@ -367,6 +368,39 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def CancelJob(self, request, context):
         return convert.job(self.jobs.cancel(request.job_id))
+
+
+    # -- updates ----------------------------------------------------------------------------
+    @rpc
+    def UpdateScene(self, request, context):
+        scene = _scene_name(request.scene, "scene")
+        ops = [_whole(json_format.MessageToDict(op)) for op in request.ops]
+        expected = request.expected_version if request.HasField("expected_version") else None
+        return self._committed(scene, self.db.update(scene, ops, expected_version=expected))
+
+    @rpc
+    def ReportInteraction(self, request, context):
+        scene = _scene_name(request.scene, "scene")
+        expected = request.expected_version if request.HasField("expected_version") else None
+        version = self.db.scene(scene).report_interaction(
+            int(request.object_id), bool(request.succeeded), list(request.new_centroid) or None,
+            expected_version=expected)
+        return self._committed(scene, version)
+
+    def _committed(self, scene: str, version: int) -> pb.UpdateSceneResponse:
+        [change] = self.db.changes(scene, version - 1, limit=1)
+        return pb.UpdateSceneResponse(version=version, changed_node_ids=change["nodes"],
+                                      ops=change["ops"])
+
+    @rpc_stream
+    def WatchScene(self, request, context):
+        scene = _scene_name(request.scene, "scene")
+        start = request.from_version or None
+        for change in self.db.watch(scene, start, stop=self.stopping,
+                                    active=context.is_active):
+            yield pb.SceneChange(version=change["version"], changed_node_ids=change["nodes"],
+                                 ops=change["ops"], created_at=convert.timestamp(
+                                     change["created_at"]))
 
 
 def _scene_name(name: str, field: str) -> str:

@@ -317,6 +317,42 @@ class Client:
         return convert.job(self._call("CancelJob", pb.CancelJobRequest(job_id=job_id),
                                       timeout))
 
+    # -- updates --------------------------------------------------------------------------
+    def update_scene(self, scene: str, ops: Sequence[dict], *,
+                     expected_version: int | None = None,
+                     timeout: float | None = None) -> t.SceneChange:
+        """Apply typed ops as one new version (needs a write token); a stale
+        `expected_version` raises HeroDBClientError with code ABORTED."""
+        request = pb.UpdateSceneRequest(
+            scene=scene, ops=[json_format.ParseDict(op, struct_pb2.Struct()) for op in ops],
+            expected_version=expected_version)
+        return _change(self._call("UpdateScene", request, timeout))
+
+    def report_interaction(self, scene: str, object_id: int, succeeded: bool,
+                           new_centroid: Sequence[float] | None = None, *,
+                           expected_version: int | None = None,
+                           timeout: float | None = None) -> t.SceneChange:
+        request = pb.ReportInteractionRequest(
+            scene=scene, object_id=int(object_id), succeeded=bool(succeeded),
+            new_centroid=[float(x) for x in new_centroid or ()],
+            expected_version=expected_version)
+        return _change(self._call("ReportInteraction", request, timeout))
+
+    def watch_scene(self, scene: str, from_version: int = 0, *,
+                    timeout: float | None = 3600.0) -> Iterator[t.SceneChange]:
+        """Every committed version after `from_version` (0: from now on), in order, as
+        they commit; resume after a disconnect with the last version seen."""
+        request = pb.WatchSceneRequest(scene=scene, from_version=int(from_version))
+        for msg in self._stream("WatchScene", request, timeout):
+            yield _change(msg)
+
+
+def _change(msg) -> t.SceneChange:
+    has_time = "created_at" in msg.DESCRIPTOR.fields_by_name and msg.HasField("created_at")
+    created = msg.created_at.ToDatetime() if has_time else None
+    return t.SceneChange(int(msg.version), [int(n) for n in msg.changed_node_ids],
+                         list(msg.ops), created)
+
 
 def _layer(name: str | None) -> int:
     if name not in _LAYERS:

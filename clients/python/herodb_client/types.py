@@ -161,3 +161,12 @@ class Job:
 class JobEvent:
     job: Job
     progress: StageProgress | None
+
+
+@dataclass
+class SceneChange:
+    """One committed version of a scene (UpdateScene's answer, WatchScene's messages)."""
+    version: int
+    changed_node_ids: list[int]
+    ops: list[str]
+    created_at: datetime | None = None

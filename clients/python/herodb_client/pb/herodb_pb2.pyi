@@ -634,3 +634,57 @@ class CancelJobRequest(_message.Message):
     JOB_ID_FIELD_NUMBER: _ClassVar[int]
     job_id: str
     def __init__(self, job_id: _Optional[str] = ...) -> None: ...
+
+class UpdateSceneRequest(_message.Message):
+    __slots__ = ("scene", "ops", "expected_version")
+    SCENE_FIELD_NUMBER: _ClassVar[int]
+    OPS_FIELD_NUMBER: _ClassVar[int]
+    EXPECTED_VERSION_FIELD_NUMBER: _ClassVar[int]
+    scene: str
+    ops: _containers.RepeatedCompositeFieldContainer[_struct_pb2.Struct]
+    expected_version: int
+    def __init__(self, scene: _Optional[str] = ..., ops: _Optional[_Iterable[_Union[_struct_pb2.Struct, _Mapping]]] = ..., expected_version: _Optional[int] = ...) -> None: ...
+
+class UpdateSceneResponse(_message.Message):
+    __slots__ = ("version", "changed_node_ids", "ops")
+    VERSION_FIELD_NUMBER: _ClassVar[int]
+    CHANGED_NODE_IDS_FIELD_NUMBER: _ClassVar[int]
+    OPS_FIELD_NUMBER: _ClassVar[int]
+    version: int
+    changed_node_ids: _containers.RepeatedScalarFieldContainer[int]
+    ops: _containers.RepeatedScalarFieldContainer[str]
+    def __init__(self, version: _Optional[int] = ..., changed_node_ids: _Optional[_Iterable[int]] = ..., ops: _Optional[_Iterable[str]] = ...) -> None: ...
+
+class ReportInteractionRequest(_message.Message):
+    __slots__ = ("scene", "object_id", "succeeded", "new_centroid", "expected_version")
+    SCENE_FIELD_NUMBER: _ClassVar[int]
+    OBJECT_ID_FIELD_NUMBER: _ClassVar[int]
+    SUCCEEDED_FIELD_NUMBER: _ClassVar[int]
+    NEW_CENTROID_FIELD_NUMBER: _ClassVar[int]
+    EXPECTED_VERSION_FIELD_NUMBER: _ClassVar[int]
+    scene: str
+    object_id: int
+    succeeded: bool
+    new_centroid: _containers.RepeatedScalarFieldContainer[float]
+    expected_version: int
+    def __init__(self, scene: _Optional[str] = ..., object_id: _Optional[int] = ..., succeeded: _Optional[bool] = ..., new_centroid: _Optional[_Iterable[float]] = ..., expected_version: _Optional[int] = ...) -> None: ...
+
+class WatchSceneRequest(_message.Message):
+    __slots__ = ("scene", "from_version")
+    SCENE_FIELD_NUMBER: _ClassVar[int]
+    FROM_VERSION_FIELD_NUMBER: _ClassVar[int]
+    scene: str
+    from_version: int
+    def __init__(self, scene: _Optional[str] = ..., from_version: _Optional[int] = ...) -> None: ...
+
+class SceneChange(_message.Message):
+    __slots__ = ("version", "changed_node_ids", "ops", "created_at")
+    VERSION_FIELD_NUMBER: _ClassVar[int]
+    CHANGED_NODE_IDS_FIELD_NUMBER: _ClassVar[int]
+    OPS_FIELD_NUMBER: _ClassVar[int]
+    CREATED_AT_FIELD_NUMBER: _ClassVar[int]
+    version: int
+    changed_node_ids: _containers.RepeatedScalarFieldContainer[int]
+    ops: _containers.RepeatedScalarFieldContainer[str]
+    created_at: _timestamp_pb2.Timestamp
+    def __init__(self, version: _Optional[int] = ..., changed_node_ids: _Optional[_Iterable[int]] = ..., ops: _Optional[_Iterable[str]] = ..., created_at: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ...) -> None: ...

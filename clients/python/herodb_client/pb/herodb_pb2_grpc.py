@@ -116,6 +116,21 @@ class HeroDBStub:
                 request_serializer=herodb_dot_v1_dot_herodb__pb2.CancelJobRequest.SerializeToString,
                 response_deserializer=herodb_dot_v1_dot_herodb__pb2.Job.FromString,
                 _registered_method=True)
+        self.UpdateScene = channel.unary_unary(
+                '/herodb.v1.HeroDB/UpdateScene',
+                request_serializer=herodb_dot_v1_dot_herodb__pb2.UpdateSceneRequest.SerializeToString,
+                response_deserializer=herodb_dot_v1_dot_herodb__pb2.UpdateSceneResponse.FromString,
+                _registered_method=True)
+        self.ReportInteraction = channel.unary_unary(
+                '/herodb.v1.HeroDB/ReportInteraction',
+                request_serializer=herodb_dot_v1_dot_herodb__pb2.ReportInteractionRequest.SerializeToString,
+                response_deserializer=herodb_dot_v1_dot_herodb__pb2.UpdateSceneResponse.FromString,
+                _registered_method=True)
+        self.WatchScene = channel.unary_stream(
+                '/herodb.v1.HeroDB/WatchScene',
+                request_serializer=herodb_dot_v1_dot_herodb__pb2.WatchSceneRequest.SerializeToString,
+                response_deserializer=herodb_dot_v1_dot_herodb__pb2.SceneChange.FromString,
+                _registered_method=True)
 
 
 class HeroDBServicer:
@@ -234,6 +249,29 @@ class HeroDBServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def UpdateScene(self, request, context):
+        """Apply typed ops to the current version of a scene and commit one new version (needs a
+        write token); a stale expected_version is ABORTED and nothing is written.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def ReportInteraction(self, request, context):
+        """What a robot found when it pushed an obstacle (needs a write token).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def WatchScene(self, request, context):
+        """One message per committed version after from_version, in order, then each new one as it
+        commits; ends when the client cancels or the server shuts down.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_HeroDBServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -316,6 +354,21 @@ def add_HeroDBServicer_to_server(servicer, server):
                     servicer.CancelJob,
                     request_deserializer=herodb_dot_v1_dot_herodb__pb2.CancelJobRequest.FromString,
                     response_serializer=herodb_dot_v1_dot_herodb__pb2.Job.SerializeToString,
+            ),
+            'UpdateScene': grpc.unary_unary_rpc_method_handler(
+                    servicer.UpdateScene,
+                    request_deserializer=herodb_dot_v1_dot_herodb__pb2.UpdateSceneRequest.FromString,
+                    response_serializer=herodb_dot_v1_dot_herodb__pb2.UpdateSceneResponse.SerializeToString,
+            ),
+            'ReportInteraction': grpc.unary_unary_rpc_method_handler(
+                    servicer.ReportInteraction,
+                    request_deserializer=herodb_dot_v1_dot_herodb__pb2.ReportInteractionRequest.FromString,
+                    response_serializer=herodb_dot_v1_dot_herodb__pb2.UpdateSceneResponse.SerializeToString,
+            ),
+            'WatchScene': grpc.unary_stream_rpc_method_handler(
+                    servicer.WatchScene,
+                    request_deserializer=herodb_dot_v1_dot_herodb__pb2.WatchSceneRequest.FromString,
+                    response_serializer=herodb_dot_v1_dot_herodb__pb2.SceneChange.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -751,6 +804,87 @@ class HeroDB:
             '/herodb.v1.HeroDB/CancelJob',
             herodb_dot_v1_dot_herodb__pb2.CancelJobRequest.SerializeToString,
             herodb_dot_v1_dot_herodb__pb2.Job.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def UpdateScene(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/herodb.v1.HeroDB/UpdateScene',
+            herodb_dot_v1_dot_herodb__pb2.UpdateSceneRequest.SerializeToString,
+            herodb_dot_v1_dot_herodb__pb2.UpdateSceneResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def ReportInteraction(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/herodb.v1.HeroDB/ReportInteraction',
+            herodb_dot_v1_dot_herodb__pb2.ReportInteractionRequest.SerializeToString,
+            herodb_dot_v1_dot_herodb__pb2.UpdateSceneResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def WatchScene(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_stream(
+            request,
+            target,
+            '/herodb.v1.HeroDB/WatchScene',
+            herodb_dot_v1_dot_herodb__pb2.WatchSceneRequest.SerializeToString,
+            herodb_dot_v1_dot_herodb__pb2.SceneChange.FromString,
             options,
             channel_credentials,
             insecure,
