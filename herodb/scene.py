@@ -35,13 +35,15 @@ class Scene:
             raise InvalidArgument(f"unknown table {name!r}; tables: {', '.join(TABLES)}",
                                   field="table")
         return self.db.cursor().sql(
-            f"SELECT * EXCLUDE (scene_id, version) FROM store.{name} WHERE scene_id = ? AND "
-            "version = ?", params=[self.scene_id, self.version]).to_arrow_table()
+            f"SELECT * EXCLUDE (scene_id, from_version, to_version) FROM store.{name}_rows "
+            "WHERE scene_id = ? AND from_version <= ? AND to_version > ?",
+            params=[self.scene_id, self.version, self.version]).to_arrow_table()
 
     def counts(self) -> dict[str, int]:
         cur = self.db.cursor()
-        return {t: cur.execute(f"SELECT count(*) FROM store.{t} WHERE scene_id = ? AND "
-                               "version = ?", [self.scene_id, self.version]).fetchall()[0][0]
+        return {t: cur.execute(f"SELECT count(*) FROM store.{t}_rows WHERE scene_id = ? AND "
+                               "from_version <= ? AND to_version > ?",
+                               [self.scene_id, self.version, self.version]).fetchall()[0][0]
                 for t in TABLES}
 
     def graph(self) -> SceneGraph:
@@ -59,8 +61,9 @@ class Scene:
 
     def floor_map(self, floor_id: int) -> FloorMap:
         rows = self.db.cursor().sql(
-            "SELECT * FROM store.floor_maps WHERE scene_id = ? AND version = ? AND floor_id = ?",
-            params=[self.scene_id, self.version, int(floor_id)]).to_arrow_table().to_pylist()
+            "SELECT * FROM store.floor_maps_rows WHERE scene_id = ? AND from_version <= ? AND "
+            "to_version > ? AND floor_id = ?",
+            params=[self.scene_id, self.version, self.version, int(floor_id)]).to_arrow_table().to_pylist()
         if not rows:
             raise NotFound(f"scene {self.name!r} v{self.version} has no floor map for floor "
                            f"{floor_id}")
@@ -140,6 +143,27 @@ class Scene:
                space: str | None = None):
         from herodb.grounding import ground
         return ground(self, text, k_rooms=k_rooms, k_objects=k_objects, space=space)
+
+    # -- updates ----------------------------------------------------------------------------
+    def report_interaction(self, object_id: int, succeeded: bool,
+                           new_centroid: Sequence[float] | None = None, *,
+                           expected_version: int | None = None) -> int:
+        """What a robot found when it pushed `object_id`: a failed push makes it impassable
+        (movable false, source `interaction`), a successful one marks it movable (verified by
+        interaction) and moves it to `new_centroid` if given. Commits a new version of the
+        scene on top of its current one and returns it."""
+        if not isinstance(succeeded, bool):
+            raise InvalidArgument(f"expected true or false, got {succeeded!r}", field="succeeded")
+        ops: list[dict] = []
+        if new_centroid is not None:
+            if not succeeded:
+                raise InvalidArgument("a failed push does not move the object",
+                                      field="new_centroid")
+            ops.append({"op": "move_object", "object_id": object_id,
+                        "centroid": list(new_centroid)})
+        ops.append({"op": "set_movable", "object_id": object_id, "movable": succeeded,
+                    "score": 1.0 if succeeded else 0.0, "source": "interaction"})
+        return self.db.update(self.name, ops, expected_version=expected_version)
 
     # -- paths ------------------------------------------------------------------------------
     @functools.cached_property
