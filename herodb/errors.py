@@ -44,6 +44,13 @@ class FailedPrecondition(HeroDBError):
     grpc_status = "FAILED_PRECONDITION"
 
 
+class Aborted(HeroDBError):
+    """A write lost a race: the scene moved past the version it expected (retry on the new
+    one); nothing was written."""
+
+    grpc_status = "ABORTED"
+
+
 class ResourceExhausted(HeroDBError):
     """A result or request exceeds a configured limit (rows, bytes)."""
 
@@ -80,3 +87,12 @@ class QueryError(InvalidArgument):
                 text += "\n" + snippet
         super().__init__(text)
         self.line, self.column, self.snippet = line, column, snippet
+
+
+class DatabaseLocked(FailedPrecondition):
+    """Another process holds the database directory; `holder` has what is known of it
+    (`pid`, and `address` when it is a HeroDB server)."""
+
+    def __init__(self, message: str, *, holder: dict | None = None) -> None:
+        super().__init__(message)
+        self.holder = holder or {}
