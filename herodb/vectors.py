@@ -23,7 +23,6 @@ import operator
 import re
 import threading
 import warnings
-from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from contextlib import contextmanager
 from datetime import timedelta
@@ -333,7 +332,7 @@ class VectorIndex:
         newest committed version): rows of unknown scenes or newer versions are deleted, rows
         closed by a newer version reopened; returns rows deleted."""
         stale: Expr = lit(True)
-        for sid, last in sorted(last_versions.items()):
+        for sid in sorted(last_versions):
             stale = stale & (col("scene_id") != lit(_as_int(sid, "scene_id")))
         for sid, last in sorted(last_versions.items()):
             stale = stale | ((col("scene_id") == lit(sid)) & (col("version") > lit(int(last))))

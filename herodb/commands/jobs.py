@@ -1,7 +1,7 @@
 """herodb jobs: list ingest jobs (a server's with --server, or those recorded in a database)."""
 from __future__ import annotations
 
-from herodb.commands._common import add_backend_arguments, emit, open_backend
+from herodb.commands._common import _where, add_backend_arguments, emit, open_connection
 
 NAME = "jobs"
 HELP = "list ingest jobs, newest first (remote with --server, recorded ones with --db)"
@@ -19,15 +19,12 @@ def run(args) -> int:
     from herodb.errors import InvalidArgument
     if not 1 <= args.limit <= 1000:
         raise InvalidArgument("--limit must be between 1 and 1000", field="limit")
-    if args.server is not None:
-        backend = open_backend(args)
-        try:
+    if _where(args)[1] is not None:
+        with open_connection(args) as conn:
             jobs = [_row(j.job_id, j.kind.replace("ingest_", ""), j.scene, j.state, j.version,
                          j.error, j.frames, j.created_at, j.finished_at)
-                    for j in backend._do("list_jobs", state=args.state, scene=args.scene,
-                                         limit=args.limit)]
-        finally:
-            backend.close()
+                    for j in conn._do("list_jobs", state=args.state, scene=args.scene,
+                                      limit=args.limit)]
     else:
         jobs = _recorded(args)
     emit(jobs, args)
@@ -40,12 +37,16 @@ def _recorded(args) -> list[dict]:
     from datetime import datetime, timezone
 
     import herodb
+    from herodb.commands._common import database_path
+    from herodb.dbdir import require_database
     from herodb.service.jobs import JobStore
 
     def when(t: float | None):
         return datetime.fromtimestamp(t, timezone.utc) if t is not None else None
 
-    with herodb.open(args.db) as db:
+    path = database_path(args)
+    require_database(path)
+    with herodb.open(path) as db:
         return [_row(s.job_id, s.kind, s.scene, s.state, s.version, s.error, s.frames,
                      when(s.created_at), when(s.finished_at))
                 for s in JobStore(db).list(args.state, args.scene, args.limit)]

@@ -362,7 +362,7 @@ class Client:
             yield _change(msg)
 
 
-def _change(msg) -> t.SceneChange:
+def _change(msg: pb.UpdateSceneResponse | pb.SceneChange) -> t.SceneChange:
     has_time = "created_at" in msg.DESCRIPTOR.fields_by_name and msg.HasField("created_at")
     created = msg.created_at.ToDatetime() if has_time else None
     return t.SceneChange(int(msg.version), [int(n) for n in msg.changed_node_ids],
