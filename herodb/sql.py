@@ -5,8 +5,8 @@ opened, locked); DuckDB's own parser must classify the text as one SELECT (or EX
 never EXPLAIN ANALYZE); the parsed statement may call no function that reads files or runs
 other SQL (DuckDB always lets `read_blob` read its own database file) nor the scalar
 generators that build one unbounded value; and it runs inside a READ ONLY transaction that is
-rolled back. A row limit, a time limit (DuckDB's `max_execution_time` on the cursor, with an
-`interrupt()` from a timer as a second stop) and a memory cap on query intermediates
+rolled back. A row limit, a time limit (DuckDB's `max_execution_time` on the cursor: the
+engine interrupts itself, no timer thread per query) and a memory cap on query intermediates
 (`operator_memory_limit` on the cursor: sorts and hash tables beyond it spill) bound the
 work."""
 from __future__ import annotations
@@ -132,11 +132,9 @@ def run_read_only(cur: duckdb.DuckDBPyConnection, text: str, *, max_rows: int, t
     HeroDB itself, e.g. from HQL) skip the function check, never the other walls; `hidden`
     names tables the statement may not read."""
     statement = text if trusted else check_read_only(text, hidden)
-    timer = threading.Timer(timeout + 0.05, cur.interrupt)
-    cur.execute(f"SET max_execution_time = {max(1, int(timeout * 1000))}")
-    cur.execute(f"SET operator_memory_limit = '{_memory(memory)}'")
-    cur.execute("BEGIN TRANSACTION READ ONLY")
-    timer.start()
+    cur.execute(f"SET max_execution_time = {max(1, int(timeout * 1000))}; "
+                f"SET operator_memory_limit = '{_memory(memory)}'; "
+                "BEGIN TRANSACTION READ ONLY")
     try:
         reader = cur.sql(statement, params=params or None).to_arrow_reader(8192)
         batches, rows = [], 0
@@ -160,7 +158,6 @@ def run_read_only(cur: duckdb.DuckDBPyConnection, text: str, *, max_rows: int, t
     except duckdb.Error as exc:
         raise QueryError(_message(exc)) from None
     finally:
-        timer.cancel()
         try:
             cur.execute("ROLLBACK")
         except duckdb.Error:

@@ -97,6 +97,9 @@ class Database:
         ensure_schema(self._con, str(self.path / DB_FILE))
         self._write_lock = _write_lock(self.path)
         self.derived = DerivedCache()
+        # commits by this handle so far (this process is the only writer while it holds the
+        # database): what caches of "the current version of a scene" compare against
+        self.generation = 0
         self._vectors = None
         if (self.path / "vectors").exists() and not read_only:
             with self._write_lock:
@@ -448,6 +451,7 @@ class Database:
                     "(?, ?, 'committed', ?, ?, ?, ?, ?, ?)",
                     [sid, version, now, source, *meta, json.dumps(spaces), json.dumps(changes)])
         cur.execute("COMMIT")
+        self.generation += 1
 
     def _abandon(self, cur, sid: int, version: int) -> None:
         try:
@@ -468,6 +472,7 @@ class Database:
             cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scenes WHERE scene_id = ?", [sid])
             cur.execute("COMMIT")
+            self.generation += 1
             self.derived.forget(sid)
             if (self.path / "vectors").exists():
                 self.vectors.delete(sid)
@@ -525,6 +530,7 @@ class Database:
                 "FROM store.scene_versions v WHERE v.scene_id = r.scene_id AND v.version >= "
                 "r.from_version AND v.version < r.to_version)", [sid]).fetchall()[0][0]
         cur.execute("COMMIT")
+        self.generation += 1
         for version in drop:
             self.derived.forget(sid, version)
         if (self.path / "vectors").exists():

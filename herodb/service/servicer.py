@@ -113,6 +113,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         self.max_message_bytes, self.max_ingest_bytes = max_message_bytes, max_ingest_bytes
         self.max_rows = max_rows
         self._scenes: OrderedDict[tuple[str, int], Any] = OrderedDict()
+        self._current_of: tuple[dict[str, int], int] = ({}, -1)   # (name -> version, gen)
         self._lock = threading.Lock()
         self.stopping = threading.Event()      # set on shutdown: change feeds end cleanly
 
@@ -121,11 +122,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         """The Scene of `ref`, cached per (name, version) so nav graphs load once."""
         name, version = ref.name or None, ref.version or None
         if name is not None and version is None:
-            row = self.db.cursor().execute("SELECT current_version FROM store.scenes WHERE "
-                                           "name = ?", [name]).fetchall()
-            if not row:
-                raise NotFound(f"no scene named {name!r}")
-            version = int(row[0][0])
+            version = self._current_version(name)
         key = (name, version)
         with self._lock:
             if name is not None and key in self._scenes:
@@ -137,6 +134,25 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
             while len(self._scenes) > 32:
                 self._scenes.popitem(last=False)
         return scene
+
+    def _current_version(self, name: str) -> int:
+        """The current version of `name`, looked up again only after this server committed
+        something (it is the only writer of its database)."""
+        generation = self.db.generation      # read before the lookup: a commit in between
+        with self._lock:                     # leaves the entry stale-marked
+            if self._current_of[1] != generation:
+                self._current_of = ({}, generation)
+            known = self._current_of[0].get(name)
+        if known is not None:
+            return known
+        row = self.db.cursor().execute("SELECT current_version FROM store.scenes WHERE "
+                                       "name = ?", [name]).fetchall()
+        if not row:
+            raise NotFound(f"no scene named {name!r}")
+        with self._lock:
+            if self._current_of[1] == generation:
+                self._current_of[0][name] = int(row[0][0])
+        return int(row[0][0])
 
     def forget_scenes(self) -> None:
         with self._lock:
