@@ -49,10 +49,11 @@ def db(tmp_path_factory) -> str:
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory):
+def server(tmp_path_factory, shared_data):
     path = tmp_path_factory.mktemp("served") / "db"
     fill(path)
-    s = start(ServerConfig(db=path, port=0, workers=4))
+    s = start(ServerConfig(db=path, port=0, workers=4,
+                           ingest_root=shared_data / "mp3d-connectivity"))
     yield f"127.0.0.1:{s.port}"
     s.stop(grace=2.0)
 
