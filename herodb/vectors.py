@@ -261,7 +261,7 @@ class VectorIndex:
         `vector` if `dim` is given and differs from the space's."""
         known = self._dim_of(model_id)
         if known is None:
-            raise NotFound(f"no embedding space {model_id!r} in {self.root}")
+            raise NotFound(f"no embedding space {model_id!r}")
         if dim is not None and dim != known:
             raise InvalidArgument(f"embedding space {model_id!r} has dimension {known}, got "
                                   f"{dim} values", field="vector")
