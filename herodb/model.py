@@ -111,6 +111,19 @@ class FloorMap:
     navigable: np.ndarray                # H x W bool
 
 
+POINT_LAYERS = ("object", "room", "floor")
+
+
+@dataclass
+class PointSet:
+    """Downsampled coloured points of one node: an object, a room's structure (walls, floor,
+    ceiling: its object points excluded) or a floor's points outside every room."""
+
+    node_id: int
+    xyz: np.ndarray                      # N x 3 float32
+    rgb: np.ndarray                      # N x 3 uint8
+
+
 @dataclass
 class EmbeddingSet:
     """Vectors of one embedding space for some nodes of the scene."""
@@ -133,6 +146,7 @@ class SceneGraph:
     edges: list[Edge] = field(default_factory=list)
     frames: list[FrameRecord] = field(default_factory=list)
     floor_maps: list[FloorMap] = field(default_factory=list)
+    points: list[PointSet] = field(default_factory=list)
     embeddings: list[EmbeddingSet] = field(default_factory=list)
     source: str = "client"
     params: dict[str, Any] = field(default_factory=dict)

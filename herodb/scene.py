@@ -8,8 +8,8 @@ import numpy as np
 import pyarrow as pa
 
 from herodb.errors import FailedPrecondition, InvalidArgument, NotFound
-from herodb.model import (Building, Edge, EmbeddingSet, Floor, FloorMap, FrameRecord, NavNode,
-                          Object, Room, SceneGraph)
+from herodb.model import (POINT_LAYERS, Building, Edge, EmbeddingSet, Floor, FloorMap,
+                          FrameRecord, NavNode, Object, PointSet, Room, SceneGraph)
 from herodb.schema import TABLES
 
 if TYPE_CHECKING:
@@ -65,6 +65,37 @@ class Scene:
             raise NotFound(f"scene {self.name!r} v{self.version} has no floor map for floor "
                            f"{floor_id}")
         return _floor_map(rows[0])
+
+    @functools.cached_property
+    def _point_sets(self) -> dict[str, dict[int, PointSet]]:
+        sets: dict[str, dict[int, PointSet]] = {layer: {} for layer in POINT_LAYERS}
+        for r in self.table("points").to_pylist():
+            sets[r["layer"]][int(r["node_id"])] = _point_set(r)
+        return sets
+
+    def points(self, layer: str, node_id: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Stored points (N x 3 float32 xyz, N x 3 uint8 rgb) of one node of `layer` (object,
+        room: its structure without its objects, floor: what lies in no room), or of all nodes
+        of that layer. A node without stored points gives empty arrays."""
+        if layer not in POINT_LAYERS:
+            raise InvalidArgument(f"unknown point layer {layer!r}; layers: "
+                                  f"{', '.join(POINT_LAYERS)}", field="layer")
+        sets = self._point_sets[layer]
+        if node_id is not None:
+            chosen = [sets[int(node_id)]] if int(node_id) in sets else []
+            if not chosen and int(node_id) not in self._layer_ids(layer):
+                raise NotFound(f"scene {self.name!r} v{self.version} has no {layer} {node_id}")
+        else:
+            chosen = list(sets.values())
+        if not chosen:
+            return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8)
+        return (np.concatenate([p.xyz for p in chosen]),
+                np.concatenate([p.rgb for p in chosen]))
+
+    def _layer_ids(self, layer: str) -> set[int]:
+        table, idc = {"object": ("objects", "object_id"), "room": ("rooms", "room_id"),
+                      "floor": ("floors", "floor_id")}[layer]
+        return set(self.table(table).column(idc).to_pylist())
 
     # -- embedding spaces -------------------------------------------------------------------
     def space(self, model_id: str | None = None) -> dict:
@@ -176,6 +207,7 @@ def graph_from_tables(tables: dict[str, pa.Table], *, source: str | None, params
                             r["timestamp"], r["room_id"], r["visibility_weight"])
                 for r in rows["frames"]],
         floor_maps=[_floor_map(r) for r in rows["floor_maps"]],
+        points=[_point_set(r) for r in rows["points"]],
         source=source or "client", params=params, stats=stats)
 
 
@@ -184,3 +216,9 @@ def _floor_map(r: dict) -> FloorMap:
     return FloorMap(r["floor_id"], r["resolution"], (r["origin_x"], r["origin_y"]),
                     np.frombuffer(r["occupancy"], np.uint8).reshape(shape).copy(),
                     np.frombuffer(r["navigable"], np.uint8).reshape(shape).astype(bool))
+
+
+def _point_set(r: dict) -> PointSet:
+    n = int(r["n_points"])
+    return PointSet(r["node_id"], np.frombuffer(r["xyz"], "<f4").reshape(n, 3).copy(),
+                    np.frombuffer(r["rgb"], np.uint8).reshape(n, 3).copy())

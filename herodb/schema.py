@@ -7,7 +7,7 @@ import duckdb
 
 from herodb.errors import FailedPrecondition
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 # Layer tables, in dependency order. Every row also carries scene_id and version.
 TABLES: dict[str, str] = {
@@ -41,6 +41,11 @@ TABLES: dict[str, str] = {
         floor_id BIGINT NOT NULL, resolution DOUBLE NOT NULL, origin_x DOUBLE NOT NULL,
         origin_y DOUBLE NOT NULL, height INTEGER NOT NULL, width INTEGER NOT NULL,
         occupancy BLOB NOT NULL, navigable BLOB NOT NULL""",
+    # downsampled coloured points of one object, one room's structure (objects excluded) or
+    # one floor's points outside every room: xyz float32 and rgb uint8, N x 3, row-major
+    "points": """
+        node_id BIGINT NOT NULL, layer VARCHAR NOT NULL, n_points BIGINT NOT NULL,
+        xyz BLOB NOT NULL, rgb BLOB NOT NULL""",
 }
 
 _META_DDL = f"""
@@ -66,17 +71,22 @@ NODE_LAYERS = {
 }
 
 
+_CURRENT = "JOIN store.scenes s ON t.scene_id = s.scene_id AND t.version = s.current_version"
+
+
+def _table_ddl(name: str) -> str:
+    """The physical table of one layer and its current-version view."""
+    return (f"CREATE TABLE store.{name} (scene_id INTEGER NOT NULL, "
+            f"version INTEGER NOT NULL, {TABLES[name]});\n"
+            f"CREATE VIEW main.{name} AS SELECT t.* FROM store.{name} t {_CURRENT};")
+
+
 def _ddl() -> str:
     parts = [_META_DDL]
-    for name, cols in TABLES.items():
-        parts.append(f"CREATE TABLE store.{name} (scene_id INTEGER NOT NULL, "
-                     f"version INTEGER NOT NULL, {cols});")
-    current = ("JOIN store.scenes s ON t.scene_id = s.scene_id "
-               "AND t.version = s.current_version")
     parts.append("CREATE VIEW main.scenes AS SELECT * FROM store.scenes;")
     parts.append("CREATE VIEW main.scene_versions AS SELECT * FROM store.scene_versions;")
-    for name in TABLES:
-        parts.append(f"CREATE VIEW main.{name} AS SELECT t.* FROM store.{name} t {current};")
+    parts += [_table_ddl(name) for name in TABLES]
+    current = _CURRENT
     unions = [
         f"SELECT scene_id, version, {idc} AS node_id, '{layer}' AS layer, "
         f"CAST({label} AS VARCHAR) AS label, CAST({fl} AS BIGINT) AS floor_id, "
@@ -87,9 +97,9 @@ def _ddl() -> str:
     return "\n".join(parts)
 
 
-# Migrations from an older schema version to the next one: {old_version: ddl}. Version 1 is
-# the first released schema, so there is nothing to migrate from yet.
-MIGRATIONS: dict[int, str] = {}
+# Migrations from an older schema version to the next one: {old_version: ddl}.
+# 1 -> 2: the `points` table (stored geometry); versions written before it have no points.
+MIGRATIONS: dict[int, str] = {1: _table_ddl("points")}
 
 
 def ensure_schema(con: duckdb.DuckDBPyConnection, path: str) -> None:

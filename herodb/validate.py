@@ -13,11 +13,12 @@ import pyarrow as pa
 
 from herodb.errors import ValidationError
 from herodb.model import (EDGE_KINDS, NAVNODE_KINDS, Building, EmbeddingSet, Edge, Floor,
-                          FloorMap, FrameRecord, NavNode, Object, Room, SceneGraph)
+                          FloorMap, FrameRecord, NavNode, Object, PointSet, Room, SceneGraph)
 
 LAYER_CLASSES: dict[str, type] = {
     "buildings": Building, "floors": Floor, "rooms": Room, "objects": Object,
     "navnodes": NavNode, "edges": Edge, "frames": FrameRecord, "floor_maps": FloorMap,
+    "points": PointSet,
 }
 ID_LAYER = {"buildings": "building", "floors": "floor", "rooms": "room", "objects": "object",
             "navnodes": "navnode"}
@@ -128,6 +129,7 @@ def validate(graph: SceneGraph) -> dict[str, pa.Table]:
         "edges": _edges(layers["edges"], ids, layers),
         "frames": _frames(layers["frames"], ids),
         "floor_maps": _floor_maps(layers["floor_maps"], ids),
+        "points": _points(layers["points"], ids),
     }
     return out
 
@@ -366,6 +368,39 @@ def _floor_maps(rows: list[FloorMap], ids: dict[str, set[int]]) -> pa.Table:
         "width": pa.array([s[1] for s in shapes], pa.int32()),
         "occupancy": pa.array(occ, pa.binary()),
         "navigable": pa.array(nav, pa.binary())})
+
+
+def _points(rows: list[PointSet], ids: dict[str, set[int]]) -> pa.Table:
+    c = _Checker("points")
+    layer_of = {i: layer for layer in ("object", "room", "floor") for i in ids[layer]}
+    seen: set[int] = set()
+    layers, counts, xyzs, rgbs = [], [], [], []
+    for i, p in enumerate(rows):
+        nid = int(p.node_id)
+        if nid not in layer_of:
+            c.fail(i, "node_id", f"{nid} is not an object, room or floor of the graph")
+        if nid in seen:
+            c.fail(i, "node_id", f"second point set for node {nid}")
+        seen.add(nid)
+        xyz, rgb = np.asarray(p.xyz), np.asarray(p.rgb)
+        if xyz.ndim != 2 or xyz.shape[1] != 3 or xyz.shape[0] == 0:
+            c.fail(i, "xyz", f"must be a non-empty N x 3 array, got shape {xyz.shape}")
+        if rgb.shape != xyz.shape:
+            c.fail(i, "rgb", f"shape {rgb.shape} differs from xyz {xyz.shape}")
+        if not np.issubdtype(xyz.dtype, np.number) or not np.isfinite(xyz).all():
+            c.fail(i, "xyz", "NaN, infinite or non-numeric coordinate")
+        if not np.issubdtype(rgb.dtype, np.integer) or rgb.min() < 0 or rgb.max() > 255:
+            c.fail(i, "rgb", "must be integers in 0..255")
+        layers.append(layer_of[nid])
+        counts.append(int(xyz.shape[0]))
+        xyzs.append(np.ascontiguousarray(xyz, dtype="<f4").tobytes())
+        rgbs.append(np.ascontiguousarray(rgb, dtype=np.uint8).tobytes())
+    return pa.table({
+        "node_id": pa.array([int(p.node_id) for p in rows], pa.int64()),
+        "layer": pa.array(layers, pa.string()),
+        "n_points": pa.array(counts, pa.int64()),
+        "xyz": pa.array(xyzs, pa.binary()),
+        "rgb": pa.array(rgbs, pa.binary())})
 
 
 def node_layers(tables: dict[str, pa.Table]) -> dict[int, tuple[str, int | None, int | None]]:

@@ -100,6 +100,11 @@ class NavigationConfig:
 
 
 @dataclass
+class GeometryConfig:
+    voxel_size: float = 0.05          # metres; the stored point sets keep one point per voxel
+
+
+@dataclass
 class EmbedConfig:
     embedder: str = "auto"            # load_embedder name; "auto" picks the best available, "none" skips
     batch_size: int = 16
@@ -114,6 +119,7 @@ class IngestConfig:
     objects: ObjectConfig = field(default_factory=ObjectConfig)   # the object stage's own
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
     embed: EmbedConfig = field(default_factory=EmbedConfig)
+    geometry: GeometryConfig = field(default_factory=GeometryConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return dataclasses.asdict(self)

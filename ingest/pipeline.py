@@ -19,6 +19,7 @@ from ingest.config import IngestConfig
 from ingest.floors import FloorInterval, detect_floors
 from ingest.fusion import FusedCloud, fuse, from_point_cloud
 from ingest.navigation import FloorNavigation, build_navigation, make_verifier, stairs_links
+from ingest.pointsets import owners, point_sets
 from ingest.rooms import FloorLayout, RoomRegion, describe_rooms, segment_rooms
 from ingest.visibility import RoomViews, assign_views, room_embedding
 
@@ -192,8 +193,20 @@ def _graph(source, cloud: FusedCloud, floors, layouts, objects, room_of_object,
     g.floor_maps = [m.FloorMap(floor_ids[nav.floor], layouts[nav.floor].grid.resolution,
                                layouts[nav.floor].grid.origin, nav.area.occupancy, nav.area.navigable)
                     for nav in navs]
+    g.points = _point_sets(cloud, layouts, rooms, objects.objects, floor_ids, room_ids,
+                           object_ids, cfg)
     g.embeddings = _embeddings(rooms, room_ids, objects.objects, object_ids, g, embedder)
     return g
+
+
+def _point_sets(cloud: FusedCloud, layouts: list[FloorLayout], rooms: list[RoomRegion], objs,
+                floor_ids, room_ids, object_ids, cfg: IngestConfig) -> list[m.PointSet]:
+    floor_of_point = np.zeros(len(cloud), dtype=np.int64)
+    for f, layout in enumerate(layouts):
+        floor_of_point[layout.point_idx] = f
+    owner = owners(floor_of_point, [r.point_idx for r in rooms], [o.points_idx for o in objs],
+                   floor_ids, room_ids, object_ids)
+    return point_sets(cloud.xyz, cloud.rgb, owner, cfg.geometry.voxel_size)
 
 
 def _floats(v) -> list[float]:
