@@ -51,14 +51,25 @@ class EmbeddedBackend:
                          float(o.score), float(o.object_score)) for o in g.objects])
 
     def plan_path(self, scene, start, goal, **options) -> t.PathResult:
-        r = self.db.scene(scene).plan_path(start, goal, **options)
-        return t.PathResult(
-            bool(r.reachable), float(r.length), float(r.cost),
-            np.asarray(r.waypoints, np.float64).reshape(-1, 3), [int(n) for n in r.node_ids],
-            [t.Interaction(int(i.object_id), i.label, float(i.cost), int(i.node_id),
-                           np.asarray(i.position, np.float64)) for i in r.interactions],
-            float(r.start_snap), float(r.goal_snap), bool(r.refined), bool(r.refine_failed),
-            r.message or "")
+        return _path(self.db.scene(scene).plan_path(start, goal, **options))
+
+    def get_floor_map(self, scene, floor_id=None, *, version=0) -> t.FloorMap:
+        from herodb import ros
+        sc = self.db.scene(scene, version or None)
+        floor = ros.floor_of(sc, floor_id)
+        fmap = sc.floor_map(floor["floor_id"])
+        h, w = fmap.occupancy.shape
+        return t.FloorMap(ros.FRAME_ID, int(floor["floor_id"]), int(floor["level"]),
+                          float(fmap.resolution), w, h,
+                          np.array([*fmap.origin, floor["z_floor"], 0, 0, 0, 1.0]),
+                          ros.occupancy_data(fmap), fmap.navigable.astype(bool))
+
+    def render_map(self, scene, *, level=None, path=None, highlight=(), version=0
+                   ) -> tuple[bytes, t.PathResult | None]:
+        from herodb.render import render_map
+        png, r = render_map(self.db.scene(scene, version or None), level=level, path=path,
+                            highlight=highlight)
+        return png, None if r is None else _path(r)
 
     def query(self, text, params=None, **options) -> pa.Table:
         return self.db.query(text, params or {}, **options)
@@ -68,6 +79,21 @@ class EmbeddedBackend:
 
     def close(self) -> None:
         self.db.close()
+
+
+def _path(r) -> t.PathResult:
+    """The planner's PathResult as the client's, with poses along the waypoints."""
+    from herodb.ros import FRAME_ID
+    from planner.poses import path_poses
+
+    waypoints = np.asarray(r.waypoints, np.float64).reshape(-1, 3)
+    return t.PathResult(
+        bool(r.reachable), float(r.length), float(r.cost), waypoints,
+        [int(n) for n in r.node_ids],
+        [t.Interaction(int(i.object_id), i.label, float(i.cost), int(i.node_id),
+                       np.asarray(i.position, np.float64)) for i in r.interactions],
+        float(r.start_snap), float(r.goal_snap), bool(r.refined), bool(r.refine_failed),
+        r.message or "", path_poses(waypoints), FRAME_ID)
 
 
 class RemoteBackend:
@@ -90,6 +116,12 @@ class RemoteBackend:
 
     def plan_path(self, scene, start, goal, **options) -> t.PathResult:
         return self._do("plan_path", scene, start, goal, **options)
+
+    def get_floor_map(self, scene, floor_id=None, *, version=0) -> t.FloorMap:
+        return self._do("get_floor_map", scene, floor_id, version=version)
+
+    def render_map(self, scene, **options) -> tuple[bytes, t.PathResult | None]:
+        return self._do("render_map", scene, **options)
 
     def query(self, text, params=None, *, max_rows=0, timeout=None) -> pa.Table:
         return self._do("query", text, params, max_rows=max_rows, timeout=timeout)

@@ -11,6 +11,7 @@ import numpy as np
 import pyarrow as pa
 from google.protobuf import struct_pb2, timestamp_pb2
 
+from herodb import ros
 from herodb.errors import InvalidArgument
 from herodb.schema import NODE_LAYERS
 from herodb.service.jobs import JobStatus, Stage
@@ -219,6 +220,9 @@ def endpoint(e: pb.Endpoint, field: str) -> Any:
 
 
 def path_response(r) -> pb.PlanPathResponse:
+    from planner.poses import path_poses
+
+    waypoints = np.asarray(r.waypoints, np.float64).reshape(-1, 3)
     return pb.PlanPathResponse(
         reachable=bool(r.reachable), length=float(r.length), cost=float(r.cost),
         waypoints=[point(w) for w in np.asarray(r.waypoints, np.float64).reshape(-1, 3)],
@@ -227,7 +231,24 @@ def path_response(r) -> pb.PlanPathResponse:
                                      cost=float(i.cost), node_id=int(i.node_id),
                                      position=point(i.position)) for i in r.interactions],
         start_snap=float(r.start_snap), goal_snap=float(r.goal_snap), refined=bool(r.refined),
-        refine_failed=bool(r.refine_failed), message=r.message or "")
+        refine_failed=bool(r.refine_failed), message=r.message or "",
+        poses=[pose(p) for p in path_poses(waypoints)], frame_id=ros.FRAME_ID)
+
+
+def pose(p: np.ndarray) -> pb.Pose:
+    """(x, y, z, qx, qy, qz, qw) -> Pose."""
+    return pb.Pose(position=point(p[:3]),
+                   orientation=pb.Quaternion(x=p[3], y=p[4], z=p[5], w=p[6]))
+
+
+def floor_map(fmap, floor: dict) -> pb.FloorMap:
+    h, w = fmap.occupancy.shape
+    return pb.FloorMap(
+        frame_id=ros.FRAME_ID, floor_id=int(floor["floor_id"]), level=int(floor["level"]),
+        resolution=float(fmap.resolution), width=w, height=h,
+        origin=pose(np.array([fmap.origin[0], fmap.origin[1], floor["z_floor"], 0, 0, 0, 1.0])),
+        data=ros.occupancy_data(fmap).tobytes(),
+        navigable=np.asarray(fmap.navigable, np.uint8).tobytes())
 
 
 # -- jobs -----------------------------------------------------------------------------------

@@ -287,6 +287,35 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
             refine_time=request.refine_time or 1.0, **options)
         return convert.path_response(result)
 
+    # -- maps -------------------------------------------------------------------------------
+    @rpc
+    def GetFloorMap(self, request, context):
+        from herodb.ros import floor_of
+
+        scene = self.scene(request.scene)
+        floor = floor_of(scene, request.floor_id if request.HasField("floor_id") else None)
+        fmap = scene.floor_map(floor["floor_id"])
+        if 2 * fmap.occupancy.size > self.max_message_bytes - 4096:
+            raise ResourceExhausted(f"the floor map has {fmap.occupancy.size} cells, over the "
+                                    "server's message limit")
+        return convert.floor_map(fmap, floor)
+
+    @rpc
+    def RenderMap(self, request, context):
+        from herodb.render import render_map
+
+        scene = self.scene(request.scene)
+        path = None
+        if request.HasField("path_start") or request.HasField("path_goal"):
+            if not (request.HasField("path_start") and request.HasField("path_goal")):
+                raise InvalidArgument("a path needs both path_start and path_goal",
+                                      field="path_goal")
+            path = tuple((p.x, p.y, p.z) for p in (request.path_start, request.path_goal))
+        png, result = render_map(scene, level=request.level if request.HasField("level")
+                                 else None, path=path, highlight=list(request.highlight))
+        return pb.RenderMapResponse(png=png, path=convert.path_response(result)
+                                    if result is not None else None)
+
     # -- query languages --------------------------------------------------------------------
     @rpc
     def Query(self, request, context):

@@ -247,6 +247,31 @@ class Client:
             options=opts, refine=refine, robot_radius=robot_radius, refine_time=refine_time)
         return convert.path(self._call("PlanPath", req, timeout))
 
+    # -- maps -------------------------------------------------------------------------------
+    def get_floor_map(self, scene: str | None, floor_id: int | None = None, *,
+                      version: int = 0, timeout: float | None = None) -> t.FloorMap:
+        """A floor's occupancy grid (the lowest floor when floor_id is None); see
+        `herodb_client.ros.occupancy_grid` for the nav_msgs/OccupancyGrid dict."""
+        req = pb.GetFloorMapRequest(scene=self._ref(scene, version))
+        if floor_id is not None:
+            req.floor_id = int(floor_id)
+        return convert.floor_map(self._call("GetFloorMap", req, timeout))
+
+    def render_map(self, scene: str | None, *, level: int | None = None,
+                   path: tuple[Sequence[float], Sequence[float]] | None = None,
+                   highlight: Sequence[int] = (), version: int = 0,
+                   timeout: float | None = None) -> tuple[bytes, t.PathResult | None]:
+        """A top-down PNG drawn by the server, and the path it drew (start, goal points)."""
+        req = pb.RenderMapRequest(scene=self._ref(scene, version),
+                                  highlight=[int(i) for i in highlight])
+        if level is not None:
+            req.level = int(level)
+        if path is not None:
+            for msg, p in zip((req.path_start, req.path_goal), path):
+                msg.x, msg.y, msg.z = (float(v) for v in p)
+        r = self._call("RenderMap", req, timeout)
+        return r.png, convert.path(r.path) if r.HasField("path") else None
+
     # -- query languages --------------------------------------------------------------------
     def query(self, text: str, params: dict[str, Any] | None = None, *, max_rows: int = 0,
               timeout: float | None = None) -> pa.Table:

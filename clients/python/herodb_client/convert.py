@@ -67,7 +67,20 @@ def path(m: pb.PlanPathResponse) -> t.PathResult:
         m.reachable, m.length, m.cost, waypoints, list(m.node_ids),
         [t.Interaction(i.object_id, i.label, i.cost, i.node_id, xyz(i.position))
          for i in m.interactions],
-        m.start_snap, m.goal_snap, m.refined, m.refine_failed, m.message)
+        m.start_snap, m.goal_snap, m.refined, m.refine_failed, m.message,
+        np.array([pose(p) for p in m.poses], np.float64).reshape(-1, 7), m.frame_id)
+
+
+def pose(m: pb.Pose) -> np.ndarray:
+    o = m.orientation
+    return np.array([m.position.x, m.position.y, m.position.z, o.x, o.y, o.z, o.w])
+
+
+def floor_map(m: pb.FloorMap) -> t.FloorMap:
+    shape = (m.height, m.width)
+    return t.FloorMap(m.frame_id, m.floor_id, m.level, m.resolution, m.width, m.height,
+                      pose(m.origin), np.frombuffer(m.data, np.int8).reshape(shape).copy(),
+                      np.frombuffer(m.navigable, np.uint8).reshape(shape).astype(bool))
 
 
 def stage(m: pb.StageProgress) -> t.StageProgress:

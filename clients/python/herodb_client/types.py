@@ -126,6 +126,23 @@ class PathResult:
     refined: bool = False
     refine_failed: bool = False
     message: str = ""
+    # N x 7 (x, y, z, qx, qy, qz, qw): the waypoints, each facing the next one
+    poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+    frame_id: str = "map"
+
+
+@dataclass
+class FloorMap:
+    """One floor's occupancy grid in the nav_msgs/OccupancyGrid layout."""
+    frame_id: str
+    floor_id: int
+    level: int
+    resolution: float             # metres per cell
+    width: int
+    height: int
+    origin: np.ndarray            # (x, y, z, qx, qy, qz, qw) of cell (0, 0)'s outer corner
+    data: np.ndarray              # height x width int8: -1 unknown, 0 free, 100 occupied
+    navigable: np.ndarray         # height x width bool
 
 
 @dataclass

@@ -466,7 +466,7 @@ class Interaction(_message.Message):
     def __init__(self, object_id: _Optional[int] = ..., label: _Optional[str] = ..., cost: _Optional[float] = ..., node_id: _Optional[int] = ..., position: _Optional[_Union[Point3, _Mapping]] = ...) -> None: ...
 
 class PlanPathResponse(_message.Message):
-    __slots__ = ("reachable", "length", "cost", "waypoints", "node_ids", "interactions", "start_snap", "goal_snap", "refined", "refine_failed", "message")
+    __slots__ = ("reachable", "length", "cost", "waypoints", "node_ids", "interactions", "start_snap", "goal_snap", "refined", "refine_failed", "message", "poses", "frame_id")
     REACHABLE_FIELD_NUMBER: _ClassVar[int]
     LENGTH_FIELD_NUMBER: _ClassVar[int]
     COST_FIELD_NUMBER: _ClassVar[int]
@@ -478,6 +478,8 @@ class PlanPathResponse(_message.Message):
     REFINED_FIELD_NUMBER: _ClassVar[int]
     REFINE_FAILED_FIELD_NUMBER: _ClassVar[int]
     MESSAGE_FIELD_NUMBER: _ClassVar[int]
+    POSES_FIELD_NUMBER: _ClassVar[int]
+    FRAME_ID_FIELD_NUMBER: _ClassVar[int]
     reachable: bool
     length: float
     cost: float
@@ -489,7 +491,9 @@ class PlanPathResponse(_message.Message):
     refined: bool
     refine_failed: bool
     message: str
-    def __init__(self, reachable: _Optional[bool] = ..., length: _Optional[float] = ..., cost: _Optional[float] = ..., waypoints: _Optional[_Iterable[_Union[Point3, _Mapping]]] = ..., node_ids: _Optional[_Iterable[int]] = ..., interactions: _Optional[_Iterable[_Union[Interaction, _Mapping]]] = ..., start_snap: _Optional[float] = ..., goal_snap: _Optional[float] = ..., refined: _Optional[bool] = ..., refine_failed: _Optional[bool] = ..., message: _Optional[str] = ...) -> None: ...
+    poses: _containers.RepeatedCompositeFieldContainer[Pose]
+    frame_id: str
+    def __init__(self, reachable: _Optional[bool] = ..., length: _Optional[float] = ..., cost: _Optional[float] = ..., waypoints: _Optional[_Iterable[_Union[Point3, _Mapping]]] = ..., node_ids: _Optional[_Iterable[int]] = ..., interactions: _Optional[_Iterable[_Union[Interaction, _Mapping]]] = ..., start_snap: _Optional[float] = ..., goal_snap: _Optional[float] = ..., refined: _Optional[bool] = ..., refine_failed: _Optional[bool] = ..., message: _Optional[str] = ..., poses: _Optional[_Iterable[_Union[Pose, _Mapping]]] = ..., frame_id: _Optional[str] = ...) -> None: ...
 
 class QueryRequest(_message.Message):
     __slots__ = ("text", "params", "max_rows")
@@ -634,3 +638,75 @@ class CancelJobRequest(_message.Message):
     JOB_ID_FIELD_NUMBER: _ClassVar[int]
     job_id: str
     def __init__(self, job_id: _Optional[str] = ...) -> None: ...
+
+class Quaternion(_message.Message):
+    __slots__ = ("x", "y", "z", "w")
+    X_FIELD_NUMBER: _ClassVar[int]
+    Y_FIELD_NUMBER: _ClassVar[int]
+    Z_FIELD_NUMBER: _ClassVar[int]
+    W_FIELD_NUMBER: _ClassVar[int]
+    x: float
+    y: float
+    z: float
+    w: float
+    def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ..., z: _Optional[float] = ..., w: _Optional[float] = ...) -> None: ...
+
+class Pose(_message.Message):
+    __slots__ = ("position", "orientation")
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    ORIENTATION_FIELD_NUMBER: _ClassVar[int]
+    position: Point3
+    orientation: Quaternion
+    def __init__(self, position: _Optional[_Union[Point3, _Mapping]] = ..., orientation: _Optional[_Union[Quaternion, _Mapping]] = ...) -> None: ...
+
+class GetFloorMapRequest(_message.Message):
+    __slots__ = ("scene", "floor_id")
+    SCENE_FIELD_NUMBER: _ClassVar[int]
+    FLOOR_ID_FIELD_NUMBER: _ClassVar[int]
+    scene: SceneRef
+    floor_id: int
+    def __init__(self, scene: _Optional[_Union[SceneRef, _Mapping]] = ..., floor_id: _Optional[int] = ...) -> None: ...
+
+class FloorMap(_message.Message):
+    __slots__ = ("frame_id", "floor_id", "level", "resolution", "width", "height", "origin", "data", "navigable")
+    FRAME_ID_FIELD_NUMBER: _ClassVar[int]
+    FLOOR_ID_FIELD_NUMBER: _ClassVar[int]
+    LEVEL_FIELD_NUMBER: _ClassVar[int]
+    RESOLUTION_FIELD_NUMBER: _ClassVar[int]
+    WIDTH_FIELD_NUMBER: _ClassVar[int]
+    HEIGHT_FIELD_NUMBER: _ClassVar[int]
+    ORIGIN_FIELD_NUMBER: _ClassVar[int]
+    DATA_FIELD_NUMBER: _ClassVar[int]
+    NAVIGABLE_FIELD_NUMBER: _ClassVar[int]
+    frame_id: str
+    floor_id: int
+    level: int
+    resolution: float
+    width: int
+    height: int
+    origin: Pose
+    data: bytes
+    navigable: bytes
+    def __init__(self, frame_id: _Optional[str] = ..., floor_id: _Optional[int] = ..., level: _Optional[int] = ..., resolution: _Optional[float] = ..., width: _Optional[int] = ..., height: _Optional[int] = ..., origin: _Optional[_Union[Pose, _Mapping]] = ..., data: _Optional[bytes] = ..., navigable: _Optional[bytes] = ...) -> None: ...
+
+class RenderMapRequest(_message.Message):
+    __slots__ = ("scene", "level", "path_start", "path_goal", "highlight")
+    SCENE_FIELD_NUMBER: _ClassVar[int]
+    LEVEL_FIELD_NUMBER: _ClassVar[int]
+    PATH_START_FIELD_NUMBER: _ClassVar[int]
+    PATH_GOAL_FIELD_NUMBER: _ClassVar[int]
+    HIGHLIGHT_FIELD_NUMBER: _ClassVar[int]
+    scene: SceneRef
+    level: int
+    path_start: Point3
+    path_goal: Point3
+    highlight: _containers.RepeatedScalarFieldContainer[int]
+    def __init__(self, scene: _Optional[_Union[SceneRef, _Mapping]] = ..., level: _Optional[int] = ..., path_start: _Optional[_Union[Point3, _Mapping]] = ..., path_goal: _Optional[_Union[Point3, _Mapping]] = ..., highlight: _Optional[_Iterable[int]] = ...) -> None: ...
+
+class RenderMapResponse(_message.Message):
+    __slots__ = ("png", "path")
+    PNG_FIELD_NUMBER: _ClassVar[int]
+    PATH_FIELD_NUMBER: _ClassVar[int]
+    png: bytes
+    path: PlanPathResponse
+    def __init__(self, png: _Optional[bytes] = ..., path: _Optional[_Union[PlanPathResponse, _Mapping]] = ...) -> None: ...

@@ -116,6 +116,16 @@ class HeroDBStub:
                 request_serializer=herodb_dot_v1_dot_herodb__pb2.CancelJobRequest.SerializeToString,
                 response_deserializer=herodb_dot_v1_dot_herodb__pb2.Job.FromString,
                 _registered_method=True)
+        self.GetFloorMap = channel.unary_unary(
+                '/herodb.v1.HeroDB/GetFloorMap',
+                request_serializer=herodb_dot_v1_dot_herodb__pb2.GetFloorMapRequest.SerializeToString,
+                response_deserializer=herodb_dot_v1_dot_herodb__pb2.FloorMap.FromString,
+                _registered_method=True)
+        self.RenderMap = channel.unary_unary(
+                '/herodb.v1.HeroDB/RenderMap',
+                request_serializer=herodb_dot_v1_dot_herodb__pb2.RenderMapRequest.SerializeToString,
+                response_deserializer=herodb_dot_v1_dot_herodb__pb2.RenderMapResponse.FromString,
+                _registered_method=True)
 
 
 class HeroDBServicer:
@@ -234,6 +244,20 @@ class HeroDBServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def GetFloorMap(self, request, context):
+        """One floor's occupancy grid in the nav_msgs/OccupancyGrid layout.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def RenderMap(self, request, context):
+        """A top-down PNG of a scene version (floors, rooms, objects, nav graph, optional path).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_HeroDBServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -316,6 +340,16 @@ def add_HeroDBServicer_to_server(servicer, server):
                     servicer.CancelJob,
                     request_deserializer=herodb_dot_v1_dot_herodb__pb2.CancelJobRequest.FromString,
                     response_serializer=herodb_dot_v1_dot_herodb__pb2.Job.SerializeToString,
+            ),
+            'GetFloorMap': grpc.unary_unary_rpc_method_handler(
+                    servicer.GetFloorMap,
+                    request_deserializer=herodb_dot_v1_dot_herodb__pb2.GetFloorMapRequest.FromString,
+                    response_serializer=herodb_dot_v1_dot_herodb__pb2.FloorMap.SerializeToString,
+            ),
+            'RenderMap': grpc.unary_unary_rpc_method_handler(
+                    servicer.RenderMap,
+                    request_deserializer=herodb_dot_v1_dot_herodb__pb2.RenderMapRequest.FromString,
+                    response_serializer=herodb_dot_v1_dot_herodb__pb2.RenderMapResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -751,6 +785,60 @@ class HeroDB:
             '/herodb.v1.HeroDB/CancelJob',
             herodb_dot_v1_dot_herodb__pb2.CancelJobRequest.SerializeToString,
             herodb_dot_v1_dot_herodb__pb2.Job.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def GetFloorMap(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/herodb.v1.HeroDB/GetFloorMap',
+            herodb_dot_v1_dot_herodb__pb2.GetFloorMapRequest.SerializeToString,
+            herodb_dot_v1_dot_herodb__pb2.FloorMap.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def RenderMap(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/herodb.v1.HeroDB/RenderMap',
+            herodb_dot_v1_dot_herodb__pb2.RenderMapRequest.SerializeToString,
+            herodb_dot_v1_dot_herodb__pb2.RenderMapResponse.FromString,
             options,
             channel_credentials,
             insecure,
