@@ -125,3 +125,22 @@ def test_render_map_remote_equals_embedded_and_draws_the_path(mapped, tmp_path):
     r = subprocess.run([*cmd[:-2], "--out", str(tmp_path / "bad.png"), "--path", "1,2:3",
                         "--db", str(path)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "X,Y,Z:X,Y,Z" in r.stderr and not (tmp_path / "bad.png").exists()
+
+
+def test_ros_example_prints_the_messages(mapped, tmp_path):
+    import json
+    from pathlib import Path
+
+    server, _, _ = mapped
+    example = (Path(__file__).resolve().parents[3] / "clients" / "python" / "examples"
+               / "ros_messages.py")
+    r = subprocess.run([sys.executable, str(example), "--server", f"127.0.0.1:{server.port}",
+                        "--token", TOKENS["read"], "--scene", "house", "--from", "0.5,1.5,0",
+                        "--to", "7.5,1.5,0", "--out", str(tmp_path)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "160 x 60 cells of 0.05 m" in r.stdout and "0 unknown" in r.stdout
+    path = json.loads((tmp_path / "path.json").read_text())
+    assert path["header"]["frame_id"] == "map" and len(path["poses"]) >= 2
+    grid = json.loads((tmp_path / "occupancy_grid.json").read_text())
+    assert len(grid["data"]) == 160 * 60 and set(grid["data"]) == {0, 100}
