@@ -122,13 +122,13 @@ def _points(ax, scene: "Scene", floor_id: int, rooms: list[dict], objects: list[
     if not len(xyz):
         return
     order = np.argsort(xyz[:, 2])
-    ax.scatter(xyz[order, 0], xyz[order, 1], c=rgb[order] / 255.0, s=0.6, marker=".",
-               linewidths=0, alpha=0.7, zorder=1, rasterized=True)
+    ax.scatter(xyz[order, 0], xyz[order, 1], c=rgb[order] / 255.0, s=2.5, marker="s",
+               linewidths=0, alpha=0.85, zorder=1.7, rasterized=True)
 
 
 def _room(ax, r: dict, colour: str, highlighted: bool) -> None:
     poly = np.asarray(r["polygon"], np.float64)
-    ax.add_patch(Polygon(poly, closed=True, fc=colour, alpha=0.3, ec="none", zorder=1.5))
+    ax.add_patch(Polygon(poly, closed=True, fc=colour, alpha=0.35, ec="none", zorder=1.5))
     ax.add_patch(Polygon(poly, closed=True, fill=False, zorder=2,
                          ec=HIGHLIGHT if highlighted else "0.3", lw=3 if highlighted else 0.8))
     cx, cy = r["centroid"][0], r["centroid"][1]
