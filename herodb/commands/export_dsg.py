@@ -19,7 +19,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from herodb.dsg import export_dsg
 
-    with open_db(args) as db:
+    with open_db(args, read_only=True) as db:
         out = export_dsg(db.scene(args.scene, args.version), Path(args.out))
     emit({"scene": args.scene, "out": str(out)}, args)
     return 0

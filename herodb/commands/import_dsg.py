@@ -18,7 +18,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from herodb.dsg import import_dsg
 
-    with open_db(args) as db:
+    with open_db(args, create=True) as db:
         version = import_dsg(db, Path(args.file), args.scene)
         scene = db.scene(args.scene, version)
         emit({"scene": args.scene, "version": version, **scene.counts(),

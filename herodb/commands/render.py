@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from herodb.commands._common import add_backend_arguments, emit, open_backend
+from herodb.commands._common import add_backend_arguments, emit, open_connection
 
 NAME = "render"
 HELP = "draw a stored scene top-down to a PNG (embedded with --db, remote with --server)"
@@ -12,7 +12,7 @@ HELP = "draw a stored scene top-down to a PNG (embedded with --db, remote with -
 
 def add_arguments(parser) -> None:
     parser.add_argument("scene", metavar="SCENE", help="scene name")
-    parser.add_argument("--version", type=int, default=0, help="version (default: current)")
+    parser.add_argument("--version", type=int, default=None, help="version (default: current)")
     parser.add_argument("--floor", type=int, default=None, metavar="N",
                         help="draw only the floor of level N (default: every floor)")
     parser.add_argument("--path", default=None, metavar="X,Y,Z:X,Y,Z",
@@ -28,12 +28,9 @@ def run(args) -> int:
 
     path = parse_path(args.path) if args.path else None
     out = Path(args.out)
-    backend = open_backend(args)
-    try:
-        png, result = backend.render_map(args.scene, level=args.floor, path=path,
-                                         highlight=args.highlight, version=args.version)
-    finally:
-        backend.close()
+    with open_connection(args) as connection:
+        png, result = connection.render_map(args.scene, level=args.floor, path=path,
+                                            highlight=args.highlight, version=args.version)
     tmp = out.with_name(out.name + ".partial")
     tmp.write_bytes(png)
     tmp.replace(out)

@@ -158,7 +158,7 @@ class StageProgress:
 class Job:
     job_id: str
     kind: str                     # ingest_path or ingest_frames
-    state: str                    # queued, running, succeeded, failed, cancelled
+    state: str                    # queued, running, succeeded, failed, cancelled, lost
     scene: str
     version: int
     error: str
@@ -171,10 +171,19 @@ class Job:
 
     @property
     def done(self) -> bool:
-        return self.state in ("succeeded", "failed", "cancelled")
+        return self.state in ("succeeded", "failed", "cancelled", "lost")
 
 
 @dataclass
 class JobEvent:
     job: Job
     progress: StageProgress | None
+
+
+@dataclass
+class SceneChange:
+    """One committed version of a scene (UpdateScene's answer, WatchScene's messages)."""
+    version: int
+    changed_node_ids: list[int]
+    ops: list[str]
+    created_at: datetime | None = None

@@ -12,7 +12,6 @@ from matplotlib.image import imread
 
 import herodb
 from factories import small_house
-from herodb.commands._backend import EmbeddedBackend
 from herodb.model import PointSet
 from herodb.service.server import ServerConfig, start
 from herodb_client import HeroDBClientError, ros
@@ -59,11 +58,8 @@ def test_floor_map_is_an_occupancy_grid(mapped):
         with pytest.raises(HeroDBClientError) as err:
             c.get_floor_map("house", floor_id=10)                   # a room, not a floor
         assert err.value.code.name == "NOT_FOUND"
-    local = EmbeddedBackend(str(path))
-    try:
+    with herodb.connect(str(path), read_only=True) as local:
         mine = local.get_floor_map("house", version=1)
-    finally:
-        local.close()
     assert (mine.data == fm.data).all() and mine.origin.tolist() == fm.origin.tolist()
 
 
