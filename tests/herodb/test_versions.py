@@ -105,6 +105,8 @@ def _downgrade_to_schema_1(path) -> None:
         con.execute(f"CREATE TABLE store.{t}_v1 AS SELECT * FROM store.{t}")
         con.execute(f"DROP VIEW main.{t}; DROP VIEW store.{t}; DROP TABLE store.{t}_rows")
         con.execute(f"ALTER TABLE store.{t}_v1 RENAME TO {t}")
+    # schema 1 had no points table (it came with schema 3)
+    con.execute("DROP VIEW main.points; DROP VIEW store.points; DROP TABLE store.points_rows")
     con.execute("DROP VIEW main.scene_versions")
     con.execute("ALTER TABLE store.scene_versions DROP COLUMN changes")
     con.execute("UPDATE store.schema_info SET value = '1' WHERE key = 'schema_version'")

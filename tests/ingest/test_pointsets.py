@@ -74,16 +74,17 @@ def test_points_travel_in_bundles_and_are_validated(tmp_path):
         assert db.scene("h").points("room", 10)[1].tolist() == [[255, 255, 255]]
 
 
-def test_a_schema_1_database_gains_the_points_table(tmp_path):
+def test_a_schema_2_database_gains_the_points_table(tmp_path):
     import duckdb
     from tests.factories import small_house
 
     with herodb.open(tmp_path / "db") as db:
         db.write_scene("h", small_house())
     con = duckdb.connect(str(tmp_path / "db" / "herodb.duckdb"))
-    con.execute("DROP VIEW main.points; DROP TABLE store.points; "
-                "UPDATE store.schema_info SET value = '1' WHERE key = 'schema_version'")
+    con.execute("DROP VIEW main.points; DROP VIEW store.points; DROP TABLE store.points_rows; "
+                "UPDATE store.schema_info SET value = '2' WHERE key = 'schema_version'")
     con.close()
     with herodb.open(tmp_path / "db") as db:
         assert db.scene("h").points("object")[0].shape == (0, 3)
-        assert db.sql("SELECT value FROM store.schema_info").column(0).to_pylist() == ["2"]
+        assert db.sql("SELECT value FROM store.schema_info WHERE key = 'schema_version'"
+                      ).column(0).to_pylist() == ["3"]
