@@ -198,6 +198,9 @@ class _World:
         if node is not None:
             self.need_map(op, o.floor_id, "moving an obstacle with an interactive node")
         self._footprint_change(o.floor_id, (lo, hi), (new_lo, new_hi))
+        for ps in self.g.points:            # its stored points travel with it
+            if ps.node_id == o.id:
+                ps.xyz = ps.xyz + (centroid - np.asarray(o.centroid, float)).astype(ps.xyz.dtype)
         o.bbox_min, o.bbox_max, o.centroid = new_lo.tolist(), new_hi.tolist(), centroid.tolist()
         o.room_id = self.room_at(o.floor_id, centroid[:2])
         self.changed.add(o.id)
@@ -249,6 +252,7 @@ class _World:
         self._footprint_change(o.floor_id, (np.asarray(o.bbox_min), np.asarray(o.bbox_max)),
                                None)
         self.g.objects.remove(o)
+        self.g.points = [ps for ps in self.g.points if ps.node_id != o.id]
         for e in self.g.embeddings:
             keep = e.node_ids != o.id
             e.node_ids, e.vectors = e.node_ids[keep], e.vectors[keep]

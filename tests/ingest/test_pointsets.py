@@ -88,3 +88,20 @@ def test_a_schema_2_database_gains_the_points_table(tmp_path):
         assert db.scene("h").points("object")[0].shape == (0, 3)
         assert db.sql("SELECT value FROM store.schema_info WHERE key = 'schema_version'"
                       ).column(0).to_pylist() == ["3"]
+
+
+def test_points_follow_a_moved_object_and_leave_with_a_removed_one(tmp_path):
+    from tests.factories import small_house
+
+    g = small_house()
+    g.points = [PointSet(21, np.array([[2.0, 1.5, 0.4], [2.2, 1.4, 0.6]]), np.full((2, 3), 7)),
+                PointSet(22, np.array([[6.5, 1.5, 0.3]]), np.full((1, 3), 9))]
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", g)
+        db.update("house", [{"op": "move_object", "object_id": 21, "centroid": [6.0, 0.8, 0.4]}])
+        xyz, _ = db.scene("house").points("object", 21)
+        assert np.allclose(xyz, [[6.0, 0.8, 0.4], [6.2, 0.7, 0.6]], atol=1e-6)
+        db.update("house", [{"op": "remove_object", "object_id": 22}])
+        scene = db.scene("house")
+        assert scene.counts()["points"] == 1 and len(scene.points("object")[0]) == 2
+        assert len(db.scene("house", version=1).points("object", 22)[0]) == 1   # history kept
