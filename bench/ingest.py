@@ -1,8 +1,11 @@
 """Ingest benchmark: time and peak traced memory per pipeline stage, frames/s end to end, for a
 generated 6-room house and for real 7-Scenes frames.
 
-Baseline (same process, same source): reading the frames alone (rendering the house, decoding
-7-Scenes images); the ratio says how much the pipeline costs beyond producing its input.
+Baselines (same process, same source): reading the frames alone (rendering the house, decoding
+7-Scenes images); the ratio says how much the pipeline costs beyond producing its input. And for
+the fusion stage, Open3D's own VoxelBlockGrid TSDF integration of the same decoded frames at the
+same voxel size, full resolution, CPU, then its point-cloud extraction; HeroDB's `fuse` runs on
+the same decoded frames (and, within the pipeline, decodes them itself, one frame ahead).
 Peak memory is tracemalloc's per-stage peak (numpy buffers included), which slows the run
 somewhat; `--no-memory` times without it.
 
@@ -33,6 +36,46 @@ def read_only(spec: str | Path, stride: int) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
+def open3d_fusion(frames: list, voxel_size: float) -> tuple[float, int]:
+    """The named baseline: Open3D's VoxelBlockGrid integration of every full-resolution frame,
+    then `extract_point_cloud`; seconds and points."""
+    import numpy as np
+    import open3d as o3d
+    import open3d.core as o3c
+
+    t0 = time.perf_counter()
+    grid = o3d.t.geometry.VoxelBlockGrid(("tsdf", "weight", "color"),
+                                         (o3c.float32, o3c.float32, o3c.float32), ((1), (1), (3)),
+                                         voxel_size, 8, 1000, o3c.Device("CPU:0"))
+    for f in frames:
+        depth = o3d.t.geometry.Image(o3c.Tensor(np.where(f.depth > 0, f.depth, np.float32(0))))
+        color = o3d.t.geometry.Image(o3c.Tensor(f.color.astype(np.float32) / np.float32(255)))
+        k = o3c.Tensor(np.asarray(f.intrinsics, dtype=np.float64))
+        ext = o3c.Tensor(np.linalg.inv(f.pose))
+        blocks = grid.compute_unique_block_coordinates(depth, k, ext, 1.0, 6.0)
+        grid.integrate(blocks, depth, color, k, k, ext, 1.0, 6.0)
+    n = len(grid.extract_point_cloud(3.0).point.positions)
+    return time.perf_counter() - t0, n
+
+
+def fusion_case(name: str, spec: str | Path, stride: int) -> dict:
+    """HeroDB's fusion (default config) against Open3D's integration, same decoded frames."""
+    from ingest.config import FusionConfig
+    from ingest.fusion import fuse
+
+    src = open_source(spec, stride=stride) if stride > 1 else open_source(spec)
+    frames = list(src.frames())
+    cfg = FusionConfig()
+    base_s, base_points = open3d_fusion(frames, cfg.voxel_size)
+    t0 = time.perf_counter()
+    cloud = fuse(iter(frames), cfg)
+    fuse_s = time.perf_counter() - t0
+    return {"case": name, "frames": len(frames), "open3d_vbg_s": round(base_s, 2),
+            "open3d_points": base_points, "herodb_fuse_s": round(fuse_s, 2),
+            "herodb_points": len(cloud), "views": len(cloud.views),
+            "ratio_vs_open3d": round(fuse_s / base_s, 2)}
+
+
 def run_case(name: str, spec: str | Path, stride: int, memory: bool) -> dict:
     read_s, n = read_only(spec, stride)
     src = open_source(spec, stride=stride) if stride > 1 else open_source(spec)
@@ -61,6 +104,13 @@ def main() -> int:
     house = "synthetic:seed=1,rooms=6,mode=mixed," + ("stride=8,width=320,height=240" if args.quick
                                                       else "stride=4")
     seven = ROOT / ".." / "shared" / "data" / "7scenes-redkitchen"
+    fusion = [fusion_case("house-6-rooms", house, 1),
+              fusion_case("7scenes-redkitchen", seven, 5 if args.quick else 1)]
+    for r in fusion:
+        print(f"fusion {r['case']}: {r['frames']} decoded frames; baseline Open3D VoxelBlockGrid "
+              f"{r['open3d_vbg_s']} s ({r['open3d_points']} points); HeroDB fuse "
+              f"{r['herodb_fuse_s']} s ({r['herodb_points']} points, {r['views']} views) = "
+              f"{r['ratio_vs_open3d']}x the baseline")
     rows = [run_case("house-6-rooms", house, 1, not args.no_memory),
             run_case("7scenes-redkitchen", seven, 5 if args.quick else 1, not args.no_memory)]
     for r in rows:
@@ -72,7 +122,7 @@ def main() -> int:
         for stage, sec in r["stages_s"].items():
             print(f"  {stage:>10} {sec:>8} {r['stage_peak_mb'].get(stage, '-'):>8}")
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=2))
+        Path(args.json).write_text(json.dumps({"fusion": fusion, "pipeline": rows}, indent=2))
     return 0
 
 

@@ -24,11 +24,14 @@ class FusionConfig:
     voxel_size: float = 0.03          # metres per voxel of the fused cloud
     depth_min: float = 0.1            # metres; nearer depth is dropped
     depth_max: float = 6.0            # metres; farther depth is dropped (noise grows with range)
-    pixel_stride: int = 2             # back-project every n-th pixel in u and v
+    pixel_stride: int = 2             # integrate every n-th depth pixel in u and v
     frame_stride: int = 1             # fuse every n-th frame
     max_views: int = 60               # frames kept as View (colour, depth, visibility) for semantics
     depth_tolerance: float = 0.05     # metres; a point is visible if it lies this close to the depth
     normal_radius: float = 0.1        # metres; radius of the normal estimation neighbourhood
+    sdf_trunc: float = 0.08           # metres; TSDF truncation (thin surfaces survive, concave
+                                      # corners round off by about this much less than it)
+    min_weight: float = 1.0           # TSDF weight (frames integrated) a surface voxel needs
 
 
 @dataclass

@@ -1,21 +1,29 @@
 """Fusion: posed RGB-D frames -> one voxelised coloured point cloud, keeping which views see
 which points (the room and object stages need per-view visibility).
 
-Frames are back-projected (convention of `ingest.sources.base`), accumulated into a sparse voxel
-grid by averaging (position, colour, and per-voxel label votes), then every kept view is
-projected against the fused points with a depth test to record which points it sees.
+Frames are integrated into a truncated signed distance field (Open3D's VoxelBlockGrid, the
+standard KinectFusion-style fusion; convention of `ingest.sources.base`), whose zero crossing
+gives the surface points, colours and normals; ground-truth label pixels are back-projected and
+voted per voxel. Then every kept view is projected against the fused points with a depth test
+to record which points it sees.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
+import queue
+import threading
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 import open3d as o3d
+import open3d.core as o3c
+from scipy.spatial import cKDTree
 
 from herodb.errors import InvalidArgument
 from ingest.config import FusionConfig
 from ingest.sources.base import Frame, PointCloud
+
+_CPU = o3c.Device("CPU:0")
 
 
 @dataclass
@@ -51,17 +59,19 @@ class FusedCloud:
 
 def fuse(frames: Iterable[Frame], config: FusionConfig | None = None,
          progress: Callable[[int, str], None] | None = None) -> FusedCloud:
-    """Fuse posed RGB-D frames into a voxel-averaged cloud; keep up to `max_views` evenly spread
-    frames as `View`s with the fused points each one sees. `progress(frames_done, name)` is
-    called after every frame."""
+    """Fuse posed RGB-D frames into a TSDF (Open3D's VoxelBlockGrid), extract its surface as one
+    point per voxel with TSDF-gradient normals; keep up to `max_views` evenly spread frames as
+    `View`s with the fused points each one sees. Ground-truth pixel labels (semantic, instance)
+    of the kept frames vote per voxel. Frames are decoded ahead on a thread.
+    `progress(frames_done, name)` is called after every frame."""
     cfg = config or FusionConfig()
-    grid = _VoxelAccumulator(cfg.voxel_size)
+    tsdf = _Tsdf(cfg)
     kept: list[Frame] = []
     keep_stride, cameras, n = 1, [], 0
-    for n, frame in enumerate(frames, start=1):
+    for n, frame in enumerate(prefetch(frames), start=1):
         cameras.append(np.asarray(frame.pose, dtype=np.float64)[:3, 3])
         if (n - 1) % cfg.frame_stride == 0:
-            grid.add(*_backproject(frame, cfg))
+            tsdf.integrate(frame)
             if (n - 1) % (keep_stride * cfg.frame_stride) == 0:
                 kept.append(frame)
                 if len(kept) > cfg.max_views:   # thin to every other kept frame
@@ -70,14 +80,54 @@ def fuse(frames: Iterable[Frame], config: FusionConfig | None = None,
             progress(n, frame.name)
     if n == 0:
         raise InvalidArgument("the source yielded no frames", field="frames")
-    cloud = grid.cloud()
+    cloud = tsdf.cloud()
     if len(cloud) == 0:
         raise InvalidArgument(f"no valid depth in {n} frames (depth range "
                               f"{cfg.depth_min}-{cfg.depth_max} m)", field="depth")
     cloud.camera_positions = np.asarray(cameras)
-    cloud.normals = estimate_normals(cloud.xyz, cfg.normal_radius)
-    cloud.views = [_view(f, cloud.xyz, cfg) for f in kept]
+    xyz_t = np.ascontiguousarray(cloud.xyz.T)     # 3 x N: fast small-matrix products
+    cloud.views = [_view(f, xyz_t, cfg) for f in kept]
+    for name in ("labels", "instances"):
+        if any(getattr(f, name) is not None for f in kept):
+            setattr(cloud, {"labels": "semantic", "instances": "instance"}[name],
+                    _vote(cloud, kept, name, cfg))
     return cloud
+
+
+def prefetch(items: Iterable[Frame], ahead: int = 2) -> Iterator[Frame]:
+    """`items` produced on a worker thread, up to `ahead` in advance (decoding overlaps the
+    integration; both release the GIL); an exception in the producer is raised here."""
+    q: queue.Queue = queue.Queue(maxsize=ahead)
+    done, stop = object(), threading.Event()
+
+    def produce() -> None:
+        try:
+            for item in items:
+                while not stop.is_set():
+                    try:
+                        q.put((item, None), timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put((done, None))
+        except BaseException as exc:   # handed to the consumer, which re-raises it
+            q.put((done, exc))
+
+    worker = threading.Thread(target=produce, name="frame-prefetch", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item, exc = q.get()
+            if item is done:
+                if exc is not None:
+                    raise exc
+                return
+            yield item
+    finally:
+        stop.set()
+        worker.join()
 
 
 def from_point_cloud(pc: PointCloud, config: FusionConfig | None = None) -> FusedCloud:
@@ -102,42 +152,30 @@ def estimate_normals(xyz: np.ndarray, radius: float) -> np.ndarray:
     return np.asarray(pcd.normals)
 
 
-def _backproject(frame: Frame, cfg: FusionConfig):
-    """World points, colours and labels of the valid pixels of one frame (every n-th pixel)."""
-    s = cfg.pixel_stride
-    depth = np.nan_to_num(np.asarray(frame.depth, dtype=np.float32)[::s, ::s])
-    v, u = np.nonzero((depth > cfg.depth_min) & (depth < cfg.depth_max))
-    d = depth[v, u]
-    u, v = u * s, v * s
-    xyz = pixels_to_world(u, v, d, frame.intrinsics, frame.pose)
-    rgb = frame.color[v, u]
-    labels = frame.labels[v, u] if frame.labels is not None else None
-    instances = frame.instances[v, u] if frame.instances is not None else None
-    return xyz, rgb, labels, instances
-
-
 def pixels_to_world(u: np.ndarray, v: np.ndarray, d: np.ndarray, intrinsics: np.ndarray,
                     pose: np.ndarray) -> np.ndarray:
     k = np.asarray(intrinsics, dtype=np.float64)
-    cam = np.stack([(u - k[0, 2]) * d / k[0, 0], (v - k[1, 2]) * d / k[1, 1], d], axis=1)
+    cam = np.stack([(u - k[0, 2]) * d / k[0, 0], (v - k[1, 2]) * d / k[1, 1], d])   # 3 x N
     pose = np.asarray(pose, dtype=np.float64)
-    return cam @ pose[:3, :3].T + pose[:3, 3]
+    return (pose[:3, :3] @ cam + pose[:3, 3:4]).T
 
 
-def _view(frame: Frame, xyz: np.ndarray, cfg: FusionConfig) -> View:
-    """Project the fused points into a frame; a point is visible where it lies within the
-    depth tolerance of the frame's measured depth at its pixel."""
+def _view(frame: Frame, xyz_t: np.ndarray, cfg: FusionConfig) -> View:
+    """Project the fused points (3 x N) into a frame; a point is visible where it lies within
+    the depth tolerance of the frame's measured depth at its pixel."""
     h, w = frame.depth.shape[:2]
     pose = np.asarray(frame.pose, dtype=np.float64)
-    cam = (xyz - pose[:3, 3]) @ pose[:3, :3]       # world -> camera (R^T (x - t))
-    z = cam[:, 2]
+    cam = pose[:3, :3].T @ (xyz_t - pose[:3, 3:4])     # world -> camera (R^T (x - t))
+    z = cam[2]
     front = np.flatnonzero(z > cfg.depth_min)
     k = np.asarray(frame.intrinsics, dtype=np.float64)
-    u = np.round(cam[front, 0] / z[front] * k[0, 0] + k[0, 2]).astype(np.int64)
-    v = np.round(cam[front, 1] / z[front] * k[1, 1] + k[1, 2]).astype(np.int64)
+    zf = z[front]
+    u = np.round(cam[0, front] / zf * k[0, 0] + k[0, 2]).astype(np.int64)
+    v = np.round(cam[1, front] / zf * k[1, 1] + k[1, 2]).astype(np.int64)
     inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
     front, u, v = front[inside], u[inside], v[inside]
-    depth = np.nan_to_num(np.asarray(frame.depth, dtype=np.float32))
+    depth = np.asarray(frame.depth, dtype=np.float32)
+    depth = np.where(depth > 0, depth, np.float32(0))     # NaN -> 0 (invalid)
     d = depth[v, u]
     tol = np.maximum(cfg.depth_tolerance, 0.02 * d)   # depth noise grows with range
     seen = (d > 0) & (np.abs(z[front] - d) < tol)
@@ -146,81 +184,108 @@ def _view(frame: Frame, xyz: np.ndarray, cfg: FusionConfig) -> View:
                 labels=frame.labels)
 
 
-class _VoxelAccumulator:
-    """Running per-voxel sums of position and colour, and label votes, keyed by voxel index."""
+class _Tsdf:
+    """Open3D's VoxelBlockGrid TSDF at `voxel_size` on the CPU, integrating every
+    `pixel_stride`-th depth pixel; its surface comes out as one point per voxel."""
 
-    _OFFSET = 1 << 20
+    def __init__(self, cfg: FusionConfig) -> None:
+        self.cfg = cfg
+        self.grid = o3d.t.geometry.VoxelBlockGrid(
+            attr_names=("tsdf", "weight", "color"),
+            attr_dtypes=(o3c.float32, o3c.float32, o3c.float32), attr_channels=((1), (1), (3)),
+            voxel_size=cfg.voxel_size, block_resolution=8, block_count=1000, device=_CPU)
+        # the grid's samples sit half a voxel off the world's lattice: a plane on a lattice plane
+        # (generated houses are axis-aligned at round coordinates) would fall exactly on the
+        # samples, where the TSDF's zero crossings are ill-defined
+        self.shift = np.eye(4)
+        self.shift[:3, 3] = cfg.voxel_size / 2
 
-    def __init__(self, voxel_size: float) -> None:
-        self.voxel_size = voxel_size
-        self.parts: list[tuple[np.ndarray, np.ndarray]] = []
-        self.votes: dict[str, list[np.ndarray]] = {"semantic": [], "instance": []}
-
-    def add(self, xyz, rgb, labels, instances) -> None:
-        keys = self._keys(xyz)
-        uniq, inv = np.unique(keys, return_inverse=True)
-        self.parts.append((uniq, _group_sums(inv, len(uniq), np.hstack([xyz, rgb.astype(np.float64)]))))
-        for name, values in (("semantic", labels), ("instance", instances)):
-            if values is not None:
-                self.votes[name].append(_sum_votes(keys, values.astype(np.int64), np.ones(len(keys), np.int64)))
-        if len(self.parts) >= 16:
-            self._merge()
-
-    def _keys(self, xyz: np.ndarray) -> np.ndarray:
-        idx = np.floor(xyz / self.voxel_size).astype(np.int64) + self._OFFSET
-        return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
-
-    def _merge(self) -> None:
-        if len(self.parts) > 1:
-            keys = np.concatenate([p[0] for p in self.parts])
-            sums = np.concatenate([p[1] for p in self.parts])
-            uniq, inv = np.unique(keys, return_inverse=True)
-            self.parts = [(uniq, _group_sums(inv, len(uniq), sums))]
-        for name, votes in self.votes.items():
-            if len(votes) > 1:
-                v = np.concatenate(votes)
-                self.votes[name] = [_sum_votes(v[:, 0], v[:, 1], v[:, 2])]
+    def integrate(self, frame: Frame) -> None:
+        s, cfg = self.cfg.pixel_stride, self.cfg
+        depth = np.asarray(frame.depth, dtype=np.float32)[::s, ::s]
+        depth = np.where(depth > cfg.depth_min, depth, np.float32(0))    # NaN and near: invalid
+        if not (depth > 0).any():
+            return
+        color = np.asarray(frame.color)[::s, ::s].astype(np.float32) / np.float32(255)
+        k = np.asarray(frame.intrinsics, dtype=np.float64).copy()
+        k[:2] /= s
+        k[:2, 2] += 0.5       # Open3D truncates a voxel's projection to a pixel: make it round
+        intrinsic = o3c.Tensor(k)
+        extrinsic = o3c.Tensor(np.linalg.inv(self.shift @ np.asarray(frame.pose, dtype=np.float64)))
+        depth_im = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(depth)))
+        color_im = o3d.t.geometry.Image(o3c.Tensor(color))
+        trunc = cfg.sdf_trunc / cfg.voxel_size
+        blocks = self.grid.compute_unique_block_coordinates(
+            depth_im, intrinsic, extrinsic, 1.0, cfg.depth_max, trunc)
+        self.grid.integrate(blocks, depth_im, color_im, intrinsic, intrinsic, extrinsic, 1.0,
+                            cfg.depth_max, trunc)
 
     def cloud(self) -> FusedCloud:
-        self._merge()
-        if not self.parts:
+        if self.grid.hashmap().size() == 0:
             return FusedCloud(xyz=np.zeros((0, 3)), rgb=np.zeros((0, 3), np.uint8))
-        keys, sums = self.parts[0]
-        count = sums[:, 6:7]
-        cloud = FusedCloud(xyz=sums[:, :3] / count,
-                           rgb=np.clip(np.round(sums[:, 3:6] / count), 0, 255).astype(np.uint8))
-        for name, votes in self.votes.items():
-            if votes:
-                setattr(cloud, name, _majority(keys, votes[0]))
-        return cloud
+        pcd = self.grid.extract_point_cloud(self.cfg.min_weight)
+        if pcd.is_empty():
+            return FusedCloud(xyz=np.zeros((0, 3)), rgb=np.zeros((0, 3), np.uint8))
+        xyz = pcd.point.positions.numpy().astype(np.float64) - self.shift[:3, 3]
+        keep = _one_per_voxel(self.cfg.voxel_size, xyz)
+        xyz = xyz[keep]
+        rgb = pcd.point.colors.numpy()[keep].astype(np.float64) * 255.0
+        normals = pcd.point.normals.numpy()[keep].astype(np.float64)
+        length = np.linalg.norm(normals, axis=1, keepdims=True)
+        ok = length[:, 0] > 1e-9
+        normals[ok] /= length[ok]
+        if not ok.all():     # opposite gradients cancelled: the neighbourhood's plane instead
+            normals[~ok] = estimate_normals(xyz, self.cfg.normal_radius)[~ok]
+        return FusedCloud(xyz=xyz, rgb=np.clip(np.round(rgb), 0, 255).astype(np.uint8),
+                          normals=normals)
 
 
-def _group_sums(inv: np.ndarray, n: int, values: np.ndarray) -> np.ndarray:
-    """Per group: column sums of `values` (N x 6, or N x 7 with a count column), and the count."""
-    cols = [np.bincount(inv, weights=values[:, j], minlength=n) for j in range(values.shape[1])]
-    if values.shape[1] == 6:
-        cols.append(np.bincount(inv, minlength=n).astype(np.float64))
-    return np.stack(cols, axis=1)
+def _one_per_voxel(voxel_size: float, xyz: np.ndarray) -> np.ndarray:
+    """Indices of one of the TSDF's zero crossings (up to three per voxel, on its edges) per
+    voxel `floor(xyz / voxel_size)`. One crossing, not their mean: where two surfaces meet in a
+    voxel (a wall on a floor) the mean would float between them."""
+    _, first = np.unique(np.floor(xyz / voxel_size).astype(np.int64), axis=0, return_index=True)
+    return np.sort(first)
 
 
-def _sum_votes(keys: np.ndarray, labels: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """Rows (voxel key, label, count) with repeated (key, label) pairs summed."""
-    uniq, inv = np.unique(keys, return_inverse=True)
-    lab, lab_inv = np.unique(labels, return_inverse=True)
-    pair = inv.astype(np.int64) * len(lab) + lab_inv
-    pairs, pair_inv = np.unique(pair, return_inverse=True)
-    total = np.bincount(pair_inv, weights=counts).astype(np.int64)
-    return np.column_stack([uniq[pairs // len(lab)], lab[pairs % len(lab)], total])
-
-
-def _majority(keys: np.ndarray, votes: np.ndarray) -> np.ndarray:
-    """Per voxel key (sorted), the label with most votes; votes rows are (key, label, count)."""
-    order = np.lexsort((-votes[:, 2], votes[:, 0]))      # by key, most votes first
-    votes = votes[order]
-    first = np.r_[True, votes[1:, 0] != votes[:-1, 0]]
-    best_keys, best_labels = votes[first, 0], votes[first, 1]
-    out = np.zeros(len(keys), dtype=np.int32)
-    pos = np.clip(np.searchsorted(best_keys, keys), 0, len(best_keys) - 1)
-    hit = best_keys[pos] == keys
-    out[hit] = best_labels[pos[hit]]
+def _vote(cloud: FusedCloud, frames: list[Frame], name: str, cfg: FusionConfig) -> np.ndarray:
+    """Per point, the `name` ("labels" or "instances") value of most of the kept frames' pixels
+    (every `pixel_stride`-th) whose depth lands nearest to it (within a voxel); a point with no
+    such pixel takes its nearest voted neighbour's (0 when none is near). Nearest, not same
+    voxel: a voxel where a wall meets the floor holds both surfaces' pixels."""
+    tree = cKDTree(cloud.xyz)
+    idx, val = [], []
+    s = cfg.pixel_stride
+    for frame in frames:
+        image = getattr(frame, name)
+        if image is None:
+            continue
+        depth = np.asarray(frame.depth, dtype=np.float32)[::s, ::s]
+        v, u = np.nonzero((depth > cfg.depth_min) & (depth < cfg.depth_max))
+        d, u, v = depth[v, u], u * s, v * s
+        dist, near = tree.query(pixels_to_world(u, v, d, frame.intrinsics, frame.pose),
+                                distance_upper_bound=cfg.voxel_size)
+        hit = np.isfinite(dist)
+        idx.append(near[hit])
+        val.append(np.asarray(image)[v[hit], u[hit]].astype(np.int64))
+    out = np.zeros(len(cloud), dtype=np.int32)
+    if not idx or not sum(len(i) for i in idx):
+        return out
+    idx, val = np.concatenate(idx), np.concatenate(val)
+    labels, lab = np.unique(val, return_inverse=True)
+    pairs, count = np.unique(idx * len(labels) + lab, return_counts=True)
+    point, label = pairs // len(labels), pairs % len(labels)
+    order = np.lexsort((-count, point))                 # by point, most votes first
+    point, label = point[order], label[order]
+    first = np.r_[True, point[1:] != point[:-1]]
+    out[point[first]] = labels[label[first]]
+    voted = np.zeros(len(cloud), bool)
+    voted[point[first]] = True
+    missing = np.flatnonzero(~voted)
+    if len(missing):
+        known = np.flatnonzero(voted)
+        dist, near = cKDTree(cloud.xyz[known]).query(cloud.xyz[missing],
+                                                     distance_upper_bound=2 * cfg.voxel_size)
+        found = np.isfinite(dist)
+        out[missing[found]] = out[known[near[found]]]
     return out

@@ -22,7 +22,7 @@ def test_views_record_the_points_they_see(two_floor_cloud):
         assert len(view.point_idx) > 1000
 
 
-def test_one_point_per_voxel_and_labels_voted_per_voxel(two_floor_cloud):
+def test_one_point_per_voxel_on_the_surface_with_voted_labels(two_floor_cloud):
     cloud, house = two_floor_cloud
     keys = np.floor(cloud.xyz / 0.05).astype(np.int64)
     assert len(np.unique(keys, axis=0)) == len(cloud)
@@ -31,8 +31,9 @@ def test_one_point_per_voxel_and_labels_voted_per_voxel(two_floor_cloud):
     z = cloud.xyz[cloud.semantic == floor_id, 2]
     heights = np.array([f.z for f in house.floors])
     off = np.abs(z[:, None] - heights[None]).min(axis=1)
-    # the floor surfaces, and at the stair opening the slab's 0.2 m thick edge face
-    assert np.percentile(off, 99) < 0.02 and off.max() < 0.2
+    # the floor surfaces, and at the stair opening the slab's 0.2 m thick edge face; the TSDF
+    # rounds the floor-wall corners off (by less than its truncation), 1-2% of the floor points
+    assert np.median(off) < 0.01 and np.percentile(off, 98) < 0.02 and off.max() < 0.2
     assert len(np.unique(cloud.instance)) > 10
     assert cloud.normals.shape == cloud.xyz.shape
     assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1, atol=1e-6)

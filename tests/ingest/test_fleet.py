@@ -1,0 +1,134 @@
+"""ingest-many: manifests, the in-process run, a broken capture among good ones, idempotent
+re-runs (the source/config fingerprint in the version's stats)."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import herodb
+from herodb.errors import InvalidArgument
+from ingest.fleet import fingerprint, read_manifest, run_manifest
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = "synthetic:seed={seed},rooms=3,width=64,height=48,stride=40"
+NO_EMBED = "none"
+
+
+def _mp3d(shared_data, scan: str) -> str:
+    return str(shared_data / "mp3d-connectivity" / "connectivity" / f"{scan}_connectivity.json")
+
+
+def _write_csv(path: Path, rows: list[list[str]],
+               header: tuple[str, ...] = ("path", "scene", "source_format", "embed.embedder")) -> Path:
+    with path.open("w", newline="") as f:
+        csv.writer(f).writerows([header, *rows])
+    return path
+
+
+def test_csv_and_json_manifests_read_the_same_captures(tmp_path, shared_data):
+    scan = _mp3d(shared_data, "17DRP5sb8fy")
+    manifest = _write_csv(tmp_path / "m.csv", [[scan, "a", "", ""],
+                                               [TINY.format(seed=1), "b", "", "none"]])
+    js = tmp_path / "m.json"
+    js.write_text(json.dumps([{"path": scan, "scene": "a"},
+                              {"path": TINY.format(seed=1), "scene": "b",
+                               "config": {"embed": {"embedder": "none"}}}]))
+    a, b = read_manifest(manifest), read_manifest(js)
+    assert [(c.path, c.scene, c.source_format) for c in a] == \
+        [(c.path, c.scene, c.source_format) for c in b]
+    assert a[1].config().embed.embedder == b[1].config().embed.embedder == "none"
+    assert fingerprint(a[1]) == fingerprint(b[1]) != fingerprint(a[0])
+
+
+def test_relative_paths_resolve_against_the_manifest(tmp_path):
+    (tmp_path / "caps").mkdir()
+    m = _write_csv(tmp_path / "caps" / "m.csv", [["../x/scan", "s", "7scenes", ""]])
+    assert read_manifest(m)[0].path == str((tmp_path / "x" / "scan").resolve())
+
+
+@pytest.mark.parametrize("body, fragments", [
+    ("scene,source_format\nx,\n", ["m.csv", "lacks ['path']"]),
+    ("path,scene,colour\np,x,red\n", ["m.csv", "'colour'"]),
+    ("path,scene\np,x\nq,x\n", ["m.csv", "row 2", "also on row 1"]),
+    ("path,scene\n,x\n", ["row 1", "empty path"]),
+    ("path,scene,fusion.voxel_size\np,x,big\n", ["row 1", "fusion.voxel_size"]),
+    ("path,scene\n", ["no captures"]),
+])
+def test_bad_manifests_name_file_row_and_field(tmp_path, body, fragments):
+    m = tmp_path / "m.csv"
+    m.write_text(body)
+    with pytest.raises(InvalidArgument) as err:
+        read_manifest(m)
+    for f in fragments:
+        assert f in str(err.value)
+
+
+def test_in_process_run_commits_good_captures_reports_the_broken_one_and_skips_on_rerun(
+        tmp_path, shared_data):
+    m = _write_csv(tmp_path / "m.csv", [
+        [_mp3d(shared_data, "17DRP5sb8fy"), "mp3d-a", "", ""],
+        [str(tmp_path / "no-such-capture"), "broken", "7scenes", ""],
+        [TINY.format(seed=1), "house-1", "", NO_EMBED],
+    ])
+    captures = read_manifest(m)
+    with herodb.open(tmp_path / "db") as db:
+        out = {o.scene: o for o in run_manifest(db, captures)}
+        assert out["mp3d-a"].status == out["house-1"].status == "committed"
+        assert out["broken"].status == "failed" and "no-such-capture" in out["broken"].error
+        assert out["broken"].attempts == 1          # an input error is not retried
+        assert sorted(s.name for s in db.scenes()) == ["house-1", "mp3d-a"]
+        scene = db.scene("house-1")
+        assert scene.stats["fleet"]["fingerprint"] == fingerprint(captures[2])
+        assert len(scene.table("rooms")) >= 1 and len(scene.table("navnodes")) > 0
+
+        again = {o.scene: o for o in run_manifest(db, captures)}
+        assert again["mp3d-a"].status == again["house-1"].status == "skipped"
+        assert again["broken"].status == "failed"
+        assert db.scene("house-1").version == 1
+
+        # a changed config is a different fingerprint: that scene is built again
+        captures[2].overrides.append("navigation.robot_radius=0.25")
+        third = {o.scene: o for o in run_manifest(db, captures)}
+        assert third["house-1"].status == "committed" and third["house-1"].version == 2
+        assert third["mp3d-a"].status == "skipped"
+
+
+def test_embeddings_travel_with_the_payload(tmp_path):
+    from ingest.fleet import Capture, build_payload, commit_payload
+
+    capture = Capture(TINY.format(seed=2), "h", overrides=[])     # embedder "auto": MiniLM text
+    payload = build_payload(capture, fingerprint(capture))
+    with herodb.open(tmp_path / "db") as db:
+        commit_payload(db, "h", payload)
+        scene = db.scene("h")
+        assert payload["embeddings"] and scene.stats["embedder"]
+        es = scene.embedding_set(scene.embeddings[0]["model_id"])
+        sent = payload["embeddings"][0]
+        assert es.vectors.shape == (sent.num_rows, sent.schema.field("vector").type.list_size)
+        assert sorted(es.node_ids.tolist()) == sorted(sent.column("node_id").to_pylist())
+
+
+def test_cli_exit_code_progress_lines_and_table(tmp_path, shared_data):
+    m = _write_csv(tmp_path / "m.csv", [
+        [_mp3d(shared_data, "1LXtFkjw3qL"), "one", "", ""],
+        [str(tmp_path / "missing"), "two", "", ""],
+    ])
+    env = {**os.environ, "PYTHONPATH": f"{ROOT}:{ROOT / 'clients' / 'python'}"}
+    cmd = [sys.executable, "-m", "herodb.cli", "ingest-many", str(m), "--db", str(tmp_path / "db"),
+           "--format", "json"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 1, r.stderr
+    rows = {row["scene"]: row for row in json.loads(r.stdout)}
+    assert rows["one"]["status"] == "committed" and rows["two"]["status"] == "failed"
+    assert "missing" in rows["two"]["error"]
+    assert "one: committed" in r.stderr and "two: failed" in r.stderr
+    assert "1 committed, 0 skipped, 1 failed" in r.stderr
+    r = subprocess.run(cmd[:-2] + ["--workers", "2"], capture_output=True, text=True, env=env,
+                       timeout=300)
+    assert r.returncode == 2 and "--workers needs --ray" in r.stderr
