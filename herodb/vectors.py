@@ -421,6 +421,40 @@ class VectorIndex:
         """LanceDB's table statistics (bytes, rows, fragments) of one space."""
         return self._space(model_id).stats()
 
+    def search_versions(self, model_id: str, vector: Sequence[float] | np.ndarray,
+                        versions: dict[int, int], *, k: int = 10, layer: str | None = None
+                        ) -> pa.Table:
+        """Nearest rows over many scenes at once, each at its version in `versions`
+        (scene_id -> version); a `scene_id` column says whose each hit is. Fetches ever more
+        candidates until k of them belong to those versions (older versions share the table
+        until compaction)."""
+        v = _query_vector(vector)
+        k = _as_k(k)
+        if not versions:
+            return _empty_result().append_column("scene_id", pa.array([], pa.int64()))
+        where = col("scene_id").isin([lit(_as_int(sid, "scene_id")) for sid in sorted(versions)])
+        if layer is not None:
+            where = where & (col("layer") == lit(_as_layer(layer)))
+        table = self._space(model_id, v.size)
+        limit = 2 * k
+        while True:
+            query = (table.search(v).distance_type("cosine").where(where, prefilter=True)
+                     .limit(limit).refine_factor(REFINE_FACTOR)
+                     .select(_RESULT_COLUMNS + ["scene_id", "version", "_distance"]))
+            with self._prune_lock.shared():
+                hits = query.to_arrow()
+            wanted = pa.array([versions.get(int(sid), -1)
+                               for sid in hits["scene_id"].to_pylist()], pa.int64())
+            current = hits.filter(pc.equal(pc.cast(hits["version"], pa.int64()), wanted))
+            if current.num_rows >= k or hits.num_rows < limit:
+                break
+            limit *= 4
+        out = current.select(_RESULT_COLUMNS).append_column(
+            "score", pc.cast(pc.subtract(1.0, current["_distance"]), pa.float32())
+        ).append_column("scene_id", pc.cast(current["scene_id"], pa.int64()))
+        order = [("score", "descending"), ("scene_id", "ascending"), ("node_id", "ascending")]
+        return out.sort_by(order).slice(0, k)
+
 
 class _SharedExclusiveLock:
     """Many holders of `shared()` or one of `exclusive()`; writers wait for readers."""
