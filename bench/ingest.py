@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import sys
 import time
 import tracemalloc
@@ -65,32 +66,34 @@ def fusion_case(name: str, spec: str | Path, stride: int) -> dict:
 
     src = open_source(spec, stride=stride) if stride > 1 else open_source(spec)
     frames = list(src.frames())
-    cfg = FusionConfig()
-    base_s, base_points = open3d_fusion(frames, cfg.voxel_size)
-    t0 = time.perf_counter()
-    cloud = fuse(iter(frames), cfg)
-    fuse_s = time.perf_counter() - t0
-    return {"case": name, "frames": len(frames), "open3d_vbg_s": round(base_s, 2),
-            "open3d_points": base_points, "herodb_fuse_s": round(fuse_s, 2),
-            "herodb_points": len(cloud), "views": len(cloud.views),
-            "ratio_vs_open3d": round(fuse_s / base_s, 2)}
+    base_s, base_points = open3d_fusion(frames, FusionConfig().voxel_size)
+    row = {"case": name, "frames": len(frames), "open3d_vbg_s": round(base_s, 2),
+           "open3d_points": base_points}
+    for method in ("points", "tsdf"):
+        t0 = time.perf_counter()
+        cloud = fuse(iter(frames), FusionConfig(method=method))
+        sec = time.perf_counter() - t0
+        row[method] = {"fuse_s": round(sec, 2), "points": len(cloud), "views": len(cloud.views),
+                       "ratio_vs_open3d": round(sec / base_s, 2)}
+    return row
 
 
-def run_case(name: str, spec: str | Path, stride: int, memory: bool) -> dict:
+def run_case(name: str, spec: str | Path, stride: int, memory: bool, method: str) -> dict:
     read_s, n = read_only(spec, stride)
     src = open_source(spec, stride=stride) if stride > 1 else open_source(spec)
     if memory:
         tracemalloc.start()
     t0 = time.perf_counter()
-    result = build(src, config={"embed": {"embedder": "none"}})
+    result = build(src, config={"embed": {"embedder": "none"}, "fusion": {"method": method}})
     total = time.perf_counter() - t0
     if memory:
         tracemalloc.stop()
     c = result.graph.stats["counts"]
-    return {"case": name, "frames": n, "read_s": round(read_s, 2), "ingest_s": round(total, 2),
+    return {"case": f"{name} (fusion {method})", "frames": n, "read_s": round(read_s, 2), "ingest_s": round(total, 2),
             "ratio_vs_read": round(total / read_s, 2), "frames_per_s": round(n / total, 2),
             "stages_s": {k: round(v, 2) for k, v in result.timings.items()},
             "stage_peak_mb": {k: round(v / 2 ** 20, 1) for k, v in result.peak_memory.items()},
+            "process_peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
             "points": c["points"], "rooms": c["rooms"], "objects": c["objects"],
             "navnodes": c["navnodes"], "interactive": c["interactive_nodes"]}
 
@@ -108,16 +111,22 @@ def main() -> int:
               fusion_case("7scenes-redkitchen", seven, 5 if args.quick else 1)]
     for r in fusion:
         print(f"fusion {r['case']}: {r['frames']} decoded frames; baseline Open3D VoxelBlockGrid "
-              f"{r['open3d_vbg_s']} s ({r['open3d_points']} points); HeroDB fuse "
-              f"{r['herodb_fuse_s']} s ({r['herodb_points']} points, {r['views']} views) = "
-              f"{r['ratio_vs_open3d']}x the baseline")
-    rows = [run_case("house-6-rooms", house, 1, not args.no_memory),
-            run_case("7scenes-redkitchen", seven, 5 if args.quick else 1, not args.no_memory)]
+              f"{r['open3d_vbg_s']} s ({r['open3d_points']} points)")
+        for method in ("points", "tsdf"):
+            m = r[method]
+            print(f"  HeroDB fuse, method {method}: {m['fuse_s']} s ({m['points']} points, "
+                  f"{m['views']} views) = {m['ratio_vs_open3d']}x the baseline")
+    rows = [run_case(name, spec, stride, not args.no_memory, method)
+            for name, spec, stride in (("house-6-rooms", house, 1),
+                                       ("7scenes-redkitchen", seven, 5 if args.quick else 1))
+            for method in ("points", "tsdf")]
     for r in rows:
         print(f"\n{r['case']}: {r['frames']} frames, {r['points']} points, {r['rooms']} rooms, "
               f"{r['objects']} objects, {r['navnodes']} nav nodes ({r['interactive']} interactive)")
         print(f"  baseline read frames only {r['read_s']} s; ingest {r['ingest_s']} s = "
               f"{r['ratio_vs_read']}x the read; {r['frames_per_s']} frames/s end to end")
+        print(f"  process peak RSS so far {r['process_peak_rss_mb']} MB (Open3D's C++ memory "
+              "included; the per-stage peaks below are tracemalloc's)")
         print(f"  {'stage':>10} {'seconds':>8} {'peak MB':>8}")
         for stage, sec in r["stages_s"].items():
             print(f"  {stage:>10} {sec:>8} {r['stage_peak_mb'].get(stage, '-'):>8}")

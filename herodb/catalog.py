@@ -83,7 +83,7 @@ def search_scenes(db, text: str | None = None, vector: Sequence[float] | None = 
     if vector is None:
         if not text:
             raise InvalidArgument("give a text or a vector", field="text")
-        vector = _embedder(space).embed_text([text])[0]
+        vector = _text_vector(space, text)
     vector = np.asarray(vector, dtype=np.float32).reshape(-1)
     if vector.size != spaces[space]:
         raise InvalidArgument(f"query vector has {vector.size} dimensions; space {space!r} has "
@@ -100,3 +100,11 @@ def _embedder(model_id: str):
     from herodb.embed import load_embedder
 
     return load_embedder(model_id)
+
+
+@lru_cache(maxsize=1024)
+def _text_vector(model_id: str, text: str) -> np.ndarray:
+    """Query texts repeat (the same few object names): embed each once."""
+    vec = np.asarray(_embedder(model_id).embed_text([text])[0], dtype=np.float32)
+    vec.setflags(write=False)
+    return vec

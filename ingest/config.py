@@ -21,6 +21,8 @@ from ingest.objects import ObjectConfig
 
 @dataclass
 class FusionConfig:
+    method: str = "points"            # points: per-voxel means of back-projected pixels;
+                                      # tsdf: Open3D VoxelBlockGrid TSDF (faster, smoother)
     voxel_size: float = 0.03          # metres per voxel of the fused cloud
     depth_min: float = 0.1            # metres; nearer depth is dropped
     depth_max: float = 6.0            # metres; farther depth is dropped (noise grows with range)

@@ -59,19 +59,25 @@ class FusedCloud:
 
 def fuse(frames: Iterable[Frame], config: FusionConfig | None = None,
          progress: Callable[[int, str], None] | None = None) -> FusedCloud:
-    """Fuse posed RGB-D frames into a TSDF (Open3D's VoxelBlockGrid), extract its surface as one
-    point per voxel with TSDF-gradient normals; keep up to `max_views` evenly spread frames as
-    `View`s with the fused points each one sees. Ground-truth pixel labels (semantic, instance)
-    of the kept frames vote per voxel. Frames are decoded ahead on a thread.
+    """Fuse posed RGB-D frames into one point per voxel: by `fusion.method` "points" (every
+    n-th pixel back-projected and averaged per voxel, PCA normals, labels voted per voxel) or
+    "tsdf" (Open3D's VoxelBlockGrid; surface zero crossings, TSDF-gradient normals, ghost
+    surfaces dropped, labels of the kept frames' pixels voted to the nearest point). Keep up to
+    `max_views` evenly spread frames as `View`s with the fused points each one sees. Frames are
+    decoded ahead on a thread.
     `progress(frames_done, name)` is called after every frame."""
     cfg = config or FusionConfig()
-    tsdf = _Tsdf(cfg)
+    fusers = {"tsdf": _Tsdf, "points": _VoxelAccumulator}
+    if cfg.method not in fusers:
+        raise InvalidArgument(f"unknown fusion method {cfg.method!r}; methods: tsdf, points",
+                              field="fusion.method")
+    fuser = fusers[cfg.method](cfg)
     kept: list[Frame] = []
     keep_stride, cameras, n = 1, [], 0
     for n, frame in enumerate(prefetch(frames), start=1):
         cameras.append(np.asarray(frame.pose, dtype=np.float64)[:3, 3])
         if (n - 1) % cfg.frame_stride == 0:
-            tsdf.integrate(frame)
+            fuser.integrate(frame)
             if (n - 1) % (keep_stride * cfg.frame_stride) == 0:
                 kept.append(frame)
                 if len(kept) > cfg.max_views:   # thin to every other kept frame
@@ -80,13 +86,15 @@ def fuse(frames: Iterable[Frame], config: FusionConfig | None = None,
             progress(n, frame.name)
     if n == 0:
         raise InvalidArgument("the source yielded no frames", field="frames")
-    cloud = tsdf.cloud()
+    cloud = fuser.cloud()
     if len(cloud) == 0:
         raise InvalidArgument(f"no valid depth in {n} frames (depth range "
                               f"{cfg.depth_min}-{cfg.depth_max} m)", field="depth")
     cloud.camera_positions = np.asarray(cameras)
-    xyz_t = np.ascontiguousarray(cloud.xyz.T)     # 3 x N: fast small-matrix products
-    cloud.views = [_view(f, xyz_t, cfg) for f in kept]
+    if cfg.method == "points":
+        cloud.views = _views(cloud, kept, cfg)[0]
+        return cloud
+    cloud.views = _views_without_ghosts(cloud, kept, cfg)
     for name in ("labels", "instances"):
         if any(getattr(f, name) is not None for f in kept):
             setattr(cloud, {"labels": "semantic", "instances": "instance"}[name],
@@ -152,6 +160,20 @@ def estimate_normals(xyz: np.ndarray, radius: float) -> np.ndarray:
     return np.asarray(pcd.normals)
 
 
+def _backproject(frame: Frame, cfg: FusionConfig):
+    """World points, colours and labels of the valid pixels of one frame (every n-th pixel)."""
+    s = cfg.pixel_stride
+    depth = np.asarray(frame.depth, dtype=np.float32)[::s, ::s]      # NaN fails both tests
+    v, u = np.nonzero((depth > cfg.depth_min) & (depth < cfg.depth_max))
+    d = depth[v, u]
+    u, v = u * s, v * s
+    xyz = pixels_to_world(u, v, d, frame.intrinsics, frame.pose)
+    rgb = frame.color[v, u]
+    labels = frame.labels[v, u] if frame.labels is not None else None
+    instances = frame.instances[v, u] if frame.instances is not None else None
+    return xyz, rgb, labels, instances
+
+
 def pixels_to_world(u: np.ndarray, v: np.ndarray, d: np.ndarray, intrinsics: np.ndarray,
                     pose: np.ndarray) -> np.ndarray:
     k = np.asarray(intrinsics, dtype=np.float64)
@@ -160,9 +182,37 @@ def pixels_to_world(u: np.ndarray, v: np.ndarray, d: np.ndarray, intrinsics: np.
     return (pose[:3, :3] @ cam + pose[:3, 3:4]).T
 
 
-def _view(frame: Frame, xyz_t: np.ndarray, cfg: FusionConfig) -> View:
+def _views(cloud: FusedCloud, frames: list[Frame], cfg: FusionConfig
+           ) -> tuple[list[View], np.ndarray]:
+    """The frames' views of the cloud, and per point how many of them see through it."""
+    xyz_t = np.ascontiguousarray(cloud.xyz.T)     # 3 x N: fast small-matrix products
+    through = np.zeros(len(cloud), np.int64)
+    return [_view(f, xyz_t, cfg, through) for f in frames], through
+
+
+def _views_without_ghosts(cloud: FusedCloud, frames: list[Frame], cfg: FusionConfig
+                          ) -> list[View]:
+    """The kept frames' views of the cloud, after dropping the TSDF's ghost surfaces: zero
+    crossings the truncation band leaves behind depth edges, in space the views see through
+    (more views measure depth beyond such a point than at it)."""
+    views, through = _views(cloud, frames, cfg)
+    seen = np.bincount(np.concatenate([v.point_idx for v in views] + [np.zeros(0, np.int64)]),
+                       minlength=len(cloud))
+    keep = through <= seen
+    if keep.all():
+        return views
+    new_index = np.cumsum(keep) - 1
+    cloud.xyz, cloud.rgb, cloud.normals = cloud.xyz[keep], cloud.rgb[keep], cloud.normals[keep]
+    for v in views:
+        ok = keep[v.point_idx]
+        v.point_idx, v.pixel = new_index[v.point_idx[ok]], v.pixel[ok]
+    return views
+
+
+def _view(frame: Frame, xyz_t: np.ndarray, cfg: FusionConfig, through: np.ndarray) -> View:
     """Project the fused points (3 x N) into a frame; a point is visible where it lies within
-    the depth tolerance of the frame's measured depth at its pixel."""
+    the depth tolerance of the frame's measured depth at its pixel. Counts into `through`
+    the points the frame sees through (measured depth beyond them)."""
     h, w = frame.depth.shape[:2]
     pose = np.asarray(frame.pose, dtype=np.float64)
     cam = pose[:3, :3].T @ (xyz_t - pose[:3, 3:4])     # world -> camera (R^T (x - t))
@@ -179,9 +229,96 @@ def _view(frame: Frame, xyz_t: np.ndarray, cfg: FusionConfig) -> View:
     d = depth[v, u]
     tol = np.maximum(cfg.depth_tolerance, 0.02 * d)   # depth noise grows with range
     seen = (d > 0) & (np.abs(z[front] - d) < tol)
+    through[front[(d > 0) & (d > z[front] + tol)]] += 1
     return View(index=frame.index, pose=pose, intrinsics=k, width=w, height=h,
                 color=frame.color, depth=depth, point_idx=front[seen], pixel=v[seen] * w + u[seen],
                 labels=frame.labels)
+
+
+class _VoxelAccumulator:
+    """fusion.method "points": every `pixel_stride`-th pixel back-projected and averaged per
+    voxel (position, colour; label votes), normals from each point's neighbourhood. Running
+    per-voxel sums keyed by voxel index."""
+
+    _OFFSET = 1 << 20
+
+    def __init__(self, cfg: FusionConfig) -> None:
+        self.cfg, self.voxel_size = cfg, cfg.voxel_size
+        self.parts: list[tuple[np.ndarray, np.ndarray]] = []
+        self.votes: dict[str, list[np.ndarray]] = {"semantic": [], "instance": []}
+
+    def integrate(self, frame: Frame) -> None:
+        xyz, rgb, labels, instances = _backproject(frame, self.cfg)
+        keys = self._keys(xyz)
+        uniq, inv = np.unique(keys, return_inverse=True)
+        self.parts.append((uniq, _group_sums(inv, len(uniq), xyz, rgb)))
+        for name, values in (("semantic", labels), ("instance", instances)):
+            if values is not None:
+                self.votes[name].append(_sum_votes(keys, values.astype(np.int64), np.ones(len(keys), np.int64)))
+        if len(self.parts) >= 16:
+            self._merge()
+
+    def _keys(self, xyz: np.ndarray) -> np.ndarray:
+        idx = np.floor(xyz / self.voxel_size).astype(np.int64) + self._OFFSET
+        return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
+
+    def _merge(self) -> None:
+        if len(self.parts) > 1:
+            keys = np.concatenate([p[0] for p in self.parts])
+            sums = np.concatenate([p[1] for p in self.parts])
+            uniq, inv = np.unique(keys, return_inverse=True)
+            self.parts = [(uniq, _group_sums(inv, len(uniq), sums))]
+        for name, votes in self.votes.items():
+            if len(votes) > 1:
+                v = np.concatenate(votes)
+                self.votes[name] = [_sum_votes(v[:, 0], v[:, 1], v[:, 2])]
+
+    def cloud(self) -> FusedCloud:
+        self._merge()
+        if not self.parts:
+            return FusedCloud(xyz=np.zeros((0, 3)), rgb=np.zeros((0, 3), np.uint8))
+        keys, sums = self.parts[0]
+        count = sums[:, 6:7]
+        cloud = FusedCloud(xyz=sums[:, :3] / count,
+                           rgb=np.clip(np.round(sums[:, 3:6] / count), 0, 255).astype(np.uint8))
+        cloud.normals = estimate_normals(cloud.xyz, self.cfg.normal_radius)
+        for name, votes in self.votes.items():
+            if votes:
+                setattr(cloud, name, _majority(keys, votes[0]))
+        return cloud
+
+
+def _group_sums(inv: np.ndarray, n: int, *values: np.ndarray) -> np.ndarray:
+    """Per group: column sums of the `values` (xyz and rgb; or one N x 7 array of sums with a
+    count column), then the count when not given."""
+    cols = [np.bincount(inv, weights=v[:, j], minlength=n) for v in values
+            for j in range(v.shape[1])]
+    if len(cols) == 6:
+        cols.append(np.bincount(inv, minlength=n).astype(np.float64))
+    return np.stack(cols, axis=1)
+
+
+def _sum_votes(keys: np.ndarray, labels: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Rows (voxel key, label, count) with repeated (key, label) pairs summed."""
+    uniq, inv = np.unique(keys, return_inverse=True)
+    lab, lab_inv = np.unique(labels, return_inverse=True)
+    pair = inv.astype(np.int64) * len(lab) + lab_inv
+    pairs, pair_inv = np.unique(pair, return_inverse=True)
+    total = np.bincount(pair_inv, weights=counts).astype(np.int64)
+    return np.column_stack([uniq[pairs // len(lab)], lab[pairs % len(lab)], total])
+
+
+def _majority(keys: np.ndarray, votes: np.ndarray) -> np.ndarray:
+    """Per voxel key (sorted), the label with most votes; votes rows are (key, label, count)."""
+    order = np.lexsort((-votes[:, 2], votes[:, 0]))      # by key, most votes first
+    votes = votes[order]
+    first = np.r_[True, votes[1:, 0] != votes[:-1, 0]]
+    best_keys, best_labels = votes[first, 0], votes[first, 1]
+    out = np.zeros(len(keys), dtype=np.int32)
+    pos = np.clip(np.searchsorted(best_keys, keys), 0, len(best_keys) - 1)
+    hit = best_keys[pos] == keys
+    out[hit] = best_labels[pos[hit]]
+    return out
 
 
 class _Tsdf:

@@ -22,7 +22,7 @@ def test_views_record_the_points_they_see(two_floor_cloud):
         assert len(view.point_idx) > 1000
 
 
-def test_one_point_per_voxel_on_the_surface_with_voted_labels(two_floor_cloud):
+def test_one_point_per_voxel_and_labels_voted_per_voxel(two_floor_cloud):
     cloud, house = two_floor_cloud
     keys = np.floor(cloud.xyz / 0.05).astype(np.int64)
     assert len(np.unique(keys, axis=0)) == len(cloud)
@@ -31,9 +31,8 @@ def test_one_point_per_voxel_on_the_surface_with_voted_labels(two_floor_cloud):
     z = cloud.xyz[cloud.semantic == floor_id, 2]
     heights = np.array([f.z for f in house.floors])
     off = np.abs(z[:, None] - heights[None]).min(axis=1)
-    # the floor surfaces, and at the stair opening the slab's 0.2 m thick edge face; the TSDF
-    # rounds the floor-wall corners off (by less than its truncation), 1-2% of the floor points
-    assert np.median(off) < 0.01 and np.percentile(off, 98) < 0.02 and off.max() < 0.2
+    # the floor surfaces, and at the stair opening the slab's 0.2 m thick edge face
+    assert np.percentile(off, 99) < 0.02 and off.max() < 0.2
     assert len(np.unique(cloud.instance)) > 10
     assert cloud.normals.shape == cloud.xyz.shape
     assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1, atol=1e-6)
@@ -57,3 +56,34 @@ def test_bad_inputs():
         from_point_cloud(PointCloud(xyz=xyz, rgb=np.zeros((4, 3), np.uint8)))
     with pytest.raises(InvalidArgument, match="N x 3"):
         from_point_cloud(PointCloud(xyz=np.zeros((0, 3)), rgb=np.zeros((0, 3), np.uint8)))
+
+
+
+@pytest.fixture(scope="module")
+def tsdf_two_floors():
+    src = open_source("synthetic:seed=2,rooms=5,floors=2,stride=12,width=320,height=240")
+    return fuse(src.frames(), FusionConfig(method="tsdf", voxel_size=0.05)), src.ground_truth()
+
+
+def test_tsdf_fusion_one_surface_point_per_voxel_with_voted_labels(tsdf_two_floors):
+    cloud, house = tsdf_two_floors
+    keys = np.floor(cloud.xyz / 0.05).astype(np.int64)
+    assert len(np.unique(keys, axis=0)) == len(cloud)
+    names = {v: k for k, v in cloud.label_names.items()} if cloud.label_names else None
+    floor_id = 2 if names is None else names["floor"]
+    z = cloud.xyz[cloud.semantic == floor_id, 2]
+    off = np.abs(z[:, None] - np.array([f.z for f in house.floors])[None]).min(axis=1)
+    # the TSDF rounds the floor-wall corners off (by less than its truncation): 1-2% of points
+    assert np.median(off) < 0.01 and np.percentile(off, 98) < 0.02 and off.max() < 0.2
+    assert len(np.unique(cloud.instance)) > 10
+    assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1, atol=1e-6)
+    for view in cloud.views[::9]:
+        assert view.point_idx.max() < len(cloud) and len(view.point_idx) > 1000
+        cam = (cloud.xyz[view.point_idx] - view.pose[:3, 3]) @ view.pose[:3, :3]
+        depth = view.depth.ravel()[view.pixel]
+        assert np.all(np.abs(cam[:, 2] - depth) < np.maximum(0.05, 0.02 * depth))
+
+
+def test_unknown_fusion_method_is_refused():
+    with pytest.raises(InvalidArgument, match="fusion method 'marching'"):
+        fuse(iter([]), FusionConfig(method="marching"))

@@ -1,0 +1,168 @@
+"""Fleet benchmark: many buildings.
+
+1. Ingest-many: N small generated houses built one after another in this process (the
+   baseline) and on a local Ray instance with 2 workers, same manifest, same run; the wall-time
+   ratio (goal <= 0.65 on this 2-core machine) and the per-scene commit time on the driver.
+2. A database of many scenes (default 1,000: the Matterport3D navigation graphs in
+   ../shared/data replicated, and every 10th scene a copy of a generated house with text
+   embeddings) against a database of one house: p50 of listing (`db.scenes()` and the one-query
+   `catalog`), a metadata filter, cross-scene search, one-scene HQL, `plan_path`, SQL over all
+   scenes; and the time of deleting one scene at that size. Goal: <= 1.5x the 1-scene database.
+
+    python bench/fleet.py [--houses 8] [--scenes 1000] [--skip-ray] [--json OUT]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+
+import herodb  # noqa: E402
+from herodb.catalog import catalog, find_scenes, search_scenes  # noqa: E402
+from ingest.fleet import Capture, build_payload, commit_payload, fingerprint, run_manifest  # noqa: E402
+
+MP3D = ROOT / ".." / "shared" / "data" / "mp3d-connectivity" / "connectivity"
+HOUSE = "synthetic:seed={seed},rooms=3,width=128,height=96,stride=20"
+
+
+def ingest_many(n: int, skip_ray: bool) -> dict:
+    captures = [Capture(HOUSE.format(seed=s), f"house-{s}", overrides=["embed.embedder=none"])
+                for s in range(1, n + 1)]
+    out = {"houses": n, "spec": HOUSE.format(seed="N")}
+    modes = [("sequential", None)] + ([] if skip_ray else [("ray_local_2_workers", "local")])
+    for mode, address in modes:
+        with tempfile.TemporaryDirectory(prefix="fleet") as tmp, herodb.open(tmp) as db:
+            t0 = time.perf_counter()
+            outcomes = run_manifest(db, captures, ray_address=address,
+                                    workers=2 if address else None)
+            wall = time.perf_counter() - t0
+        ok = [o for o in outcomes if o.status == "committed"]
+        out[mode] = {"wall_s": round(wall, 1), "committed": len(ok),
+                     "build_s_mean": round(statistics.mean(o.build_s for o in ok), 2),
+                     "commit_s_p50": round(statistics.median(o.commit_s for o in ok), 3),
+                     "commit_s_max": round(max(o.commit_s for o in ok), 3)}
+    if "ray_local_2_workers" in out:
+        out["wall_ratio_ray_vs_sequential"] = round(
+            out["ray_local_2_workers"]["wall_s"] / out["sequential"]["wall_s"], 2)
+    return out
+
+
+def _p50(fn, reps: int) -> float:
+    fn()                                   # warm (caches, embedder)
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _far_pair(scene) -> tuple[int, int]:
+    """Two nav nodes of the largest connected piece, as far apart as its extent allows."""
+    import networkx as nx
+    import numpy as np
+
+    e = scene.table("edges").to_pydict()
+    g = nx.Graph((a, b) for a, b, k in zip(e["src"], e["dst"], e["kind"])
+                 if k in ("nav", "interacts", "stairs"))
+    part = sorted(max(nx.connected_components(g), key=len))
+    nodes = scene.table("navnodes").to_pydict()
+    xyz = {i: (x, y) for i, x, y in zip(nodes["navnode_id"], nodes["x"], nodes["y"])}
+    pts = np.array([xyz[i] for i in part])
+    a = int(np.argmin(pts.sum(axis=1)))
+    b = int(np.argmax(np.linalg.norm(pts - pts[a], axis=1)))
+    return part[a], part[b]
+
+
+def fill(db, n_scenes: int, house_payload: dict) -> float:
+    """n_scenes scenes: MP3D graphs round-robin, every 10th a copy of the house; seconds."""
+    scans = sorted(MP3D.glob("*_connectivity.json"))
+    t0 = time.perf_counter()
+    for i in range(n_scenes):
+        if i % 10 == 0:
+            commit_payload(db, f"house-copy-{i:04d}", house_payload)
+        else:
+            scan = scans[i % len(scans)]
+            db.ingest(scan, f"{scan.name.split('_')[0]}-{i:04d}")
+    return time.perf_counter() - t0
+
+
+def calls(db, house: str, reps: int) -> dict[str, float]:
+    scene = db.scene(house)
+    start, goal = _far_pair(scene)
+    scene.nav_graph()
+    hql = f"USE SCENE '{house}' MATCH (r:Room)-[:CONTAINS]->(o:Object) RETURN r.label, o.label"
+    sql = ("SELECT s.name, count(*) AS n FROM objects o JOIN scenes s USING (scene_id) "
+           "GROUP BY s.name ORDER BY n DESC LIMIT 10")
+    return {
+        "scenes()": _p50(db.scenes, max(3, reps // 10)),
+        "catalog (one query)": _p50(lambda: catalog(db), reps),
+        "find_scenes(min_objects=1)": _p50(lambda: find_scenes(db, min_objects=1), reps),
+        "search_scenes k=10": _p50(lambda: search_scenes(db, "a chair", k=10), reps),
+        "one-scene search k=10": _p50(lambda: scene.search("a chair", k=10), reps),
+        "one-scene HQL": _p50(lambda: db.query(hql), reps),
+        "plan_path": _p50(lambda: scene.plan_path(start, goal), reps),
+        "SQL over all scenes": _p50(lambda: db.sql(sql), reps),
+    }
+
+
+def many_scenes(n_scenes: int, reps: int) -> dict:
+    capture = Capture(HOUSE.format(seed=7), "house", overrides=[])   # text embedder: auto
+    payload = build_payload(capture, fingerprint(capture))
+    with tempfile.TemporaryDirectory(prefix="fleet1") as one_dir, \
+            tempfile.TemporaryDirectory(prefix="fleetN") as many_dir:
+        with herodb.open(one_dir) as one:
+            commit_payload(one, "house-copy-0000", payload)
+            base = calls(one, "house-copy-0000", reps)
+        with herodb.open(many_dir) as many:
+            fill_s = fill(many, n_scenes, payload)
+            big = calls(many, "house-copy-0000", reps)
+            t0 = time.perf_counter()
+            many.delete_scene("house-copy-0010")
+            delete_s = time.perf_counter() - t0
+            hits = search_scenes(many, "a chair", k=10)
+            n = len(catalog(many))
+    rows = {k: {"one_scene_ms": round(base[k] * 1e3, 2), "many_scenes_ms": round(big[k] * 1e3, 2),
+                "ratio": round(big[k] / base[k], 2)} for k in base}
+    return {"scenes": n_scenes, "fill_s": round(fill_s, 1),
+            "fill_per_scene_ms": round(fill_s / n_scenes * 1e3, 1),
+            "delete_one_scene_s": round(delete_s, 3), "scenes_after_delete": n,
+            "cross_scene_hit_scenes": sorted(set(hits["scene"].to_pylist()))[:5], "calls": rows}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--houses", type=int, default=8)
+    p.add_argument("--scenes", type=int, default=1000)
+    p.add_argument("--reps", type=int, default=30)
+    p.add_argument("--skip-ray", action="store_true")
+    p.add_argument("--skip-ingest", action="store_true")
+    p.add_argument("--json", default=None)
+    args = p.parse_args()
+    result = {}
+    if not args.skip_ingest:
+        result["ingest_many"] = r = ingest_many(args.houses, args.skip_ray)
+        print(json.dumps(r, indent=2), flush=True)
+    result["many_scenes"] = m = many_scenes(args.scenes, args.reps)
+    print(f"\n{m['scenes']} scenes filled in {m['fill_s']} s ({m['fill_per_scene_ms']} ms a "
+          f"scene); deleting one took {m['delete_one_scene_s']} s")
+    print(f"{'call':>28} {'1 scene ms':>11} {m['scenes']:>6} scenes ms {'ratio':>6}")
+    for k, row in m["calls"].items():
+        print(f"{k:>28} {row['one_scene_ms']:>11} {row['many_scenes_ms']:>16} {row['ratio']:>6}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
