@@ -167,11 +167,15 @@ def _source_items(path: str) -> Iterator[str]:
             yield f"{f.relative_to(root)}\0{st.st_size}\0{st.st_mtime_ns}\n"
 
 
-def committed_fingerprint(db, scene: str) -> str | None:
-    """The fingerprint recorded by the scene's current version, if it was built by a manifest."""
-    if scene not in {s.name for s in db.scenes()}:
-        return None
-    return (db.scene(scene).stats.get("fleet") or {}).get("fingerprint")
+def committed_fingerprints(db) -> dict[str, tuple[str | None, int]]:
+    """Scene -> (fingerprint recorded by its current version, or None; that version)."""
+    from herodb.catalog import catalog
+
+    out = {}
+    for row in catalog(db).select(["name", "version", "stats"]).to_pylist():
+        fleet = json.loads(row["stats"] or "{}").get("fleet") or {}
+        out[row["name"]] = (fleet.get("fingerprint"), int(row["version"]))
+    return out
 
 
 # -- building (runs on a worker) ------------------------------------------------------------------
@@ -241,10 +245,12 @@ def run_manifest(db, captures: list[Capture], *, ray_address: str | None = None,
     report = report or (lambda outcome, done, total: None)
     outcomes: list[Outcome] = []
     todo: list[tuple[Capture, str]] = []
+    committed = committed_fingerprints(db)
     for c in captures:
         digest = fingerprint(c)
-        if committed_fingerprint(db, c.scene) == digest:
-            outcomes.append(Outcome(c.scene, "skipped", db.scene(c.scene).version))
+        recorded, version = committed.get(c.scene, (None, None))
+        if recorded == digest:
+            outcomes.append(Outcome(c.scene, "skipped", version))
             report(outcomes[-1], len(outcomes), len(captures))
         else:
             todo.append((c, digest))
