@@ -492,15 +492,16 @@ class VectorIndex:
     def search_versions(self, model_id: str, vector: Sequence[float] | np.ndarray,
                         versions: dict[int, int], *, k: int = 10, layer: str | None = None
                         ) -> pa.Table:
-        """Nearest rows over many scenes at once, each at its version in `versions`
-        (scene_id -> version); a `scene_id` column says whose each hit is. Fetches ever more
-        candidates until k of them belong to those versions (older versions share the table
-        until compaction)."""
+        """Nearest rows over many scenes at once, each at its current version in `versions`
+        (scene_id -> version); a `scene_id` column says whose each hit is. Rows still valid
+        (`to_version` OPEN) are searched; rows of a version newer than the given one (a write
+        in progress) are skipped, fetching more candidates until k remain."""
         v = _query_vector(vector)
         k = _as_k(k)
         if not versions:
             return _empty_result().append_column("scene_id", pa.array([], pa.int64()))
-        where = col("scene_id").isin([lit(_as_int(sid, "scene_id")) for sid in sorted(versions)])
+        where = (col("scene_id").isin([lit(_as_int(sid, "scene_id")) for sid in sorted(versions)])
+                 & (col("to_version") == lit(OPEN)))
         if layer is not None:
             where = where & (col("layer") == lit(_as_layer(layer)))
         table = self._space(model_id, v.size)
@@ -513,7 +514,7 @@ class VectorIndex:
                 hits = query.to_arrow()
             wanted = pa.array([versions.get(int(sid), -1)
                                for sid in hits["scene_id"].to_pylist()], pa.int64())
-            current = hits.filter(pc.equal(pc.cast(hits["version"], pa.int64()), wanted))
+            current = hits.filter(pc.less_equal(pc.cast(hits["version"], pa.int64()), wanted))
             if current.num_rows >= k or hits.num_rows < limit:
                 break
             limit *= 4

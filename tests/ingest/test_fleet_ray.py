@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -48,24 +49,28 @@ def cluster():
     blocking `ray start` in its own process group (stopped by signalling only those groups)."""
     temp = tempfile.mkdtemp(prefix="ray", dir="/tmp")      # short: socket paths are limited
     port, client = _free_ports(2)
+    # Ray's token authentication: a fresh token shared by this cluster's processes only; and
+    # room for the node agents to start on a loaded machine
     env = {**os.environ, "PYTHONPATH": f"{ROOT}:{ROOT / 'clients' / 'python'}",
-           "RAY_USAGE_STATS_ENABLED": "0", "HF_HUB_OFFLINE": "1", "TRANSFORMERS_OFFLINE": "1"}
+           "RAY_USAGE_STATS_ENABLED": "0", "HF_HUB_OFFLINE": "1", "TRANSFORMERS_OFFLINE": "1",
+           "RAY_AUTH_TOKEN": secrets.token_hex(32), "RAY_agent_register_timeout_ms": "600000"}
     common = ["--block", "--disable-usage-stats", f"--temp-dir={temp}"]
     procs = [subprocess.Popen([str(RAY), "start", "--head", f"--port={port}", "--num-cpus=0",
                                "--include-dashboard=false", f"--ray-client-server-port={client}",
                                "--node-ip-address=127.0.0.1", *common, *_node_ports()],
                               env=env, start_new_session=True, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)]
+                              stderr=(Path(temp) / "head.err").open("w"))]
     address = f"127.0.0.1:{port}"
     try:
-        _wait_for(lambda: _gcs_up(address), 180, "the Ray head")
+        _wait_for(lambda: _gcs_up(address) or procs[0].poll() is not None, 300, "the Ray head")
+        assert procs[0].poll() is None, (Path(temp) / "head.err").read_text()[-2000:]
         for _ in range(2):
             procs.append(subprocess.Popen(
                 [str(RAY), "start", f"--address={address}", "--num-cpus=1",
                  "--node-ip-address=127.0.0.1", *common, *_node_ports()],
                 env=env, start_new_session=True, stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL))
-        _wait_for(lambda: _cpus(address, env) >= 2, 240, "two Ray worker nodes")
+        _wait_for(lambda: _cpus(address, env) >= 2, 420, "two Ray worker nodes")
         yield address, env, procs
     finally:
         for p in reversed(procs):
