@@ -37,7 +37,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     bar = _TotalBar(len(captures), enabled=not args.no_progress)
     try:
-        with open_db(args) as db:
+        with open_db(args, create=True) as db:
             outcomes = run_manifest(db, captures, ray_address=args.ray, workers=args.workers,
                                     retries=args.retries, report=bar)
     finally:

@@ -1,5 +1,7 @@
-"""ingest-many on a real Ray cluster started with `ray start` (a head and two worker nodes),
-with one worker process killed while it builds a capture: every scene is still committed."""
+"""ingest-many on a real Ray cluster started with `ray start` (a head node with two CPUs: two
+worker processes), with one worker process killed while it builds a capture: every scene is
+still committed. (One node keeps the test light on a loaded 2-core machine; Ray treats a worker
+process on another node the same way.)"""
 from __future__ import annotations
 
 import json
@@ -45,8 +47,8 @@ def _node_ports() -> list[str]:
 
 @pytest.fixture()
 def cluster():
-    """`ray start --head` (no CPUs: it schedules nothing itself) + two 1-CPU worker nodes, each a
-    blocking `ray start` in its own process group (stopped by signalling only those groups)."""
+    """`ray start --head --num-cpus=2 --block` in its own process group (stopped by signalling
+    only that group)."""
     temp = tempfile.mkdtemp(prefix="ray", dir="/tmp")      # short: socket paths are limited
     port, client = _free_ports(2)
     # Ray's token authentication: a fresh token shared by this cluster's processes only; and
@@ -55,7 +57,7 @@ def cluster():
            "RAY_USAGE_STATS_ENABLED": "0", "HF_HUB_OFFLINE": "1", "TRANSFORMERS_OFFLINE": "1",
            "RAY_AUTH_TOKEN": secrets.token_hex(32), "RAY_agent_register_timeout_ms": "600000"}
     common = ["--block", "--disable-usage-stats", f"--temp-dir={temp}"]
-    procs = [subprocess.Popen([str(RAY), "start", "--head", f"--port={port}", "--num-cpus=0",
+    procs = [subprocess.Popen([str(RAY), "start", "--head", f"--port={port}", "--num-cpus=2",
                                "--include-dashboard=false", f"--ray-client-server-port={client}",
                                "--node-ip-address=127.0.0.1", *common, *_node_ports()],
                               env=env, start_new_session=True, stdout=subprocess.DEVNULL,
@@ -64,13 +66,7 @@ def cluster():
     try:
         _wait_for(lambda: _gcs_up(address) or procs[0].poll() is not None, 300, "the Ray head")
         assert procs[0].poll() is None, (Path(temp) / "head.err").read_text()[-2000:]
-        for _ in range(2):
-            procs.append(subprocess.Popen(
-                [str(RAY), "start", f"--address={address}", "--num-cpus=1",
-                 "--node-ip-address=127.0.0.1", *common, *_node_ports()],
-                env=env, start_new_session=True, stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL))
-        _wait_for(lambda: _cpus(address, env) >= 2, 420, "two Ray worker nodes")
+        _wait_for(lambda: _cpus(address, env) >= 2, 420, "the head's two CPUs")
         yield address, env, procs
     finally:
         for p in reversed(procs):
