@@ -14,10 +14,12 @@ builds what is new or changed.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import json
 import os
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -305,6 +307,12 @@ def _run_ray(db, todo, ray_address, workers, retries) -> Iterator[Outcome]:
     except ImportError:
         raise InvalidArgument("--ray needs the optional dependency ray: pip install "
                               "'herodb[ray]'", field="ray") from None
+    # Ray prints its own notices (a worker died, ...) on stdout: keep stdout for our results
+    with contextlib.redirect_stdout(sys.stderr):
+        yield from _ray_loop(ray, db, todo, ray_address, workers, retries)
+
+
+def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]:
     started = not ray.is_initialized()
     if started:
         if ray_address == "local":
