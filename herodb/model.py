@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 LAYERS = ("building", "floor", "room", "object", "navnode")
+SEARCH_LAYERS = (*LAYERS, "frame")     # what may carry vectors: the node layers and frames
 EDGE_KINDS = ("contains", "nav", "stairs", "interacts", "adjacent")
 NAVNODE_KINDS = ("free", "interactive")
 

@@ -8,14 +8,12 @@ import numpy as np
 import pyarrow as pa
 
 from herodb.errors import FailedPrecondition, InvalidArgument, NotFound
-from herodb.model import (Building, Edge, EmbeddingSet, Floor, FloorMap, FrameRecord, NavNode,
-                          Object, Room, SceneGraph)
+from herodb.model import (SEARCH_LAYERS, Building, Edge, EmbeddingSet, Floor, FloorMap,
+                          FrameRecord, NavNode, Object, Room, SceneGraph)
 from herodb.schema import TABLES
 
 if TYPE_CHECKING:
     from herodb.store import Database
-
-SEARCH_LAYERS = ("building", "floor", "room", "object", "navnode", "frame")
 
 
 class Scene:

@@ -35,8 +35,7 @@ from lancedb.query import MatchQuery
 from lancedb.rerankers import RRFReranker
 
 from herodb.errors import InvalidArgument, NotFound
-
-LAYERS = ("building", "floor", "room", "object", "navnode", "frame")
+from herodb.model import SEARCH_LAYERS as LAYERS
 
 # Exact search below this many rows per table; IVF-PQ at and above. Measured with
 # bench/vector_search.py (50k x 512-d, loaded 2-core box): exact p50 ~80 ms; IVF-PQ with

@@ -12,12 +12,12 @@ import pyarrow as pa
 from google.protobuf import struct_pb2, timestamp_pb2
 
 from herodb.errors import InvalidArgument
+from herodb.model import SEARCH_LAYERS
 from herodb.schema import NODE_LAYERS
 from herodb.service.jobs import JobStatus, Stage
 from herodb_client.pb import herodb_pb2 as pb
 
-LAYER_ENUM = {name: getattr(pb, f"LAYER_{name.upper()}") for name in
-              ("building", "floor", "room", "object", "navnode", "frame")}
+LAYER_ENUM = {name: getattr(pb, f"LAYER_{name.upper()}") for name in SEARCH_LAYERS}
 _JOB_STATE = {"queued": pb.JOB_STATE_QUEUED, "running": pb.JOB_STATE_RUNNING,
               "succeeded": pb.JOB_STATE_SUCCEEDED, "failed": pb.JOB_STATE_FAILED,
               "cancelled": pb.JOB_STATE_CANCELLED}

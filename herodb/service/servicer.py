@@ -16,6 +16,7 @@ from google.protobuf import json_format, struct_pb2
 from herodb.errors import (DeadlineExceeded, HeroDBError, InvalidArgument, NotFound,
                            QueryError, ResourceExhausted)
 from herodb.service import convert
+from herodb.sql import DEFAULT_MAX_ROWS, DEFAULT_TIMEOUT  # a query without a client deadline
 from herodb.service.frames import ClientFrames, decode_frame
 from herodb.service.jobs import JobQueue
 from herodb_client.pb import herodb_pb2 as pb
@@ -24,11 +25,8 @@ from planner.errors import PlanDeadline, PlannerInputError
 
 log = logging.getLogger(__name__)
 
-DEFAULT_MAX_ROWS = 100_000
-DEFAULT_TIMEOUT = 30.0           # seconds, for a query without a client deadline
 MAX_DEPTH = 16
-_LAYER_NAMES = {getattr(pb, f"LAYER_{n.upper()}"): n for n in
-                ("building", "floor", "room", "object", "navnode", "frame")}
+_LAYER_NAMES = {enum: name for name, enum in convert.LAYER_ENUM.items()}
 _MODES = {pb.SEARCH_MODE_UNSPECIFIED: "vector", pb.SEARCH_MODE_VECTOR: "vector",
           pb.SEARCH_MODE_TEXT: "text", pb.SEARCH_MODE_HYBRID: "hybrid"}
 

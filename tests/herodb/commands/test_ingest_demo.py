@@ -1,5 +1,8 @@
 """`herodb ingest` and `herodb demo` end to end through the CLI entry point."""
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -35,10 +38,15 @@ def test_ingest_refuses_bad_arguments(tmp_path, capsys):
         main(["ingest", str(tmp_path), "--db", db, "--scene", "x", "--format", "pointcloud"])
 
 
-def test_demo_builds_queries_and_draws_a_house(tmp_path, monkeypatch, capsys):
-    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
-    assert main(["demo", "--quick", "--rooms", "3", "--seed", "5", "--no-progress"]) == 0
-    out = capsys.readouterr().out
+def test_demo_builds_queries_and_draws_a_house(tmp_path):
+    """In a fresh process, as `./dev demo` runs it (progress on a non-terminal: plain lines)."""
+    proc = subprocess.run([sys.executable, "-m", "herodb.cli", "demo", "--quick", "--rooms", "3",
+                           "--seed", "5"], capture_output=True, text=True, timeout=900,
+                          stdin=subprocess.DEVNULL,
+                          env={**os.environ, "XDG_DATA_HOME": str(tmp_path / "data")})
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "\r" not in proc.stderr
     db_dir = tmp_path / "data" / "herodb"
     png = db_dir / "demo-house-5.png"
     assert png.is_file() and png.stat().st_size > 10_000
