@@ -109,7 +109,18 @@ class Connection:
         raise NotImplementedError
 
     # -- writing ----------------------------------------------------------------------------
-    # (typed scene updates, issue 11, belong here beside ingest and delete)
+    def update(self, scene: str, ops: Sequence[dict[str, Any]], *,
+               expected_version: int | None = None) -> int:
+        """Apply typed ops (docs: herodb.updates) as one new version; returns it. A stale
+        `expected_version` raises Aborted."""
+        raise NotImplementedError
+
+    def report_interaction(self, scene: str, object_id: int, succeeded: bool,
+                           new_centroid: Sequence[float] | None = None, *,
+                           expected_version: int | None = None) -> int:
+        """What happened when the robot tried to move an object; returns the new version."""
+        raise NotImplementedError
+
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:
         """Ingest a source into the next version of `scene`; returns the version. Remote, the
@@ -231,6 +242,18 @@ class EmbeddedConnection(Connection):
             timeout: float | None = None) -> pa.Table:
         return self.db.sql(statement, **_limits(max_rows, timeout))
 
+    def update(self, scene: str, ops: Sequence[dict[str, Any]], *,
+               expected_version: int | None = None) -> int:
+        self._check_writable()
+        return self.db.update(scene, list(ops), expected_version=expected_version)
+
+    def report_interaction(self, scene: str, object_id: int, succeeded: bool,
+                           new_centroid: Sequence[float] | None = None, *,
+                           expected_version: int | None = None) -> int:
+        self._check_writable()
+        return self.db.report_interaction(scene, object_id, succeeded, new_centroid,
+                                          expected_version=expected_version)
+
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:
         self._check_writable()
@@ -285,6 +308,19 @@ class RemoteConnection(Connection):
     def sql(self, statement: str, *, max_rows: int | None = None,
             timeout: float | None = None) -> pa.Table:
         return self._do("sql", statement, max_rows=max_rows or 0, timeout=timeout)
+
+    def update(self, scene: str, ops: Sequence[dict[str, Any]], *,
+               expected_version: int | None = None) -> int:
+        self._check_writable()
+        return int(self._do("update_scene", scene, list(ops),
+                            expected_version=expected_version).version)
+
+    def report_interaction(self, scene: str, object_id: int, succeeded: bool,
+                           new_centroid: Sequence[float] | None = None, *,
+                           expected_version: int | None = None) -> int:
+        self._check_writable()
+        return int(self._do("report_interaction", scene, object_id, succeeded, new_centroid,
+                            expected_version=expected_version).version)
 
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:

@@ -19,12 +19,12 @@ from service_env import fill  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def served(tmp_path_factory):
+def served(tmp_path_factory, shared_data):
     """A database filled twice: one copy served (remote), one opened embedded."""
     root = tmp_path_factory.mktemp("connect")
     fill(root / "local")
     fill(root / "served")
-    s = start(ServerConfig(db=root / "served", port=0, workers=4))
+    s = start(ServerConfig(db=root / "served", port=0, workers=4, ingest_root=shared_data))
     yield root / "local", f"grpc://127.0.0.1:{s.port}"
     s.stop(grace=2.0)
 
@@ -143,3 +143,20 @@ def test_a_locked_database_names_the_process_holding_it(tmp_path):
     import os
     assert f"process {os.getpid()}" in proc.stderr
     assert issubclass(DatabaseLocked, herodb.HeroDBError)
+
+
+def test_update_both_ways(served, tmp_path):
+    local, remote = served
+    fill(tmp_path / "db")
+    for target in (tmp_path / "db", remote):
+        with herodb.connect(target) as conn:
+            [box] = conn.sql("SELECT object_id FROM objects WHERE label = 'carton' "
+                             "AND scene_id = 1").to_pylist()
+            before = next(s for s in conn.scenes() if s.name == "house").current_version
+            version = conn.update("house", [{"op": "set_label", "object_id": box["object_id"],
+                                             "label": "crate"}], expected_version=before)
+            assert version == before + 1
+            hits = conn.scene("house").search("crate", mode="text", k=1)
+            assert hits[0].label == "crate"
+            with pytest.raises(herodb.errors.Aborted):
+                conn.update("house", [], expected_version=before)
