@@ -1,10 +1,7 @@
 """herodb jobs: list ingest jobs (a server's with --server, or those recorded in a database)."""
 from __future__ import annotations
 
-import os
-
-from herodb.commands._common import (SERVER_ENV, add_backend_arguments, emit, open_connection,
-                                     open_db)
+from herodb.commands._common import _where, add_backend_arguments, emit, open_connection
 
 NAME = "jobs"
 HELP = "list ingest jobs, newest first (remote with --server, recorded ones with --db)"
@@ -22,7 +19,7 @@ def run(args) -> int:
     from herodb.errors import InvalidArgument
     if not 1 <= args.limit <= 1000:
         raise InvalidArgument("--limit must be between 1 and 1000", field="limit")
-    if args.server is not None or (args.db is None and os.environ.get(SERVER_ENV)):
+    if _where(args)[1] is not None:
         with open_connection(args) as conn:
             jobs = [_row(j.job_id, j.kind.replace("ingest_", ""), j.scene, j.state, j.version,
                          j.error, j.frames, j.created_at, j.finished_at)
@@ -39,12 +36,17 @@ def _recorded(args) -> list[dict]:
     opening the store marks unfinished ones lost)."""
     from datetime import datetime, timezone
 
+    import herodb
+    from herodb.commands._common import database_path
+    from herodb.dbdir import require_database
     from herodb.service.jobs import JobStore
 
     def when(t: float | None):
         return datetime.fromtimestamp(t, timezone.utc) if t is not None else None
 
-    with open_db(args) as db:
+    path = database_path(args)
+    require_database(path)
+    with herodb.open(path) as db:
         return [_row(s.job_id, s.kind, s.scene, s.state, s.version, s.error, s.frames,
                      when(s.created_at), when(s.finished_at))
                 for s in JobStore(db).list(args.state, args.scene, args.limit)]
