@@ -325,8 +325,8 @@ class RemoteConnection(Connection):
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:
         self._check_writable()
-        if config is not None and hasattr(config, "to_dict"):
-            config = config.to_dict()
+        if config is not None and hasattr(config, "to_dict"):   # an IngestConfig
+            config = _changed(config.to_dict(), type(config)().to_dict())
         job = self._do("start_ingest", os.fspath(source), scene, format=format, config=config)
 
         def on_event(event: t.JobEvent) -> None:
@@ -342,6 +342,19 @@ class RemoteConnection(Connection):
 
     def close(self) -> None:
         self.client.close()
+
+
+def _changed(config: dict[str, dict[str, Any]], defaults: dict[str, dict[str, Any]]
+             ) -> dict[str, dict[str, Any]]:
+    """The values that differ from the defaults (a server applies them to its own defaults;
+    the defaults hold NaNs, which a protobuf Struct cannot carry)."""
+    def same(a: Any, b: Any) -> bool:
+        return a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)
+
+    out = {stage: {k: v for k, v in values.items()
+                   if not same(v, defaults.get(stage, {}).get(k))}
+           for stage, values in config.items()}
+    return {stage: values for stage, values in out.items() if values}
 
 
 def _limits(max_rows: int | None, timeout: float | None) -> dict[str, Any]:

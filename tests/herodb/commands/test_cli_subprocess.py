@@ -133,7 +133,7 @@ def test_ingest_embedded_and_remote(tmp_path, graph, server):
                   "--source-format", "mp3d-connectivity")
     assert out["version"] == 1 and out["navnodes"] > 10
     remote = as_json("ingest", graph, "--server", server, "--scene", "b2",
-                     "--source-format", "mp3d-connectivity")
+                     "--source-format", "mp3d-connectivity", "--set", "rooms.min_room_area=2.0")
     assert remote["version"] == 1 and remote["navnodes"] == out["navnodes"]
 
 
