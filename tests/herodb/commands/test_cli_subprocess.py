@@ -52,7 +52,8 @@ def db(tmp_path_factory) -> str:
 def server(tmp_path_factory, shared_data):
     path = tmp_path_factory.mktemp("served") / "db"
     fill(path)
-    s = start(ServerConfig(db=path, port=0, workers=4, ingest_root=shared_data))
+    s = start(ServerConfig(db=path, port=0, workers=4,
+                           ingest_root=shared_data / "mp3d-connectivity"))
     yield f"127.0.0.1:{s.port}"
     s.stop(grace=2.0)
 
