@@ -28,6 +28,7 @@ import pyarrow as pa
 
 from herodb import sql as sqlguard
 from herodb.dbdir import DB_FILE, locked_error, require_database
+from herodb.derived import DerivedCache
 from herodb.errors import InvalidArgument, NotFound, PermissionDenied, ValidationError
 from herodb.model import SceneGraph
 from herodb.schema import OPEN, TABLES, ensure_schema
@@ -95,6 +96,10 @@ class Database:
         self._con_lock = threading.Lock()
         ensure_schema(self._con, str(self.path / DB_FILE))
         self._write_lock = _write_lock(self.path)
+        self.derived = DerivedCache()
+        # commits by this handle so far (this process is the only writer while it holds the
+        # database): what caches of "the current version of a scene" compare against
+        self.generation = 0
         self._vectors = None
         if (self.path / "vectors").exists() and not read_only:
             with self._write_lock:
@@ -138,24 +143,20 @@ class Database:
 
     # -- reading ----------------------------------------------------------------------------
     def scenes(self) -> list[SceneInfo]:
-        cur = self.cursor()
-        names = [r[0] for r in cur.execute("SELECT name FROM store.scenes ORDER BY name"
-                                           ).fetchall()]
-        return [self._info(cur, n) for n in names]
-
-    def _info(self, cur: duckdb.DuckDBPyConnection, name: str) -> SceneInfo:
-        row = cur.execute("SELECT scene_id, current_version, created_at FROM store.scenes "
-                          "WHERE name = ?", [name]).fetchall()
-        if not row:
-            raise NotFound(f"no scene named {name!r}")
-        sid, cur_v, created = row[0]
-        versions = tuple(v for (v,) in cur.execute(
-            "SELECT version FROM store.scene_versions WHERE scene_id = ? AND status = "
-            "'committed' ORDER BY version", [sid]).fetchall())
-        counts = {t: cur.execute(f"SELECT count(*) FROM store.{t}_rows WHERE scene_id = ? AND "
-                                 "from_version <= ? AND to_version > ?",
-                                 [sid, cur_v, cur_v]).fetchall()[0][0] for t in TABLES}
-        return SceneInfo(int(sid), name, int(cur_v), versions, created, counts)
+        """Every scene with its committed versions and the row counts of its current version,
+        in one query."""
+        counts = ", ".join(
+            f"(SELECT count(*) FROM store.{t}_rows x WHERE x.scene_id = s.scene_id AND "
+            f"x.from_version <= s.current_version AND x.to_version > s.current_version) AS {t}"
+            for t in TABLES)
+        rows = self.cursor().execute(
+            f"SELECT s.scene_id, s.name, s.current_version, s.created_at, "
+            f"(SELECT list(v.version ORDER BY v.version) FROM store.scene_versions v WHERE "
+            f"v.scene_id = s.scene_id AND v.status = 'committed') AS versions, {counts} "
+            f"FROM store.scenes s ORDER BY s.name").fetchall()
+        return [SceneInfo(int(sid), name, int(cur_v), tuple(versions or ()), created,
+                          dict(zip(TABLES, (int(n) for n in rest))))
+                for sid, name, cur_v, created, versions, *rest in rows]
 
     def scene(self, name: str | None = None, version: int | None = None):
         """The scene `name` (or the only scene) at `version` (default: current)."""
@@ -205,8 +206,7 @@ class Database:
         """Yield each new committed version of `name` (as `changes` gives it), exactly once
         and in order: those after `from_version` (default: the current one), then each one
         as it commits, until `stop` is set or `active()` turns false."""
-        after = self._info(self.cursor(), name).current_version if from_version is None \
-            else int(from_version)
+        after = self.scene(name).version if from_version is None else int(from_version)
         stop = stop or threading.Event()
         while not stop.is_set() and (active is None or active()):
             batch = self.changes(name, after)
@@ -451,6 +451,7 @@ class Database:
                     "(?, ?, 'committed', ?, ?, ?, ?, ?, ?)",
                     [sid, version, now, source, *meta, json.dumps(spaces), json.dumps(changes)])
         cur.execute("COMMIT")
+        self.generation += 1
 
     def _abandon(self, cur, sid: int, version: int) -> None:
         try:
@@ -471,6 +472,8 @@ class Database:
             cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scenes WHERE scene_id = ?", [sid])
             cur.execute("COMMIT")
+            self.generation += 1
+            self.derived.forget(sid)
             if (self.path / "vectors").exists():
                 self.vectors.delete(sid)
                 self.vectors.optimize()
@@ -527,6 +530,9 @@ class Database:
                 "FROM store.scene_versions v WHERE v.scene_id = r.scene_id AND v.version >= "
                 "r.from_version AND v.version < r.to_version)", [sid]).fetchall()[0][0]
         cur.execute("COMMIT")
+        self.generation += 1
+        for version in drop:
+            self.derived.forget(sid, version)
         if (self.path / "vectors").exists():
             self.vectors.collect(sid, self._versions(cur, sid))
             self.vectors.optimize()

@@ -1,7 +1,7 @@
 """herodb jobs: list ingest jobs (a server's with --server, or those recorded in a database)."""
 from __future__ import annotations
 
-from herodb.commands._common import _where, add_backend_arguments, emit, open_connection
+from herodb.commands._common import add_backend_arguments, emit, open_connection
 
 NAME = "jobs"
 HELP = "list ingest jobs, newest first (remote with --server, recorded ones with --db)"
@@ -19,37 +19,31 @@ def run(args) -> int:
     from herodb.errors import InvalidArgument
     if not 1 <= args.limit <= 1000:
         raise InvalidArgument("--limit must be between 1 and 1000", field="limit")
-    if _where(args)[1] is not None:
-        with open_connection(args) as conn:
+    with open_connection(args) as conn:
+        if hasattr(conn, "client"):
             jobs = [_row(j.job_id, j.kind.replace("ingest_", ""), j.scene, j.state, j.version,
                          j.error, j.frames, j.created_at, j.finished_at)
                     for j in conn._do("list_jobs", state=args.state, scene=args.scene,
                                       limit=args.limit)]
-    else:
-        jobs = _recorded(args)
+        else:
+            jobs = _recorded(conn.db, args)
     emit(jobs, args)
     return 0
 
 
-def _recorded(args) -> list[dict]:
-    """Jobs recorded in the database (no server holds it open, so none is still running:
-    opening the store marks unfinished ones lost)."""
+def _recorded(db, args) -> list[dict]:
+    """Jobs recorded in a database opened read-only: no server holds it, so one left queued
+    or running is lost (a server marks it so when it next opens the database)."""
     from datetime import datetime, timezone
 
-    import herodb
-    from herodb.commands._common import database_path
-    from herodb.dbdir import require_database
     from herodb.service.jobs import JobStore
 
     def when(t: float | None):
         return datetime.fromtimestamp(t, timezone.utc) if t is not None else None
 
-    path = database_path(args)
-    require_database(path)
-    with herodb.open(path) as db:
-        return [_row(s.job_id, s.kind, s.scene, s.state, s.version, s.error, s.frames,
-                     when(s.created_at), when(s.finished_at))
-                for s in JobStore(db).list(args.state, args.scene, args.limit)]
+    return [_row(s.job_id, s.kind, s.scene, s.state, s.version, s.error, s.frames,
+                 when(s.created_at), when(s.finished_at))
+            for s in JobStore(db).list(args.state, args.scene, args.limit)]
 
 
 def _row(job_id, kind, scene, state, version, error, frames, created, finished) -> dict:
