@@ -6,7 +6,7 @@ and paths and `pyarrow.Table`s for queries; a remote error is re-raised as the s
 `herodb.errors` class the embedded call would raise."""
 from __future__ import annotations
 
-from typing import Any, Protocol, Sequence
+from typing import Any, Iterator, Protocol, Sequence
 
 import numpy as np
 import pyarrow as pa
@@ -66,6 +66,15 @@ class EmbeddedBackend:
     def sql(self, statement, **options) -> pa.Table:
         return self.db.sql(statement, **options)
 
+    def update(self, scene, ops, expected_version=None) -> t.SceneChange:
+        version = self.db.update(scene, ops, expected_version=expected_version)
+        [change] = self.db.changes(scene, version - 1, limit=1)
+        return _change(change)
+
+    def watch(self, scene, from_version=0) -> Iterator[t.SceneChange]:
+        for change in self.db.watch(scene, from_version or None):
+            yield _change(change)
+
     def close(self) -> None:
         self.db.close()
 
@@ -97,8 +106,23 @@ class RemoteBackend:
     def sql(self, statement, *, max_rows=0, timeout=None) -> pa.Table:
         return self._do("sql", statement, max_rows=max_rows, timeout=timeout)
 
+    def update(self, scene, ops, expected_version=None) -> t.SceneChange:
+        return self._do("update_scene", scene, ops, expected_version=expected_version)
+
+    def watch(self, scene, from_version=0) -> Iterator[t.SceneChange]:
+        from herodb_client import HeroDBClientError
+        try:
+            yield from self.client.watch_scene(scene, from_version, timeout=None)
+        except HeroDBClientError as exc:
+            raise _as_herodb_error(exc) from None
+
     def close(self) -> None:
         self.client.close()
+
+
+def _change(change: dict) -> t.SceneChange:
+    return t.SceneChange(change["version"], list(change["nodes"]), list(change["ops"]),
+                         change["created_at"])
 
 
 def _as_herodb_error(exc) -> errors.HeroDBError:
