@@ -55,9 +55,10 @@ class Scene:
 
     def embedding_set(self, model_id: str) -> EmbeddingSet:
         t = self.db.vectors.rows(model_id, scene_id=self.scene_id, version=self.version)
-        vec = np.asarray(t.column("vector").to_pylist(), dtype=np.float32)
+        dim = t.schema.field("vector").type.list_size
+        vec = t.column("vector").combine_chunks().flatten().to_numpy(zero_copy_only=False)
         return EmbeddingSet(model_id, np.asarray(t.column("node_id").to_pylist(), np.int64),
-                            vec.reshape(len(t), -1))
+                            np.asarray(vec, np.float32).reshape(len(t), dim).copy())
 
     def floor_map(self, floor_id: int) -> FloorMap:
         rows = self.db.cursor().sql(

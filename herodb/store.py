@@ -25,6 +25,7 @@ from typing import Any
 import duckdb
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from herodb import sql as sqlguard
 from herodb.errors import FailedPrecondition, InvalidArgument, NotFound, ValidationError
@@ -48,6 +49,12 @@ class SceneInfo:
 
 NODE_TABLES = {"buildings": "building_id", "floors": "floor_id", "rooms": "room_id",
                "objects": "object_id", "navnodes": "navnode_id"}
+
+# Columns naming the node ids a row belongs to, per table (an update compares only the rows of
+# the nodes it touched; a table not listed here is compared whole).
+ROW_KEYS = {"buildings": ("building_id",), "floors": ("floor_id",), "rooms": ("room_id",),
+            "objects": ("object_id",), "navnodes": ("navnode_id",), "edges": ("src", "dst"),
+            "frames": ("frame_id",), "floor_maps": ("floor_id",)}
 
 _WRITE_LOCKS: dict[str, threading.RLock] = {}
 _WRITE_LOCKS_GUARD = threading.Lock()
@@ -258,14 +265,15 @@ class Database:
             if expected_version is not None and expected_version != base.version:
                 raise Aborted(f"scene {scene!r} is at version {base.version}, not the expected "
                               f"version {expected_version}; re-read it and retry")
-            graph, parsed, _ = apply_ops(base, ops)
+            graph, parsed, touched = apply_ops(base, ops)
             graph.source = base.source or "client"
             tables = validate(graph)
             nodes = node_layers(tables)
             embeddings = validate_embeddings(graph.embeddings, nodes)
             meta = (_dumps(graph.params, "params"), _dumps(graph.stats, "stats"))
             return self._commit(base.name, tables, nodes, embeddings, graph.source, meta,
-                                ops=[op.kind for op in parsed], base_version=base.version)
+                                ops=[op.kind for op in parsed], base_version=base.version,
+                                touched=touched)
 
     def report_interaction(self, scene: str, object_id: int, succeeded: bool,
                            new_centroid=None, expected_version: int | None = None) -> int:
@@ -275,10 +283,12 @@ class Database:
 
     def _commit(self, name: str, tables: dict[str, pa.Table], nodes: dict, embeddings: list,
                 source: str, meta: tuple[str, str], *, ops: list[str],
-                expected_version: int | None = None, base_version: int | None = None) -> int:
+                expected_version: int | None = None, base_version: int | None = None,
+                touched: set[int] | None = None) -> int:
         """Commit validated tables as the next version (the caller holds the write lock).
         `base_version`: the version the tables were derived from; refused if no longer
-        current, like a stale `expected_version`."""
+        current, like a stale `expected_version`. `touched`: node ids outside of which the
+        tables are known to equal the base (rows keyed by other ids are not compared)."""
         from herodb.errors import Aborted
         cur = self.cursor()
         sid, version, new, base = self._allocate(cur, name)
@@ -289,17 +299,17 @@ class Database:
                               f"version {wanted}; re-read it and retry")
         try:
             cur.execute("BEGIN TRANSACTION")
-            spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables)
+            spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables, touched)
             changed: set[int] = set()
             for table, data in tables.items():
-                changed |= self._write_rows(cur, table, sid, version, base, data)
+                changed |= self._write_rows(cur, table, sid, version, base, data, touched)
             self._finish(cur, sid, version, name, new, source, meta, spaces,
                          {"ops": ops, "nodes": sorted(changed)})
         except BaseException:
             self._abandon(cur, sid, version)
             raise
         if (self.path / "vectors").exists():
-            self.vectors.optimize()
+            self.vectors.optimize(max_fragments=None if touched is None else 16)
         return version
 
     @staticmethod
@@ -332,18 +342,29 @@ class Database:
         return int(sid), 1, True, None
 
     def _write_rows(self, cur, table: str, sid: int, version: int, base: int | None,
-                    data: pa.Table) -> set[int]:
+                    data: pa.Table, touched: set[int] | None = None) -> set[int]:
         """Close the open rows of `table` that `data` no longer has, insert the rows it adds;
         returns the node ids whose rows changed."""
         cols = data.column_names
         changed: set[int] = set()
+        keys = ROW_KEYS.get(table) if touched is not None and base is not None else None
+        where = ""
+        if keys is not None:      # compare only the rows keyed by a touched id
+            ids = pa.array(sorted(touched), pa.int64())
+            cur.register("_touched", pa.table({"id": ids}))
+            where = " AND (" + " OR ".join(f"{k} IN (SELECT id FROM _touched)"
+                                           for k in keys) + ")"
+            hit = pc.is_in(data.column(keys[0]), value_set=ids)
+            for k in keys[1:]:
+                hit = pc.or_(hit, pc.is_in(data.column(k), value_set=ids))
+            data = data.filter(hit)
         if base is None:
             cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE scene_id = ? AND "
                         "to_version = ?", [version, sid, OPEN])
             fresh = list(range(data.num_rows))
         else:
             old = cur.sql(f"SELECT rowid AS _rid, {', '.join(cols)} FROM store.{table}_rows "
-                          "WHERE scene_id = ? AND to_version = ?", params=[sid, OPEN]
+                          f"WHERE scene_id = ? AND to_version = ?{where}", params=[sid, OPEN]
                           ).to_arrow_table()
             gone, fresh = _diff(old.select(cols), data)
             if gone:
@@ -364,10 +385,13 @@ class Database:
             cur.register("_incoming", rows)
             cur.execute(f"INSERT INTO store.{table}_rows BY NAME SELECT * FROM _incoming")
             cur.unregister("_incoming")
+        if keys is not None:
+            cur.unregister("_touched")
         return changed
 
     def _write_vectors(self, sid: int, version: int, base: int | None, embeddings: list,
-                       nodes: dict, tables: dict[str, pa.Table]) -> list[dict]:
+                       nodes: dict, tables: dict[str, pa.Table],
+                       touched: set[int] | None = None) -> list[dict]:
         """Add the vector rows that differ from the open ones and close those they replace,
         in every space (spaces the new version lacks are closed for this scene)."""
         text_of = _node_texts(tables)
@@ -390,7 +414,10 @@ class Database:
             })
             known = self._dim_of(s.model_id)
             if known is not None and base is not None:
-                old = self.vectors.open_rows(s.model_id, sid)
+                if touched is not None:      # only touched nodes can differ
+                    ids_t = pa.array(sorted(touched), pa.int64())
+                    rows = rows.filter(pc.is_in(rows.column("node_id"), value_set=ids_t))
+                old = self.vectors.open_rows(s.model_id, sid, touched)
                 same = _VECTOR_SAME
                 gone, fresh = _diff(old.select(same), rows.select(same))
                 gone_ids = old.column("node_id").take(gone).to_pylist() if gone else []

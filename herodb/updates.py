@@ -306,6 +306,7 @@ class _World:
         fm = self.floor_map(floor_id)
         if fm is None:
             return
+        self.changed.add(floor_id)                 # its floor map row
         robot = np.zeros((2 * self._r(fm) + 1,) * 2, bool)
         robot[_disk((self._r(fm), self._r(fm)), self._r(fm) + 0.5, shape=robot.shape)] = True
         before = fm.navigable.copy()

@@ -303,10 +303,15 @@ class VectorIndex:
         self._space(model_id).update(where=expr.to_sql(),
                                      values={"to_version": _as_int(version, "version")})
 
-    def open_rows(self, model_id: str, scene_id: int) -> pa.Table:
-        """The open rows of a scene in one space (what the next version starts from)."""
+    def open_rows(self, model_id: str, scene_id: int, node_ids: Iterable[int] | None = None
+                  ) -> pa.Table:
+        """The open rows of a scene in one space (what the next version starts from), of
+        `node_ids` only if given."""
         expr = ((col("scene_id") == lit(_as_int(scene_id, "scene_id")))
                 & (col("to_version") == lit(OPEN)))
+        if node_ids is not None:
+            ids = sorted({_as_int(n, "node_ids") for n in node_ids})
+            expr = expr & (col("node_id").isin([lit(n) for n in ids]) if ids else lit(False))
         with self._prune_lock.shared():
             return self._space(model_id).search().where(expr).select(
                 row_schema(1).names).to_arrow()
@@ -380,11 +385,16 @@ class VectorIndex:
                 deleted += n
         return deleted
 
-    def optimize(self) -> None:
+    def optimize(self, max_fragments: int | None = None) -> None:
         """Compact small fragments, bring indexes up to date (creating them as the table
-        grows) and drop old table versions so deleted rows free their disk space."""
+        grows) and drop old table versions so deleted rows free their disk space; with
+        `max_fragments`, only tables that have more fragments than that (small updates
+        leave one or two each: compacting after every one would cost more than the write)."""
         for space in self.spaces():
-            self._optimize_table(self._open(space["table"]))
+            table = self._open(space["table"])
+            if max_fragments is None or table.stats()["fragment_stats"]["num_fragments"] > \
+                    max_fragments:
+                self._optimize_table(table)
 
     def _optimize_table(self, table) -> None:
         self._ensure_indexes(table)
