@@ -5,9 +5,9 @@
 The scene is the test house (rooms, corridor, a door with a movable carton, floor map) with
 N extra objects, each with a vector in a precomputed space. Measured in one run:
 - `db.update` of one object (set_label / move_object / set_movable in turn): p50/p99 ms;
-- bytes the store grows per one-object update (DuckDB checkpointed, LanceDB compacted)
-  against the bytes of the whole scene (what a version cost when every version was a copy),
-  and table rows + vector rows added per update;
+- bytes the store grows per one-object update (DuckDB checkpointed, LanceDB as left by the
+  writes) against the bytes of the whole scene (what each version cost when every version was
+  a copy), and table rows + vector rows added per update against the scene's rows;
 - `report_interaction` (failed push on the carton) then `plan_path` through the door on the
   new current version, ms;
 - baseline: the same one-object change done by rewriting the whole graph (read the graph,
@@ -90,13 +90,7 @@ def run(n_objects: int, dim: int, n_updates: int, tmp: Path) -> dict:
         db.write_scene("house", big_house(n_objects, dim))
         scene_bytes = disk_bytes(db)
         rows0, vrows0 = stored_rows(db), vector_rows(db)
-        # a whole second copy, as every version cost when versions were copies
-        copy = db.scene("house").graph()
-        copy.objects[0].label = "copy"
-        db.write_scene("copy", copy)
-        copy_bytes = disk_bytes(db) - scene_bytes
-        db.delete_scene("copy")
-        before, rows1, vrows1 = disk_bytes(db), stored_rows(db), vector_rows(db)
+        before, rows1, vrows1 = scene_bytes, rows0, vrows0
 
         update_s = []
         for i in range(n_updates):
@@ -129,7 +123,7 @@ def run(n_objects: int, dim: int, n_updates: int, tmp: Path) -> dict:
         "objects": n_objects + 4, "dim": dim, "scene_rows": rows0, "scene_vector_rows": vrows0,
         "update": up, "baseline_rewrite": base,
         "speedup_p50": base["p50_ms"] / up["p50_ms"],
-        "scene_bytes": scene_bytes, "full_copy_bytes": copy_bytes,
+        "scene_bytes": scene_bytes,
         "bytes_per_update": grown / n_updates,
         "bytes_per_update_vs_scene": grown / n_updates / scene_bytes,
         "rows_per_update": rows_added, "vector_rows_per_update": vrows_added,
