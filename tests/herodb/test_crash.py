@@ -125,3 +125,53 @@ def test_sigkill_at_random_moments_never_exposes_partial_versions(tmp_path, seed
         assert space.count_rows(f"version > {max(committed)}") == 0
         assert space.count_rows(f"to_version > {max(committed)} AND "
                                 "to_version < 2147483647") == 0
+
+
+# The child applies typed updates (relabel, move, push reports) until killed.
+LOOPING_UPDATER = textwrap.dedent("""
+    import sys
+    sys.path[:0] = [{repo!r}, {tests!r}]
+    import herodb
+    db = herodb.open(sys.argv[1])
+    print("OPEN", flush=True)
+    for i in range(100000):
+        v = db.scene("house").version + 1
+        db.update("house", [{{"op": "set_label", "object_id": 21, "label": f"v{{v}}"}},
+                            {{"op": "move_object", "object_id": 20,
+                              "centroid": [1.0, 2.5 - 0.01 * (v % 10), 0.9]}},
+                            {{"op": "set_movable", "object_id": 23, "movable": v % 2 == 0}}])
+""")
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_sigkill_during_updates_leaves_old_or_whole_new_versions(tmp_path, seed):
+    path = tmp_path / "db"
+    with herodb.open(path) as db:
+        db.write_scene("house", small_house(200))
+        first = _snapshot(db, 1)
+    child = _child(LOOPING_UPDATER, path)
+    assert child.stdout.readline().strip() == "OPEN"
+    time.sleep(random.Random(seed).uniform(2.0, 6.0))
+    child.send_signal(signal.SIGKILL)
+    child.wait(timeout=30)
+    with herodb.open(path) as db:
+        [info] = db.scenes()
+        assert info.current_version == max(info.versions)
+        assert len(info.versions) > 1                 # some updates committed before the kill
+        assert _snapshot(db, 1) == first
+        for v in info.versions[1:]:
+            scene = db.scene("house", v)
+            objects = {o["object_id"]: o for o in scene.table("objects").to_pylist()}
+            assert objects[21]["label"] == f"v{v}"                   # all three ops or none
+            assert objects[20]["centroid"] == [1.0, 2.5 - 0.01 * (v % 10), 0.9]
+            assert objects[23]["movable"] == (v % 2 == 0)
+            nodes = [n for n in scene.table("navnodes").to_pylist() if n["object_id"] == 23]
+            assert len(nodes) == (1 if v % 2 == 0 else 0)
+            assert len(scene.embedding_set(SPACE).node_ids) == 206
+        space = db.vectors._space(SPACE)
+        assert space.count_rows(f"version > {max(info.versions)}") == 0
+        assert space.count_rows(f"to_version > {max(info.versions)} AND "
+                                "to_version < 2147483647") == 0
+        # and the store takes the next update
+        assert db.update("house", [{"op": "set_label", "object_id": 22, "label": "sofa"}]) \
+            > info.versions[-1]
