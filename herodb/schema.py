@@ -137,7 +137,7 @@ def _ranges_from_copies() -> str:
 MIGRATIONS: dict[int, str] = {1: _ranges_from_copies()}
 
 
-def ensure_schema(con: duckdb.DuckDBPyConnection, path: str) -> None:
+def ensure_schema(con: duckdb.DuckDBPyConnection, path: str, read_only: bool = False) -> None:
     """Create the schema in an empty database, migrate an older one, refuse a newer one."""
     found = con.execute("SELECT count(*) FROM information_schema.tables "
                         "WHERE table_schema = 'store' AND table_name = 'schema_info'").fetchall()
@@ -157,6 +157,10 @@ def ensure_schema(con: duckdb.DuckDBPyConnection, path: str) -> None:
         raise FailedPrecondition(
             f"{path} has schema version {version}, newer than this HeroDB understands "
             f"({SCHEMA_VERSION}); upgrade HeroDB to open it")
+    if version < SCHEMA_VERSION and read_only:
+        raise FailedPrecondition(
+            f"{path} has schema version {version}; open it once for writing to migrate it to "
+            f"{SCHEMA_VERSION}")
     while version < SCHEMA_VERSION:
         if version not in MIGRATIONS:
             raise FailedPrecondition(

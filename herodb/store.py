@@ -28,13 +28,13 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from herodb import sql as sqlguard
-from herodb.errors import FailedPrecondition, InvalidArgument, NotFound, ValidationError
+from herodb.dbdir import DB_FILE, locked_error, require_database
+from herodb.errors import InvalidArgument, NotFound, PermissionDenied, ValidationError
 from herodb.model import SceneGraph
 from herodb.schema import OPEN, TABLES, ensure_schema
-from herodb.validate import node_layers, validate, validate_embeddings
+from herodb.validate import check_scene_name, node_layers, validate, validate_embeddings
 
 log = logging.getLogger(__name__)
-DB_FILE = "herodb.duckdb"
 
 
 @dataclass(frozen=True)
@@ -66,26 +66,44 @@ def _write_lock(path: Path) -> threading.RLock:
         return _WRITE_LOCKS.setdefault(str(path.resolve()), threading.RLock())
 
 
-def _connect(path: Path) -> duckdb.DuckDBPyConnection:
+def _connect(path: Path, read_only: bool = False) -> duckdb.DuckDBPyConnection:
     # No file or network access from inside the engine, for anyone: HeroDB moves data in and
     # out through Arrow, so this costs nothing and makes user SQL unable to escape.
-    return duckdb.connect(str(path), config={
-        "enable_external_access": False, "autoinstall_known_extensions": False,
-        "autoload_known_extensions": False, "lock_configuration": True})
+    try:
+        return duckdb.connect(str(path), read_only=read_only, config={
+            "enable_external_access": False, "autoinstall_known_extensions": False,
+            "autoload_known_extensions": False, "lock_configuration": True,
+            "allowed_configs": sqlguard.CURSOR_SETTINGS})
+    except duckdb.IOException as exc:
+        if "lock" not in str(exc).lower():
+            raise
+        raise locked_error(path.parent, str(exc)) from None
+    except duckdb.ConnectionException as exc:
+        # this process already holds the file read-write (an in-process server, say): share
+        # that instance; the Database refuses writes itself
+        if not read_only or "different configuration" not in str(exc):
+            raise
+        return _connect(path)
 
 
 class Database:
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
+    """A database directory, opened for reading and writing (one process at a time) or, with
+    read_only=True, for reading only (any number of processes while no writer holds it)."""
+
+    def __init__(self, path: str | Path, read_only: bool = False) -> None:
+        self.path, self.read_only = Path(path), read_only
         if self.path.exists() and not self.path.is_dir():
             raise InvalidArgument("a HeroDB database is a directory", path=str(self.path))
-        self.path.mkdir(parents=True, exist_ok=True)
-        self._con = _connect(self.path / DB_FILE)
+        if read_only:
+            require_database(self.path)
+        else:
+            self.path.mkdir(parents=True, exist_ok=True)
+        self._con = _connect(self.path / DB_FILE, read_only)
         self._con_lock = threading.Lock()
-        ensure_schema(self._con, str(self.path / DB_FILE))
+        ensure_schema(self._con, str(self.path / DB_FILE), read_only)
         self._write_lock = _write_lock(self.path)
         self._vectors = None
-        if (self.path / "vectors").exists():
+        if (self.path / "vectors").exists() and not read_only:
             with self._write_lock:
                 self._repair_vectors()
 
@@ -206,10 +224,12 @@ class Database:
                 stop.wait(poll)
 
     def sql(self, text: str, *, max_rows: int = sqlguard.DEFAULT_MAX_ROWS,
-            timeout: float = sqlguard.DEFAULT_TIMEOUT, params: list | None = None) -> pa.Table:
-        """Run one read-only statement; see `herodb.sql`."""
+            timeout: float = sqlguard.DEFAULT_TIMEOUT, params: list | None = None,
+            hidden: frozenset[str] = frozenset()) -> pa.Table:
+        """Run one read-only statement (naming none of the `hidden` tables); see
+        `herodb.sql`."""
         return sqlguard.run_read_only(self.cursor(), text, max_rows=max_rows, timeout=timeout,
-                                      params=params)
+                                      params=params, hidden=hidden)
 
     def query(self, text: str, params: dict[str, Any] | None = None, write: bool = False,
               **options) -> pa.Table | int:
@@ -239,9 +259,8 @@ class Database:
     def write_scene(self, name: str, graph: SceneGraph) -> int:
         """Validate `graph` and commit it as the next version of scene `name`; returns it.
         Only rows that differ from the current version are stored anew."""
-        if not isinstance(name, str) or not name.strip() or len(name) > 200:
-            raise InvalidArgument("scene name must be a non-empty string of at most 200 "
-                                  "characters", field="name")
+        check_scene_name(name)
+        self._check_writable()
         tables = validate(graph)
         nodes = node_layers(tables)
         embeddings = validate_embeddings(graph.embeddings, nodes)
@@ -260,6 +279,7 @@ class Database:
                                              not isinstance(expected_version, int)):
             raise InvalidArgument(f"expected an integer version, got {expected_version!r}",
                                   field="expected_version")
+        self._check_writable()
         with self._write_lock:
             base = self.scene(scene)
             if expected_version is not None and expected_version != base.version:
@@ -311,6 +331,10 @@ class Database:
         if (self.path / "vectors").exists():
             self.vectors.optimize(max_fragments=None if touched is None else 16)
         return version
+
+    def _check_writable(self) -> None:
+        if self.read_only:
+            raise PermissionDenied(f"database {self.path} is open read-only")
 
     @staticmethod
     def _current(cur, sid: int) -> int:
@@ -464,6 +488,7 @@ class Database:
             self.vectors.abandon(sid, version)
 
     def delete_scene(self, name: str) -> None:
+        self._check_writable()
         with self._write_lock:
             cur = self.cursor()
             sid = self._scene_id(cur, name)
@@ -516,6 +541,7 @@ class Database:
     def _drop_versions(self, cur, sid: int, drop: list[int], newest: int) -> int:
         """Delete versions `drop` (the newest remaining, `newest`, becomes current if the
         current one goes) and every row no remaining version reads; returns rows deleted."""
+        self._check_writable()
         cur.execute("BEGIN TRANSACTION")
         cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ? AND version IN "
                     f"({', '.join('?' * len(drop))})", [sid, *drop])
@@ -629,6 +655,6 @@ def _node_texts(tables: dict[str, pa.Table]) -> dict[int, tuple[str, str]]:
     return out
 
 
-def open(path: str | Path) -> Database:  # noqa: A001 - the public name is herodb.open
-    """Open (creating if missing) the HeroDB database directory at `path`."""
-    return Database(path)
+def open(path: str | Path, read_only: bool = False) -> Database:  # noqa: A001 - herodb.open
+    """Open (creating if missing, unless read_only) the HeroDB database directory at `path`."""
+    return Database(path, read_only)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from herodb.commands._common import add_backend_arguments, emit, open_backend
+from herodb.commands._common import add_backend_arguments, emit, open_connection
 
 NAME = "update"
 HELP = "apply typed ops (move_object, set_movable, ...) to a scene as one new version"
@@ -31,11 +31,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    backend = open_backend(args)
-    try:
-        change = backend.update(args.scene, args.op, expected_version=args.expected_version)
-    finally:
-        backend.close()
+    with open_connection(args, write=True) as conn:
+        change = conn.update(args.scene, args.op, expected_version=args.expected_version)
     emit({"scene": args.scene, "version": change.version, "ops": change.ops,
           "changed_node_ids": change.changed_node_ids}, args)
     return 0

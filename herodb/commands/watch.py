@@ -4,7 +4,7 @@ from __future__ import annotations
 import itertools
 import json
 
-from herodb.commands._common import add_backend_arguments, open_backend
+from herodb.commands._common import add_backend_arguments, open_connection
 
 NAME = "watch"
 HELP = "follow a scene's change feed: one line per committed version"
@@ -20,9 +20,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    backend = open_backend(args)
-    try:
-        changes = backend.watch(args.scene, args.from_version)
+    with open_connection(args) as conn:
+        changes = conn.watch(args.scene, args.from_version)
         for change in itertools.islice(changes, args.count):
             row = {"version": change.version, "ops": change.ops,
                    "changed_node_ids": change.changed_node_ids, "created_at": change.created_at}
@@ -31,6 +30,4 @@ def run(args) -> int:
             else:
                 print("\t".join(str(row[k]) if not isinstance(row[k], list) else
                                 ",".join(map(str, row[k])) for k in row), flush=True)
-    finally:
-        backend.close()
     return 0
