@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -119,6 +119,12 @@ class Connection:
                            new_centroid: Sequence[float] | None = None, *,
                            expected_version: int | None = None) -> int:
         """What happened when the robot tried to move an object; returns the new version."""
+        raise NotImplementedError
+
+    def watch(self, scene: str, from_version: int = 0) -> Iterator[t.SceneChange]:
+        """Each committed version after `from_version` (0: from now on), then each new one
+        as it commits. Embedded, it sees the writes of this process (another process cannot
+        write the directory meanwhile); follow a server to see every writer's."""
         raise NotImplementedError
 
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
@@ -254,6 +260,10 @@ class EmbeddedConnection(Connection):
         return self.db.report_interaction(scene, object_id, succeeded, new_centroid,
                                           expected_version=expected_version)
 
+    def watch(self, scene: str, from_version: int = 0) -> Iterator[t.SceneChange]:
+        for change in self.db.watch(scene, from_version or None):
+            yield _scene_change(change)
+
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:
         self._check_writable()
@@ -322,6 +332,13 @@ class RemoteConnection(Connection):
         return int(self._do("report_interaction", scene, object_id, succeeded, new_centroid,
                             expected_version=expected_version).version)
 
+    def watch(self, scene: str, from_version: int = 0) -> Iterator[t.SceneChange]:
+        from herodb_client import HeroDBClientError
+        try:
+            yield from self.client.watch_scene(scene, from_version, timeout=None)
+        except HeroDBClientError as exc:
+            raise as_herodb_error(exc) from None
+
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:
         self._check_writable()
@@ -355,6 +372,11 @@ def _changed(config: dict[str, dict[str, Any]], defaults: dict[str, dict[str, An
                    if not same(v, defaults.get(stage, {}).get(k))}
            for stage, values in config.items()}
     return {stage: values for stage, values in out.items() if values}
+
+
+def _scene_change(change: dict[str, Any]) -> t.SceneChange:
+    return t.SceneChange(change["version"], list(change["nodes"]), list(change["ops"]),
+                         change["created_at"])
 
 
 def _limits(max_rows: int | None, timeout: float | None) -> dict[str, Any]:
