@@ -21,6 +21,7 @@ from herodb.service.auth import CALLER_ROLE
 from herodb.service.frames import ClientFrames, decode_frame
 from herodb.service.jobs import JobQueue
 from herodb.service.settings import ServiceSettings, resolve_ingest_path
+from herodb.sql import DEFAULT_MAX_ROWS, DEFAULT_TIMEOUT  # a query without a client deadline
 from herodb.validate import check_scene_name
 from herodb_client.pb import herodb_pb2 as pb
 from herodb_client.pb import herodb_pb2_grpc as pb_grpc
@@ -28,15 +29,12 @@ from planner.errors import PlanDeadline, PlannerInputError
 
 log = logging.getLogger(__name__)
 
-DEFAULT_MAX_ROWS = 100_000
-DEFAULT_TIMEOUT = 30.0           # seconds, for a query without a client deadline
 MAX_DEPTH = 16
 MAX_REFINE_TIME = 10.0           # seconds of OMPL refinement a PlanPath may ask for
 PATH_TIMEOUT = 30.0              # seconds a PlanPath may take without a client deadline
 # tables read tokens may not query: version sources (server paths), ingest params, jobs
 READER_HIDDEN = frozenset({"scene_versions", "jobs"})
-_LAYER_NAMES = {getattr(pb, f"LAYER_{n.upper()}"): n for n in
-                ("building", "floor", "room", "object", "navnode", "frame")}
+_LAYER_NAMES = {enum: name for name, enum in convert.LAYER_ENUM.items()}
 _MODES = {pb.SEARCH_MODE_UNSPECIFIED: "vector", pb.SEARCH_MODE_VECTOR: "vector",
           pb.SEARCH_MODE_TEXT: "text", pb.SEARCH_MODE_HYBRID: "hybrid"}
 
@@ -113,6 +111,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         self.max_message_bytes, self.max_ingest_bytes = max_message_bytes, max_ingest_bytes
         self.max_rows = max_rows
         self._scenes: OrderedDict[tuple[str, int], Any] = OrderedDict()
+        self._current_of: tuple[dict[str, int], int] = ({}, -1)   # (name -> version, gen)
         self._lock = threading.Lock()
         self.stopping = threading.Event()      # set on shutdown: change feeds end cleanly
 
@@ -121,11 +120,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         """The Scene of `ref`, cached per (name, version) so nav graphs load once."""
         name, version = ref.name or None, ref.version or None
         if name is not None and version is None:
-            row = self.db.cursor().execute("SELECT current_version FROM store.scenes WHERE "
-                                           "name = ?", [name]).fetchall()
-            if not row:
-                raise NotFound(f"no scene named {name!r}")
-            version = int(row[0][0])
+            version = self._current_version(name)
         key = (name, version)
         with self._lock:
             if name is not None and key in self._scenes:
@@ -137,6 +132,25 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
             while len(self._scenes) > 32:
                 self._scenes.popitem(last=False)
         return scene
+
+    def _current_version(self, name: str) -> int:
+        """The current version of `name`, looked up again only after this server committed
+        something (it is the only writer of its database)."""
+        generation = self.db.generation      # read before the lookup: a commit in between
+        with self._lock:                     # leaves the entry stale-marked
+            if self._current_of[1] != generation:
+                self._current_of = ({}, generation)
+            known = self._current_of[0].get(name)
+        if known is not None:
+            return known
+        row = self.db.cursor().execute("SELECT current_version FROM store.scenes WHERE "
+                                       "name = ?", [name]).fetchall()
+        if not row:
+            raise NotFound(f"no scene named {name!r}")
+        with self._lock:
+            if self._current_of[1] == generation:
+                self._current_of[0][name] = int(row[0][0])
+        return int(row[0][0])
 
     def forget_scenes(self) -> None:
         with self._lock:
