@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import threading
 
+import numpy as np
+
 import grpc
 import pytest
 
@@ -125,3 +127,25 @@ def test_the_feed_ends_cleanly_on_shutdown(tmp_path, token_file):
     assert not t.is_alive()
     assert len(outcome) == 1 and not isinstance(outcome[0], Exception)
     assert [ch.version for ch in outcome[0]] in ([2], [])
+
+
+def test_relabel_and_add_reembed_in_a_space_herodb_can_embed_into(tmp_path):
+    from service_env import WORDS_SPACE, WordEmbedder
+
+    import herodb
+    fill(tmp_path / "db")
+    with herodb.open(tmp_path / "db") as db:
+        db.update("words", [{"op": "set_label", "object_id": 21, "label": "bed"},
+                            {"op": "add_object", "label": "fridge", "bbox_min": [0.2, 0.2, 0],
+                             "bbox_max": [0.6, 0.6, 1.8]}])
+        es = db.scene("words").embedding_set(WORDS_SPACE)
+        expected = WordEmbedder().embed_text(["bed", "fridge"])
+        assert np.allclose(es.vectors[es.node_ids == 21][0], expected[0], atol=1e-6)
+        [fridge] = [o["object_id"] for o in db.scene("words").table("objects").to_pylist()
+                    if o["label"] == "fridge"]
+        assert np.allclose(es.vectors[es.node_ids == fridge][0], expected[1], atol=1e-6)
+        old = db.scene("words", 1).embedding_set(WORDS_SPACE)
+        assert not np.allclose(old.vectors[old.node_ids == 21][0], expected[0])
+        # grounding on the new version finds the relabelled object by its new text
+        hits = db.scene("words").search("bed", layer="object", k=2)["node_id"].to_pylist()
+        assert 21 in hits
