@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -123,7 +123,24 @@ class Connection:
         raise NotImplementedError
 
     # -- writing ----------------------------------------------------------------------------
-    # (typed scene updates, issue 11, belong here beside ingest and delete)
+    def update(self, scene: str, ops: Sequence[dict[str, Any]], *,
+               expected_version: int | None = None) -> int:
+        """Apply typed ops (docs: herodb.updates) as one new version; returns it. A stale
+        `expected_version` raises Aborted."""
+        raise NotImplementedError
+
+    def report_interaction(self, scene: str, object_id: int, succeeded: bool,
+                           new_centroid: Sequence[float] | None = None, *,
+                           expected_version: int | None = None) -> int:
+        """What happened when the robot tried to move an object; returns the new version."""
+        raise NotImplementedError
+
+    def watch(self, scene: str, from_version: int = 0) -> Iterator[t.SceneChange]:
+        """Each committed version after `from_version` (0: from now on), then each new one
+        as it commits. Embedded, it sees the writes of this process (another process cannot
+        write the directory meanwhile); follow a server to see every writer's."""
+        raise NotImplementedError
+
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:
         """Ingest a source into the next version of `scene`; returns the version. Remote, the
@@ -259,6 +276,22 @@ class EmbeddedConnection(Connection):
             timeout: float | None = None) -> pa.Table:
         return self.db.sql(statement, **_limits(max_rows, timeout))
 
+    def update(self, scene: str, ops: Sequence[dict[str, Any]], *,
+               expected_version: int | None = None) -> int:
+        self._check_writable()
+        return self.db.update(scene, list(ops), expected_version=expected_version)
+
+    def report_interaction(self, scene: str, object_id: int, succeeded: bool,
+                           new_centroid: Sequence[float] | None = None, *,
+                           expected_version: int | None = None) -> int:
+        self._check_writable()
+        return self.db.report_interaction(scene, object_id, succeeded, new_centroid,
+                                          expected_version=expected_version)
+
+    def watch(self, scene: str, from_version: int = 0) -> Iterator[t.SceneChange]:
+        for change in self.db.watch(scene, from_version or None):
+            yield _scene_change(change)
+
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:
         self._check_writable()
@@ -322,11 +355,31 @@ class RemoteConnection(Connection):
             timeout: float | None = None) -> pa.Table:
         return self._do("sql", statement, max_rows=max_rows or 0, timeout=timeout)
 
+    def update(self, scene: str, ops: Sequence[dict[str, Any]], *,
+               expected_version: int | None = None) -> int:
+        self._check_writable()
+        return int(self._do("update_scene", scene, list(ops),
+                            expected_version=expected_version).version)
+
+    def report_interaction(self, scene: str, object_id: int, succeeded: bool,
+                           new_centroid: Sequence[float] | None = None, *,
+                           expected_version: int | None = None) -> int:
+        self._check_writable()
+        return int(self._do("report_interaction", scene, object_id, succeeded, new_centroid,
+                            expected_version=expected_version).version)
+
+    def watch(self, scene: str, from_version: int = 0) -> Iterator[t.SceneChange]:
+        from herodb_client import HeroDBClientError
+        try:
+            yield from self.client.watch_scene(scene, from_version, timeout=None)
+        except HeroDBClientError as exc:
+            raise as_herodb_error(exc) from None
+
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:
         self._check_writable()
-        if config is not None and hasattr(config, "to_dict"):
-            config = config.to_dict()
+        if config is not None and hasattr(config, "to_dict"):   # an IngestConfig
+            config = _changed(config.to_dict(), type(config)().to_dict())
         job = self._do("start_ingest", os.fspath(source), scene, format=format, config=config)
 
         def on_event(event: t.JobEvent) -> None:
@@ -357,6 +410,24 @@ def _path(r: Any) -> t.PathResult:
                        np.asarray(i.position, np.float64)) for i in r.interactions],
         float(r.start_snap), float(r.goal_snap), bool(r.refined), bool(r.refine_failed),
         r.message or "", path_poses(waypoints), FRAME_ID)
+
+
+def _changed(config: dict[str, dict[str, Any]], defaults: dict[str, dict[str, Any]]
+             ) -> dict[str, dict[str, Any]]:
+    """The values that differ from the defaults (a server applies them to its own defaults;
+    the defaults hold NaNs, which a protobuf Struct cannot carry)."""
+    def same(a: Any, b: Any) -> bool:
+        return a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)
+
+    out = {stage: {k: v for k, v in values.items()
+                   if not same(v, defaults.get(stage, {}).get(k))}
+           for stage, values in config.items()}
+    return {stage: values for stage, values in out.items() if values}
+
+
+def _scene_change(change: dict[str, Any]) -> t.SceneChange:
+    return t.SceneChange(change["version"], list(change["nodes"]), list(change["ops"]),
+                         change["created_at"])
 
 
 def _limits(max_rows: int | None, timeout: float | None) -> dict[str, Any]:

@@ -31,6 +31,7 @@ STATES = (QUEUED, RUNNING, *FINAL)
 DEFAULT_MAX_QUEUED = 16          # jobs waiting for the writer; more are refused
 KEEP_FINISHED = 256              # ended jobs kept in memory (all stay in the database)
 KEEP_EVENTS_FINISHED = 64        # events an ended job keeps for late watchers
+LOST_ERROR = "the server stopped before the job finished; nothing of it was committed"
 Work = Callable[[Callable[..., None]], int]   # work(progress) -> committed version
 
 
@@ -89,6 +90,9 @@ class JobStore:
     def __init__(self, db) -> None:
         self._cur = db.cursor()
         self._lock = threading.Lock()
+        self.read_only = bool(getattr(db, "read_only", False))
+        if self.read_only:   # no writer holds the database: unfinished jobs are lost
+            return
         with self._lock:
             self._cur.execute(
                 "CREATE TABLE IF NOT EXISTS store.jobs (job_id VARCHAR PRIMARY KEY, "
@@ -98,9 +102,8 @@ class JobStore:
                 "finished_at DOUBLE)")
             lost = self._cur.execute(
                 "UPDATE store.jobs SET state = ?, error = ?, finished_at = ? WHERE state IN "
-                "(?, ?) RETURNING job_id", [LOST, "the server stopped before the job finished;"
-                                            " nothing of it was committed", time.time(),
-                                            QUEUED, RUNNING]).fetchall()
+                "(?, ?) RETURNING job_id", [LOST, LOST_ERROR, time.time(), QUEUED, RUNNING]
+            ).fetchall()
         if lost:
             log.warning("%d job(s) of an earlier server run were left unfinished: marked lost",
                         len(lost))
@@ -124,10 +127,19 @@ class JobStore:
                 args.append(value)
         cond = f"WHERE {' AND '.join(where)}" if where else ""
         with self._lock:
+            if self.read_only and not self._cur.execute(
+                    "SELECT count(*) FROM duckdb_tables() WHERE schema_name = 'store' AND "
+                    "table_name = 'jobs'").fetchall()[0][0]:
+                return []
             rows = self._cur.execute(f"SELECT {', '.join(_COLUMNS)} FROM store.jobs {cond} "
                                      f"ORDER BY created_at DESC LIMIT {int(limit)}", args
                                      ).fetchall()
-        return [JobStatus(**dict(zip(_COLUMNS, r))) for r in rows]
+        jobs = [JobStatus(**dict(zip(_COLUMNS, r))) for r in rows]
+        if self.read_only:
+            for j in jobs:
+                if j.state in (QUEUED, RUNNING):
+                    j.state, j.error = LOST, LOST_ERROR
+        return jobs
 
 
 class JobQueue:
