@@ -89,7 +89,7 @@ def search_scenes(db, text: str | None = None, vector: Sequence[float] | None = 
         raise InvalidArgument(f"query vector has {vector.size} dimensions; space {space!r} has "
                               f"{spaces[space]}", field="vector")
     hits = db.vectors.search_versions(space, vector, {r["scene_id"]: r["version"] for r in rows},
-                                      k=int(k), layer=layer)
+                                      k=int(k), layer=layer, all_scenes=scenes is None)
     names = {r["scene_id"]: r["name"] for r in rows}
     return hits.append_column("scene", pa.array([names[s] for s in hits["scene_id"].to_pylist()],
                                                 pa.string()))

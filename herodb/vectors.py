@@ -578,18 +578,21 @@ class VectorIndex:
         return self._space(model_id).stats()
 
     def search_versions(self, model_id: str, vector: Sequence[float] | np.ndarray,
-                        versions: dict[int, int], *, k: int = 10, layer: str | None = None
-                        ) -> pa.Table:
+                        versions: dict[int, int], *, k: int = 10, layer: str | None = None,
+                        all_scenes: bool = False) -> pa.Table:
         """Nearest rows over many scenes at once, each at its current version in `versions`
         (scene_id -> version); a `scene_id` column says whose each hit is. Rows still valid
         (`to_version` OPEN) are searched; rows of a version newer than the given one (a write
-        in progress) are skipped, fetching more candidates until k remain."""
+        in progress) are skipped, fetching more candidates until k remain. `all_scenes`:
+        `versions` holds every scene of the database (no scene filter needed)."""
         v = _query_vector(vector)
         k = _as_k(k)
         if not versions:
             return _empty_result().append_column("scene_id", pa.array([], pa.int64()))
-        where = (col("scene_id").isin([lit(_as_int(sid, "scene_id")) for sid in sorted(versions)])
-                 & (col("to_version") == lit(OPEN)))
+        where = col("to_version") == lit(OPEN)
+        if not all_scenes:      # a subset: filter in the index (all: no 1,000-term IN list)
+            where = where & col("scene_id").isin([lit(_as_int(sid, "scene_id"))
+                                                  for sid in sorted(versions)])
         if layer is not None:
             where = where & (col("layer") == lit(_as_layer(layer)))
         table = self._space(model_id, v.size)
