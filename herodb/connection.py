@@ -97,6 +97,20 @@ class Connection:
         robot_radius, refine_time."""
         raise NotImplementedError
 
+    # -- maps -------------------------------------------------------------------------------
+    def get_floor_map(self, scene: str | None, floor_id: int | None = None, *,
+                      version: int | None = None) -> t.FloorMap:
+        """A floor's occupancy grid (nav_msgs/OccupancyGrid layout; the lowest floor when
+        floor_id is None)."""
+        raise NotImplementedError
+
+    def render_map(self, scene: str | None, *, level: int | None = None,
+                   path: tuple[Sequence[float], Sequence[float]] | None = None,
+                   highlight: Sequence[int] = (), version: int | None = None
+                   ) -> tuple[bytes, t.PathResult | None]:
+        """A top-down PNG of the scene version and the path drawn (see herodb.render)."""
+        raise NotImplementedError
+
     # -- query languages --------------------------------------------------------------------
     def query(self, text: str, params: dict[str, Any] | None = None, *,
               max_rows: int | None = None, timeout: float | None = None) -> pa.Table:
@@ -230,15 +244,29 @@ class EmbeddedConnection(Connection):
     def plan_path(self, scene: str | None, start: Point, goal: Point, *,
                   interactive: bool = True, refine: bool = False,
                   version: int | None = None, **options: Any) -> t.PathResult:
-        r = self.db.scene(scene, version).plan_path(start, goal, interactive=interactive,
-                                                    refine=refine, **options)
-        return t.PathResult(
-            bool(r.reachable), float(r.length), float(r.cost),
-            np.asarray(r.waypoints, np.float64).reshape(-1, 3), [int(n) for n in r.node_ids],
-            [t.Interaction(int(i.object_id), i.label, float(i.cost), int(i.node_id),
-                           np.asarray(i.position, np.float64)) for i in r.interactions],
-            float(r.start_snap), float(r.goal_snap), bool(r.refined), bool(r.refine_failed),
-            r.message or "")
+        return _path(self.db.scene(scene, version).plan_path(
+            start, goal, interactive=interactive, refine=refine, **options))
+
+    def get_floor_map(self, scene: str | None, floor_id: int | None = None, *,
+                      version: int | None = None) -> t.FloorMap:
+        from herodb import ros
+        sc = self.db.scene(scene, version)
+        floor = ros.floor_of(sc, floor_id)
+        fmap = sc.floor_map(floor["floor_id"])
+        h, w = fmap.occupancy.shape
+        return t.FloorMap(ros.FRAME_ID, int(floor["floor_id"]), int(floor["level"]),
+                          float(fmap.resolution), w, h,
+                          np.array([*fmap.origin, floor["z_floor"], 0, 0, 0, 1.0]),
+                          ros.occupancy_data(fmap), fmap.navigable.astype(bool))
+
+    def render_map(self, scene: str | None, *, level: int | None = None,
+                   path: tuple[Sequence[float], Sequence[float]] | None = None,
+                   highlight: Sequence[int] = (), version: int | None = None
+                   ) -> tuple[bytes, t.PathResult | None]:
+        from herodb.render import render_map
+        png, r = render_map(self.db.scene(scene, version), level=level, path=path,
+                            highlight=highlight)
+        return png, None if r is None else _path(r)
 
     def query(self, text: str, params: dict[str, Any] | None = None, *,
               max_rows: int | None = None, timeout: float | None = None) -> pa.Table:
@@ -311,6 +339,14 @@ class RemoteConnection(Connection):
                   version: int | None = None, **options: Any) -> t.PathResult:
         return self._do("plan_path", scene, start, goal, version=version or 0, **options)
 
+    def get_floor_map(self, scene: str | None, floor_id: int | None = None, *,
+                      version: int | None = None) -> t.FloorMap:
+        return self._do("get_floor_map", scene, floor_id, version=version or 0)
+
+    def render_map(self, scene: str | None, *, version: int | None = None,
+                   **options: Any) -> tuple[bytes, t.PathResult | None]:
+        return self._do("render_map", scene, version=version or 0, **options)
+
     def query(self, text: str, params: dict[str, Any] | None = None, *,
               max_rows: int | None = None, timeout: float | None = None) -> pa.Table:
         return self._do("query", text, params, max_rows=max_rows or 0, timeout=timeout)
@@ -359,6 +395,21 @@ class RemoteConnection(Connection):
 
     def close(self) -> None:
         self.client.close()
+
+
+def _path(r: Any) -> t.PathResult:
+    """The planner's PathResult as the client's, with poses along the waypoints."""
+    from herodb.ros import FRAME_ID
+    from planner.poses import path_poses
+
+    waypoints = np.asarray(r.waypoints, np.float64).reshape(-1, 3)
+    return t.PathResult(
+        bool(r.reachable), float(r.length), float(r.cost), waypoints,
+        [int(n) for n in r.node_ids],
+        [t.Interaction(int(i.object_id), i.label, float(i.cost), int(i.node_id),
+                       np.asarray(i.position, np.float64)) for i in r.interactions],
+        float(r.start_snap), float(r.goal_snap), bool(r.refined), bool(r.refine_failed),
+        r.message or "", path_poses(waypoints), FRAME_ID)
 
 
 def _changed(config: dict[str, dict[str, Any]], defaults: dict[str, dict[str, Any]]
