@@ -39,9 +39,8 @@ from lancedb.query import MatchQuery
 from lancedb.rerankers import RRFReranker
 
 from herodb.errors import InvalidArgument, NotFound
+from herodb.model import SEARCH_LAYERS as LAYERS
 from herodb.schema import OPEN
-
-LAYERS = ("building", "floor", "room", "object", "navnode", "frame")
 
 # Exact search below this many rows per table; IVF-PQ at and above. Measured with
 # bench/vector_search.py (50k x 512-d, loaded 2-core box): exact p50 ~80 ms; IVF-PQ with
@@ -369,10 +368,15 @@ class VectorIndex:
         self._space(model_id).update(where=expr.to_sql(),
                                      values={"to_version": _as_int(version, "version")})
 
-    def open_rows(self, model_id: str, scene_id: int) -> pa.Table:
-        """The open rows of a scene in one space (what the next version starts from)."""
+    def open_rows(self, model_id: str, scene_id: int, node_ids: Iterable[int] | None = None
+                  ) -> pa.Table:
+        """The open rows of a scene in one space (what the next version starts from), of
+        `node_ids` only if given."""
         expr = ((col("scene_id") == lit(_as_int(scene_id, "scene_id")))
                 & (col("to_version") == lit(OPEN)))
+        if node_ids is not None:
+            ids = sorted({_as_int(n, "node_ids") for n in node_ids})
+            expr = expr & (col("node_id").isin([lit(n) for n in ids]) if ids else lit(False))
         with self._prune_lock.shared():
             return self._space(model_id).search().where(expr).select(
                 row_schema(1).names).to_arrow()
@@ -446,11 +450,16 @@ class VectorIndex:
                 deleted += n
         return deleted
 
-    def optimize(self) -> None:
+    def optimize(self, max_fragments: int | None = None) -> None:
         """Compact small fragments, bring indexes up to date (creating them as the table
-        grows) and drop old table versions so deleted rows free their disk space."""
+        grows) and drop old table versions so deleted rows free their disk space; with
+        `max_fragments`, only tables that have more fragments than that (small updates
+        leave one or two each: compacting after every one would cost more than the write)."""
         for space in self.spaces():
-            self._optimize_table(self._open(space["table"]))
+            table = self._open(space["table"])
+            if max_fragments is None or table.stats()["fragment_stats"]["num_fragments"] > \
+                    max_fragments:
+                self._optimize_table(table)
 
     def _optimize_table(self, table) -> None:
         self._ensure_indexes(table)
@@ -567,6 +576,44 @@ class VectorIndex:
     def stats(self, model_id: str) -> dict:
         """LanceDB's table statistics (bytes, rows, fragments) of one space."""
         return self._space(model_id).stats()
+
+    def search_versions(self, model_id: str, vector: Sequence[float] | np.ndarray,
+                        versions: dict[int, int], *, k: int = 10, layer: str | None = None,
+                        all_scenes: bool = False) -> pa.Table:
+        """Nearest rows over many scenes at once, each at its current version in `versions`
+        (scene_id -> version); a `scene_id` column says whose each hit is. Rows still valid
+        (`to_version` OPEN) are searched; rows of a version newer than the given one (a write
+        in progress) are skipped, fetching more candidates until k remain. `all_scenes`:
+        `versions` holds every scene of the database (no scene filter needed)."""
+        v = _query_vector(vector)
+        k = _as_k(k)
+        if not versions:
+            return _empty_result().append_column("scene_id", pa.array([], pa.int64()))
+        where = col("to_version") == lit(OPEN)
+        if not all_scenes:      # a subset: filter in the index (all: no 1,000-term IN list)
+            where = where & col("scene_id").isin([lit(_as_int(sid, "scene_id"))
+                                                  for sid in sorted(versions)])
+        if layer is not None:
+            where = where & (col("layer") == lit(_as_layer(layer)))
+        table = self._space(model_id, v.size)
+        limit = 2 * k
+        while True:
+            query = (table.search(v).distance_type("cosine").where(where, prefilter=True)
+                     .limit(limit).refine_factor(REFINE_FACTOR)
+                     .select(_RESULT_COLUMNS + ["scene_id", "version", "_distance"]))
+            with self._prune_lock.shared():
+                hits = query.to_arrow()
+            wanted = pa.array([versions.get(int(sid), -1)
+                               for sid in hits["scene_id"].to_pylist()], pa.int64())
+            current = hits.filter(pc.less_equal(pc.cast(hits["version"], pa.int64()), wanted))
+            if current.num_rows >= k or hits.num_rows < limit:
+                break
+            limit *= 4
+        out = current.select(_RESULT_COLUMNS).append_column(
+            "score", pc.cast(pc.subtract(1.0, current["_distance"]), pa.float32())
+        ).append_column("scene_id", pc.cast(current["scene_id"], pa.int64()))
+        order = [("score", "descending"), ("scene_id", "ascending"), ("node_id", "ascending")]
+        return out.sort_by(order).slice(0, k)
 
 
 class _SharedExclusiveLock:

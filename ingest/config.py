@@ -21,14 +21,19 @@ from ingest.objects import ObjectConfig
 
 @dataclass
 class FusionConfig:
+    method: str = "points"            # points: per-voxel means of back-projected pixels;
+                                      # tsdf: Open3D VoxelBlockGrid TSDF (faster, smoother)
     voxel_size: float = 0.03          # metres per voxel of the fused cloud
     depth_min: float = 0.1            # metres; nearer depth is dropped
     depth_max: float = 6.0            # metres; farther depth is dropped (noise grows with range)
-    pixel_stride: int = 2             # back-project every n-th pixel in u and v
+    pixel_stride: int = 2             # integrate every n-th depth pixel in u and v
     frame_stride: int = 1             # fuse every n-th frame
     max_views: int = 60               # frames kept as View (colour, depth, visibility) for semantics
     depth_tolerance: float = 0.05     # metres; a point is visible if it lies this close to the depth
     normal_radius: float = 0.1        # metres; radius of the normal estimation neighbourhood
+    sdf_trunc: float = 0.08           # metres; TSDF truncation (thin surfaces survive, concave
+                                      # corners round off by about this much less than it)
+    min_weight: float = 1.0           # TSDF weight (frames integrated) a surface voxel needs
 
 
 @dataclass
@@ -100,6 +105,11 @@ class NavigationConfig:
 
 
 @dataclass
+class GeometryConfig:
+    voxel_size: float = 0.05          # metres; the stored point sets keep one point per voxel
+
+
+@dataclass
 class EmbedConfig:
     embedder: str = "auto"            # load_embedder name; "auto" picks the best available, "none" skips
     batch_size: int = 16
@@ -114,6 +124,7 @@ class IngestConfig:
     objects: ObjectConfig = field(default_factory=ObjectConfig)   # the object stage's own
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
     embed: EmbedConfig = field(default_factory=EmbedConfig)
+    geometry: GeometryConfig = field(default_factory=GeometryConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return dataclasses.asdict(self)

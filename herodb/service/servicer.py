@@ -21,6 +21,7 @@ from herodb.service.auth import CALLER_ROLE
 from herodb.service.frames import ClientFrames, decode_frame
 from herodb.service.jobs import JobQueue
 from herodb.service.settings import ServiceSettings, resolve_ingest_path
+from herodb.sql import DEFAULT_MAX_ROWS, DEFAULT_TIMEOUT  # a query without a client deadline
 from herodb.validate import check_scene_name
 from herodb_client.pb import herodb_pb2 as pb
 from herodb_client.pb import herodb_pb2_grpc as pb_grpc
@@ -28,15 +29,12 @@ from planner.errors import PlanDeadline, PlannerInputError
 
 log = logging.getLogger(__name__)
 
-DEFAULT_MAX_ROWS = 100_000
-DEFAULT_TIMEOUT = 30.0           # seconds, for a query without a client deadline
 MAX_DEPTH = 16
 MAX_REFINE_TIME = 10.0           # seconds of OMPL refinement a PlanPath may ask for
 PATH_TIMEOUT = 30.0              # seconds a PlanPath may take without a client deadline
 # tables read tokens may not query: version sources (server paths), ingest params, jobs
 READER_HIDDEN = frozenset({"scene_versions", "jobs"})
-_LAYER_NAMES = {getattr(pb, f"LAYER_{n.upper()}"): n for n in
-                ("building", "floor", "room", "object", "navnode", "frame")}
+_LAYER_NAMES = {enum: name for name, enum in convert.LAYER_ENUM.items()}
 _MODES = {pb.SEARCH_MODE_UNSPECIFIED: "vector", pb.SEARCH_MODE_VECTOR: "vector",
           pb.SEARCH_MODE_TEXT: "text", pb.SEARCH_MODE_HYBRID: "hybrid"}
 
@@ -315,6 +313,35 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
             deadline=deadline, robot_radius=request.robot_radius or 0.2,
             refine_time=refine_time, **options)
         return convert.path_response(result)
+
+    # -- maps -------------------------------------------------------------------------------
+    @rpc
+    def GetFloorMap(self, request, context):
+        from herodb.ros import floor_of
+
+        scene = self.scene(request.scene)
+        floor = floor_of(scene, request.floor_id if request.HasField("floor_id") else None)
+        fmap = scene.floor_map(floor["floor_id"])
+        if 2 * fmap.occupancy.size > self.max_message_bytes - 4096:
+            raise ResourceExhausted(f"the floor map has {fmap.occupancy.size} cells, over the "
+                                    "server's message limit")
+        return convert.floor_map(fmap, floor)
+
+    @rpc
+    def RenderMap(self, request, context):
+        from herodb.render import render_map
+
+        scene = self.scene(request.scene)
+        path = None
+        if request.HasField("path_start") or request.HasField("path_goal"):
+            if not (request.HasField("path_start") and request.HasField("path_goal")):
+                raise InvalidArgument("a path needs both path_start and path_goal",
+                                      field="path_goal")
+            path = tuple((p.x, p.y, p.z) for p in (request.path_start, request.path_goal))
+        png, result = render_map(scene, level=request.level if request.HasField("level")
+                                 else None, path=path, highlight=list(request.highlight))
+        return pb.RenderMapResponse(png=png, path=convert.path_response(result)
+                                    if result is not None else None)
 
     # -- query languages --------------------------------------------------------------------
     @rpc
