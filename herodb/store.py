@@ -59,6 +59,7 @@ ROW_KEYS = {"buildings": ("building_id",), "floors": ("floor_id",), "rooms": ("r
 
 _WRITE_LOCKS: dict[str, threading.RLock] = {}
 _WRITE_LOCKS_GUARD = threading.Lock()
+_GENERATIONS: dict[str, int] = {}     # commits per database directory in this process
 
 
 def _write_lock(path: Path) -> threading.RLock:
@@ -104,9 +105,7 @@ class Database:
         ensure_schema(self._con, str(self.path / DB_FILE), read_only)
         self._write_lock = _write_lock(self.path)
         self.derived = DerivedCache()
-        # commits by this handle so far (this process is the only writer while it holds the
-        # database): what caches of "the current version of a scene" compare against
-        self.generation = 0
+        self._key = str(self.path.resolve())
         self._vectors = None
         if (self.path / "vectors").exists() and not read_only:
             with self._write_lock:
@@ -119,6 +118,17 @@ class Database:
             from herodb.vectors import VectorIndex
             self._vectors = VectorIndex(self.path / "vectors")
         return self._vectors
+
+    @property
+    def generation(self) -> int:
+        """Commits to this directory by any handle of this process (the only writer while it
+        holds the database): what caches of "the current version of a scene" compare
+        against. Set only under the write lock."""
+        return _GENERATIONS.get(self._key, 0)
+
+    @generation.setter
+    def generation(self, value: int) -> None:
+        _GENERATIONS[self._key] = value
 
     def cursor(self) -> duckdb.DuckDBPyConnection:
         """A connection of its own (its own transaction), for one reader thread."""

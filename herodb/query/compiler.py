@@ -120,6 +120,12 @@ class Compiled:
     sims: list[SimRequest]
     calls: list[CallRequest]
     explain: bool
+    # how user parameters reached the statement, so a cached compile can take new values:
+    # `slots` maps a parameter to the bound names that carry its value (only its type shaped
+    # the SQL); a `structural` one shaped the compile by its value (CALL and similarity()
+    # arguments, hop and LIMIT counts)
+    slots: dict[str, list[str]] = field(default_factory=dict)
+    structural: frozenset[str] = frozenset()
 
 
 def compile_query(query: ast.Query, params: dict[str, Any], text: str) -> Compiled:
@@ -134,6 +140,8 @@ class _Compiler:
         self.ctes: list[tuple[str, str, bool]] = []     # (name, body, inline)
         self.sims: list[SimRequest] = []
         self.calls: list[CallRequest] = []
+        self.slots: dict[str, list[str]] = {}
+        self.structural: set[str] = set()
         self.n = 0
 
     # -- helpers ----------------------------------------------------------------------------
@@ -196,7 +204,7 @@ class _Compiler:
             else:
                 ctx = self.with_(ctx, c)
         return Compiled(self.with_clause() + sql, self.params, columns, self.sims, self.calls,
-                        q.explain)
+                        q.explain, self.slots, frozenset(self.structural))
 
     def finish_part(self, ctx: Ctx) -> tuple[str, str]:
         """FROM ... WHERE ... of the part, and settle its similarity candidates."""
@@ -486,6 +494,7 @@ class _Compiler:
         if isinstance(e, ast.Literal):
             return e.value
         if isinstance(e, ast.Param):
+            self.structural.add(e.name)
             return self.param_value(e)
         if isinstance(e, ast.ListExpr):
             return [self.constant(i) for i in e.items]
@@ -646,18 +655,20 @@ class _Compiler:
             return T("NULL", "null", const=True)
         if isinstance(v, bool):
             return T("TRUE" if v else "FALSE", "bool", const=True)
-        return T(self.bind(v), _type_of(v), const=True)
+        return T(self.bind(v), type_of(v), const=True)
 
     def x_param(self, ctx: Ctx, e: ast.Param) -> T:
         v = self.param_value(e)
-        typ = _type_of(v)
+        typ = type_of(v)
         if typ == "map":
             raise self.err(f"${e.name} is a map; maps only go to CALL procedures", e.pos)
         if typ == "unsupported":
             raise self.err(f"${e.name} has an unsupported type {type(v).__name__}", e.pos)
         if v is None:
             return T("NULL", "null", const=True)
-        return T(self.bind(v), typ, const=True)
+        bound = self.bind(v)
+        self.slots.setdefault(e.name, []).append(bound[1:])
+        return T(bound, typ, const=True)
 
     def x_var(self, ctx: Ctx, e: ast.Var) -> T:
         b = ctx.scope.get(e.name)
@@ -907,7 +918,7 @@ def _conjuncts(e: ast.Expr) -> list[ast.Expr]:
     return [e]
 
 
-def _type_of(v: Any) -> str:
+def type_of(v: Any) -> str:
     if v is None:
         return "null"
     if isinstance(v, bool):

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import dataclasses
 import re
+import threading
 import time
+import weakref
+from collections import OrderedDict
 
 import numpy as np
 import pyarrow as pa
@@ -13,7 +17,8 @@ import pyarrow as pa
 from herodb import sql as sqlguard
 from herodb.errors import DeadlineExceeded, InvalidArgument, QueryError
 from herodb.query import ast
-from herodb.query.compiler import CallRequest, Compiled, SimRequest, compile_query
+from herodb.query.compiler import (CallRequest, Compiled, SimRequest, compile_query,
+                                   type_of)
 from herodb.query.parser import parse
 from herodb.query.schema import PROCEDURES
 
@@ -32,6 +37,52 @@ def compile_text(text: str, params: dict[str, Any] | None = None) -> Compiled:
     return _compile(parse(text), params, text)
 
 
+class _Compiles:
+    """Parsed trees per text and compiled statements per (text, parameter types), reused with
+    new parameter values. Neither depends on a database (the scene and version are parameters
+    bound at execution), and the compiler does not change the tree it reads."""
+
+    def __init__(self, capacity: int = 512) -> None:
+        self.capacity = capacity
+        # key -> (tree, compiled or None, repr of the structural values it was compiled with)
+        self._entries: OrderedDict[tuple, tuple[ast.Query, Compiled | None, dict]] = \
+            OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, text: str, params: dict[str, Any]) -> tuple[ast.Query, Compiled]:
+        key = (text, tuple(sorted((k, type_of(v)) for k, v in params.items())))
+        with self._lock:
+            entry = self._entries.get(key)
+            if entry is not None:
+                self._entries.move_to_end(key)
+        tree, compiled, shaped_by = entry if entry is not None else (parse(text), None, {})
+        if compiled is not None and all(repr(params[k]) == v for k, v in shaped_by.items()):
+            return tree, _rebound(compiled, params)
+        compiled = _compile(tree, params, text)
+        with self._lock:
+            self._entries[key] = (tree, compiled,
+                                  {k: repr(params[k]) for k in compiled.structural})
+            while len(self._entries) > self.capacity:
+                self._entries.popitem(last=False)
+        return tree, compiled
+
+
+def _rebound(compiled: Compiled, params: dict[str, Any]) -> Compiled:
+    """`compiled` with the values of `params` in the slots of its value-only parameters."""
+    bound = dict(compiled.params)
+    for name, slots in compiled.slots.items():
+        for slot in slots:
+            bound[slot] = params[name]
+    return dataclasses.replace(compiled, params=bound)
+
+
+_COMPILES = _Compiles()
+# per database handle: (its commit generation, {(scene name, version): (scene_id, version)})
+_SCENE_KEYS: "weakref.WeakKeyDictionary[Database, tuple[int, dict]]" = \
+    weakref.WeakKeyDictionary()
+_SCENE_KEYS_LOCK = threading.Lock()
+
+
 def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
             max_rows: int = sqlguard.DEFAULT_MAX_ROWS,
             timeout: float = sqlguard.DEFAULT_TIMEOUT) -> pa.Table:
@@ -39,14 +90,13 @@ def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
     (procedures, similarity candidates and the statement together)."""
     deadline = time.monotonic() + timeout
     params = _check_params(params or {})
-    tree = parse(text)
-    compiled = _compile(tree, params, text)
+    tree, compiled = _COMPILES.get(text, params)
     if compiled.explain:
         return pa.table({"sql": pa.array([compiled.sql], pa.string())})
     name, version = _scene_ref(tree, params)
     cur = db.cursor()
     try:
-        scene_id, version = _scene_key(cur, name, version) or _full(db, name, version)
+        scene_id, version = _resolved(db, cur, name, version)
         bound = dict(compiled.params, scene=scene_id, version=version)
         scene = db.scene(name, version) if compiled.calls or compiled.sims else None
         for call in compiled.calls:
@@ -102,6 +152,26 @@ def _plain(v: Any) -> Any:
 def _scene_ref(tree: ast.Query, params: dict[str, Any]) -> tuple[str | None, int | None]:
     return (_value(tree.scene, params, str, "USE SCENE takes a scene name"),
             _value(tree.version, params, int, "VERSION takes an integer"))
+
+
+def _resolved(db: "Database", cur, name: str | None, version: int | None
+              ) -> tuple[int, int]:
+    """(scene_id, version) of the query's scene, looked up again only after a commit through
+    this database's handles (the current version can only change then)."""
+    generation = db.generation           # read before the lookup: a commit in between leaves
+    with _SCENE_KEYS_LOCK:               # the entry stale-marked
+        known_gen, known = _SCENE_KEYS.get(db, (None, {}))
+        if known_gen != generation:
+            known_gen, known = generation, {}
+            _SCENE_KEYS[db] = (generation, known)
+        hit = known.get((name, version))
+    if hit is not None:
+        return hit
+    key = _scene_key(cur, name, version) or _full(db, name, version)
+    with _SCENE_KEYS_LOCK:
+        if len(known) < 4096:
+            known[(name, version)] = key
+    return key
 
 
 def _scene_key(cur, name: str | None, version: int | None) -> tuple[int, int] | None:
