@@ -2,11 +2,17 @@
 typical queries next to the SQL (or SQL + vector search) a person would write by hand, measured
 in the same process run. Prints medians and the ratio HQL / hand-written.
 
+Then HQL against an embedded Cypher engine (Kuzu, `pip install herodb[bench]`) on the largest
+Matterport3D building of ../shared/data/mp3d-connectivity (most viewpoints): the same graph in
+both, the same queries, run interleaved; p50 per engine and the ratio HQL / Kuzu.
+
     .venv/bin/python bench/hql.py [--objects 5000] [--grid 40x25] [--reps 15]
+                                  [--part all|hand|kuzu]
 """
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import tempfile
@@ -15,7 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path[:0] = [str(Path(__file__).resolve().parents[1])]
+ROOT = Path(__file__).resolve().parents[1]
+# run as a script, bench/ would come first on the path and bench/planner.py shadow `planner`
+sys.path[:] = [str(ROOT)] + [p for p in sys.path if Path(p or ".").resolve() != ROOT / "bench"]
 
 import herodb  # noqa: E402
 from herodb.model import (Building, Edge, EmbeddingSet, Floor, NavNode, Object,  # noqa: E402
@@ -90,7 +98,15 @@ def main() -> None:
     ap.add_argument("--objects", type=int, default=5000)
     ap.add_argument("--grid", default="40x25", help="nav grid size in metres, NXxNY")
     ap.add_argument("--reps", type=int, default=15)
+    ap.add_argument("--part", choices=["all", "hand", "kuzu"], default="all")
     args = ap.parse_args()
+    if args.part in ("all", "hand"):
+        against_hand(args)
+    if args.part in ("all", "kuzu"):
+        against_kuzu(args.reps)
+
+
+def against_hand(args) -> None:
     nx, ny = (int(v) for v in args.grid.split("x"))
     db = herodb.open(Path(tempfile.mkdtemp()) / "db")
     t = time.perf_counter()
@@ -155,9 +171,9 @@ def main() -> None:
         compiled = compile_text(hql, params)
         sql_params = {k: v for k, v in dict(compiled.params, scene=key[0], version=key[1]
                                              ).items() if f"${k}" in compiled.sql}
-        fns = [lambda: compile_text(hql, params), lambda: db.query(hql, params), hand]
+        fns = [lambda: compile_text(hql, params), lambda: db.query(hql, params), hand]  # noqa: B023
         if not compiled.sims:
-            fns.append(lambda: db.sql(compiled.sql, params=sql_params))
+            fns.append(lambda: db.sql(compiled.sql, params=sql_params))  # noqa: B023
         c, h, s, *q = median_times(fns, args.reps)
         q_ms, q_ratio = (f"{q[0] * 1e3:7.2f}ms", f"{q[0] / s:9.2f}") if q else ("      -  ",
                                                                                "        -")
@@ -168,6 +184,89 @@ def main() -> None:
           "db.sql; hand = hand-written SQL through db.sql (similarity: SQL for the\ncandidates, "
           "Scene.search over them, sort). Medians of interleaved runs.")
     db.close()
+
+
+# -- against Kuzu --------------------------------------------------------------------------
+MP3D = ROOT.parent / "shared" / "data" / "mp3d-connectivity"
+# (name, HQL, Cypher for Kuzu); $id is a nav node of middling degree. HQL's NAV*1..8 gives each
+# reachable node once with its fewest hops, which is Kuzu's SHORTEST; Kuzu matches fixed-length
+# patterns without HQL's "an edge once per match" rule, so the 2-hop count leaves out the start
+KUZU_CASES = [
+    ("1-hop neighbours",
+     "MATCH (a:NavNode {id: $id})-[:NAV]-(b:NavNode) RETURN b.id AS id ORDER BY id",
+     "MATCH (a:NavNode {id: $id})-[:NAV]-(b:NavNode) RETURN b.id AS id ORDER BY id"),
+    ("2-hop count",
+     "MATCH (a:NavNode {id: $id})-[:NAV]-(b:NavNode)-[:NAV]-(c:NavNode) WHERE c.id <> $id "
+     "RETURN count(DISTINCT c) AS n",
+     "MATCH (a:NavNode {id: $id})-[:NAV]-(b:NavNode)-[:NAV]-(c:NavNode) WHERE c.id <> $id "
+     "RETURN count(DISTINCT c) AS n"),
+    ("*1..8 reachability",
+     "MATCH (a:NavNode {id: $id})-[r:NAV*1..8]-(b:NavNode) RETURN b.id AS id, r.hops AS hops "
+     "ORDER BY id",
+     "MATCH p = (a:NavNode {id: $id})-[:NAV* SHORTEST 1..8]-(b:NavNode) WHERE b.id <> $id "
+     "RETURN b.id AS id, length(p) AS hops ORDER BY id"),
+    ("count by kind",
+     "MATCH (n) RETURN n.layer AS kind, count(n) AS n ORDER BY kind",
+     "MATCH (n) RETURN lower(label(n)) AS kind, count(n) AS n ORDER BY kind"),
+]
+
+
+def largest_building() -> tuple[str, Path]:
+    sizes = {p: len(json.loads(p.read_text()))
+             for p in sorted((MP3D / "connectivity").glob("*_connectivity.json"))}
+    path = max(sizes, key=lambda p: sizes[p])
+    return path.name.split("_")[0], path
+
+
+def against_kuzu(reps: int) -> None:
+    import kuzu
+    from bench.service import write_nav_graph
+    scan, path = largest_building()
+    db = herodb.open(Path(tempfile.mkdtemp()) / "db")
+    write_nav_graph(db, path, scan)
+    scene = db.scene("mp3d")
+    nodes = scene.table("navnodes").select(["navnode_id", "kind", "floor_id"]).to_pylist()
+    edges = scene.table("edges").select(["src", "dst", "kind"]).to_pylist()
+    print(f"\nKuzu {kuzu.__version__} against HQL on {scan}: {len(nodes)} nav nodes, "
+          f"{len(edges)} edges, {len(scene.table('floors'))} floors")
+    conn = kuzu.Connection(kuzu.Database(str(Path(tempfile.mkdtemp()) / "kuzu")))
+    load_kuzu(conn, scene, nodes, edges)
+    degree: dict[int, int] = {}
+    for e in edges:
+        for end in (e["src"], e["dst"]):
+            degree[end] = degree.get(end, 0) + 1
+    start = sorted(degree, key=lambda n: (degree[n], n))[len(degree) // 2]
+    params = {"id": start}
+    print(f"start node {start} (degree {degree[start]}); p50 of {reps} interleaved runs; "
+          "Kuzu through Connection.execute, HQL through db.query")
+    print(f"\n{'query':22} {'HQL p50':>9} {'Kuzu p50':>9} {'HQL/Kuzu':>9} rows")
+    for name, hql, cypher in KUZU_CASES:
+        used = {k: v for k, v in params.items() if f"${k}" in cypher}
+        ours = [tuple(r.values()) for r in db.query(hql, used).to_pylist()]
+        theirs = [tuple(r) for r in conn.execute(cypher, used).get_all()]
+        assert ours == theirs, (name, ours[:5], theirs[:5])
+        h, k = median_times([lambda: db.query(hql, used),  # noqa: B023
+                             lambda: conn.execute(cypher, used).get_all()], reps)  # noqa: B023
+        print(f"{name:22} {h * 1e3:7.2f}ms {k * 1e3:7.2f}ms {h / k:9.2f} {len(ours)}")
+    db.close()
+
+
+def load_kuzu(conn, scene, nodes: list[dict], edges: list[dict]) -> None:
+    """The scene's building, floors and nav graph as Kuzu node and relationship tables."""
+    conn.execute("CREATE NODE TABLE Building(id INT64, PRIMARY KEY (id))")
+    conn.execute("CREATE NODE TABLE Floor(id INT64, PRIMARY KEY (id))")
+    conn.execute("CREATE NODE TABLE NavNode(id INT64, kind STRING, floor_id INT64, "
+                 "PRIMARY KEY (id))")
+    conn.execute("CREATE REL TABLE NAV(FROM NavNode TO NavNode, kind STRING)")
+    for label, table, column in (("Building", "buildings", "building_id"),
+                                 ("Floor", "floors", "floor_id")):
+        ids = scene.table(table).column(column).to_pylist()
+        conn.execute(f"UNWIND $ids AS i CREATE (:{label} {{id: i}})", {"ids": ids})
+    conn.execute("UNWIND $rows AS r CREATE (:NavNode {id: r.navnode_id, kind: r.kind, "
+                 "floor_id: r.floor_id})", {"rows": nodes})
+    conn.execute("UNWIND $rows AS r MATCH (a:NavNode {id: r.src}), (b:NavNode {id: r.dst}) "
+                 "CREATE (a)-[:NAV {kind: r.kind}]->(b)",
+                 {"rows": [e for e in edges if e["kind"] in ("nav", "stairs", "interacts")]})
 
 
 def _rows(result) -> list:
