@@ -8,9 +8,13 @@ grounded object, and walks it in 5 cm steps. Each step is checked against the gr
   it away and walks on; if the obstacle is fixed the push fails;
 - a wall or piece of furniture blocks it only if the step lands inside it (the built map is a
   reconstruction, so grazing a wall by a few centimetres is not a collision);
-- when blocked (or a push fails) the agent replans from where it stands with the nav nodes at
-  the blockage avoided, up to `max_replans` times.
-It stops at the end of its path; success is stopping within 1.5 m of the target's footprint.
+- every push outcome goes to the database through `report_push` (`Scene.report_interaction`
+  where the store has it: a failed push marks the object fixed in a new scene version, and the
+  agent replans on that version); when blocked (or a push fails) the agent also replans from
+  where it stands with the nav nodes at the blockage avoided, up to `max_replans` times.
+It stops at the end of its path. Success (the paper's rule, `planner.metrics`): stopping within
+1.5 m of the target's centre; `success_footprint` is the looser variant, within 1.5 m of its
+footprint.
 """
 from __future__ import annotations
 
@@ -18,8 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bench.tasks import SUCCESS_RADIUS, Task, box_distance
+from bench.tasks import SUCCESS_RADIUS, Task, box_distance, centre_distance
 from herodb.errors import HeroDBError
+from planner import metrics
 from ingest.sources.synthetic.ground_truth import AGENT_RADIUS, grid, occupied
 from ingest.sources.synthetic.model import Furniture, House, Obstacle
 
@@ -37,6 +42,8 @@ class Outcome:
     failed_pushes: int = 0
     replans: int = 0
     grounded_label: str | None = None
+    success_footprint: bool = False
+    scene: object = None                  # the scene version the episode ended on
     trace: list[tuple[float, float, float]] = field(default_factory=list)
     note: str = ""
 
@@ -67,6 +74,20 @@ class World:
         return None
 
 
+def live_updates(scene) -> bool:
+    """Whether this store records interaction outcomes (`Scene.report_interaction`)."""
+    return callable(getattr(scene, "report_interaction", None))
+
+
+def report_push(scene, object_id: int, succeeded: bool, new_centroid=None):
+    """Report one push outcome to the database; the scene version to plan on next (the same
+    one when the store cannot record interactions)."""
+    if not live_updates(scene):
+        return scene
+    version = scene.report_interaction(object_id, succeeded, new_centroid=new_centroid)
+    return scene.db.scene(scene.name, version=version)
+
+
 def run_episode(scene, house: House, task: Task, *, interactive: bool,
                 max_replans: int = 5) -> Outcome:
     world = World(house, task.floor)
@@ -93,16 +114,18 @@ def run_episode(scene, house: House, task: Task, *, interactive: bool,
         if not plan.reachable:
             note = "no path"
             break
-        planned = [np.asarray(i.position, float) for i in plan.interactions]
+        planned = {i.object_id: np.asarray(i.position, float) for i in plan.interactions}
         points = np.vstack([pos, np.asarray(plan.waypoints, float)])
         stop = _walk(world, points, planned, interactive)
         walked += stop.walked
         trace += stop.trace
         pos = stop.position
-        pushes += stop.pushes
+        for object_id, ok in stop.outcomes:
+            scene = report_push(scene, object_id, ok)
+        pushes += sum(ok for _, ok in stop.outcomes)
         if stop.blocked_at is None:
             break
-        failed += stop.failed_push
+        failed += sum(not ok for _, ok in stop.outcomes)
         replans += 1
         avoid |= _nodes_near(scene, plan, stop.blocked_at)
         if replans > max_replans:
@@ -110,7 +133,7 @@ def run_episode(scene, house: House, task: Task, *, interactive: bool,
             break
     out = _finish(task, pos, walked, trace, note=note)
     out.pushes, out.failed_pushes, out.replans = pushes, failed, replans
-    out.grounded_label = best.label
+    out.grounded_label, out.scene = best.label, scene
     return out
 
 
@@ -119,35 +142,44 @@ class _Stop:
     position: np.ndarray
     walked: float
     trace: list
-    pushes: int = 0
-    failed_push: int = 0
+    outcomes: list[tuple[int, bool]] = field(default_factory=list)  # (object id, push succeeded)
     blocked_at: np.ndarray | None = None
 
 
-def _walk(world: World, points: np.ndarray, planned: list[np.ndarray], interactive: bool
+def _walk(world: World, points: np.ndarray, planned: dict[int, np.ndarray], interactive: bool
           ) -> _Stop:
-    pos, walked, trace, pushes = points[0].copy(), 0.0, [], 0
+    """Walk the polyline until something stops the agent. A truly movable obstacle within
+    PUSH_REACH of a planned interaction is pushed away; a fixed one there is a failed push."""
+    pos, walked, trace, outcomes = points[0].copy(), 0.0, [], []
     for a, b in zip(points[:-1], points[1:]):
         seg = b - a
         n = max(1, int(np.ceil(np.linalg.norm(seg[:2]) / STEP)))
         for t in np.linspace(0, 1, n + 1)[1:]:
             p = a + t * seg
             hit = world.blocker(p[0], p[1])
-            if isinstance(hit, Obstacle) and interactive and any(
-                    np.linalg.norm(q[:2] - np.asarray(hit.centroid[:2])) < PUSH_REACH
-                    for q in planned):
-                if hit.movable:
-                    world.moved.add(hit.instance_id)
-                    pushes += 1
-                    hit = None
-                else:
-                    return _Stop(pos, walked, trace, pushes, 1, p)
+            target = _planned_for(hit, planned) if interactive else None
+            if target is not None:
+                outcomes.append((target, hit.movable))
+                if not hit.movable:
+                    return _Stop(pos, walked, trace, outcomes, p)
+                world.moved.add(hit.instance_id)
+                hit = None
             if hit is not None:
-                return _Stop(pos, walked, trace, pushes, 0, p)
+                return _Stop(pos, walked, trace, outcomes, p)
             walked += float(np.linalg.norm(p - pos))
             pos = p
         trace.append(tuple(pos))
-    return _Stop(pos, walked, trace, pushes)
+    return _Stop(pos, walked, trace, outcomes)
+
+
+def _planned_for(hit, planned: dict[int, np.ndarray]) -> int | None:
+    """The built object the plan meant to move at the obstacle `hit` (nearest within reach)."""
+    if not isinstance(hit, Obstacle) or not planned:
+        return None
+    c = np.asarray(hit.centroid[:2])
+    oid, d = min(((o, float(np.linalg.norm(q[:2] - c))) for o, q in planned.items()),
+                 key=lambda t: t[1])
+    return oid if d < PUSH_REACH else None
 
 
 def _nodes_near(scene, plan, point: np.ndarray, radius: float = 0.75) -> set[int]:
@@ -161,7 +193,8 @@ def _nodes_near(scene, plan, point: np.ndarray, radius: float = 0.75) -> set[int
 
 
 def _finish(task: Task, pos: np.ndarray, walked: float, trace: list, note: str = "") -> Outcome:
-    ne = box_distance(pos[0], pos[1], task.target)
-    success = ne <= SUCCESS_RADIUS
+    ne = centre_distance(pos[0], pos[1], task.target)
+    success = metrics.success(pos[:2], np.asarray(task.target.centroid[:2]), SUCCESS_RADIUS)
     spl = (task.oracle_length / max(task.oracle_length, walked)) if success else 0.0
-    return Outcome(success, walked, ne, spl, trace=trace, note=note)
+    return Outcome(success, walked, ne, spl, trace=trace, note=note,
+                   success_footprint=box_distance(pos[0], pos[1], task.target) <= SUCCESS_RADIUS)

@@ -9,9 +9,15 @@ majority-voted onto the built objects), draw "Find the X in the Y" tasks from se
 points, and let the simulated agent of `bench/agent.py` execute both methods in the
 ground-truth world:
 - baseline: the same built graph, planned without interactions (static);
-- herodb:  interaction-aware planning (obstacles judged movable may be pushed).
-Writes DIR/results.csv (one row per task and method), DIR/summary.md (per house and per
-category, beside the paper's numbers) and DIR/navigation.png.
+- herodb:  interaction-aware planning (obstacles judged movable may be pushed), with the
+  ingest's defaults: the paper's traversability update (EF by K-shell iteration factor, then
+  SF on what EF keeps, verifier `navigation.verifier`).
+Success: within 1.5 m of the target's centre (`planner.metrics`); `success_footprint` is the
+variant within 1.5 m of its footprint. With `--lifelong` the tasks of a house run in sequence on
+one database (each push outcome reported to it, `Scene.report_interaction`); otherwise every
+task starts from the scene as ingested.
+Writes DIR/results.csv (one row per task and method), DIR/summary.md (per house, per category
+beside the paper's numbers, per task kind) and DIR/navigation.png.
 """
 from __future__ import annotations
 
@@ -28,7 +34,7 @@ sys.path[:0] = [str(Path(__file__).resolve().parents[1])]
 import numpy as np  # noqa: E402
 
 import herodb  # noqa: E402
-from bench.agent import Outcome, run_episode  # noqa: E402
+from bench.agent import Outcome, live_updates, run_episode  # noqa: E402
 from bench.episode_plot import plot_episode  # noqa: E402
 from bench.tasks import Task, make_tasks  # noqa: E402
 from ingest.sources.synthetic import generate_house  # noqa: E402
@@ -38,9 +44,10 @@ from planner.metrics import Episode, compare  # noqa: E402
 CATEGORIES = ("non-blocking",) * 3 + ("blocking",) * 3 + ("mixed",) * 2
 METHODS = ("baseline", "herodb")
 FIELDS = ("house", "category", "task", "method", "success", "path_length", "nav_error", "spl",
-          "instruction", "kind", "oracle_length", "static_length", "grounded_label", "pushes",
-          "failed_pushes", "replans",
+          "task_kind", "failed_pushes", "success_footprint", "lookalike", "instruction",
+          "oracle_length", "static_length", "grounded_label", "pushes", "replans", "version",
           "note")
+KINDS = ("blocked", "shortcut", "open")
 # The paper's Table 4 (HM3D): per scene ID (PL, NE, SPL, SR) baseline then HERO.
 PAPER = {1: ("non-blocking", (19.0, 1.2, 40.6, 80.0), (13.1, 1.4, 72.1, 100.0)),
          2: ("non-blocking", (20.6, 5.3, 28.8, 40.0), (14.6, 0.4, 73.9, 100.0)),
@@ -60,8 +67,10 @@ class RenderOptions:
 
 
 def house_for(index: int, seed: int, rooms: tuple[int, int] = (5, 7)):
+    """(category, house): every house holds one fixed look-alike, at the doorway with the
+    longest detour that the plan can do without (a chokepoint)."""
     category = CATEGORIES[index % len(CATEGORIES)]
-    return category, generate_house(seed * 1000 + index, rooms=rooms, mode=category)
+    return category, generate_house(seed * 1000 + index, rooms=rooms, mode=category, lookalikes=1)
 
 
 def ingest_house(db: herodb.Database, name: str, house, render: RenderOptions) -> float:
@@ -73,7 +82,7 @@ def ingest_house(db: herodb.Database, name: str, house, render: RenderOptions) -
 
 
 def run_house(db: herodb.Database, index: int, seed: int, tasks_per_house: int,
-              render: RenderOptions, reuse: bool = False,
+              render: RenderOptions, reuse: bool = False, lifelong: bool = False,
               plots: Path | None = None) -> tuple[list[dict], dict]:
     """Ingest one house, run every task with both methods; with `plots`, render each episode
     where the methods' outcomes differ or HeroDB fails."""
@@ -82,20 +91,29 @@ def run_house(db: herodb.Database, index: int, seed: int, tasks_per_house: int,
     ingest_s = math.nan
     if not (reuse and name in {s.name for s in db.scenes()}):
         ingest_s = ingest_house(db, name, house, render)
-    scene = db.scene(name)
+    ingested = db.scene(name)
+    if lifelong and not live_updates(ingested):
+        raise SystemExit("--lifelong needs Scene.report_interaction (live scene updates), which "
+                         "this build of HeroDB does not have")
     tasks = make_tasks(house, tasks_per_house, seed)
-    rows = []
+    rows, scene = [], ingested
     for task in tasks:
-        outcomes = {m: run_episode(scene, house, task, interactive=m == "herodb")
-                    for m in METHODS}
+        outcomes = {"baseline": run_episode(ingested, house, task, interactive=False),
+                    "herodb": run_episode(scene if lifelong else ingested, house, task,
+                                          interactive=True)}
+        scene = outcomes["herodb"].scene
         rows += [_row(index + 1, category, task, m, o) for m, o in outcomes.items()]
         if plots is not None and (not outcomes["herodb"].success or
                                   outcomes["herodb"].success != outcomes["baseline"].success):
-            plot_episode(house, scene, task, outcomes,
+            plot_episode(house, ingested, task, outcomes,
                          plots / f"house{index + 1}-task{task.index}.png")
     info = {"house": index + 1, "category": category, "seed": house.seed,
-            "movable": len(house.movable_obstacles), "tasks": len(tasks), "ingest_s": ingest_s,
-            "interactive_nodes": scene.table("navnodes")["kind"].to_pylist().count("interactive")}
+            "movable": len(house.movable_obstacles),
+            "lookalikes": len(house.obstacles) - len(house.movable_obstacles),
+            "tasks": len(tasks), "ingest_s": ingest_s,
+            "interactive_nodes": ingested.table("navnodes")["kind"].to_pylist().count("interactive"),
+            "verifier": ingested.stats.get("verifier"), "live_updates": live_updates(ingested),
+            "efficiency": ingested.params.get("navigation", {}).get("efficiency")}
     return rows, info
 
 
@@ -103,11 +121,13 @@ def _row(house: int, category: str, task: Task, method: str, out: Outcome) -> di
     return {"house": house, "category": category, "task": task.index, "method": method,
             "success": int(out.success), "path_length": round(out.path_length, 3),
             "nav_error": round(out.nav_error, 3), "spl": round(out.spl, 4),
-            "instruction": task.instruction, "kind": task.kind,
-            "oracle_length": round(task.oracle_length, 3),
+            "task_kind": task.kind, "failed_pushes": out.failed_pushes,
+            "success_footprint": int(out.success_footprint), "lookalike": int(task.lookalike),
+            "instruction": task.instruction, "oracle_length": round(task.oracle_length, 3),
             "static_length": round(task.static_length, 3),
             "grounded_label": out.grounded_label or "", "pushes": out.pushes,
-            "failed_pushes": out.failed_pushes, "replans": out.replans, "note": out.note}
+            "replans": out.replans, "version": getattr(out.scene, "version", ""),
+            "note": out.note}
 
 
 def summarise(rows: list[dict], key: str) -> dict:
@@ -128,37 +148,93 @@ def _fmt(s) -> str:
     return f"{pl} | {s.ne:.1f} | {100 * s.spl:.1f} | {100 * s.sr:.1f}"
 
 
+def _rate(rows: list[dict], column: str) -> str:
+    return f"{100 * np.mean([int(r[column]) for r in rows]):.1f}" if rows else "-"
+
+
+def _mean(rows: list[dict], column: str) -> str:
+    return f"{np.mean([float(r[column]) for r in rows]):.2f}" if rows else "-"
+
+
 def write_summary(rows: list[dict], infos: list[dict], out: Path, args) -> str:
     by_house, by_cat = summarise(rows, "house"), summarise(rows, "category")
+    hero = [r for r in rows if r["method"] == "herodb"]
+    verifiers = sorted({str(i["verifier"]) for i in infos})
+    efficiency = sorted({str(i["efficiency"]) for i in infos})
     lines = [
         "# Interactive navigation (paper Table 4 layout)", "",
-        f"Houses: {len(infos)} procedural houses (seed {args.seed}), tasks per house up to "
-        f"{args.tasks_per_house}, frames rendered at {args.width}x{args.height}, every "
-        f"{args.stride}th pose of the scan. Object labels: oracle-label setting (renderer's "
-        "category channel, majority vote onto built objects); geometry, rooms, objects and the "
-        "nav graph are built from the frames. Baseline = the same graph without interactions. "
-        "PL (m) over tasks both methods solved; NE (m) to the target's footprint; SPL and SR "
-        "in %.", "",
-        "| ID | Category | # Movable | # Tasks | Baseline PL | NE | SPL | SR | HeroDB PL | NE | "
-        "SPL | SR | Paper baseline PL/NE/SPL/SR | Paper HERO PL/NE/SPL/SR |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        f"Houses: {len(infos)} procedural houses (seed {args.seed}), up to "
+        f"{args.tasks_per_house} tasks per house drawn in seeded order (\"Find the X in the Y\" "
+        f"from several start points, not selected by kind), frames rendered at "
+        f"{args.width}x{args.height}, every {args.stride}th pose of the scan. Object labels: "
+        "oracle-label setting (renderer's category channel, majority vote onto built objects); "
+        "geometry, rooms, objects and the nav graph are built from the frames. "
+        "Baseline = the same graph without interactions.", "",
+        f"- **Traversability update**: efficiency filter `{', '.join(efficiency)}`, then "
+        f"semantic filter by the `{', '.join(verifiers)}` verifier on what it keeps.",
+        "- **Success rule**: the agent stops within 1.5 m (2-D Euclidean) of the target's "
+        "centre (`planner.metrics`, the paper's rule); NE (m) is that distance. "
+        "SR (footprint) = within 1.5 m of the target's footprint.",
+        f"- **Episodes**: {'lifelong: the tasks of a house run in sequence on one database' if args.lifelong else 'every task starts from the scene as ingested'}; "
+        + ("each push outcome is reported to the database (Scene.report_interaction) and the "
+           "agent replans on the new version." if all(i["live_updates"] for i in infos) else
+           "this build has no Scene.report_interaction, so push outcomes are not recorded: "
+           "after a failed push the agent replans with the nav nodes at the blockage avoided, "
+           "within the episode only."),
+        "- PL (m) over tasks both methods solved; SPL and SR in %.", "",
+        "| ID | Category | # Movable | # Look-alikes | # Tasks | Baseline PL | NE | SPL | SR | "
+        "HeroDB PL | NE | SPL | SR | SR (footprint) base / HeroDB | Paper baseline PL/NE/SPL/SR "
+        "| Paper HERO PL/NE/SPL/SR |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for info in infos:
         s = by_house[info["house"]]
         paper = PAPER.get(info["house"])
         ptxt = (" / ".join(f"{v:g}" for v in paper[1]), " / ".join(f"{v:g}" for v in paper[2])
                 ) if paper and paper[0] == info["category"] else ("", "")
+        here = [r for r in rows if r["house"] == info["house"]]
         lines.append(f"| {info['house']} | {info['category']} | {info['movable']} | "
-                     f"{info['tasks']} | {_fmt(s['baseline'])} | {_fmt(s['herodb'])} | "
-                     f"{ptxt[0]} | {ptxt[1]} |")
-    lines += ["", "| Category | Baseline PL | NE | SPL | SR | HeroDB PL | NE | SPL | SR |",
-              "|---|---|---|---|---|---|---|---|---|"]
+                     f"{info['lookalikes']} | {info['tasks']} | {_fmt(s['baseline'])} | "
+                     f"{_fmt(s['herodb'])} | {_footprint(here)} | {ptxt[0]} | {ptxt[1]} |")
+    lines += ["", "By house category:", "",
+              "| Category | # Tasks | Baseline PL | NE | SPL | SR | HeroDB PL | NE | SPL | SR | "
+              "SR (footprint) base / HeroDB |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for cat, s in by_cat.items():
-        lines.append(f"| {cat} | {_fmt(s['baseline'])} | {_fmt(s['herodb'])} |")
+        here = [r for r in rows if r["category"] == cat]
+        lines.append(f"| {cat} | {len(here) // 2} | {_fmt(s['baseline'])} | "
+                     f"{_fmt(s['herodb'])} | {_footprint(here)} |")
+    by_kind = summarise(rows, "task_kind")
+    lines += ["", "By task kind (blocked: no path with the obstacles in place; shortcut: moving "
+              "them saves > 1 m; open: otherwise):", "",
+              "| Task kind | # Tasks | Baseline PL | NE | SPL | SR | HeroDB PL | NE | SPL | SR | "
+              "SR (footprint) base / HeroDB | HeroDB failed pushes / task |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for kind in [k for k in KINDS if k in by_kind]:
+        here = [r for r in rows if r["task_kind"] == kind]
+        lines.append(f"| {kind} | {len(here) // 2} | {_fmt(by_kind[kind]['baseline'])} | "
+                     f"{_fmt(by_kind[kind]['herodb'])} | {_footprint(here)} | "
+                     f"{_mean([r for r in here if r['method'] == 'herodb'], 'failed_pushes')} |")
+    look = [r for r in hero if int(r["lookalike"])]
+    lines += ["", f"Look-alike tasks (moving the fixed look-alikes too would save > 1 m): "
+              f"{len(look)}; HeroDB failed pushes per look-alike task {_mean(look, 'failed_pushes')}, "
+              f"per task overall {_mean(hero, 'failed_pushes')}; HeroDB SR on them "
+              f"{_rate(look, 'success')} %."]
+    if args.lifelong:
+        lines += ["", "Lifelong: HeroDB failed pushes by task index (summed over houses):", "",
+                  "| Task index | " + " | ".join(str(i) for i in range(args.tasks_per_house)) + " |",
+                  "|---|" + "---|" * args.tasks_per_house,
+                  "| failed pushes | " + " | ".join(
+                      str(sum(int(r["failed_pushes"]) for r in hero if int(r["task"]) == i))
+                      for i in range(args.tasks_per_house)) + " |"]
     lines += ["", "Ingest time per house (s): " + ", ".join(
         f"{i['house']}: {i['ingest_s']:.1f}" for i in infos)]
     text = "\n".join(lines) + "\n"
     (out / "summary.md").write_text(text)
     return text
+
+
+def _footprint(rows: list[dict]) -> str:
+    return " / ".join(_rate([r for r in rows if r["method"] == m], "success_footprint")
+                      for m in METHODS)
 
 
 def plot(rows: list[dict], out: Path) -> None:
@@ -193,6 +269,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stride", type=int, default=RenderOptions.stride)
     ap.add_argument("--plots", action="store_true",
                     help="render episodes where HeroDB fails or the methods differ to OUT/episodes")
+    ap.add_argument("--lifelong", action="store_true",
+                    help="run each house's tasks in sequence on one database, push outcomes "
+                         "reported to it (needs Scene.report_interaction)")
     ap.add_argument("--reuse", action="store_true",
                     help="keep houses already ingested into OUT/db by an earlier run")
     args = ap.parse_args(argv)
@@ -205,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     with herodb.open(args.out / "db") as db:
         for i in range(args.houses):
             house_rows, info = run_house(db, i, args.seed, args.tasks_per_house, render,
-                                         reuse=args.reuse, plots=plots)
+                                         reuse=args.reuse, lifelong=args.lifelong, plots=plots)
             rows += house_rows
             infos.append(info)
             print(f"house {i + 1} ({info['category']}): {info['tasks']} tasks, ingest "

@@ -12,22 +12,25 @@ run the planner's traversability update on them under each variant:
     random               every candidate movable with probability 1/2 (seeded, mean of draws)
     EF (K-shell / detour) efficiency filtering only (HERO KS^IF rank share, or the exact mean
                           detour saving), every kept candidate taken as movable
-    SF (prior)           semantic filtering only: every candidate that joins the graph goes to
+    SF (text)            semantic filtering only: every candidate that joins the graph goes to
                           the verifier
     EF + SF              both (the paper's method)
 
 Truth: a built candidate is truly movable when it matches (top-down box IoU >= 0.25) a ground-
 truth object whose `movable` flag is set; unmatched candidates (wall fragments, clutter) are not.
-When the built candidates miss more than half of a house's movable obstacles, that house falls
-back to ground-truth candidates (GT objects near the skeleton of the GT free space, GT graph);
-the table says which. Recognition accuracy (RA) = share of predicted movable obstacles that are
-truly movable; calls = verifier invocations.
+Only a house whose ingest found no candidate at all falls back to ground-truth candidates (GT
+objects near the skeleton of the GT free space, GT graph); such houses are pooled apart.
+Recognition accuracy (RA) = share of predicted movable obstacles that are truly movable;
+calls = verifier invocations.
 
-The offline semantic verifier is `ingest.navigation.PriorVerifier`, a category prior over the
-(oracle) labels: it rejects the fixed look-alikes only because their labels ("storage box",
-"heavy cabinet", "pillar") say what they are; a look-alike labelled "carton" would pass.
+The semantic verifier is the ingest's offline default, `ingest.navigation.TextVerifier`: the
+MiniLM text embedder scores the candidate's caption against general descriptions of movable
+and fixed things. It knows nothing of the generator's names, so it can be fooled (a "storage
+box" look-alike reads as movable). Its own accuracy on every candidate (verified directly, not
+only what EF keeps) is reported beside the variants, overall and per ground-truth label.
 Writes DIR/recognition.csv, DIR/recognition_candidates.csv (one row per candidate: label, the
-GT object it is, truth, each variant's verdict), DIR/recognition.md and DIR/recognition.png.
+GT object it is, truth, the verifier's score, each variant's verdict), DIR/recognition.md and
+DIR/recognition.png.
 """
 from __future__ import annotations
 
@@ -48,7 +51,7 @@ from bench.navigation import RenderOptions, house_for  # noqa: E402
 from bench.report import markdown_table, pyplot, write_csv  # noqa: E402
 from ingest.api import build  # noqa: E402
 from ingest.config import NavigationConfig  # noqa: E402
-from ingest.navigation import (FloorArea, PriorVerifier, _candidate,  # noqa: E402
+from ingest.navigation import (FloorArea, TextVerifier, _candidate,  # noqa: E402
                                candidate_objects)
 from ingest.sources.synthetic import free_space  # noqa: E402
 from ingest.sources.synthetic.ground_truth import NAV_HEIGHT, grid  # noqa: E402
@@ -60,7 +63,7 @@ from planner.voronoi import voronoi_graph  # noqa: E402
 
 # name, efficiency measure, semantic filtering
 VARIANTS = (("random", None, False), ("EF (K-shell)", "kshell", False),
-            ("EF (detour)", "detour", False), ("SF (prior)", None, True),
+            ("EF (detour)", "detour", False), ("SF (text)", None, True),
             ("EF (K-shell) + SF", "kshell", True), ("EF (detour) + SF", "detour", True))
 RANDOM_DRAWS = 200
 HOUSE_ORDER = (0, 3, 6, 1, 4, 7, 2, 5)      # house_for indices: nb, blocking, mixed, ...
@@ -182,24 +185,49 @@ def truth_cases(house: House) -> list[FloorCase]:
 
 # --- variants --------------------------------------------------------------------------------
 
+_VERIFIER: list[TextVerifier] = []
+
+
+def verifier() -> TextVerifier:
+    """The ingest's offline default verifier, built once (its scores cache repeated captions)."""
+    if not _VERIFIER:
+        _VERIFIER.append(TextVerifier())
+    return _VERIFIER[0]
+
+
 def run_variant(case: FloorCase, efficiency: str | None, semantic: bool,
                 rng: np.random.Generator | None = None) -> tuple[np.ndarray, int]:
     """(D x N movable verdicts, verifier calls) of one variant on one floor."""
     n = len(case.candidates)
     if efficiency is None and not semantic:
         return (rng or np.random.default_rng(0)).random((RANDOM_DRAWS, n)) < 0.5, 0
-    verifier = PriorVerifier() if semantic else None
+    v = verifier() if semantic else None
+    before = v.calls if v else 0
     out = traversability_update(case.graph, case.candidates, case.navigable, case.resolution,
-                                case.origin, verifier=verifier, efficiency=efficiency,
+                                case.origin, verifier=v, efficiency=efficiency,
                                 join_radius=NavigationConfig().join_radius)
+    assert out.verifier_calls == (v.calls - before if v else 0)
     return out.confirmed[None, :], out.verifier_calls
+
+
+def verifier_accuracy(labels: list[str], scores: np.ndarray, truth: np.ndarray) -> dict:
+    """The verifier's own verdicts (score >= its threshold) on every candidate against truth."""
+    pred = np.asarray(scores) >= verifier().threshold
+    t = np.asarray(truth, bool)
+    tp, fp = int((pred & t).sum()), int((pred & ~t).sum())
+    fn, tn = int((~pred & t).sum()), int((~pred & ~t).sum())
+    n = len(t)
+    return {"candidates": n, "tp": tp, "fp": fp, "fn": fn, "tn": tn,
+            "accuracy": 100.0 * (tp + tn) / n if n else float("nan"),
+            "precision": 100.0 * tp / (tp + fp) if tp + fp else float("nan"),
+            "recall": 100.0 * tp / (tp + fn) if tp + fn else float("nan")}
 
 
 def study_house(index: int, seed: int, render: dict) -> tuple[list[dict], dict]:
     category, house = house_for(index, seed)
     cases, found, timings, missed = built_cases(house, render)
     source = "built"
-    if len(found) * 2 < len(house.movable_obstacles):
+    if not any(c.candidates for c in cases):
         cases, source = truth_cases(house), "ground truth"
     rng = np.random.default_rng([seed, index])
     rows = []
@@ -224,7 +252,8 @@ def _candidate_rows(house: int, source: str, cases: list[FloorCase], rows: list[
                     ) -> list[dict]:
     """One row per candidate: its label, the GT object it is, truth, and each variant's verdict
     (random: share of draws)."""
-    out = [dict(house=house, candidates_from=source, label=c.label, gt_label=m, truly_movable=int(t))
+    out = [dict(house=house, candidates_from=source, label=c.label, gt_label=m, truly_movable=int(t),
+                verifier_score=round(verifier().score(c), 4))
            for case in cases for c, m, t in zip(case.candidates, case.matched, case.truth)]
     for r in rows:
         for row, v in zip(out, r["pred"].mean(axis=0)):
@@ -242,10 +271,12 @@ def finish(row: dict) -> dict:
 
 
 def pooled(rows: list[dict]) -> list[dict]:
-    """One row per variant over all houses (random: draws aligned across houses)."""
+    """One row per variant and candidate source over all houses (random: draws aligned across
+    houses); built and ground-truth candidates are never pooled together."""
     out = []
-    for name, _, _ in VARIANTS:
-        mine = [r for r in rows if r["variant"] == name]
+    for name, source in [(n, src) for src in sorted({r["candidates_from"] for r in rows})
+                         for n, _, _ in VARIANTS]:
+        mine = [r for r in rows if r["variant"] == name and r["candidates_from"] == source]
         d = max(r["pred"].shape[0] for r in mine)
         pred = np.concatenate([np.broadcast_to(r["pred"], (d, r["pred"].shape[1])) for r in mine], axis=1)
         truth = np.concatenate([r["truth"] for r in mine])
@@ -274,6 +305,27 @@ def plot(total: list[dict], out: Path) -> None:
     fig.tight_layout()
     fig.savefig(out / "recognition.png", dpi=110)
     plt.close(fig)
+
+
+def verifier_section(cand_rows: list[dict]) -> list[str]:
+    """Markdown: the verifier's confusion counts per candidate source, then per GT label."""
+    out = ["| Candidates | # Cand. | TP | FP | FN | TN | Accuracy (%) | Precision (%) | "
+           "Recall (%) |", "|---|---|---|---|---|---|---|---|---|"]
+    for src in sorted({c["candidates_from"] for c in cand_rows}):
+        mine = [c for c in cand_rows if c["candidates_from"] == src]
+        a = verifier_accuracy([c["label"] for c in mine], np.array([c["verifier_score"] for c in mine]),
+                              np.array([c["truly_movable"] for c in mine], bool))
+        out.append(f"| {src} | {a['candidates']} | {a['tp']} | {a['fp']} | {a['fn']} | {a['tn']} | "
+                   f"{a['accuracy']:.1f} | {a['precision']:.1f} | {a['recall']:.1f} |")
+    out += ["", "| GT object | # Cand. | Truly movable | Mean P(movable) | Judged movable |",
+            "|---|---|---|---|---|"]
+    for gt in sorted({c["gt_label"] for c in cand_rows}):
+        mine = [c for c in cand_rows if c["gt_label"] == gt]
+        out.append(f"| {gt or '(no GT object)'} | {len(mine)} | "
+                   f"{sum(c['truly_movable'] for c in mine)} | "
+                   f"{np.mean([c['verifier_score'] for c in mine]):.2f} | "
+                   f"{sum(c['verifier_score'] >= verifier().threshold for c in mine)} |")
+    return out
 
 
 COLUMNS = (("house", "House"), ("category", "Category"), ("candidates_from", "Candidates"),
@@ -305,20 +357,25 @@ def main(argv: list[str] | None = None) -> int:
     rows = [finish(r) for r in raw]
     total = pooled(raw)
     write_csv(args.out / "recognition.csv", rows + total, FIELDS)
-    write_csv(args.out / "recognition_candidates.csv", [c for i in infos for c in i["candidates"]],
-              ("house", "candidates_from", "label", "gt_label", "truly_movable") +
-              tuple(name for name, _, _ in VARIANTS))
+    cand_rows = [c for i in infos for c in i["candidates"]]
+    write_csv(args.out / "recognition_candidates.csv", cand_rows,
+              ("house", "candidates_from", "label", "gt_label", "truly_movable",
+               "verifier_score") + tuple(name for name, _, _ in VARIANTS))
     lines = ["# Movable-obstacle recognition (Traversability Update ablation)", "",
              f"{args.houses} procedural houses (seed {args.seed}), frames {args.width}x"
              f"{args.height}, pose stride {args.stride}. Candidates: 'built' = the ingest's "
              "candidate obstacles (built objects near the free-space skeleton), truth from the "
              f"GT object they overlap (top-down IoU >= {MATCH_IOU}); 'ground truth' = GT objects "
              "near the GT skeleton (fallback when the built set misses over half the movable "
-             "obstacles). Semantic filter: category prior on oracle labels (no VLM offline). "
+             "obstacles; only for a house with no built candidate, pooled apart). Semantic filter: "
+             "the offline default TextVerifier (MiniLM, caption vs general movable / fixed "
+             "descriptions; no VLM offline). "
              f"Random: each candidate movable with p = 1/2, mean of {RANDOM_DRAWS} seeded draws. "
              "Paper (HM3D scene 3, Gemini): random 3.92, EF 14.71, SF 17.24 (121 calls), "
              "EF+SF 41.67 (34 calls).", "", "## All houses", ""]
     lines += markdown_table(total, COLUMNS)
+    lines += ["", "## The verifier's own accuracy (every candidate verified directly)", ""]
+    lines += verifier_section(cand_rows)
     lines += ["", "## Per house", ""] + markdown_table(rows, COLUMNS)
     lines += ["", "Ingest (build from frames, all stages) per house: " + "; ".join(
         f"house {i['house']}: {i['frames']} frames, {i['ingest_s']:.1f} s ("

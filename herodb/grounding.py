@@ -5,7 +5,10 @@ The instruction is split into a target phrase and a room phrase (the text after 
 inside the best rooms by similarity to the target phrase. An object's score is its own
 similarity (cosine mapped to [0, 1]) times its room's weight exp((cos_room - cos_best) / T):
 1 for the best room, falling off with how much worse a room matches, so a near-tie between
-rooms keeps both in play while a clearly wrong room cannot win on object similarity alone."""
+rooms keeps both in play while a clearly wrong room cannot win on object similarity alone.
+
+Structure segments (walls, floors, ceilings, door frames, ...) are never returned unless the
+target phrase names structure ("the wall behind the sofa")."""
 from __future__ import annotations
 
 import math
@@ -61,6 +64,19 @@ def split_instruction(text: str) -> tuple[str, str | None]:
 
 
 ROOM_TEMPERATURE = 0.05
+STRUCTURE = frozenset({"wall", "floor", "ceiling", "door frame", "doorframe", "stairs", "staircase",
+                       "railing", "beam", "otherstructure"})
+
+
+def is_structure(label: str | None) -> bool:
+    return (label or "").strip().lower() in STRUCTURE
+
+
+def asks_for_structure(target: str) -> bool:
+    """Whether the target phrase names structure (word-wise, plurals too)."""
+    words = re.findall(r"[a-z]+", target.lower())
+    text = " ".join(w[:-1] if w.endswith("s") and w[:-1] in STRUCTURE else w for w in words)
+    return any(re.search(rf"\b{re.escape(s)}\b", text) for s in STRUCTURE)
 
 
 def _unit(cos: float) -> float:
@@ -85,8 +101,10 @@ def ground(scene: "Scene", text: str, *, k_rooms: int = 3, k_objects: int = 5,
                                  hits.column("score").to_pylist()):
             result.rooms.append(RoomHit(rid, label, float(s)))
             room_score[rid] = math.exp((float(s) - best) / ROOM_TEMPERATURE)
+    structure_ok = asks_for_structure(target)
     candidates = [o["object_id"] for o in objects
-                  if not room_score or o["room_id"] in room_score]
+                  if (not room_score or o["room_id"] in room_score)
+                  and (structure_ok or not is_structure(o["label"]))]
     if not candidates:
         return result
     scores = scene.similarity(target, candidates, space=space)

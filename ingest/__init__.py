@@ -18,7 +18,7 @@ _EXPORTS = {
     "detect_floors": "ingest.floors", "FloorInterval": "ingest.floors",
     "segment_rooms": "ingest.rooms", "RoomRegion": "ingest.rooms", "FloorLayout": "ingest.rooms",
     "room_embedding": "ingest.visibility",
-    "build_navigation": "ingest.navigation", "PriorVerifier": "ingest.navigation",
+    "build_navigation": "ingest.navigation", "TextVerifier": "ingest.navigation",
     "ClipVerifier": "ingest.navigation", "VlmVerifier": "ingest.navigation",
     "render_result": "ingest.render",
 }

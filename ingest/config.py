@@ -82,17 +82,16 @@ class NavigationConfig:
     min_fragment: float = 1.0         # metres; skeleton fragments with less ridge are dropped
     candidate_max_height: float = 1.8  # metres; taller objects are never candidates
     candidate_distance: float = 0.3   # metres; objects this close to the free-space skeleton are candidates
-    verifier: str = "prior"           # prior | clip | vlm | none
+    verifier: str = "auto"            # auto (clip with image weights, else text) | text | clip | vlm | none
     vlm_url: str = ""                 # OpenAI-compatible base URL, e.g. http://localhost:8000/v1
     vlm_model: str = ""
     vlm_api_key_env: str = "HERODB_VLM_API_KEY"   # environment variable holding the key
     vlm_timeout: float = 60.0
     clip_threshold: float = 0.5       # P(movable) above which CLIP says movable
-    # efficiency filtering before the verifier: "none" (every candidate that joins the graph is
-    # verified: a shortcut obstacle beside a second door saves little on average, yet must
-    # become interactive), "detour" (mean detour saving >= threshold metres) or "kshell" (the
-    # paper's KS-IF rank share >= threshold); threshold NaN = the planner's default
-    efficiency: str = "none"
+    # efficiency filtering before the verifier: "kshell" (the paper's method: KS-IF rank share
+    # >= threshold), "detour" (mean detour saving >= threshold metres) or "none" (every
+    # candidate that joins the graph is verified); threshold NaN = the planner's default
+    efficiency: str = "kshell"
     efficiency_threshold: float = float("nan")
     join_radius: float = 2.0          # metres; interactive nodes join waypoints this far (+ extent):
                                       # far enough to reach the far side of a doorway whose skeleton

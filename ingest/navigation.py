@@ -97,35 +97,54 @@ class ObstacleCandidate(Candidate):
     object_index: int = -1
 
 
-STRUCTURAL = {"wall", "floor", "ceiling", "stairs", "railing", "pillar", "column", "window",
-              "door frame", "beam", "counter", "bathtub", "toilet", "sink"}
+STRUCTURAL = {"wall", "floor", "ceiling", "stairs", "railing", "column", "window", "door frame",
+              "beam"}
 
 
-class PriorVerifier:
-    """Category prior (offline default): P(movable) per label, 1 for the paper's obstacle kinds
-    and light furniture, 0 for structure, fixtures and heavy furniture."""
+class TextVerifier:
+    """Offline default: the text embedder judges the object's caption (or label) against general
+    descriptions of movable things and of fixed ones; P(movable) is a softmax over the two
+    sides' best cosine similarities. The descriptions name no category of any source, so the
+    verdict is the embedder's own and may be wrong (a "storage box" reads as a box): a failed
+    push reported to the database is what corrects it."""
 
-    name = "prior"
-    PRIOR: dict[str, float] = {
-        "carton": 1.0, "box": 1.0, "cardboard box": 1.0, "screen": 1.0, "trolley": 1.0,
-        "cart": 1.0, "ball": 1.0, "chair": 0.4, "stool": 0.4, "bag": 0.9, "bin": 0.8,
-        "trash can": 0.8, "plant": 0.6, "curtain": 0.7, "door": 0.9, "ottoman": 0.7,
-        "storage box": 0.0, "heavy cabinet": 0.0, "cabinet": 0.1, "wardrobe": 0.0, "bed": 0.0,
-        "sofa": 0.1, "table": 0.3, "coffee table": 0.4, "dining table": 0.1, "desk": 0.1,
-        "shelf": 0.1, "bookshelf": 0.0, "refrigerator": 0.0, "stove": 0.0, "tv stand": 0.1,
-        "nightstand": 0.3, "armchair": 0.4,
-    }
-    threshold = 0.5
+    name = "text"
+    MOVABLE = ("a small light object that a person can easily push, roll or carry away",
+               "a loose portable item standing on the floor that can be moved out of the way",
+               "a lightweight package, toy or bag")
+    FIXED = ("a heavy piece of furniture that stays where it is",
+             "a large built-in fixture or appliance that is anchored in place",
+             "part of the building structure, such as a wall or a column")
+    TEMPERATURE = 0.02
 
-    def __init__(self) -> None:
-        self.calls = 0
+    def __init__(self, embedder=None, threshold: float = 0.5) -> None:
+        if embedder is None:
+            from herodb.embed import load_embedder
+            from herodb.embed.registry import DEFAULT_TEXT_EMBEDDER
+            embedder = load_embedder(DEFAULT_TEXT_EMBEDDER)
+        self.embedder, self.threshold, self.calls = embedder, threshold, 0
+        self.prompts = embedder.embed_text(list(self.MOVABLE + self.FIXED))
+        self._scores: dict[str, float] = {}     # text -> P(movable): repeated labels embed once
+
+    @staticmethod
+    def text_of(obstacle: Candidate) -> str:
+        caption = getattr(obstacle, "caption", None)
+        label = (obstacle.label or "").strip()
+        return caption or (f"a {label}" if label else "")
 
     def score(self, obstacle: Candidate) -> float:
         self.calls += 1
         label = (obstacle.label or "").lower().strip()
-        if not label or label in STRUCTURAL:
+        text = self.text_of(obstacle)
+        if not text or label in STRUCTURAL:
             return 0.0
-        return self.PRIOR.get(label, self.PRIOR.get(label.split(" ")[-1], 0.0))
+        if text not in self._scores:
+            sims = self.embedder.embed_text([text])[0] @ self.prompts.T
+            k = len(self.MOVABLE)
+            best = np.array([sims[:k].max(), sims[k:].max()]) / self.TEMPERATURE
+            p = np.exp(best - best.max())
+            self._scores[text] = float(p[0] / p.sum())
+        return self._scores[text]
 
     def is_movable(self, obstacle: Candidate) -> bool:
         return self.score(obstacle) >= self.threshold
@@ -208,10 +227,18 @@ def _data_url(image: np.ndarray) -> str:
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
 
 
+def _embeds_text(embedder) -> bool:
+    return not str(getattr(embedder, "model_id", "")).startswith("precomputed:")
+
+
 def make_verifier(cfg: NavigationConfig, embedder=None):
-    """The verifier `navigation.verifier` names (None for 'none': no semantic filtering)."""
-    if cfg.verifier == "prior":
-        return PriorVerifier()
+    """The verifier `navigation.verifier` names (None for 'none': no semantic filtering); 'auto'
+    is CLIP with an image-tower embedder, else the text verifier (the pipeline's text embedder,
+    or MiniLM when it has none that embeds text)."""
+    if cfg.verifier == "auto" and getattr(embedder, "has_image_tower", False):
+        return ClipVerifier(embedder, cfg.clip_threshold)
+    if cfg.verifier in ("auto", "text"):
+        return TextVerifier(embedder if embedder is not None and _embeds_text(embedder) else None)
     if cfg.verifier == "clip":
         return ClipVerifier(embedder, cfg.clip_threshold)
     if cfg.verifier == "vlm":
@@ -219,7 +246,7 @@ def make_verifier(cfg: NavigationConfig, embedder=None):
                            cfg.vlm_timeout)
     if cfg.verifier == "none":
         return None
-    raise InvalidArgument(f"unknown verifier {cfg.verifier!r}; one of prior, clip, vlm, none",
+    raise InvalidArgument(f"unknown verifier {cfg.verifier!r}; one of auto, text, clip, vlm, none",
                           field="navigation.verifier")
 
 
@@ -232,6 +259,7 @@ class FloorNavigation:
     graph: NavGraph                      # free waypoints + confirmed interactive nodes
     candidates: list[int]                # object indices considered
     update: TraversabilityResult | None  # planner result (scores, kept, confirmed per candidate)
+    verifier: str = "none"               # name of the verifier that confirmed the candidates
 
 
 def build_navigation(cloud: FusedCloud, floors: list[FloorInterval], layouts: list[FloorLayout],
@@ -264,7 +292,8 @@ def build_navigation(cloud: FusedCloud, floors: list[FloorInterval], layouts: li
                 threshold=None if np.isnan(cfg.efficiency_threshold) else cfg.efficiency_threshold, join_radius=cfg.join_radius, id_start=next_id)
             graph = update.graph
             next_id += len(cands)
-        out.append(FloorNavigation(f, area, graph, chosen, update))
+        out.append(FloorNavigation(f, area, graph, chosen, update,
+                                   getattr(verifier, "name", "none")))
     return out
 
 

@@ -66,6 +66,13 @@ class ObjectConfig(SuperpointConfig):
     ceiling_min_height: float = 2.1   # metres over the floor of ceilings and upper storeys
     min_points: int = 100             # smaller segments join a touching object or are dropped
                                       # (ScanNet benchmark's minimum instance size)
+    sliver_cell: float = 0.1          # metres; top-down cells of an object's height profile
+    sliver_rise: float = 0.4          # metres; cells rising this far above the object's typical
+    sliver_share: float = 0.1         # top, on at most this share of its cells, are structure
+                                      # it touched (a door jamb beside a carton): cut off
+    lintel_gap: float = 0.3           # metres; an empty height band this tall inside an object
+    lintel_height: float = 1.6        # with everything above it this high over the object's
+                                      # bottom: the upper part is structure (a lintel over a screen)
     views_per_object: int = 10        # views kept (and encoded) per object (paper)
     crop_scales: int = 5              # global context: scale steps (paper)
     crop_scale_ratio: float = 0.1     # ... growth per step (paper)
@@ -155,6 +162,7 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     remap = np.full(len(sizes) + 1, -1)
     remap[kept] = np.arange(len(kept))
     labels = remap[point_region]          # -1 stays -1 through remap[-1]
+    labels = detach_structure(cloud.xyz, labels, cfg)
     objects = [_object(cloud, np.flatnonzero(labels == k), float(score[r]), cfg)
                for k, r in enumerate(kept)]
     _attach_views(objects, labels, cloud, cfg)
@@ -498,6 +506,48 @@ def absorb_small(region: np.ndarray, sps: Superpoints, min_points: int) -> np.nd
     remap = np.arange(n_reg)
     remap[small] = target
     return np.where(ok, remap[np.maximum(region, 0)], -1)
+
+
+def detach_structure(xyz: np.ndarray, labels: np.ndarray, cfg: ObjectConfig) -> np.ndarray:
+    """Cut off what an object kept of the structure it touches (those points become -1):
+    - a sliver: the points above its typical top + `sliver_rise` in the few top-down cells
+      (<= `sliver_share`) that rise that high (a door jamb merged with a carton);
+    - a lintel: everything above an empty height band of `lintel_gap` when that part starts
+      `lintel_height` or more above the object's bottom (the lintel over a screen).
+    Objects left under `min_points` points are dropped."""
+    out = labels.copy()
+    for k in range(labels.max() + 1):
+        idx = np.flatnonzero(out == k)
+        if not len(idx):
+            continue
+        z = xyz[idx, 2]
+        out[idx[_lintel(z, cfg) | _sliver(xyz[idx], cfg)]] = -1
+    kept = np.flatnonzero(np.bincount(out[out >= 0], minlength=labels.max() + 1) >= cfg.min_points)
+    remap = np.full(labels.max() + 2, -1)
+    remap[kept] = np.arange(len(kept))
+    return remap[out]
+
+
+def _lintel(z: np.ndarray, cfg: ObjectConfig) -> np.ndarray:
+    order = np.sort(z)
+    gaps = np.diff(order)
+    big = np.flatnonzero((gaps >= cfg.lintel_gap) & (order[1:] - order[0] >= cfg.lintel_height))
+    if not len(big):
+        return np.zeros(len(z), bool)
+    return z >= order[big[0] + 1]
+
+
+def _sliver(p: np.ndarray, cfg: ObjectConfig) -> np.ndarray:
+    cell = np.floor(p[:, :2] / cfg.sliver_cell).astype(np.int64)
+    _, inv = np.unique(cell, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    top = np.full(inv.max() + 1, -np.inf)
+    np.maximum.at(top, inv, p[:, 2])
+    typical = np.percentile(top, 100 * (1 - cfg.sliver_share))
+    rising = top > typical + cfg.sliver_rise
+    if not rising.any() or rising.mean() > cfg.sliver_share:
+        return np.zeros(len(p), bool)
+    return rising[inv] & (p[:, 2] > typical + 0.5 * cfg.sliver_rise)
 
 
 # --- object nodes --------------------------------------------------------------------------

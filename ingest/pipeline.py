@@ -167,7 +167,7 @@ def _graph(source, cloud: FusedCloud, floors, layouts, objects, room_of_object,
     g.rooms = [m.Room(rid, floor_ids[r.floor], r.polygon, label=r.label, caption=r.caption,
                       centroid=r.centroid, area=r.area, z_min=floors[r.floor].z_floor,
                       z_max=floors[r.floor].z_ceiling) for rid, r in zip(room_ids, rooms)]
-    verdict = _verdicts(navs, cfg)
+    verdict = _verdicts(navs)
     for k, (obj, oid, (f, r)) in enumerate(zip(objects.objects, object_ids, room_of_object)):
         movable, score, how = verdict.get(k, (False, None, None))
         g.objects.append(m.Object(
@@ -206,7 +206,7 @@ def _cost(label: str | None) -> float:
     return interaction_cost(label or "")
 
 
-def _verdicts(navs: list[FloorNavigation], cfg: IngestConfig) -> dict[int, tuple[bool, float | None, str]]:
+def _verdicts(navs: list[FloorNavigation]) -> dict[int, tuple[bool, float | None, str]]:
     """Object index -> (movable, efficiency score, source) for every candidate considered."""
     out = {}
     for nav in navs:
@@ -215,7 +215,7 @@ def _verdicts(navs: list[FloorNavigation], cfg: IngestConfig) -> dict[int, tuple
         for i, k in enumerate(nav.candidates):
             score = float(nav.update.scores[i])
             out[k] = (bool(nav.update.confirmed[i]), None if np.isnan(score) else score,
-                      cfg.navigation.verifier)
+                      nav.verifier)
     return out
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from bench import navigation
 from bench.agent import World
-from bench.tasks import SUCCESS_RADIUS, box_distance, make_tasks, oracle_length
+from bench.tasks import SUCCESS_RADIUS, box_distance, centre_distance, make_tasks, oracle_length
 from ingest.sources.synthetic import generate_house
 
 
@@ -59,17 +59,25 @@ def test_world_blocks_at_obstacles_until_moved(blocking_house):
     assert world.blocker(room.bounds[0] - 0.05, room.center[1]) == "structure"   # in the wall
 
 
-def test_tasks_need_interaction_first(blocking_house):
+def test_tasks_are_drawn_in_seeded_order_whatever_they_need(blocking_house):
     tasks = make_tasks(blocking_house, 6, seed=0)
-    assert tasks and [t.index for t in tasks] == list(range(len(tasks)))
-    kinds = [t.kind for t in tasks]
-    assert kinds == sorted(kinds, key=lambda k: k == "open")
-    assert "blocked" in kinds
+    assert len(tasks) == 6 and [t.index for t in tasks] == list(range(6))
+    assert [t.instruction for t in tasks] == [t.instruction for t in make_tasks(blocking_house, 6, seed=0)]
+    assert [t.start for t in make_tasks(blocking_house, 3, seed=0)] == [t.start for t in tasks[:3]]
     for t in tasks:
         assert t.instruction == f"Find the {t.target.label} in the {t.room_type}"
-        assert t.oracle_length <= t.static_length
+        assert t.oracle_length <= t.static_length and t.lookalike_length <= t.oracle_length
         assert t.oracle_length == pytest.approx(
             oracle_length(blocking_house, t.floor, t.start[:2], t.target))
+        assert t.kind == ("blocked" if not np.isfinite(t.static_length) else
+                          "shortcut" if t.static_length - t.oracle_length > 1.0 else "open")
+
+
+def test_centre_distance():
+    class Box:
+        centroid = (1.5, 2.0, 0.5)
+    assert centre_distance(1.5, 2.0, Box) == 0.0
+    assert centre_distance(4.5, 6.0, Box) == pytest.approx(5.0)
 
 
 def test_small_run_writes_consistent_results(tmp_path):
@@ -80,14 +88,53 @@ def test_small_run_writes_consistent_results(tmp_path):
     assert len(rows) == 4 and {r["method"] for r in rows} == {"baseline", "herodb"}
     for r in rows:
         ne, pl, oracle = float(r["nav_error"]), float(r["path_length"]), float(r["oracle_length"])
-        assert bool(int(r["success"])) == (ne <= SUCCESS_RADIUS)
+        assert bool(int(r["success"])) == (ne <= SUCCESS_RADIUS)       # to the target's centre
+        assert int(r["success_footprint"]) >= int(r["success"])      # the footprint is nearer
+        assert r["task_kind"] in ("blocked", "shortcut", "open") and int(r["failed_pushes"]) >= 0
         spl = oracle / max(oracle, pl) if int(r["success"]) else 0.0
         assert float(r["spl"]) == pytest.approx(spl, abs=1e-3)
         assert int(r["pushes"]) == 0 or r["method"] == "herodb"   # the baseline never pushes
     summary = (out / "summary.md").read_text()
     assert "| 1 | non-blocking |" in summary
+    assert "efficiency filter `kshell`" in summary and "`text` verifier" in summary
+    assert "within 1.5 m (2-D Euclidean) of the target's centre" in summary
     s = navigation.summarise([{**r, "house": int(r["house"])} for r in rows], "house")[1]
     sr = np.mean([int(r["success"]) for r in rows if r["method"] == "herodb"])
     assert s["herodb"].sr == pytest.approx(sr)
     assert (out / "navigation.png").stat().st_size > 0
     assert not math.isnan(s["baseline"].ne)
+
+
+def test_push_outcomes_go_to_the_database_when_it_records_them():
+    from bench.agent import live_updates, report_push
+
+    class Static:
+        name, version = "h", 1
+    assert not live_updates(Static()) and report_push(Static(), 5, False) is not None
+
+    class Db:
+        def scene(self, name, version=None):
+            return Live(version)
+
+    class Live:
+        name, db, reports = "h", Db(), []
+
+        def __init__(self, version=1):
+            self.version = version
+
+        def report_interaction(self, object_id, succeeded, new_centroid=None):
+            Live.reports.append((object_id, succeeded, new_centroid))
+            return self.version + 1
+    assert live_updates(Live())
+    nxt = report_push(Live(), 7, False)
+    assert nxt.version == 2 and Live.reports == [(7, False, None)]
+
+
+def test_planned_push_is_matched_to_the_obstacle_hit(blocking_house):
+    from bench.agent import _planned_for
+
+    ob = blocking_house.movable_obstacles[0]
+    near = np.array([ob.centroid[0] + 0.3, ob.centroid[1], 0.0])
+    far = np.array([ob.centroid[0] + 3.0, ob.centroid[1], 0.0])
+    assert _planned_for(ob, {11: far, 12: near}) == 12
+    assert _planned_for(ob, {11: far}) is None and _planned_for("structure", {12: near}) is None

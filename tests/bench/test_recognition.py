@@ -9,7 +9,6 @@ from bench import recognition as rec
 from bench.matching import box_iou, match_boxes
 from bench.navigation import house_for
 from ingest.config import NavigationConfig, RoomsConfig
-from ingest.navigation import PriorVerifier
 from ingest.sources.synthetic.model import Obstacle
 
 
@@ -67,22 +66,22 @@ def test_variants_on_one_house(cases):
     pred = {k: np.concatenate([v for v, _ in r], axis=1) for k, r in results.items()}
     calls = {k: sum(c for _, c in r) for k, r in results.items()}
     cands = [c for fc in floor_cases for c in fc.candidates]
-    prior = PriorVerifier()
-    movable_label = np.array([prior.is_movable(c) for c in cands])
-    # semantic filtering alone: verdict = the category prior on the oracle label (for every
+    movable_label = np.array([rec.verifier().is_movable(c) for c in cands])
+    # semantic filtering alone: verdict = the text verifier's on the oracle label (for every
     # candidate that joined the graph, each verified once)
-    sf = pred["SF (prior)"][0]
+    sf = pred["SF (text)"][0]
     assert not (sf & ~movable_label).any()
-    assert calls["SF (prior)"] >= sf.sum()
-    # EF + SF verifies exactly what EF kept, and confirms the prior's share of it
+    assert calls["SF (text)"] >= sf.sum()
+    # EF + SF verifies exactly what EF kept, and confirms the verifier's share of it
     for eff in ("K-shell", "detour"):
         kept, both = pred[f"EF ({eff})"][0], pred[f"EF ({eff}) + SF"][0]
         assert calls[f"EF ({eff}) + SF"] == kept.sum()
         assert (both == (kept & movable_label)).all()
-    # look-alikes are refused by their labels
+    # the verifier is a general model: what it confirms of the look-alikes is what it thinks of
+    # their labels, nothing looked up
     look = np.array([isinstance(o, Obstacle) and o.role == "lookalike"
                      for o in ({x.instance_id: x for x in house.objects}[c.object_id] for c in cands)])
-    assert not (sf & look).any()
+    assert ((sf & look) <= movable_label).all()
 
 
 def test_pooled_rows_sum_over_houses():
@@ -93,10 +92,20 @@ def test_pooled_rows_sum_over_houses():
                      pred=np.array([[1, 1]], bool), truth=t1),
                 dict(house=2, category="b", candidates_from="ground truth", variant=name, n=3,
                      calls=1, pred=np.array([[0, 0, 1]], bool), truth=t2)]
-    total = rec.pooled(raw)[0]
-    assert (total["candidates"], total["truly_movable"], total["calls"]) == (5, 2, 3)
-    assert total["ra"] == pytest.approx(200 / 3)         # 2 right of 3 predicted
-    assert total["candidates_from"] == "built/ground truth"
+    pooled = rec.pooled(raw)
+    assert len(pooled) == 2 * len(rec.VARIANTS)           # built and ground truth apart
+    built, truth = pooled[0], pooled[len(rec.VARIANTS)]
+    assert (built["candidates_from"], truth["candidates_from"]) == ("built", "ground truth")
+    assert (built["candidates"], built["truly_movable"], built["calls"]) == (2, 1, 2)
+    assert built["ra"] == pytest.approx(50.0)             # 1 right of 2 predicted
+    assert (truth["candidates"], truth["ra"], truth["recall"]) == (3, 100.0, 100.0)
+
+
+def test_verifier_accuracy_by_hand():
+    a = rec.verifier_accuracy(["a", "b", "c", "d"], np.array([0.9, 0.8, 0.1, 0.2]),
+                              np.array([1, 0, 1, 0], bool))
+    assert (a["tp"], a["fp"], a["fn"], a["tn"]) == (1, 1, 1, 1)
+    assert a["accuracy"] == a["precision"] == a["recall"] == 50.0
 
 
 @pytest.fixture(scope="module")

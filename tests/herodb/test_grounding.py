@@ -16,6 +16,9 @@ def scene(tmp_path_factory):
     # a second table, in the bedroom, so "table" alone is ambiguous across rooms
     g.objects.append(Object(24, 11, 2, [7.0, 2.5, 0.4], [6.8, 2.3, 0.0], [7.2, 2.7, 0.8],
                             "table", caption="a bedside table", n_points=60))
+    # a wall segment in the bedroom, right where the wardrobe-like query words point
+    g.objects.append(Object(25, 11, 2, [7.5, 3.0, 1.2], [7.4, 2.0, 0.0], [7.6, 4.0, 2.5],
+                            "wall", caption="a wall", n_points=300))
     embedder = load_embedder(DEFAULT_TEXT_EMBEDDER)
     nodes = [(r.id, " ".join(x for x in (r.label, r.caption) if x)) for r in g.rooms]
     nodes += [(o.id, " ".join(x for x in (o.label, o.caption) if x)) for o in g.objects]
@@ -58,3 +61,17 @@ def test_plan_to_a_text_goal(scene):
 def test_hybrid_search(scene):
     hits = scene.search("bedside table", mode="hybrid", layer="object", k=3)
     assert hits["node_id"].to_pylist()[0] == 24
+
+
+def test_ground_never_returns_structure_unless_asked(scene):
+    from herodb.grounding import asks_for_structure
+
+    for text in ("find the wall", "the bedroom wall", "go to the stairs"):
+        assert asks_for_structure(scene.ground(text).target)
+    assert not asks_for_structure("wallet") and not asks_for_structure("table")
+    # a query that only resembles structure: the wall segment would be the best match
+    r = scene.ground("find the plaster surface in the bedroom", k_objects=10)
+    assert r.objects and all(o.label != "wall" for o in r.objects)
+    assert scene.search("plaster surface", layer="object", k=1)["label"].to_pylist() == ["wall"]
+    r = scene.ground("find the wall in the bedroom")
+    assert r.objects[0].object_id == 25

@@ -11,7 +11,7 @@ from PIL import Image
 
 from herodb.errors import FailedPrecondition, InvalidArgument
 from ingest.config import NavigationConfig
-from ingest.navigation import ObstacleCandidate, PriorVerifier, VlmVerifier, make_verifier
+from ingest.navigation import ObstacleCandidate, TextVerifier, VlmVerifier, make_verifier
 from ingest.sources.synthetic.categories import STRUCTURE
 
 
@@ -76,11 +76,17 @@ def test_vlm_verifier_errors_are_clear():
         v.is_movable(_candidate("carton"))
 
 
-def test_prior_verifier():
-    v = PriorVerifier()
-    assert [v.is_movable(_candidate(x)) for x in ("carton", "Ball", "trolley", "screen", "cardboard box")] == [True] * 5
-    assert [v.is_movable(_candidate(x)) for x in ("wall", "pillar", "heavy cabinet", "bed", "", "storage box")] == [False] * 6
-    assert v.calls == 11
+def test_text_verifier_judges_labels_by_general_descriptions():
+    v = TextVerifier()
+    assert [v.is_movable(_candidate(x)) for x in ("carton", "Ball", "trolley", "bag")] == [True] * 4
+    assert [v.is_movable(_candidate(x)) for x in ("wall", "heavy cabinet", "bed", "sofa", "")] == [False] * 5
+    assert v.calls == 9
+    # a general model, not a table of the generator's names: it may be fooled by a look-alike
+    assert v.score(_candidate("storage box")) > 0.5
+    c = _candidate("x")
+    c.caption = "a cardboard box"
+    assert v.is_movable(c)                      # the caption is what it reads when there is one
+    assert isinstance(make_verifier(NavigationConfig()), TextVerifier)   # the offline default
     with pytest.raises(InvalidArgument, match="verifier"):
         make_verifier(NavigationConfig(verifier="oracle"))
 
@@ -94,16 +100,20 @@ def test_movable_obstacles_at_doorways_become_interactive_and_walls_never(house_
     for ob in house.movable_obstacles:
         near = [o for o in interactive if np.hypot(*(np.array(o.centroid[:2]) - ob.centroid[:2])) < 0.5]
         assert near, f"movable {ob.label} at {ob.centroid[:2]} ({ob.role}) is not an interactive node"
-        assert all(o.movable and o.movability_source == "prior" for o in near)
+        assert all(o.movable and o.movability_source == "text" for o in near)
     structure = {i for i, name in result.cloud.label_names.items() if name in STRUCTURE}
     for k, obj in enumerate(result.objects.objects):
         if any(objects[n.object_id] is g.objects[k] for n in g.navnodes if n.kind == "interactive"):
             labels = result.cloud.semantic[obj.points_idx]
             assert np.isin(labels, list(structure)).mean() < 0.5, "a wall became interactive"
-    # no fixed look-alike is taken for movable
+    # a fixed look-alike becomes interactive only by the verifier's own judgement of its label
+    # (a "storage box" reads as a box: a failed push is what corrects that), never a pillar
+    verifier = TextVerifier()
     for ob in house.obstacles:
         if not ob.movable:
-            assert not any(np.hypot(*(np.array(o.centroid[:2]) - ob.centroid[:2])) < 0.3 for o in interactive)
+            taken = [o for o in interactive if np.hypot(*(np.array(o.centroid[:2]) - ob.centroid[:2])) < 0.3]
+            assert all(verifier.is_movable(_candidate(o.label)) for o in taken)
+            assert not taken or ob.label != "pillar"
 
 
 def test_nav_graph_is_connected_and_lies_in_navigable_space(house_result):

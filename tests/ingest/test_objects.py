@@ -233,3 +233,25 @@ def test_box_in_a_doorway_is_its_own_object():
     np.testing.assert_allclose(ob.bbox_max, box[1], atol=0.05)
     jamb = (part == 1) & np.isclose(np.abs(xyz[:, 0]), 0.45)
     assert (r.labels[jamb] >= 0).mean() < 0.5                    # the jambs are mostly structure
+
+
+def test_structure_an_object_kept_is_cut_off():
+    from ingest.objects import detach_structure
+
+    rng = np.random.default_rng(0)
+    box = rng.uniform((0.0, 0.0, 0.0), (0.8, 0.5, 0.6), (800, 3))        # a carton
+    jamb = rng.uniform((-0.02, 0.0, 0.0), (0.0, 0.1, 2.0), (60, 3))      # a door-jamb sliver
+    screen = rng.uniform((3.0, 0.0, 0.0), (3.9, 0.3, 1.3), (800, 3))     # a screen ...
+    lintel = rng.uniform((3.0, 0.0, 2.0), (3.9, 0.3, 2.2), (300, 3))     # ... and the lintel
+    chair = np.vstack([rng.uniform((6.0, 0.0, 0.0), (6.5, 0.5, 0.45), (600, 3)),   # seat
+                       rng.uniform((6.0, 0.4, 0.45), (6.5, 0.5, 0.9), (300, 3))])   # back
+    xyz = np.vstack([box, jamb, screen, lintel, chair])
+    labels = np.repeat([0, 0, 1, 1, 2], [800, 60, 800, 300, 900])
+    out = detach_structure(xyz, labels, ObjectConfig())
+    assert (out[:800] == 0).all() and (out[1960:] == 2).all()     # carton body, chair whole
+    assert xyz[out == 0, 2].max() <= 0.6 + 0.2                   # the jamb above it is gone
+    assert (out[860:1660] == 1).all() and (out[1660:1960] == -1).all()   # lintel cut off
+    # an object left too small is dropped and the others renumbered
+    few = detach_structure(xyz, np.where(labels == 0, 0, np.where(labels == 1, -1, 1)),
+                           ObjectConfig(min_points=2000))
+    assert (few == -1).all()

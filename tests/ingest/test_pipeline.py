@@ -29,7 +29,7 @@ def test_graph_has_unique_ids_and_consistent_layers(house_result):
     s = g.stats
     assert s["counts"]["rooms"] == len(g.rooms) and s["counts"]["interactive_nodes"] > 0
     assert set(s["timings_s"]) == set(STAGES)
-    assert s["oracle_labels"] is True and s["verifier"] == "prior"
+    assert s["oracle_labels"] is True and s["verifier"] == "text"
     assert s["verifier_calls"] == sum(n.update.verifier_calls for n in result.navigation if n.update)
     assert s["mask_provider"] and s["source_frames"] == len(src)
     assert g.params["floors"]["bin_size"] == 0.01

@@ -6,7 +6,9 @@ doorways chosen on the room graph (rooms = nodes, doorways and stairs = edges):
 - mixed: at least one of each.
 
 Fixed look-alikes only ever stand in doorways the plan can do without, so every room stays
-reachable once the movable obstacles are moved.
+reachable once the movable obstacles are moved; among those they take the chokepoints (the
+doorways with the longest detour), so that judging one movable is tempting and costs a failed
+push.
 """
 from __future__ import annotations
 
@@ -91,11 +93,11 @@ def choose_doors(rng: np.random.Generator, rooms: list[Room], doors: list[Door],
         shortcut = greedy(set(), k, set(), longest_detour_first)
         if len(shortcut) < k_min:
             raise Retry("not enough doorways with a detour")
-        look = greedy(set(shortcut), n_look, set(shortcut))
+        look = greedy(set(shortcut), n_look, set(shortcut), longest_detour_first)
         if len(look) < look_min:
             raise Retry("no doorway to spare for a look-alike")
         return {d: "shortcut" for d in shortcut}, look
-    look = greedy(set(), n_look, set())
+    look = greedy(set(), n_look, set(), longest_detour_first)
     if len(look) < look_min:
         raise Retry("no doorway to spare for a look-alike")
     n_short = 0 if mode == "blocking" else int(rng.integers(1, k))

@@ -1,0 +1,29 @@
+"""Box AP of the ScanNet class-agnostic instance study on hand-made boxes."""
+import numpy as np
+import pytest
+
+from bench.scannet_instances import box_ap, box_iou_3d, gt_boxes
+
+
+def test_box_iou_3d_by_hand():
+    a = np.array([[0, 0, 0, 2, 2, 2]], float)
+    b = np.array([[1, 0, 0, 3, 2, 2], [5, 5, 5, 6, 6, 6], [0, 0, 0, 2, 2, 2]], float)
+    assert box_iou_3d(a, b)[0] == pytest.approx([4 / 12, 0.0, 1.0])
+
+
+def test_box_ap_perfect_half_and_none():
+    gt = np.array([[0, 0, 0, 1, 1, 1], [3, 3, 3, 4, 4, 4]], float)
+    assert box_ap(gt, gt.copy(), np.ones(2), 0.5) == pytest.approx(1.0)
+    one = box_ap(gt, gt[:1].copy(), np.ones(1), 0.5)
+    assert 0.0 < one < 1.0
+    assert box_ap(gt, gt + 10, np.ones(2), 0.25) == 0.0
+
+
+def test_gt_boxes_skip_walls_floors_and_small_instances():
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform(0, 1, (400, 3))
+    instance = np.repeat([1, 2, 3, 4], [150, 150, 50, 50])
+    semantic = np.repeat([5, 1, 5, 5], [150, 150, 50, 50])       # instance 2 is a wall
+    boxes = gt_boxes(xyz, instance, semantic)
+    assert boxes.shape == (1, 6)
+    assert boxes[0] == pytest.approx(np.concatenate([xyz[:150].min(0), xyz[:150].max(0)]))
