@@ -21,8 +21,9 @@ from grpc_reflection.v1alpha import reflection
 import herodb
 from herodb.errors import InvalidArgument
 from herodb.service.auth import AuthInterceptor, TokenStore
-from herodb.service.jobs import JobQueue
+from herodb.service.jobs import JobQueue, JobStore
 from herodb.service.servicer import HeroDBServicer
+from herodb.service.settings import ServiceSettings
 from herodb_client.pb import herodb_pb2 as pb
 from herodb_client.pb import herodb_pb2_grpc as pb_grpc
 
@@ -43,6 +44,8 @@ class ServerConfig:
     tls_client_ca: str | Path | None = None      # require client certificates signed by it
     max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES
     workers: int = 16
+    config: str | Path | None = None             # operator settings (service/settings.py)
+    ingest_root: str | Path | None = None        # StartIngest reads server paths only here
 
 
 class Server:
@@ -58,8 +61,10 @@ class Server:
         elif config.host not in ("127.0.0.1", "localhost", "::1"):
             log.warning("serving on %s without a token file: anyone who can reach the port "
                         "may read, ingest and delete", config.host)
+        settings = ServiceSettings.load(config.config)
+        ingest_root = _ingest_root(config.ingest_root)
         self.db = herodb.open(config.db)
-        self.jobs = JobQueue()
+        self.jobs = JobQueue(JobStore(self.db))
         size = int(config.max_message_bytes)
         self._grpc = grpc.server(
             futures.ThreadPoolExecutor(max_workers=config.workers,
@@ -68,7 +73,8 @@ class Server:
             options=[("grpc.max_receive_message_length", size),
                      ("grpc.max_send_message_length", size),
                      ("grpc.so_reuseport", 0)])   # a second server on the port must fail
-        self.servicer = HeroDBServicer(self.db, self.jobs, max_message_bytes=size)
+        self.servicer = HeroDBServicer(self.db, self.jobs, max_message_bytes=size,
+                                       settings=settings, ingest_root=ingest_root)
         pb_grpc.add_HeroDBServicer_to_server(self.servicer, self._grpc)
         self.health = health.HealthServicer()
         health_pb2_grpc.add_HealthServicer_to_server(self.health, self._grpc)
@@ -97,6 +103,7 @@ class Server:
         if self._stopped.is_set():
             return
         self._stopped.set()
+        self.servicer.stopping.set()          # change feeds end their streams
         self.health.enter_graceful_shutdown()
         done = self._grpc.stop(grace)
         self.jobs.shutdown(grace)
@@ -113,9 +120,14 @@ def start(config: ServerConfig) -> Server:
 
 
 def serve(config: ServerConfig, grace: float = 10.0) -> int:
-    """Run until SIGTERM or SIGINT, then shut down gracefully."""
+    """Run until SIGTERM or SIGINT, then shut down gracefully. While it runs, the database
+    directory names the server (`server.json`), so a locked database can say where to ask."""
+    from herodb.dbdir import remove_server_file, write_server_file
+
     server = start(config)
-    print(f"herodb serving on {config.host}:{server.port}", flush=True)
+    address = f"{_bracket(config.host)}:{server.port}"
+    write_server_file(config.db, address, tls=config.tls_cert is not None)
+    print(f"herodb serving on {address}", flush=True)
     stop = threading.Event()
 
     def on_signal(signum, frame):
@@ -124,8 +136,11 @@ def serve(config: ServerConfig, grace: float = 10.0) -> int:
 
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
-    stop.wait()
-    server.stop(grace)
+    try:
+        stop.wait()
+        server.stop(grace)
+    finally:
+        remove_server_file(config.db)
     return 0
 
 
@@ -138,6 +153,16 @@ def _check(c: ServerConfig) -> None:
     if not 1024 <= int(c.max_message_bytes) <= 2**31 - 1:
         raise InvalidArgument("max message bytes must be between 1024 and 2^31 - 1",
                               field="max_message_bytes")
+
+
+def _ingest_root(root: str | Path | None) -> Path | None:
+    if root is None:
+        return None
+    p = Path(root)
+    if not p.is_dir():
+        raise InvalidArgument("the ingest root must be an existing directory", path=str(p),
+                              field="ingest_root")
+    return p.resolve()
 
 
 def _read(path: str | Path, what: str) -> bytes:

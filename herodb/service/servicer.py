@@ -7,6 +7,7 @@ import logging
 import threading
 import time
 from collections import OrderedDict
+from pathlib import Path
 from typing import Any, Callable
 
 import grpc
@@ -16,8 +17,11 @@ from google.protobuf import json_format, struct_pb2
 from herodb.errors import (DeadlineExceeded, HeroDBError, InvalidArgument, NotFound,
                            QueryError, ResourceExhausted)
 from herodb.service import convert
+from herodb.service.auth import CALLER_ROLE
 from herodb.service.frames import ClientFrames, decode_frame
 from herodb.service.jobs import JobQueue
+from herodb.service.settings import ServiceSettings, resolve_ingest_path
+from herodb.validate import check_scene_name
 from herodb_client.pb import herodb_pb2 as pb
 from herodb_client.pb import herodb_pb2_grpc as pb_grpc
 from planner.errors import PlanDeadline, PlannerInputError
@@ -27,6 +31,10 @@ log = logging.getLogger(__name__)
 DEFAULT_MAX_ROWS = 100_000
 DEFAULT_TIMEOUT = 30.0           # seconds, for a query without a client deadline
 MAX_DEPTH = 16
+MAX_REFINE_TIME = 10.0           # seconds of OMPL refinement a PlanPath may ask for
+PATH_TIMEOUT = 30.0              # seconds a PlanPath may take without a client deadline
+# tables read tokens may not query: version sources (server paths), ingest params, jobs
+READER_HIDDEN = frozenset({"scene_versions", "jobs"})
 _LAYER_NAMES = {getattr(pb, f"LAYER_{n.upper()}"): n for n in
                 ("building", "floor", "room", "object", "navnode", "frame")}
 _MODES = {pb.SEARCH_MODE_UNSPECIFIED: "vector", pb.SEARCH_MODE_VECTOR: "vector",
@@ -97,12 +105,16 @@ def deadline_of(context: grpc.ServicerContext) -> float | None:
 # -- the servicer ---------------------------------------------------------------------------
 class HeroDBServicer(pb_grpc.HeroDBServicer):
     def __init__(self, db, jobs: JobQueue, *, max_message_bytes: int,
-                 max_ingest_bytes: int = 2 << 30, max_rows: int = DEFAULT_MAX_ROWS) -> None:
+                 max_ingest_bytes: int = 2 << 30, max_rows: int = DEFAULT_MAX_ROWS,
+                 settings: ServiceSettings | None = None, ingest_root: Path | None = None
+                 ) -> None:
         self.db, self.jobs = db, jobs
+        self.settings, self.ingest_root = settings or ServiceSettings(), ingest_root
         self.max_message_bytes, self.max_ingest_bytes = max_message_bytes, max_ingest_bytes
         self.max_rows = max_rows
         self._scenes: OrderedDict[tuple[str, int], Any] = OrderedDict()
         self._lock = threading.Lock()
+        self.stopping = threading.Event()      # set on shutdown: change feeds end cleanly
 
     # -- helpers ----------------------------------------------------------------------------
     def scene(self, ref: pb.SceneRef):
@@ -152,7 +164,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def ListScenes(self, request, context):
         infos = self.db.scenes()
-        versions = convert.versions_by_scene(self.db)
+        versions = convert.versions_by_scene(self.db, redact=_reader())
         return pb.ListScenesResponse(scenes=[
             convert.scene_info(i, versions.get(i.scene_id, []), i.current_version, i.counts)
             for i in infos])
@@ -161,7 +173,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     def GetScene(self, request, context):
         scene = self.scene(request.scene)
         info = next(i for i in self.db.scenes() if i.name == scene.name)
-        return convert.scene_info(info, convert.versions_by_scene(self.db).get(
+        return convert.scene_info(info, convert.versions_by_scene(self.db, _reader()).get(
             scene.scene_id, []), scene.version, scene.counts())
 
     @rpc
@@ -217,11 +229,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         size = request.page_size or 1000
         if not 1 <= size <= 10_000:
             raise InvalidArgument("page_size must be between 1 and 10000", field="page_size")
-        try:
-            offset = int(request.page_token or 0)
-        except ValueError:
-            raise InvalidArgument("page_token is not one this server issued",
-                                  field="page_token") from None
+        offset = _page_offset(request.page_token)
         cond = " AND ".join(where)
         total = convert.count_nodes(scene, cond, args)
         nodes = convert.nodes(scene, cond, args, limit=size, offset=offset)
@@ -280,11 +288,16 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         if o.interaction_costs:
             options["interaction_costs"] = {int(k): float(v)
                                             for k, v in o.interaction_costs.items()}
+        refine_time = request.refine_time or 1.0
+        if not 0 < refine_time <= MAX_REFINE_TIME:
+            raise InvalidArgument(f"refine_time must be in (0, {MAX_REFINE_TIME:g}] seconds",
+                                  field="refine_time")
+        deadline = deadline_of(context) or time.monotonic() + PATH_TIMEOUT
         result = scene.plan_path(
             convert.endpoint(request.start, "start"), convert.endpoint(request.goal, "goal"),
             interactive=request.mode != pb.PATH_MODE_STATIC, refine=request.refine,
-            deadline=deadline_of(context), robot_radius=request.robot_radius or 0.2,
-            refine_time=request.refine_time or 1.0, **options)
+            deadline=deadline, robot_radius=request.robot_radius or 0.2,
+            refine_time=refine_time, **options)
         return convert.path_response(result)
 
     # -- query languages --------------------------------------------------------------------
@@ -307,7 +320,8 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         rows, timeout = self._limits(request.max_rows, context)
         params = [_whole(json_format.MessageToDict(v)) for v in request.params]
         return self._arrow(self.db.sql(request.statement, max_rows=rows, timeout=timeout,
-                                       params=params or None))
+                                       params=params or None,
+                                       hidden=READER_HIDDEN if _reader() else frozenset()))
 
     # -- ingest jobs ------------------------------------------------------------------------
     @rpc
@@ -316,8 +330,9 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         scene = _scene_name(request.scene, "scene")
         if not request.path:
             raise InvalidArgument("give the server-side path of the source", field="path")
-        source = open_source(request.path, format=request.format or None)
-        config = _config(request.config) if request.HasField("config") else None
+        config = self._config(request.config if request.HasField("config") else None)
+        source = open_source(resolve_ingest_path(self.ingest_root, request.path),
+                             format=request.format or None)
         status = self.jobs.submit("path", scene, self._ingest(source, scene, config),
                                   frames=_length(source))
         return convert.job(status)
@@ -329,7 +344,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
             raise InvalidArgument("the first message must be a start (scene and options)",
                                   field="start")
         scene = _scene_name(first.start.scene, "start.scene")
-        config = _config(first.start.config) if first.start.HasField("config") else None
+        config = self._config(first.start.config if first.start.HasField("config") else None)
         frames, size = [], 0
         for i, msg in enumerate(request_iterator):
             if msg.WhichOneof("body") != "frame":
@@ -347,7 +362,12 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
                                   frames=len(frames))
         return convert.job(status)
 
-    def _ingest(self, source, scene: str, config: dict | None):
+    def _config(self, struct: struct_pb2.Struct | None):
+        """The operator's ingest config with the client's (checked) choices."""
+        return self.settings.ingest_config(
+            _whole(json_format.MessageToDict(struct)) if struct is not None else None)
+
+    def _ingest(self, source, scene: str, config):
         def work(progress) -> int:
             version = self.db.ingest(source, scene, config=config, progress=progress)
             self.forget_scenes()
@@ -368,11 +388,69 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     def CancelJob(self, request, context):
         return convert.job(self.jobs.cancel(request.job_id))
 
+    @rpc
+    def ListJobs(self, request, context):
+        state = convert.JOB_STATE_NAMES.get(request.state) if request.state else None
+        if request.state and state is None:
+            raise InvalidArgument("unknown job state", field="state")
+        limit = request.limit or 100
+        if not 1 <= limit <= 1000:
+            raise InvalidArgument("limit must be between 1 and 1000", field="limit")
+        return pb.ListJobsResponse(jobs=[convert.job(s) for s in self.jobs.list(
+            state, request.scene or None, limit)])
+
+
+    # -- updates ----------------------------------------------------------------------------
+    @rpc
+    def UpdateScene(self, request, context):
+        scene = _scene_name(request.scene, "scene")
+        ops = [_whole(json_format.MessageToDict(op)) for op in request.ops]
+        expected = request.expected_version if request.HasField("expected_version") else None
+        return self._committed(scene, self.db.update(scene, ops, expected_version=expected))
+
+    @rpc
+    def ReportInteraction(self, request, context):
+        scene = _scene_name(request.scene, "scene")
+        expected = request.expected_version if request.HasField("expected_version") else None
+        version = self.db.scene(scene).report_interaction(
+            int(request.object_id), bool(request.succeeded), list(request.new_centroid) or None,
+            expected_version=expected)
+        return self._committed(scene, version)
+
+    def _committed(self, scene: str, version: int) -> pb.UpdateSceneResponse:
+        [change] = self.db.changes(scene, version - 1, limit=1)
+        return pb.UpdateSceneResponse(version=version, changed_node_ids=change["nodes"],
+                                      ops=change["ops"])
+
+    @rpc_stream
+    def WatchScene(self, request, context):
+        scene = _scene_name(request.scene, "scene")
+        start = request.from_version or None
+        for change in self.db.watch(scene, start, stop=self.stopping,
+                                    active=context.is_active):
+            yield pb.SceneChange(version=change["version"], changed_node_ids=change["nodes"],
+                                 ops=change["ops"], created_at=convert.timestamp(
+                                     change["created_at"]))
+
 
 def _scene_name(name: str, field: str) -> str:
     if not name.strip():
         raise InvalidArgument("name the scene to ingest into", field=field)
-    return name
+    return check_scene_name(name, field)
+
+
+def _reader() -> bool:
+    """Whether the caller holds a read token (sees no server paths or ingest configs)."""
+    return CALLER_ROLE.get() == "read"
+
+
+def _page_offset(token: str) -> int:
+    """The offset a ListNodes page token stands for (tokens are decimal offsets)."""
+    if not token:
+        return 0
+    if not token.isascii() or not token.isdigit() or len(token) > 15:
+        raise InvalidArgument("page_token is not one this server issued", field="page_token")
+    return int(token)
 
 
 def _whole(value: Any) -> Any:
@@ -385,10 +463,6 @@ def _whole(value: Any) -> Any:
     if isinstance(value, list):
         return [_whole(v) for v in value]
     return value
-
-
-def _config(struct: struct_pb2.Struct) -> dict:
-    return json_format.MessageToDict(struct)
 
 
 def _length(source) -> int:

@@ -9,11 +9,10 @@ from __future__ import annotations
 import random
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Iterator, Sequence
 
 import grpc
 import numpy as np
-import pyarrow as pa
 from google.protobuf import json_format, struct_pb2
 
 from herodb_client import convert
@@ -21,6 +20,9 @@ from herodb_client import types as t
 from herodb_client.frames import frame_message
 from herodb_client.pb import herodb_pb2 as pb
 from herodb_client.pb import herodb_pb2_grpc as pb_grpc
+
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 _LAYERS = {None: pb.LAYER_UNSPECIFIED, "building": pb.LAYER_BUILDING, "floor": pb.LAYER_FLOOR,
            "room": pb.LAYER_ROOM, "object": pb.LAYER_OBJECT, "navnode": pb.LAYER_NAVNODE,
@@ -69,8 +71,9 @@ class Client:
                  max_backoff: float = 2.0, max_message_bytes: int = 64 << 20) -> None:
         self.target, self.timeout = target, float(timeout)
         self.retries, self.backoff, self.max_backoff = int(retries), backoff, max_backoff
-        options = [("grpc.max_receive_message_length", max_message_bytes),
-                   ("grpc.max_send_message_length", max_message_bytes)]
+        options: list[tuple[str, int | str]] = [
+            ("grpc.max_receive_message_length", max_message_bytes),
+            ("grpc.max_send_message_length", max_message_bytes)]
         if server_name:
             options.append(("grpc.ssl_target_name_override", server_name))
         if tls or root_certificates is not None or client_cert is not None:
@@ -88,11 +91,11 @@ class Client:
     def __enter__(self) -> "Client":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # -- plumbing ---------------------------------------------------------------------------
-    def _call(self, method: str, request, timeout: float | None = None):
+    def _call(self, method: str, request: Any, timeout: float | None = None) -> Any:
         fn = getattr(self._stub, method)
         budget = self.timeout if timeout is None else float(timeout)
         end = time.monotonic() + budget
@@ -110,7 +113,7 @@ class Client:
                 time.sleep(pause)
         raise AssertionError("unreachable")
 
-    def _stream(self, method: str, request, timeout: float | None) -> Iterator:
+    def _stream(self, method: str, request: Any, timeout: float | None) -> Iterator[Any]:
         """A server stream; UNAVAILABLE before the first message is retried."""
         budget = self.timeout if timeout is None else float(timeout)
         end = time.monotonic() + budget
@@ -136,7 +139,11 @@ class Client:
 
     def health(self, service: str = "", timeout: float | None = None) -> str:
         """The server's health status name (SERVING, NOT_SERVING, ...)."""
-        from grpc_health.v1 import health_pb2, health_pb2_grpc
+        try:
+            from grpc_health.v1 import health_pb2, health_pb2_grpc
+        except ImportError:
+            raise ImportError("Client.health() needs grpcio-health-checking: "
+                              "pip install 'herodb-client[health]'") from None
         stub = health_pb2_grpc.HealthStub(self._channel)
         try:
             r = stub.Check(health_pb2.HealthCheckRequest(service=service),
@@ -279,7 +286,7 @@ class Client:
         if config:
             start.config.update(config)
 
-        def messages():
+        def messages() -> Iterator[pb.IngestFramesRequest]:
             yield pb.IngestFramesRequest(start=start)
             for f in frames:
                 msg = f if isinstance(f, pb.FrameData) else frame_message(
@@ -317,8 +324,53 @@ class Client:
         return convert.job(self._call("CancelJob", pb.CancelJobRequest(job_id=job_id),
                                       timeout))
 
+    def list_jobs(self, *, state: str | None = None, scene: str | None = None,
+                  limit: int = 100, timeout: float | None = None) -> list[t.Job]:
+        """Jobs of the server's database, newest first (earlier server runs included)."""
+        req = pb.ListJobsRequest(scene=scene or "", limit=limit)
+        if state:
+            req.state = pb.JobState.Value(f"JOB_STATE_{state.upper()}")
+        return [convert.job(j) for j in self._call("ListJobs", req, timeout).jobs]
 
-def _layer(name: str | None) -> int:
+    # -- updates --------------------------------------------------------------------------
+    def update_scene(self, scene: str, ops: Sequence[dict], *,
+                     expected_version: int | None = None,
+                     timeout: float | None = None) -> t.SceneChange:
+        """Apply typed ops as one new version (needs a write token); a stale
+        `expected_version` raises HeroDBClientError with code ABORTED."""
+        request = pb.UpdateSceneRequest(
+            scene=scene, ops=[json_format.ParseDict(op, struct_pb2.Struct()) for op in ops],
+            expected_version=expected_version)
+        return _change(self._call("UpdateScene", request, timeout))
+
+    def report_interaction(self, scene: str, object_id: int, succeeded: bool,
+                           new_centroid: Sequence[float] | None = None, *,
+                           expected_version: int | None = None,
+                           timeout: float | None = None) -> t.SceneChange:
+        request = pb.ReportInteractionRequest(
+            scene=scene, object_id=int(object_id), succeeded=bool(succeeded),
+            new_centroid=[float(x) for x in new_centroid or ()],
+            expected_version=expected_version)
+        return _change(self._call("ReportInteraction", request, timeout))
+
+    def watch_scene(self, scene: str, from_version: int = 0, *,
+                    timeout: float | None = 3600.0) -> Iterator[t.SceneChange]:
+        """Every committed version after `from_version` (0: from now on), in order, as
+        they commit; resume after a disconnect with the last version seen."""
+        request = pb.WatchSceneRequest(scene=scene, from_version=int(from_version))
+        for msg in self._stream("WatchScene", request, timeout):
+            yield _change(msg)
+
+
+def _change(msg: pb.UpdateSceneResponse | pb.SceneChange) -> t.SceneChange:
+    has_time = "created_at" in msg.DESCRIPTOR.fields_by_name and msg.HasField("created_at")
+    created = msg.created_at.ToDatetime() if has_time else None
+    return t.SceneChange(int(msg.version), [int(n) for n in msg.changed_node_ids],
+                         list(msg.ops), created)
+
+
+
+def _layer(name: str | None) -> pb.Layer:
     if name not in _LAYERS:
         raise ValueError(f"unknown layer {name!r}; layers: "
                          f"{', '.join(k for k in _LAYERS if k)}")
@@ -334,4 +386,9 @@ def _endpoint(value: Any) -> pb.Endpoint:
 
 
 def _table(r: pb.ArrowResult) -> pa.Table:
+    try:
+        import pyarrow as pa
+    except ImportError:
+        raise ImportError("query and SQL results are Arrow tables: pip install "
+                          "'herodb-client[arrow]'") from None
     return pa.ipc.open_stream(r.arrow_ipc).read_all()
