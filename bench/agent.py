@@ -97,9 +97,9 @@ def run_episode(scene, house: House, task: Task, *, interactive: bool,
     try:
         grounded = scene.ground(task.instruction)
     except HeroDBError as exc:
-        return _finish(task, pos, walked, trace, note=f"grounding failed: {exc}")
+        return _finish(task, pos, walked, trace, note=f"grounding failed: {exc}", scene=scene)
     if not grounded.objects:
-        return _finish(task, pos, walked, trace, note="nothing grounded")
+        return _finish(task, pos, walked, trace, note="nothing grounded", scene=scene)
     best = grounded.objects[0]
     goal = np.asarray(best.centroid, float)
     avoid: set[int] = set()
@@ -120,6 +120,7 @@ def run_episode(scene, house: House, task: Task, *, interactive: bool,
         walked += stop.walked
         trace += stop.trace
         pos = stop.position
+        planned_on = scene
         for object_id, ok in stop.outcomes:
             scene = report_push(scene, object_id, ok)
         pushes += sum(ok for _, ok in stop.outcomes)
@@ -127,13 +128,15 @@ def run_episode(scene, house: House, task: Task, *, interactive: bool,
             break
         failed += sum(not ok for _, ok in stop.outcomes)
         replans += 1
-        avoid |= _nodes_near(scene, plan, stop.blocked_at)
+        avoid |= _nodes_near(planned_on, plan, stop.blocked_at)
+        if scene is not planned_on:      # a node the new version dropped needs no avoiding
+            avoid &= set(scene.nav_graph().ids.tolist())
         if replans > max_replans:
             note = "gave up after replanning"
             break
-    out = _finish(task, pos, walked, trace, note=note)
+    out = _finish(task, pos, walked, trace, note=note, scene=scene)
     out.pushes, out.failed_pushes, out.replans = pushes, failed, replans
-    out.grounded_label, out.scene = best.label, scene
+    out.grounded_label = best.label
     return out
 
 
@@ -192,9 +195,10 @@ def _nodes_near(scene, plan, point: np.ndarray, radius: float = 0.75) -> set[int
     return near or {int(ids[np.argmin(d)])}
 
 
-def _finish(task: Task, pos: np.ndarray, walked: float, trace: list, note: str = "") -> Outcome:
+def _finish(task: Task, pos: np.ndarray, walked: float, trace: list, note: str = "",
+            scene=None) -> Outcome:
     ne = centre_distance(pos[0], pos[1], task.target)
     success = metrics.success(pos[:2], np.asarray(task.target.centroid[:2]), SUCCESS_RADIUS)
     spl = (task.oracle_length / max(task.oracle_length, walked)) if success else 0.0
-    return Outcome(success, walked, ne, spl, trace=trace, note=note,
+    return Outcome(success, walked, ne, spl, trace=trace, note=note, scene=scene,
                    success_footprint=box_distance(pos[0], pos[1], task.target) <= SUCCESS_RADIUS)

@@ -96,12 +96,16 @@ def run_house(db: herodb.Database, index: int, seed: int, tasks_per_house: int,
         raise SystemExit("--lifelong needs Scene.report_interaction (live scene updates), which "
                          "this build of HeroDB does not have")
     tasks = make_tasks(house, tasks_per_house, seed)
-    rows, scene = [], ingested
+    rows, scene, as_ingested = [], ingested, None
     for task in tasks:
+        start = scene.version
         outcomes = {"baseline": run_episode(ingested, house, task, interactive=False),
-                    "herodb": run_episode(scene if lifelong else ingested, house, task,
-                                          interactive=True)}
+                    "herodb": run_episode(scene, house, task, interactive=True)}
         scene = outcomes["herodb"].scene
+        if not lifelong and scene.version != start:
+            # the next task starts from the scene as ingested: commit that content again
+            as_ingested = as_ingested or ingested.graph()
+            scene = db.scene(name, version=db.write_scene(name, as_ingested))
         rows += [_row(index + 1, category, task, m, o) for m, o in outcomes.items()]
         if plots is not None and (not outcomes["herodb"].success or
                                   outcomes["herodb"].success != outcomes["baseline"].success):

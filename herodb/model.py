@@ -59,7 +59,7 @@ class Object:
     color: list[float] | None = None     # mean RGB in [0, 1]
     movable: bool = False
     movability_score: float | None = None
-    movability_source: str | None = None  # prior|clip|vlm|ground_truth|client
+    movability_source: str | None = None  # text|clip|vlm|interaction|ground_truth|client
     interaction_cost: float | None = None  # length-equivalent metres to pass it
 
 

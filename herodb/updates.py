@@ -48,7 +48,8 @@ OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "block_nav": (("src", "dst"), ()),
     "unblock_nav": (("src", "dst"), ()),
 }
-SOURCES = ("interaction", "verifier", "user", "client", "prior", "clip", "vlm", "ground_truth")
+SOURCES = ("interaction", "verifier", "user", "client", "prior", "text", "clip", "vlm",
+           "ground_truth")
 ROBOT_RADIUS = 0.2          # the ingest's defaults, used when the version's params lack them
 JOIN_RADIUS = 2.0
 

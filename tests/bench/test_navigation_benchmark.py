@@ -103,6 +103,15 @@ def test_small_run_writes_consistent_results(tmp_path):
     assert s["herodb"].sr == pytest.approx(sr)
     assert (out / "navigation.png").stat().st_size > 0
     assert not math.isnan(s["baseline"].ne)
+    assert "each push outcome is reported to the database" in summary
+    # lifelong: the same tasks in sequence on one database (the ingest reused)
+    assert navigation.main(["--houses", "1", "--tasks-per-house", "2", "--seed", "5", "--out",
+                            str(out), "--width", "160", "--height", "120", "--stride", "4",
+                            "--reuse", "--lifelong"]) == 0
+    life = list(csv.DictReader((out / "results.csv").open()))
+    versions = [int(r["version"]) for r in life if r["method"] == "herodb"]
+    assert versions == sorted(versions)
+    assert "Lifelong: HeroDB failed pushes by task index" in (out / "summary.md").read_text()
 
 
 def test_push_outcomes_go_to_the_database_when_it_records_them():
