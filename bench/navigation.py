@@ -277,7 +277,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="run each house's tasks in sequence on one database, push outcomes "
                          "reported to it (needs Scene.report_interaction)")
     ap.add_argument("--reuse", action="store_true",
-                    help="keep houses already ingested into OUT/db by an earlier run")
+                    help="keep houses already ingested into the database by an earlier run")
+    ap.add_argument("--db", type=Path, default=None,
+                    help="database folder (default OUT/db); with --reuse, another run's houses")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     render = RenderOptions(args.width, args.height, args.stride)
@@ -285,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     plots = args.out / "episodes" if args.plots else None
     if plots:
         plots.mkdir(exist_ok=True)
-    with herodb.open(args.out / "db") as db:
+    with herodb.open(args.db or args.out / "db") as db:
         for i in range(args.houses):
             house_rows, info = run_house(db, i, args.seed, args.tasks_per_house, render,
                                          reuse=args.reuse, lifelong=args.lifelong, plots=plots)

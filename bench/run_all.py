@@ -20,7 +20,8 @@ sys.path[:0] = [str(ROOT)]
 
 
 def studies(seeds: list[int], tasks: int) -> dict[str, list[list[str]]]:
-    """study name -> the bench command lines (after `python`), `{out}` standing for its folder."""
+    """study name -> the bench command lines (after `python`), `{out}` standing for its folder
+    and `{root}` for the run's."""
     nav = [["bench/navigation.py", "--houses", "8", "--tasks-per-house", str(tasks), "--seed",
             str(s), "--out", f"{{out}}/seed{s}"] for s in seeds]
     return {
@@ -28,6 +29,10 @@ def studies(seeds: list[int], tasks: int) -> dict[str, list[list[str]]]:
         "recognition": [["bench/recognition.py", "--houses", "4", "--seed", str(seeds[0]),
                          "--out", "{out}"]],
         "scannet": [["bench/scannet_instances.py", "--out", "{out}"]],
+        # the first seed's houses again, each house's tasks in sequence on one database
+        "lifelong": [["bench/navigation.py", "--houses", "8", "--tasks-per-house", str(tasks),
+                      "--seed", str(seeds[0]), "--lifelong", "--reuse", "--db",
+                      f"{{root}}/navigation/seed{seeds[0]}/db", "--out", "{out}"]],
         "nr3d": [["bench/grounding_nr3d.py", "--out", "{out}"]],
         "rooms": [["bench/room_retrieval.py", "--houses", "6", "--seed", str(seeds[0]),
                    "--out", "{out}"]],
@@ -62,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         out = args.out / name
         out.mkdir(exist_ok=True)
         for cmd in commands:
-            line = [sys.executable] + [c.replace("{out}", str(out)) for c in cmd]
+            line = [sys.executable] + [c.replace("{out}", str(out)).replace("{root}", str(args.out))
+                                       for c in cmd]
             t0 = time.perf_counter()
             with (out / "log.txt").open("a") as log:
                 rc = subprocess.run(line, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT).returncode
