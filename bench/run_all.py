@@ -19,20 +19,20 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT)]
 
 
-def studies(seeds: list[int], tasks: int) -> dict[str, list[list[str]]]:
+def studies(seeds: list[int], tasks: int, render: list[str]) -> dict[str, list[list[str]]]:
     """study name -> the bench command lines (after `python`), `{out}` standing for its folder
     and `{root}` for the run's."""
     nav = [["bench/navigation.py", "--houses", "8", "--tasks-per-house", str(tasks), "--seed",
-            str(s), "--out", f"{{out}}/seed{s}"] for s in seeds]
+            str(s), "--out", f"{{out}}/seed{s}", *render] for s in seeds]
     return {
         "navigation": nav,
         "recognition": [["bench/recognition.py", "--houses", "4", "--seed", str(seeds[0]),
-                         "--out", "{out}"]],
+                         "--out", "{out}", *render]],
         "scannet": [["bench/scannet_instances.py", "--out", "{out}"]],
         # the first seed's houses again, each house's tasks in sequence on one database
         "lifelong": [["bench/navigation.py", "--houses", "8", "--tasks-per-house", str(tasks),
                       "--seed", str(seeds[0]), "--lifelong", "--reuse", "--db",
-                      f"{{root}}/navigation/seed{seeds[0]}/db", "--out", "{out}"]],
+                      f"{{root}}/navigation/seed{seeds[0]}/db", "--out", "{out}", *render]],
         "nr3d": [["bench/grounding_nr3d.py", "--out", "{out}"]],
         "rooms": [["bench/room_retrieval.py", "--houses", "6", "--seed", str(seeds[0]),
                    "--out", "{out}"]],
@@ -53,9 +53,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--tasks-per-house", type=int, default=20)
     ap.add_argument("--only", nargs="+", default=None, help="run only these studies")
+    ap.add_argument("--render", nargs=3, type=int, metavar=("WIDTH", "HEIGHT", "STRIDE"),
+                    default=None, help="frame size and pose stride of the generated houses' "
+                                       "scans (default: each bench's own, 320 240 2)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    plan = studies(args.seeds, args.tasks_per_house)
+    render = [] if args.render is None else [
+        flag for name, v in zip(("--width", "--height", "--stride"), args.render)
+        for flag in (name, str(v))]
+    plan = studies(args.seeds, args.tasks_per_house, render)
     unknown = sorted(set(args.only or ()) - set(plan))
     if unknown:
         ap.error(f"unknown studies {', '.join(unknown)}; known: {', '.join(plan)}")
