@@ -262,6 +262,15 @@ def plot(rows: list[dict], out: Path) -> None:
     plt.close(fig)
 
 
+def write_results(rows: list[dict], infos: list[dict], args) -> str:
+    with (args.out / "results.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    plot(rows, args.out)
+    return write_summary(rows, infos, args.out, args)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--houses", type=int, default=8)
@@ -271,6 +280,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--width", type=int, default=RenderOptions.width)
     ap.add_argument("--height", type=int, default=RenderOptions.height)
     ap.add_argument("--stride", type=int, default=RenderOptions.stride)
+    ap.add_argument("--house-ids", type=int, nargs="+", default=None,
+                    help="run these house IDs (1-based, in this order) instead of 1..HOUSES")
     ap.add_argument("--plots", action="store_true",
                     help="render episodes where HeroDB fails or the methods differ to OUT/episodes")
     ap.add_argument("--lifelong", action="store_true",
@@ -287,20 +298,18 @@ def main(argv: list[str] | None = None) -> int:
     plots = args.out / "episodes" if args.plots else None
     if plots:
         plots.mkdir(exist_ok=True)
+    order = args.house_ids or list(range(1, args.houses + 1))
     with herodb.open(args.db or args.out / "db") as db:
-        for i in range(args.houses):
-            house_rows, info = run_house(db, i, args.seed, args.tasks_per_house, render,
-                                         reuse=args.reuse, lifelong=args.lifelong, plots=plots)
+        for house_id in order:
+            house_rows, info = run_house(db, house_id - 1, args.seed, args.tasks_per_house,
+                                         render, reuse=args.reuse, lifelong=args.lifelong,
+                                         plots=plots)
             rows += house_rows
             infos.append(info)
-            print(f"house {i + 1} ({info['category']}): {info['tasks']} tasks, ingest "
+            print(f"house {house_id} ({info['category']}): {info['tasks']} tasks, ingest "
                   f"{info['ingest_s']:.1f} s", flush=True)
-    with (args.out / "results.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        w.writeheader()
-        w.writerows(rows)
-    print(write_summary(rows, infos, args.out, args))
-    plot(rows, args.out)
+            write_results(rows, infos, args)      # after every house: a cut-short run keeps them
+    print(write_results(rows, infos, args))
     return 0
 
 
