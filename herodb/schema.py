@@ -10,7 +10,7 @@ import duckdb
 
 from herodb.errors import FailedPrecondition
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 OPEN = 2**31 - 1          # to_version of a row still valid in the newest version
 
 # Layer tables, in dependency order. Every row also carries scene_id and version.
@@ -45,6 +45,11 @@ TABLES: dict[str, str] = {
         floor_id BIGINT NOT NULL, resolution DOUBLE NOT NULL, origin_x DOUBLE NOT NULL,
         origin_y DOUBLE NOT NULL, height INTEGER NOT NULL, width INTEGER NOT NULL,
         occupancy BLOB NOT NULL, navigable BLOB NOT NULL""",
+    # downsampled coloured points of one object, one room's structure (objects excluded) or
+    # one floor's points outside every room: xyz float32 and rgb uint8, N x 3, row-major
+    "points": """
+        node_id BIGINT NOT NULL, layer VARCHAR NOT NULL, n_points BIGINT NOT NULL,
+        xyz BLOB NOT NULL, rgb BLOB NOT NULL""",
 }
 
 # The layer tables of schema version 1 (what migration 1 -> 2 converts).
@@ -134,10 +139,12 @@ def _ranges_from_copies() -> str:
 
 
 # Migrations from an older schema version to the next one: {old_version: ddl}.
-MIGRATIONS: dict[int, str] = {1: _ranges_from_copies()}
+# 2 -> 3: the `points` table (stored geometry); versions written before it have no points.
+MIGRATIONS: dict[int, str] = {1: _ranges_from_copies(),
+                              2: _rows_ddl("points") + "\n" + _views_ddl(("points",))}
 
 
-def ensure_schema(con: duckdb.DuckDBPyConnection, path: str) -> None:
+def ensure_schema(con: duckdb.DuckDBPyConnection, path: str, read_only: bool = False) -> None:
     """Create the schema in an empty database, migrate an older one, refuse a newer one."""
     found = con.execute("SELECT count(*) FROM information_schema.tables "
                         "WHERE table_schema = 'store' AND table_name = 'schema_info'").fetchall()
@@ -157,6 +164,10 @@ def ensure_schema(con: duckdb.DuckDBPyConnection, path: str) -> None:
         raise FailedPrecondition(
             f"{path} has schema version {version}, newer than this HeroDB understands "
             f"({SCHEMA_VERSION}); upgrade HeroDB to open it")
+    if version < SCHEMA_VERSION and read_only:
+        raise FailedPrecondition(
+            f"{path} has schema version {version}; open it once for writing to migrate it to "
+            f"{SCHEMA_VERSION}")
     while version < SCHEMA_VERSION:
         if version not in MIGRATIONS:
             raise FailedPrecondition(

@@ -25,9 +25,11 @@ from typing import Any
 import duckdb
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from herodb import sql as sqlguard
 from herodb.dbdir import DB_FILE, locked_error, require_database
+from herodb.derived import DerivedCache
 from herodb.errors import InvalidArgument, NotFound, PermissionDenied, ValidationError
 from herodb.model import SceneGraph
 from herodb.schema import OPEN, TABLES, ensure_schema
@@ -48,6 +50,12 @@ class SceneInfo:
 
 NODE_TABLES = {"buildings": "building_id", "floors": "floor_id", "rooms": "room_id",
                "objects": "object_id", "navnodes": "navnode_id"}
+
+# Columns naming the node ids a row belongs to, per table (an update compares only the rows of
+# the nodes it touched; a table not listed here is compared whole).
+ROW_KEYS = {"buildings": ("building_id",), "floors": ("floor_id",), "rooms": ("room_id",),
+            "objects": ("object_id",), "navnodes": ("navnode_id",), "edges": ("src", "dst"),
+            "frames": ("frame_id",), "floor_maps": ("floor_id",)}
 
 _WRITE_LOCKS: dict[str, threading.RLock] = {}
 _WRITE_LOCKS_GUARD = threading.Lock()
@@ -93,8 +101,12 @@ class Database:
             self.path.mkdir(parents=True, exist_ok=True)
         self._con = _connect(self.path / DB_FILE, read_only)
         self._con_lock = threading.Lock()
-        ensure_schema(self._con, str(self.path / DB_FILE))
+        ensure_schema(self._con, str(self.path / DB_FILE), read_only)
         self._write_lock = _write_lock(self.path)
+        self.derived = DerivedCache()
+        # commits by this handle so far (this process is the only writer while it holds the
+        # database): what caches of "the current version of a scene" compare against
+        self.generation = 0
         self._vectors = None
         if (self.path / "vectors").exists() and not read_only:
             with self._write_lock:
@@ -138,24 +150,20 @@ class Database:
 
     # -- reading ----------------------------------------------------------------------------
     def scenes(self) -> list[SceneInfo]:
-        cur = self.cursor()
-        names = [r[0] for r in cur.execute("SELECT name FROM store.scenes ORDER BY name"
-                                           ).fetchall()]
-        return [self._info(cur, n) for n in names]
-
-    def _info(self, cur: duckdb.DuckDBPyConnection, name: str) -> SceneInfo:
-        row = cur.execute("SELECT scene_id, current_version, created_at FROM store.scenes "
-                          "WHERE name = ?", [name]).fetchall()
-        if not row:
-            raise NotFound(f"no scene named {name!r}")
-        sid, cur_v, created = row[0]
-        versions = tuple(v for (v,) in cur.execute(
-            "SELECT version FROM store.scene_versions WHERE scene_id = ? AND status = "
-            "'committed' ORDER BY version", [sid]).fetchall())
-        counts = {t: cur.execute(f"SELECT count(*) FROM store.{t}_rows WHERE scene_id = ? AND "
-                                 "from_version <= ? AND to_version > ?",
-                                 [sid, cur_v, cur_v]).fetchall()[0][0] for t in TABLES}
-        return SceneInfo(int(sid), name, int(cur_v), versions, created, counts)
+        """Every scene with its committed versions and the row counts of its current version,
+        in one query."""
+        counts = ", ".join(
+            f"(SELECT count(*) FROM store.{t}_rows x WHERE x.scene_id = s.scene_id AND "
+            f"x.from_version <= s.current_version AND x.to_version > s.current_version) AS {t}"
+            for t in TABLES)
+        rows = self.cursor().execute(
+            f"SELECT s.scene_id, s.name, s.current_version, s.created_at, "
+            f"(SELECT list(v.version ORDER BY v.version) FROM store.scene_versions v WHERE "
+            f"v.scene_id = s.scene_id AND v.status = 'committed') AS versions, {counts} "
+            f"FROM store.scenes s ORDER BY s.name").fetchall()
+        return [SceneInfo(int(sid), name, int(cur_v), tuple(versions or ()), created,
+                          dict(zip(TABLES, (int(n) for n in rest))))
+                for sid, name, cur_v, created, versions, *rest in rows]
 
     def scene(self, name: str | None = None, version: int | None = None):
         """The scene `name` (or the only scene) at `version` (default: current)."""
@@ -205,8 +213,7 @@ class Database:
         """Yield each new committed version of `name` (as `changes` gives it), exactly once
         and in order: those after `from_version` (default: the current one), then each one
         as it commits, until `stop` is set or `active()` turns false."""
-        after = self._info(self.cursor(), name).current_version if from_version is None \
-            else int(from_version)
+        after = self.scene(name).version if from_version is None else int(from_version)
         stop = stop or threading.Event()
         while not stop.is_set() and (active is None or active()):
             batch = self.changes(name, after)
@@ -278,14 +285,15 @@ class Database:
             if expected_version is not None and expected_version != base.version:
                 raise Aborted(f"scene {scene!r} is at version {base.version}, not the expected "
                               f"version {expected_version}; re-read it and retry")
-            graph, parsed, _ = apply_ops(base, ops)
+            graph, parsed, touched = apply_ops(base, ops)
             graph.source = base.source or "client"
             tables = validate(graph)
             nodes = node_layers(tables)
             embeddings = validate_embeddings(graph.embeddings, nodes)
             meta = (_dumps(graph.params, "params"), _dumps(graph.stats, "stats"))
             return self._commit(base.name, tables, nodes, embeddings, graph.source, meta,
-                                ops=[op.kind for op in parsed], base_version=base.version)
+                                ops=[op.kind for op in parsed], base_version=base.version,
+                                touched=touched)
 
     def report_interaction(self, scene: str, object_id: int, succeeded: bool,
                            new_centroid=None, expected_version: int | None = None) -> int:
@@ -295,10 +303,12 @@ class Database:
 
     def _commit(self, name: str, tables: dict[str, pa.Table], nodes: dict, embeddings: list,
                 source: str, meta: tuple[str, str], *, ops: list[str],
-                expected_version: int | None = None, base_version: int | None = None) -> int:
+                expected_version: int | None = None, base_version: int | None = None,
+                touched: set[int] | None = None) -> int:
         """Commit validated tables as the next version (the caller holds the write lock).
         `base_version`: the version the tables were derived from; refused if no longer
-        current, like a stale `expected_version`."""
+        current, like a stale `expected_version`. `touched`: node ids outside of which the
+        tables are known to equal the base (rows keyed by other ids are not compared)."""
         from herodb.errors import Aborted
         cur = self.cursor()
         sid, version, new, base = self._allocate(cur, name)
@@ -309,17 +319,17 @@ class Database:
                               f"version {wanted}; re-read it and retry")
         try:
             cur.execute("BEGIN TRANSACTION")
-            spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables)
+            spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables, touched)
             changed: set[int] = set()
             for table, data in tables.items():
-                changed |= self._write_rows(cur, table, sid, version, base, data)
+                changed |= self._write_rows(cur, table, sid, version, base, data, touched)
             self._finish(cur, sid, version, name, new, source, meta, spaces,
                          {"ops": ops, "nodes": sorted(changed)})
         except BaseException:
             self._abandon(cur, sid, version)
             raise
         if (self.path / "vectors").exists():
-            self.vectors.optimize()
+            self.vectors.optimize(max_fragments=None if touched is None else 16)
         return version
 
     def _check_writable(self) -> None:
@@ -356,18 +366,29 @@ class Database:
         return int(sid), 1, True, None
 
     def _write_rows(self, cur, table: str, sid: int, version: int, base: int | None,
-                    data: pa.Table) -> set[int]:
+                    data: pa.Table, touched: set[int] | None = None) -> set[int]:
         """Close the open rows of `table` that `data` no longer has, insert the rows it adds;
         returns the node ids whose rows changed."""
         cols = data.column_names
         changed: set[int] = set()
+        keys = ROW_KEYS.get(table) if touched is not None and base is not None else None
+        where = ""
+        if keys is not None:      # compare only the rows keyed by a touched id
+            ids = pa.array(sorted(touched), pa.int64())
+            cur.register("_touched", pa.table({"id": ids}))
+            where = " AND (" + " OR ".join(f"{k} IN (SELECT id FROM _touched)"
+                                           for k in keys) + ")"
+            hit = pc.is_in(data.column(keys[0]), value_set=ids)
+            for k in keys[1:]:
+                hit = pc.or_(hit, pc.is_in(data.column(k), value_set=ids))
+            data = data.filter(hit)
         if base is None:
             cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE scene_id = ? AND "
                         "to_version = ?", [version, sid, OPEN])
             fresh = list(range(data.num_rows))
         else:
             old = cur.sql(f"SELECT rowid AS _rid, {', '.join(cols)} FROM store.{table}_rows "
-                          "WHERE scene_id = ? AND to_version = ?", params=[sid, OPEN]
+                          f"WHERE scene_id = ? AND to_version = ?{where}", params=[sid, OPEN]
                           ).to_arrow_table()
             gone, fresh = _diff(old.select(cols), data)
             if gone:
@@ -388,10 +409,13 @@ class Database:
             cur.register("_incoming", rows)
             cur.execute(f"INSERT INTO store.{table}_rows BY NAME SELECT * FROM _incoming")
             cur.unregister("_incoming")
+        if keys is not None:
+            cur.unregister("_touched")
         return changed
 
     def _write_vectors(self, sid: int, version: int, base: int | None, embeddings: list,
-                       nodes: dict, tables: dict[str, pa.Table]) -> list[dict]:
+                       nodes: dict, tables: dict[str, pa.Table],
+                       touched: set[int] | None = None) -> list[dict]:
         """Add the vector rows that differ from the open ones and close those they replace,
         in every space (spaces the new version lacks are closed for this scene)."""
         text_of = _node_texts(tables)
@@ -414,7 +438,10 @@ class Database:
             })
             known = self._dim_of(s.model_id)
             if known is not None and base is not None:
-                old = self.vectors.open_rows(s.model_id, sid)
+                if touched is not None:      # only touched nodes can differ
+                    ids_t = pa.array(sorted(touched), pa.int64())
+                    rows = rows.filter(pc.is_in(rows.column("node_id"), value_set=ids_t))
+                old = self.vectors.open_rows(s.model_id, sid, touched)
                 same = _VECTOR_SAME
                 gone, fresh = _diff(old.select(same), rows.select(same))
                 gone_ids = old.column("node_id").take(gone).to_pylist() if gone else []
@@ -451,6 +478,7 @@ class Database:
                     "(?, ?, 'committed', ?, ?, ?, ?, ?, ?)",
                     [sid, version, now, source, *meta, json.dumps(spaces), json.dumps(changes)])
         cur.execute("COMMIT")
+        self.generation += 1
 
     def _abandon(self, cur, sid: int, version: int) -> None:
         try:
@@ -471,6 +499,8 @@ class Database:
             cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scenes WHERE scene_id = ?", [sid])
             cur.execute("COMMIT")
+            self.generation += 1
+            self.derived.forget(sid)
             if (self.path / "vectors").exists():
                 self.vectors.delete(sid)
                 self.vectors.optimize()
@@ -527,6 +557,9 @@ class Database:
                 "FROM store.scene_versions v WHERE v.scene_id = r.scene_id AND v.version >= "
                 "r.from_version AND v.version < r.to_version)", [sid]).fetchall()[0][0]
         cur.execute("COMMIT")
+        self.generation += 1
+        for version in drop:
+            self.derived.forget(sid, version)
         if (self.path / "vectors").exists():
             self.vectors.collect(sid, self._versions(cur, sid))
             self.vectors.optimize()

@@ -49,10 +49,11 @@ def db(tmp_path_factory) -> str:
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory):
+def server(tmp_path_factory, shared_data):
     path = tmp_path_factory.mktemp("served") / "db"
     fill(path)
-    s = start(ServerConfig(db=path, port=0, workers=4))
+    s = start(ServerConfig(db=path, port=0, workers=4,
+                           ingest_root=shared_data / "mp3d-connectivity"))
     yield f"127.0.0.1:{s.port}"
     s.stop(grace=2.0)
 
@@ -133,7 +134,7 @@ def test_ingest_embedded_and_remote(tmp_path, graph, server):
                   "--source-format", "mp3d-connectivity")
     assert out["version"] == 1 and out["navnodes"] > 10
     remote = as_json("ingest", graph, "--server", server, "--scene", "b2",
-                     "--source-format", "mp3d-connectivity")
+                     "--source-format", "mp3d-connectivity", "--set", "rooms.min_room_area=2.0")
     assert remote["version"] == 1 and remote["navnodes"] == out["navnodes"]
 
 
