@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
 
@@ -61,98 +62,102 @@ def connect(target: str | os.PathLike[str], token: str | None = None, read_only:
     return EmbeddedConnection(text, read_only=read_only, create=create)
 
 
-class Connection:
+class Connection(ABC):
     """What both kinds of connection offer (see `connect`)."""
 
     read_only: bool
 
     # -- scenes -----------------------------------------------------------------------------
+    @abstractmethod
     def scenes(self) -> list[t.SceneInfo]:
-        raise NotImplementedError
+        """Every scene with its current version, versions and row counts."""
 
     def scene(self, name: str | None = None, version: int | None = None) -> SceneHandle:
         """The scene `name` (or the only one) at `version` (default: its current one)."""
         return SceneHandle(self, name, version)
 
+    @abstractmethod
     def delete(self, scene: str, version: int | None = None) -> t.DeleteResult:
         """Delete a whole scene, or one version of it."""
-        raise NotImplementedError
 
     # -- search, grounding, paths -----------------------------------------------------------
+    @abstractmethod
     def search(self, scene: str | None, text: str | None = None,
                vector: Sequence[float] | np.ndarray | None = None, *, layer: str | None = None,
                k: int = 10, floor_id: int | None = None, room_id: int | None = None,
                space: str | None = None, mode: str = "vector", version: int | None = None
                ) -> list[t.SearchHit]:
-        raise NotImplementedError
+        """The k nodes nearest a text or a vector (mode vector, fts or hybrid), filtered."""
 
+    @abstractmethod
     def ground(self, scene: str | None, text: str, *, k_rooms: int = 3, k_objects: int = 5,
                space: str | None = None, version: int | None = None) -> t.GroundResult:
-        raise NotImplementedError
+        """"Find the X in the Y": rooms first, then the objects inside them."""
 
+    @abstractmethod
     def plan_path(self, scene: str | None, start: Point, goal: Point, *,
                   interactive: bool = True, refine: bool = False,
                   version: int | None = None, **options: Any) -> t.PathResult:
         """options: max_interactions, forbidden_categories, cost_scale, interaction_costs,
         robot_radius, refine_time."""
-        raise NotImplementedError
 
     # -- maps -------------------------------------------------------------------------------
+    @abstractmethod
     def get_floor_map(self, scene: str | None, floor_id: int | None = None, *,
                       version: int | None = None) -> t.FloorMap:
         """A floor's occupancy grid (nav_msgs/OccupancyGrid layout; the lowest floor when
         floor_id is None)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def render_map(self, scene: str | None, *, level: int | None = None,
                    path: tuple[Sequence[float], Sequence[float]] | None = None,
                    highlight: Sequence[int] = (), version: int | None = None
                    ) -> tuple[bytes, t.PathResult | None]:
         """A top-down PNG of the scene version and the path drawn (see herodb.render)."""
-        raise NotImplementedError
 
     # -- query languages --------------------------------------------------------------------
+    @abstractmethod
     def query(self, text: str, params: dict[str, Any] | None = None, *,
               max_rows: int | None = None, timeout: float | None = None) -> pa.Table:
         """An HQL query (docs/hql.md)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def sql(self, statement: str, *, max_rows: int | None = None,
             timeout: float | None = None) -> pa.Table:
         """One read-only SQL statement over the scene tables."""
-        raise NotImplementedError
 
     # -- writing ----------------------------------------------------------------------------
+    @abstractmethod
     def update(self, scene: str, ops: Sequence[dict[str, Any]], *,
                expected_version: int | None = None) -> int:
         """Apply typed ops (docs: herodb.updates) as one new version; returns it. A stale
         `expected_version` raises Aborted."""
-        raise NotImplementedError
 
+    @abstractmethod
     def report_interaction(self, scene: str, object_id: int, succeeded: bool,
                            new_centroid: Sequence[float] | None = None, *,
                            expected_version: int | None = None) -> int:
         """What happened when the robot tried to move an object; returns the new version."""
-        raise NotImplementedError
 
+    @abstractmethod
     def watch(self, scene: str, from_version: int = 0) -> Iterator[t.SceneChange]:
         """Each committed version after `from_version` (0: from now on), then each new one
         as it commits. Embedded, it sees the writes of this process (another process cannot
         write the directory meanwhile); follow a server to see every writer's."""
-        raise NotImplementedError
 
+    @abstractmethod
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:
         """Ingest a source into the next version of `scene`; returns the version. Remote, the
         path is read by the server from its own file system."""
-        raise NotImplementedError
 
     def _check_writable(self) -> None:
         if self.read_only:
             raise errors.PermissionDenied(f"{self} is open read-only")
 
+    @abstractmethod
     def close(self) -> None:
-        raise NotImplementedError
+        """Release the database or the channel."""
 
     def __enter__(self) -> Connection:
         return self

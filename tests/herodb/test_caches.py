@@ -9,6 +9,7 @@ import pytest
 import herodb
 from factories import small_house
 from herodb.embed import register
+from herodb.errors import FailedPrecondition
 from herodb.scene import embed_cached
 
 
@@ -70,7 +71,7 @@ class CountingEmbedder:
         return np.asarray([[len(t), 1.0, 0.5] for t in texts], np.float32)
 
     def embed_images(self, images):
-        raise NotImplementedError
+        raise FailedPrecondition(f"{self.model_id} has no image tower")
 
 
 def test_repeated_texts_are_embedded_once():
