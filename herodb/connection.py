@@ -87,7 +87,7 @@ class Connection(ABC):
                k: int = 10, floor_id: int | None = None, room_id: int | None = None,
                space: str | None = None, mode: str = "vector", version: int | None = None
                ) -> list[t.SearchHit]:
-        """The k nodes nearest a text or a vector (mode vector, fts or hybrid), filtered."""
+        """The k nodes nearest a text or a vector (mode vector, text or hybrid), filtered."""
 
     @abstractmethod
     def ground(self, scene: str | None, text: str, *, k_rooms: int = 3, k_objects: int = 5,
