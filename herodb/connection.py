@@ -398,6 +398,11 @@ class RemoteConnection(Connection):
                 f"ingest job {job.job_id} {job.state}: {job.error}")
         return int(job.version)
 
+    def list_jobs(self, *, state: str | None = None, scene: str | None = None,
+                  limit: int = 100) -> list[t.Job]:
+        """The server's ingest jobs, newest first (also those of its earlier runs)."""
+        return self._do("list_jobs", state=state, scene=scene, limit=limit)
+
     def close(self) -> None:
         self.client.close()
 

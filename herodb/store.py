@@ -30,7 +30,7 @@ import pyarrow.compute as pc
 from herodb import sql as sqlguard
 from herodb.dbdir import DB_FILE, locked_error, require_database
 from herodb.derived import DerivedCache
-from herodb.errors import InvalidArgument, NotFound, PermissionDenied, ValidationError
+from herodb.errors import Aborted, InvalidArgument, NotFound, PermissionDenied, ValidationError
 from herodb.model import SceneGraph
 from herodb.schema import OPEN, TABLES, ensure_schema
 from herodb.validate import check_scene_name, node_layers, validate, validate_embeddings
@@ -245,7 +245,6 @@ class Database:
               **options) -> pa.Table | int:
         """Run an HQL query (docs/hql.md). A write (SET, DELETE, CREATE) runs only with
         `write=True`; it commits one new version and returns it."""
-        from herodb.errors import PermissionDenied
         from herodb.query import execute
         from herodb.query.writes import compile_write, is_write
         if isinstance(text, str) and is_write(text):
@@ -283,7 +282,6 @@ class Database:
     def update(self, scene: str, ops: list[dict], expected_version: int | None = None) -> int:
         """Apply typed ops (herodb.updates) to the current version of `scene` and commit the
         result as one new version; returns it. A stale `expected_version` raises Aborted."""
-        from herodb.errors import Aborted
         from herodb.updates import apply_ops
         if expected_version is not None and (isinstance(expected_version, bool) or
                                              not isinstance(expected_version, int)):
@@ -313,20 +311,17 @@ class Database:
 
     def _commit(self, name: str, tables: dict[str, pa.Table], nodes: dict, embeddings: list,
                 source: str, meta: tuple[str, str], *, ops: list[str],
-                expected_version: int | None = None, base_version: int | None = None,
-                touched: set[int] | None = None) -> int:
+                base_version: int | None = None, touched: set[int] | None = None) -> int:
         """Commit validated tables as the next version (the caller holds the write lock).
         `base_version`: the version the tables were derived from; refused if no longer
         current, like a stale `expected_version`. `touched`: node ids outside of which the
         tables are known to equal the base (rows keyed by other ids are not compared)."""
-        from herodb.errors import Aborted
         cur = self.cursor()
         sid, version, new, base = self._allocate(cur, name)
         current = None if new else self._current(cur, sid)
-        for wanted, what in ((expected_version, "expected"), (base_version, "read")):
-            if wanted is not None and wanted != current:
-                raise Aborted(f"scene {name!r} is at version {current}, not the {what} "
-                              f"version {wanted}; re-read it and retry")
+        if base_version is not None and base_version != current:
+            raise Aborted(f"scene {name!r} is at version {current}, not the read version "
+                          f"{base_version}; re-read it and retry")
         try:
             cur.execute("BEGIN TRANSACTION")
             spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables, touched)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from herodb.commands._common import add_backend_arguments, emit, open_connection
+from herodb.connection import RemoteConnection
 
 NAME = "jobs"
 HELP = "list ingest jobs, newest first (remote with --server, recorded ones with --db)"
@@ -20,11 +21,11 @@ def run(args) -> int:
     if not 1 <= args.limit <= 1000:
         raise InvalidArgument("--limit must be between 1 and 1000", field="limit")
     with open_connection(args) as conn:
-        if hasattr(conn, "client"):
+        if isinstance(conn, RemoteConnection):
             jobs = [_row(j.job_id, j.kind.replace("ingest_", ""), j.scene, j.state, j.version,
                          j.error, j.frames, j.created_at, j.finished_at)
-                    for j in conn._do("list_jobs", state=args.state, scene=args.scene,
-                                      limit=args.limit)]
+                    for j in conn.list_jobs(state=args.state, scene=args.scene,
+                                            limit=args.limit)]
         else:
             jobs = _recorded(conn.db, args)
     emit(jobs, args)
