@@ -17,6 +17,8 @@ from __future__ import annotations
 import json
 import logging
 import threading
+import time
+import weakref
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -102,6 +104,7 @@ class Database:
             self.path.mkdir(parents=True, exist_ok=True)
         self._con = _connect(self.path / DB_FILE, read_only)
         self._con_lock = threading.Lock()
+        self._cursors: weakref.WeakSet = weakref.WeakSet()
         ensure_schema(self._con, str(self.path / DB_FILE), read_only)
         self._write_lock = _write_lock(self.path)
         self.derived = DerivedCache()
@@ -135,10 +138,22 @@ class Database:
         # the parent connection refuses concurrent calls instead of waiting: serialise the
         # (short) cursor creation against other threads and against close()
         with self._con_lock:
-            return self._con.cursor()
+            cur = self._con.cursor()
+            self._cursors.add(cur)
+            return cur
 
     def close(self) -> None:
+        """Close the database; a query still running on one of its cursors (a call its server
+        gave up waiting for) is interrupted, since DuckDB refuses to close under it."""
         with self._con_lock:
+            for _ in range(500):
+                try:
+                    self._con.close()
+                    return
+                except duckdb.ResourceInUseException:
+                    for cur in list(self._cursors):
+                        cur.interrupt()
+                    time.sleep(0.01)
             self._con.close()
 
     def __enter__(self) -> "Database":

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import herodb
 from factories import small_house
@@ -48,3 +49,30 @@ def test_readers_see_whole_versions(tmp_path):
         for v, n, contains in seen:
             assert n == 4 + 40 * v
             assert contains == n + 3   # building->floor, floor->2 rooms, room->each object
+
+
+def test_close_interrupts_a_query_still_running_on_a_cursor(tmp_path):
+    db = herodb.open(tmp_path / "db")
+    cur = db.cursor()
+    outcome: list[str] = []
+    started = threading.Event()
+
+    def long_query() -> None:
+        started.set()
+        try:
+            cur.execute("SELECT sum(hash(a.range * b.range)) FROM range(200000) a, "
+                        "range(200000) b").fetchall()
+            outcome.append("finished")
+        except Exception as exc:        # noqa: BLE001 - which error is what the test asserts
+            outcome.append(type(exc).__name__)
+
+    t = threading.Thread(target=long_query)
+    t.start()
+    started.wait()
+    time.sleep(0.3)
+    db.close()                          # DuckDB alone refuses: "connection is busy"
+    t.join(timeout=30)
+    # interrupted mid-query, or (on a very slow machine) refused because it started too late
+    assert len(outcome) == 1 and outcome[0] in {"InterruptException", "ConnectionException"}
+    with herodb.open(tmp_path / "db") as again:    # closed for real: the file lock is free
+        assert again.scenes() == []
