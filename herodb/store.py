@@ -53,12 +53,6 @@ class SceneInfo:
 NODE_TABLES = {"buildings": "building_id", "floors": "floor_id", "rooms": "room_id",
                "objects": "object_id", "navnodes": "navnode_id"}
 
-# Columns naming the node ids a row belongs to, per table (an update compares only the rows of
-# the nodes it touched; a table not listed here is compared whole).
-ROW_KEYS = {"buildings": ("building_id",), "floors": ("floor_id",), "rooms": ("room_id",),
-            "objects": ("object_id",), "navnodes": ("navnode_id",), "edges": ("src", "dst"),
-            "frames": ("frame_id",), "floor_maps": ("floor_id",)}
-
 _WRITE_LOCKS: dict[str, threading.RLock] = {}
 _WRITE_LOCKS_GUARD = threading.Lock()
 _GENERATIONS: dict[str, int] = {}     # commits per database directory in this process
@@ -296,27 +290,81 @@ class Database:
 
     def update(self, scene: str, ops: list[dict], expected_version: int | None = None) -> int:
         """Apply typed ops (herodb.updates) to the current version of `scene` and commit the
-        result as one new version; returns it. A stale `expected_version` raises Aborted."""
-        from herodb.updates import apply_ops
+        result as one new version; returns it. A stale `expected_version` raises Aborted.
+        Only the rows the ops can read or change are loaded and compared
+        (herodb.neighbourhood); vectors are read and written only for nodes whose vector row
+        can differ."""
+        from herodb.updates import parse_ops
         if expected_version is not None and (isinstance(expected_version, bool) or
                                              not isinstance(expected_version, int)):
             raise InvalidArgument(f"expected an integer version, got {expected_version!r}",
                                   field="expected_version")
+        parsed = parse_ops(ops)
         self._check_writable()
         with self._write_lock:
-            base = self.scene(scene)
-            if expected_version is not None and expected_version != base.version:
-                raise Aborted(f"scene {scene!r} is at version {base.version}, not the expected "
+            cur = self.cursor()
+            row = cur.execute("SELECT scene_id, current_version, last_version FROM store.scenes "
+                              "WHERE name = ?", [scene]).fetchall()
+            if not row:
+                raise NotFound(f"no scene named {scene!r}")
+            sid, current, last = (int(x) for x in row[0])
+            if expected_version is not None and expected_version != current:
+                raise Aborted(f"scene {scene!r} is at version {current}, not the expected "
                               f"version {expected_version}; re-read it and retry")
-            graph, parsed, touched = apply_ops(base, ops)
-            graph.source = base.source or "client"
-            tables = validate(graph)
-            nodes = node_layers(tables)
-            embeddings = validate_embeddings(graph.embeddings, nodes)
-            meta = (_dumps(graph.params, "params"), _dumps(graph.stats, "stats"))
-            return self._commit(base.name, tables, nodes, embeddings, graph.source, meta,
-                                ops=[op.kind for op in parsed], base_version=base.version,
-                                touched=touched)
+            if current != last:        # open rows are not the current version's: full copy
+                return self._update_whole(self.scene(scene), parsed)
+            return self._update_part(cur, scene, sid, current, parsed)
+
+    def _update_part(self, cur, name: str, sid: int, current: int, parsed: list) -> int:
+        from herodb.neighbourhood import load_part
+        from herodb.updates import apply_ops, reembed
+        source, params, stats, spaces = cur.execute(
+            "SELECT source, params, stats, embeddings FROM store.scene_versions WHERE "
+            "scene_id = ? AND version = ?", [sid, current]).fetchall()[0]
+        params, spaces = json.loads(params or "{}"), json.loads(spaces or "[]")
+        part = load_part(cur, sid, params, parsed)
+        world = apply_ops(part.graph, params, parsed, part.next_id)
+        tables = {t: rows for t, rows in validate(world.g, outside=part.outside).items()
+                  if t in part.old}
+        nodes = node_layers(tables)
+        moved = _vector_changes(part.old, tables, world.relabelled) if spaces else set()
+        embeddings = []
+        if moved:
+            world.g.embeddings = self._part_embeddings(sid, spaces, moved, nodes)
+            reembed(world)
+            embeddings = validate_embeddings(world.g.embeddings, nodes)
+        meta = (_dumps(params, "params"), stats or json.dumps({}))
+        return self._commit(name, tables, nodes, embeddings, source or "client", meta,
+                            ops=[op.kind for op in parsed], base_version=current,
+                            old=part.old, moved=moved, base_spaces=spaces)
+
+    def _update_whole(self, base, parsed: list) -> int:
+        """An update applied to the whole current version, committed as a full copy."""
+        from herodb.updates import apply_ops, reembed
+        graph = base.graph()
+        world = apply_ops(graph, graph.params, parsed)
+        reembed(world)
+        tables = validate(world.g)
+        nodes = node_layers(tables)
+        embeddings = validate_embeddings(world.g.embeddings, nodes)
+        meta = (_dumps(graph.params, "params"), _dumps(graph.stats, "stats"))
+        return self._commit(base.name, tables, nodes, embeddings, base.source or "client", meta,
+                            ops=[op.kind for op in parsed], base_version=base.version)
+
+    def _part_embeddings(self, sid: int, spaces: list[dict], ids: set[int], nodes: dict
+                         ) -> list:
+        """The open vectors of nodes `ids` (those still in the version) in every space."""
+        from herodb.model import EmbeddingSet
+        out = []
+        for s in spaces:
+            t = self.vectors.open_rows(s["model_id"], sid, ids)
+            keep = [i for i, n in enumerate(t.column("node_id").to_pylist()) if n in nodes]
+            t = t.take(pa.array(keep, pa.int64()))
+            vec = t.column("vector").combine_chunks().flatten().to_numpy(zero_copy_only=False)
+            out.append(EmbeddingSet(s["model_id"], np.asarray(t.column("node_id").to_pylist(),
+                                                              np.int64),
+                                    np.asarray(vec, np.float32).reshape(len(t), s["dim"]).copy()))
+        return out
 
     def report_interaction(self, scene: str, object_id: int, succeeded: bool,
                            new_centroid=None, expected_version: int | None = None) -> int:
@@ -326,30 +374,41 @@ class Database:
 
     def _commit(self, name: str, tables: dict[str, pa.Table], nodes: dict, embeddings: list,
                 source: str, meta: tuple[str, str], *, ops: list[str],
-                base_version: int | None = None, touched: set[int] | None = None) -> int:
+                base_version: int | None = None, old: dict[str, pa.Table] | None = None,
+                moved: set[int] | None = None, base_spaces: list[dict] | None = None) -> int:
         """Commit validated tables as the next version (the caller holds the write lock).
         `base_version`: the version the tables were derived from; refused if no longer
-        current, like a stale `expected_version`. `touched`: node ids outside of which the
-        tables are known to equal the base (rows keyed by other ids are not compared)."""
+        current, like a stale `expected_version`. `old`: the tables are a part of the version
+        (herodb.neighbourhood) and these its rows as loaded (with `_rid`): only they are
+        compared, and only the vectors of nodes `moved` (in `base_spaces`, the base version's
+        spaces, all of which `embeddings` holds) are."""
         cur = self.cursor()
         sid, version, new, base = self._allocate(cur, name)
         current = None if new else self._current(cur, sid)
         if base_version is not None and base_version != current:
             raise Aborted(f"scene {name!r} is at version {current}, not the read version "
                           f"{base_version}; re-read it and retry")
+        part = old is not None and base is not None
         try:
             cur.execute("BEGIN TRANSACTION")
-            spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables, touched)
+            if not part:
+                spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables)
+            elif moved:
+                spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables,
+                                             touched=moved, base_spaces=base_spaces)
+            else:
+                spaces = base_spaces or []
             changed: set[int] = set()
             for table, data in tables.items():
-                changed |= self._write_rows(cur, table, sid, version, base, data, touched)
+                changed |= self._write_rows(cur, table, sid, version, base, data,
+                                            old[table] if part and old else None)
             self._finish(cur, sid, version, name, new, source, meta, spaces,
                          {"ops": ops, "nodes": sorted(changed)})
         except BaseException:
             self._abandon(cur, sid, version)
             raise
-        if (self.path / "vectors").exists():
-            self.vectors.optimize(max_fragments=None if touched is None else 16)
+        if (self.path / "vectors").exists() and (not part or moved):
+            self.vectors.optimize(max_fragments=16 if part else None)
         return version
 
     def _check_writable(self) -> None:
@@ -386,30 +445,21 @@ class Database:
         return int(sid), 1, True, None
 
     def _write_rows(self, cur, table: str, sid: int, version: int, base: int | None,
-                    data: pa.Table, touched: set[int] | None = None) -> set[int]:
-        """Close the open rows of `table` that `data` no longer has, insert the rows it adds;
-        returns the node ids whose rows changed."""
+                    data: pa.Table, old: pa.Table | None = None) -> set[int]:
+        """Close the open rows of `table` that `data` no longer has, insert the rows it adds
+        (comparing with `old`, loaded open rows with `_rid`, if given, else with all open
+        rows); returns the node ids whose rows changed."""
         cols = data.column_names
         changed: set[int] = set()
-        keys = ROW_KEYS.get(table) if touched is not None and base is not None else None
-        where = ""
-        if keys is not None:      # compare only the rows keyed by a touched id
-            ids = pa.array(sorted(touched), pa.int64())
-            cur.register("_touched", pa.table({"id": ids}))
-            where = " AND (" + " OR ".join(f"{k} IN (SELECT id FROM _touched)"
-                                           for k in keys) + ")"
-            hit = pc.is_in(data.column(keys[0]), value_set=ids)
-            for k in keys[1:]:
-                hit = pc.or_(hit, pc.is_in(data.column(k), value_set=ids))
-            data = data.filter(hit)
         if base is None:
             cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE scene_id = ? AND "
                         "to_version = ?", [version, sid, OPEN])
             fresh = list(range(data.num_rows))
         else:
-            old = cur.sql(f"SELECT rowid AS _rid, {', '.join(cols)} FROM store.{table}_rows "
-                          f"WHERE scene_id = ? AND to_version = ?{where}", params=[sid, OPEN]
-                          ).to_arrow_table()
+            if old is None:
+                old = cur.sql(f"SELECT rowid AS _rid, {', '.join(cols)} FROM "
+                              f"store.{table}_rows WHERE scene_id = ? AND to_version = ?",
+                              params=[sid, OPEN]).to_arrow_table()
             gone, fresh = _diff(old.select(cols), data)
             if gone:
                 if table in NODE_TABLES:
@@ -429,20 +479,22 @@ class Database:
             cur.register("_incoming", rows)
             cur.execute(f"INSERT INTO store.{table}_rows BY NAME SELECT * FROM _incoming")
             cur.unregister("_incoming")
-        if keys is not None:
-            cur.unregister("_touched")
         return changed
 
     def _write_vectors(self, sid: int, version: int, base: int | None, embeddings: list,
                        nodes: dict, tables: dict[str, pa.Table],
-                       touched: set[int] | None = None) -> list[dict]:
+                       touched: set[int] | None = None,
+                       base_spaces: list[dict] | None = None) -> list[dict]:
         """Add the vector rows that differ from the open ones and close those they replace,
-        in every space (spaces the new version lacks are closed for this scene)."""
+        in every space (spaces the new version lacks are closed for this scene). With
+        `touched`, only those nodes' rows are compared (`embeddings` holds theirs, in every
+        space of `base_spaces`, the base version's)."""
         text_of = _node_texts(tables)
         spaces = []
         kept = set()
         for s, vec in embeddings:
             ids = np.asarray(s.node_ids, dtype=np.int64).reshape(-1)
+            n_rows = ids.size
             info = [nodes[int(i)] for i in ids]
             rows = pa.table({
                 "scene_id": pa.array(np.full(ids.size, sid), pa.int64()),
@@ -467,13 +519,16 @@ class Database:
                 gone_ids = old.column("node_id").take(gone).to_pylist() if gone else []
                 self.vectors.close(s.model_id, sid, version, gone_ids)
                 rows = _take(rows, fresh)
+                if touched is not None:
+                    count = {x["model_id"]: x["rows"] for x in base_spaces or []}
+                    n_rows = count.get(s.model_id, 0) + len(fresh) - len(gone)
             elif known is not None:
                 self.vectors.close(s.model_id, sid, version, None)
             self.vectors.add(s.model_id, int(vec.shape[1]), rows)
             kept.add(s.model_id)
             spaces.append({"model_id": s.model_id, "dim": int(vec.shape[1]),
-                           "rows": int(ids.size)})
-        if (self.path / "vectors").exists():
+                           "rows": int(n_rows)})
+        if (self.path / "vectors").exists() and touched is None:
             for space in self.vectors.spaces():
                 if space["model_id"] not in kept:
                     self.vectors.close(space["model_id"], sid, version, None)
@@ -667,6 +722,16 @@ def _frozen(value: Any) -> Any:
     if isinstance(value, list):
         return tuple(_frozen(v) for v in value)
     return value
+
+
+def _vector_changes(old: dict[str, pa.Table], new: dict[str, pa.Table], relabelled: set[int]
+                    ) -> set[int]:
+    """Nodes of a part whose vector rows can differ: added, removed, relabelled, or with a
+    new layer, floor, room, label or text (the rest of a vector row is the vector itself)."""
+    before = {i: (*v, _node_texts(old).get(i)) for i, v in node_layers(old).items()}
+    after = {i: (*v, _node_texts(new).get(i)) for i, v in node_layers(new).items()}
+    return relabelled | {i for i in before.keys() | after.keys()
+                         if before.get(i) != after.get(i)}
 
 
 def _node_texts(tables: dict[str, pa.Table]) -> dict[int, tuple[str, str]]:

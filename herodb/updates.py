@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import operator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -34,9 +34,6 @@ from planner.costs import interaction_cost
 from planner.navgraph import NavGraph
 from planner.traversability import Candidate, join_candidate, line_of_sight
 
-if TYPE_CHECKING:
-    from herodb.scene import Scene
-
 # op -> (required fields, optional fields)
 OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "move_object": (("object_id",), ("centroid", "bbox_min", "bbox_max")),
@@ -45,9 +42,11 @@ OPS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
                                                         "movable", "centroid")),
     "remove_object": (("object_id",), ()),
     "set_label": (("object_id",), ("label", "caption")),
-    "block_nav": (("src", "dst"), ()),
-    "unblock_nav": (("src", "dst"), ()),
+    # a nav edge (src, dst), or a disc (centre [x, y] or [x, y, z], radius; floor_id?)
+    "block_nav": ((), ("src", "dst", "centre", "radius", "floor_id")),
+    "unblock_nav": ((), ("src", "dst", "centre", "radius", "floor_id")),
 }
+NAV_KINDS = ("nav", "stairs", "interacts")
 SOURCES = ("interaction", "verifier", "user", "client", "prior", "text", "clip", "vlm",
            "ground_truth")
 ROBOT_RADIUS = 0.2          # the ingest's defaults, used when the version's params lack them
@@ -97,10 +96,25 @@ def parse_ops(ops: Any) -> list[Op]:
         if "bbox_min" in args and not (np.asarray(args["bbox_min"]) <=
                                        np.asarray(args["bbox_max"])).all():
             raise _err(i, "bbox_max", "bbox_max must be >= bbox_min in every axis")
+        if kind in ("block_nav", "unblock_nav"):
+            _check_nav_target(i, kind, args)
         if kind == "set_label" and not ({"label", "caption"} & set(args)):
             raise _err(i, "label", "set_label needs a label or a caption")
         out.append(Op(i, kind, args))
     return out
+
+
+def _check_nav_target(i: int, kind: str, args: dict) -> None:
+    edge, disc = {"src", "dst"} & set(args), {"centre", "radius"} & set(args)
+    if edge and disc or not (edge or disc):
+        raise _err(i, "centre" if disc else "src",
+                   f"{kind} takes a nav edge (src and dst) or a disc (centre and radius)")
+    for group in (("src", "dst"), ("centre", "radius")):
+        missing = [f for f in group if f not in args]
+        if set(group) & set(args) and missing:
+            raise _err(i, missing[0], f"{kind} needs {missing[0]!r} too")
+    if edge and "floor_id" in args:
+        raise _err(i, "floor_id", "floor_id goes with a disc (centre and radius)")
 
 
 def _typed(i: int, name: str, value: Any) -> Any:
@@ -115,6 +129,19 @@ def _typed(i: int, name: str, value: Any) -> Any:
         if not isinstance(value, bool):
             raise _err(i, name, f"expected true or false, got {value!r}")
         return value
+    if name == "centre":
+        try:
+            v = [float(x) for x in value]
+        except (TypeError, ValueError):
+            raise _err(i, name, f"expected [x, y] or [x, y, z], got {value!r}") from None
+        if len(v) not in (2, 3) or not all(math.isfinite(x) for x in v):
+            raise _err(i, name, f"expected 2 or 3 finite numbers, got {value!r}")
+        return v
+    if name == "radius":
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                math.isfinite(value) and value > 0):
+            raise _err(i, name, f"expected a positive number of metres, got {value!r}")
+        return float(value)
     if name in ("centroid", "bbox_min", "bbox_max"):
         try:
             v = [float(x) for x in value]
@@ -137,18 +164,25 @@ def _typed(i: int, name: str, value: Any) -> Any:
     return value
 
 
-class _World:
-    """The graph of one version being edited by a batch of ops."""
+def robot_and_join_radius(params: dict) -> tuple[float, float]:
+    """The robot radius and the join radius of a version (its navigation params)."""
+    nav = params.get("navigation", {}) if isinstance(params, dict) else {}
+    return (float(nav.get("robot_radius") or ROBOT_RADIUS),
+            float(nav.get("join_radius") or JOIN_RADIUS))
 
-    def __init__(self, graph: SceneGraph, params: dict) -> None:
-        self.g = graph
-        nav = params.get("navigation", {}) if isinstance(params, dict) else {}
-        self.robot_radius = float(nav.get("robot_radius") or ROBOT_RADIUS)
-        self.join_radius = float(nav.get("join_radius") or JOIN_RADIUS)
-        self.next_id = 1 + max([0] + [x.id for layer in (graph.buildings, graph.floors,
-                                                         graph.rooms, graph.objects,
-                                                         graph.navnodes, graph.frames)
-                                      for x in layer])
+
+class World:
+    """A graph being edited by a batch of ops: the whole version, or the part of it the ops
+    can read and change (`herodb.neighbourhood`), with `next_id` the version's next free
+    node id."""
+
+    def __init__(self, graph: SceneGraph, params: dict, next_id: int | None = None) -> None:
+        self.g, self.params = graph, params
+        self.robot_radius, self.join_radius = robot_and_join_radius(params)
+        self.next_id = next_id if next_id is not None else 1 + max(
+            [0] + [x.id for layer in (graph.buildings, graph.floors, graph.rooms,
+                                      graph.objects, graph.navnodes, graph.frames)
+                   for x in layer])
         self.changed: set[int] = set()
         self.relabelled: set[int] = set()
 
@@ -267,15 +301,21 @@ class _World:
         self.relabelled.add(o.id)
 
     def block_nav(self, op: Op) -> None:
+        if "centre" in op.args:
+            self._block_disc(op)
+            return
         a, b = op.args["src"], op.args["dst"]
         before = len(self.g.edges)
         self.g.edges = [e for e in self.g.edges if not (
-            e.kind in ("nav", "stairs", "interacts") and {e.src, e.dst} == {a, b})]
+            e.kind in NAV_KINDS and {e.src, e.dst} == {a, b})]
         if len(self.g.edges) == before:
             raise NotFound(f"ops[{op.index}]: no nav edge between {a} and {b}")
         self.changed |= {a, b}
 
     def unblock_nav(self, op: Op) -> None:
+        if "centre" in op.args:
+            self._unblock_disc(op)
+            return
         a, b = op.args["src"], op.args["dst"]
         nodes = {n.id: n for n in self.g.navnodes}
         for name, nid in (("src", a), ("dst", b)):
@@ -289,6 +329,98 @@ class _World:
         length = float(np.linalg.norm([na.x - nb.x, na.y - nb.y, na.z - nb.z]))
         self.g.edges.append(Edge(a, b, kind, length))
         self.changed |= {a, b}
+
+    def _block_disc(self, op: Op) -> None:
+        """Drop every nav edge of the floor whose segment meets the disc and clear the disc's
+        navigable cells; both are remembered in the version's params (`blocked_regions`) so
+        that `unblock_nav` can restore them."""
+        floor, centre, radius = self._disc(op)
+        nodes = {n.id: n for n in self.g.navnodes}
+        dropped, keep = [], []
+        for e in self.g.edges:
+            ends = (nodes.get(e.src), nodes.get(e.dst))
+            if (e.kind in NAV_KINDS and None not in ends and floor in (ends[0].floor_id,
+                                                                        ends[1].floor_id)
+                    and segment_meets_disc(_xy(ends[0]), _xy(ends[1]), centre, radius)):
+                dropped.append([e.src, e.dst, e.kind, e.length, e.cost, e.via_object])
+                self.changed |= {e.src, e.dst}
+            else:
+                keep.append(e)
+        cells: list[int] = []
+        fm = self.floor_map(floor)
+        if fm is not None:
+            inside = _disc_cells(fm, centre, radius)
+            cells = np.flatnonzero(inside & fm.navigable).tolist()
+            fm.navigable = fm.navigable & ~inside
+            self.changed.add(floor)
+        if not dropped and not cells:
+            raise FailedPrecondition(f"ops[{op.index}]: the disc of radius {radius} m at "
+                                     f"{centre.tolist()} on floor {floor} blocks no nav edge "
+                                     "and no navigable cell")
+        self.g.edges = keep
+        self.params["blocked_regions"] = blocked_regions(self.params) + [{
+            "floor_id": floor, "centre": centre.tolist(), "radius": radius,
+            "edges": dropped, "cells": cells}]
+
+    def _unblock_disc(self, op: Op) -> None:
+        """Lift every block of the floor whose centre lies in the disc: its cells become
+        navigable again unless another block covers them or an occupied cell is now within
+        the robot radius, its edges come back where both ends still exist, no other block
+        lies across them and (with a floor map) the line of sight holds. What another block
+        still covers passes to that block."""
+        floor, centre, radius = self._disc(op)
+        regions = blocked_regions(self.params)
+        lifted = [b for b in regions if b["floor_id"] == floor and
+                  np.hypot(*(np.asarray(b["centre"]) - centre)) <= radius + 1e-9]
+        if not lifted:
+            raise NotFound(f"ops[{op.index}].centre: no blocked region of floor {floor} has "
+                           f"its centre within {radius} m of {centre.tolist()}")
+        rest = [b for b in regions if b not in lifted]
+        fm = self.floor_map(floor)
+        if fm is not None:
+            self._restore_cells(fm, lifted, rest)
+        nodes = {n.id: n for n in self.g.navnodes}
+        joined = {frozenset((e.src, e.dst)) for e in self.g.edges}
+        for row in (r for b in lifted for r in b["edges"]):
+            e = Edge(*row)
+            if e.src not in nodes or e.dst not in nodes or frozenset((e.src, e.dst)) in joined:
+                continue
+            a, b = _xy(nodes[e.src]), _xy(nodes[e.dst])
+            other = next((x for x in rest if x["floor_id"] == floor and segment_meets_disc(
+                a, b, np.asarray(x["centre"]), x["radius"])), None)
+            if other is not None:
+                other["edges"].append(row)
+            elif fm is None or line_of_sight(a, b, fm.navigable, fm.resolution, fm.origin):
+                self.g.edges.append(e)
+                joined.add(frozenset((e.src, e.dst)))
+                self.changed |= {e.src, e.dst}
+        if rest:
+            self.params["blocked_regions"] = rest
+        else:
+            self.params.pop("blocked_regions", None)
+
+    def _restore_cells(self, fm, lifted: list[dict], rest: list[dict]) -> None:
+        nav = fm.navigable.copy().reshape(-1)
+        near = ndimage.binary_dilation(fm.occupancy == 1, self._robot(fm)).reshape(-1)
+        others = [(b, _disc_cells(fm, np.asarray(b["centre"]), b["radius"]).reshape(-1))
+                  for b in rest if b["floor_id"] == fm.floor_id]
+        for cell in sorted({c for b in lifted for c in b["cells"]}):
+            holder = next((b for b, mask in others if mask[cell]), None)
+            if holder is not None:
+                holder["cells"] = sorted(set(holder["cells"]) | {cell})
+            elif not near[cell]:
+                nav[cell] = True
+        fm.navigable = nav.reshape(fm.navigable.shape)
+        self.changed.add(fm.floor_id)
+
+    def _disc(self, op: Op) -> tuple[int, np.ndarray, float]:
+        floor = disc_floor(op, [(f.id, f.z_floor, f.z_ceiling) for f in self.g.floors])
+        if floor is None:
+            raise _err(op.index, "floor_id", "the disc's floor is ambiguous: give floor_id, "
+                                             "or a centre [x, y, z]")
+        if not any(f.id == floor for f in self.g.floors):
+            raise NotFound(f"ops[{op.index}].floor_id: no floor {floor}")
+        return floor, np.asarray(op.args["centre"][:2], float), op.args["radius"]
 
     # -- derived structure --------------------------------------------------------------
     def _floor_of(self, op: Op, lo: np.ndarray) -> int:
@@ -312,8 +444,7 @@ class _World:
         if fm is None:
             return
         self.changed.add(floor_id)                 # its floor map row
-        robot = np.zeros((2 * self._r(fm) + 1,) * 2, bool)
-        robot[_disk((self._r(fm), self._r(fm)), self._r(fm) + 0.5, shape=robot.shape)] = True
+        robot = self._robot(fm)
         before = fm.navigable.copy()
         occ, nav = fm.occupancy.copy(), fm.navigable.copy()
         if old is not None:
@@ -326,11 +457,21 @@ class _World:
             taken = self._cells(fm, *new)
             occ[taken] = 1
             nav[ndimage.binary_dilation(taken, robot)] = False
+        for b in blocked_regions(self.params):   # freed cells in a blocked disc stay blocked
+            if b["floor_id"] == floor_id:
+                inside = _disc_cells(fm, np.asarray(b["centre"]), b["radius"])
+                b["cells"] = sorted(set(b["cells"]) | set(np.flatnonzero(
+                    inside & nav & ~before).tolist()))
+                nav &= ~inside
         fm.occupancy, fm.navigable = occ, nav
         self._drop_blocked_edges(fm, before)
 
-    def _r(self, fm) -> int:
-        return max(1, round(self.robot_radius / fm.resolution))
+    def _robot(self, fm) -> np.ndarray:
+        """The robot's disc in cells (a structuring element)."""
+        r = max(1, round(self.robot_radius / fm.resolution))
+        robot = np.zeros((2 * r + 1,) * 2, bool)
+        robot[_disk((r, r), r + 0.5, shape=robot.shape)] = True
+        return robot
 
     @staticmethod
     def _cells(fm, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -379,7 +520,8 @@ class _World:
                                                             (lo[1] + hi[1]) / 2, floor.z_floor]),
                          half_extents=(hi[:2] - lo[:2]) / 2 + pad, label=o.label or "",
                          floor=o.floor_id, interaction_cost=o.interaction_cost)
-        free = [n for n in self.g.navnodes if n.floor_id == o.floor_id and n.kind == "free"]
+        free = sorted((n for n in self.g.navnodes if n.floor_id == o.floor_id
+                       and n.kind == "free"), key=lambda n: n.id)
         if not free:
             return
         graph = NavGraph.from_arrays([n.id for n in free], [[n.x, n.y, n.z] for n in free],
@@ -402,18 +544,55 @@ class _World:
         self.changed.add(node.id)
 
 
-def apply_ops(scene: "Scene", ops: Any) -> tuple[SceneGraph, list[Op], set[int]]:
-    """The graph of `scene` with `ops` applied, the parsed ops and the node ids they touched.
-    Raises before returning on the first bad op; nothing is written here."""
-    parsed = parse_ops(ops)
-    world = _World(scene.graph(), scene.params)
-    for op in parsed:
+def blocked_regions(params: dict) -> list[dict]:
+    """The version's blocked discs: {floor_id, centre [x, y], radius, edges (the nav edges
+    the block dropped, as [src, dst, kind, length, cost, via_object]), cells (flat indices
+    of the navigable cells it cleared)}."""
+    return list(params.get("blocked_regions") or []) if isinstance(params, dict) else []
+
+
+def disc_floor(op: Op, floors: list[tuple[int, float, float]]) -> int | None:
+    """The floor of a disc op: its floor_id, else the floor whose height range holds the
+    centre's z, else the only floor; None if that leaves it open."""
+    if "floor_id" in op.args:
+        return op.args["floor_id"]
+    centre = op.args["centre"]
+    if len(centre) == 3:
+        return next((f for f, lo, hi in floors if lo - 0.5 <= centre[2] < hi), None)
+    return floors[0][0] if len(floors) == 1 else None
+
+
+def segment_meets_disc(a: np.ndarray, b: np.ndarray, centre: np.ndarray, radius: float
+                       ) -> bool:
+    """Whether the segment a-b (x, y) comes within `radius` of `centre`."""
+    ab, ac = b - a, centre - a
+    t = float(np.clip(ac @ ab / (ab @ ab), 0.0, 1.0)) if ab @ ab > 0 else 0.0
+    return bool(np.hypot(*(a + t * ab - centre)) <= radius)
+
+
+def _xy(n: NavNode) -> np.ndarray:
+    return np.array([n.x, n.y], float)
+
+
+def _disc_cells(fm, centre: np.ndarray, radius: float) -> np.ndarray:
+    """Cells whose centre lies in the disc."""
+    h, w = fm.navigable.shape
+    xs = fm.origin[0] + (np.arange(w) + 0.5) * fm.resolution
+    ys = fm.origin[1] + (np.arange(h) + 0.5) * fm.resolution
+    return (xs[None, :] - centre[0]) ** 2 + (ys[:, None] - centre[1]) ** 2 <= radius ** 2
+
+
+def apply_ops(graph: SceneGraph, params: dict, ops: list[Op],
+              next_id: int | None = None) -> World:
+    """`graph` (edited in place) with the parsed `ops` applied in order. Raises on the first
+    op that does not fit the graph; nothing is written here."""
+    world = World(graph, params, next_id)
+    for op in ops:
         world.apply(op)
-    _reembed(scene, world)
-    return world.g, parsed, world.changed
+    return world
 
 
-def _reembed(scene: "Scene", world: _World) -> None:
+def reembed(world: World) -> None:
     """New texts of relabelled or added objects in every space HeroDB can embed text into;
     client-supplied (`precomputed:`) spaces keep the vectors they have."""
     from herodb.embed import load_embedder

@@ -126,8 +126,10 @@ def _polygon_area_centroid(poly: np.ndarray) -> tuple[float, np.ndarray]:
     return abs(a), c
 
 
-def validate(graph: SceneGraph) -> dict[str, pa.Table]:
-    """Check the whole graph; return one Arrow table per store table plus `vectors` per space."""
+def validate(graph: SceneGraph, outside: dict[str, set[int]] | None = None
+             ) -> dict[str, pa.Table]:
+    """Check the whole graph; return one Arrow table per store table. `outside`: ids per layer
+    that exist beyond `graph` (when it is a part of a version), so references to them pass."""
     layers = {name: as_rows(name, getattr(graph, name)) for name in LAYER_CLASSES}
     ids: dict[str, set[int]] = {}
     seen: dict[int, tuple[str, int]] = {}
@@ -141,6 +143,8 @@ def validate(graph: SceneGraph) -> dict[str, pa.Table]:
                                       table=table, row=i, field="id")
             seen[nid] = (table, i)
             ids[layer].add(nid)
+    for layer, extra in (outside or {}).items():
+        ids[layer] |= extra
     out = {
         "buildings": _buildings(layers["buildings"]),
         "floors": _floors(layers["floors"], ids),
