@@ -40,6 +40,14 @@ class DerivedCache:
                     self._values.popitem(last=False)
             return value
 
+    def put(self, scene_id: int, version: int, what: Hashable, value: Any) -> None:
+        """Store a value known for (scene_id, version), e.g. one an update carried over
+        unchanged from the version it followed."""
+        with self._lock:
+            self._values[(int(scene_id), int(version), what)] = value
+            while len(self._values) > self.capacity:
+                self._values.popitem(last=False)
+
     def forget(self, scene_id: int, version: int | None = None) -> None:
         with self._lock:
             for key in [k for k in self._values if k[0] == scene_id

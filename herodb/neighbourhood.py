@@ -1,200 +1,284 @@
 """The part of a scene's current version that a batch of update ops can read or change, loaded
 with targeted SQL instead of the whole graph (docs/store.md "Updates").
 
-The part holds every building, floor and room (few rows; room membership needs the polygons),
-the objects the ops name with their points, and, on each floor an op's footprint or disc lies
-on, the floor map, the nav nodes within reach of that region (the join radius of an
-interactive node placed there, plus its footprint) and every edge that touches a loaded nav
-node or may cross the region; plus the interactive nodes of the named objects, the nav nodes
-the ops name, the far ends of loaded edges and the `contains` edges into loaded nodes. Rows
-outside the part cannot change: the ops read nothing else (`herodb.updates.World` looks only at
-its graph), so diffing the part's rows before and after the ops gives the version's changes.
+The part always holds the version's structure (buildings, floors, rooms: few rows, never
+changed by an op; room membership needs the polygons) and the objects the ops name. What
+else it holds follows from the ops (`_Needs`): the floor map of each floor where an op frees
+or takes a footprint or blocks a disc; the interactive nodes of the named objects; the nav
+nodes within reach of a place where an interactive node may be (re)joined (the join radius
+plus its padded footprint); the edges that touch a loaded nav node, and the nav edges whose
+segment may cross a footprint an op takes or a disc it blocks; the far ends of loaded edges;
+the `contains` edges into loaded objects; the points of moved or removed objects. Rows
+outside the part cannot change: `herodb.updates.World` looks only at its graph, so diffing
+the part's rows before and after the ops gives the version's changes.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 
-from herodb.model import SceneGraph
+from herodb.model import Building, Floor, Room, SceneGraph
 from herodb.schema import OPEN, TABLES
 from herodb.scene import graph_from_tables
 from herodb.updates import Op, blocked_regions, disc_floor, robot_and_join_radius
 
-PART_TABLES = ("buildings", "floors", "rooms", "objects", "navnodes", "edges", "floor_maps",
-               "points")
+Box = tuple[int, np.ndarray, np.ndarray]           # floor, x-y min, x-y max
+
+
+@dataclass
+class Structure:
+    """Buildings, floors and rooms of a version (what every update reads, none changes)."""
+    buildings: list[Building]
+    floors: list[Floor]
+    rooms: list[Room]
 
 
 @dataclass
 class Part:
     graph: SceneGraph                  # the loaded rows as plain data
-    old: dict[str, pa.Table]           # per table: the loaded open rows, `_rid` = their rowid
-    outside: dict[str, set[int]]       # ids that loaded rows refer to outside the part, by layer
-    next_id: int                       # the version's next free node id
+    old: dict[str, pa.Table]           # per changeable table: its loaded open rows (`_rid`)
+    outside: dict[str, set[int]]       # ids that loaded rows refer to outside the part
+    next_id: "NextId"
 
 
-class _Loader:
+class NextId:
+    """The version's next free node id, looked up on first use (most updates add no node)."""
+
     def __init__(self, cur, scene_id: int) -> None:
-        self.cur, self.sid = cur, scene_id
+        self.cur, self.sid, self._value = cur, scene_id, None
 
-    def rows(self, table: str, where: str, params: list) -> pa.Table:
-        return self.cur.sql(
-            f"SELECT rowid AS _rid, * EXCLUDE (scene_id, from_version, to_version) FROM "
-            f"store.{table}_rows WHERE scene_id = ? AND to_version = ? AND ({where})",
-            params=[self.sid, OPEN, *params]).to_arrow_table()
-
-    def next_id(self) -> int:
-        parts = ", ".join(
-            f"(SELECT max({c}) FROM store.{t}_rows WHERE scene_id = $1 AND to_version = $2)"
-            for t, c in (("buildings", "building_id"), ("floors", "floor_id"),
-                         ("rooms", "room_id"), ("objects", "object_id"),
-                         ("navnodes", "navnode_id"), ("frames", "frame_id")))
-        row = self.cur.execute(f"SELECT coalesce(greatest({parts}), 0)",
-                               [self.sid, OPEN]).fetchall()
-        return int(row[0][0]) + 1
+    def take(self) -> int:
+        if self._value is None:
+            parts = ", ".join(
+                f"(SELECT max({c}) FROM store.{t}_rows WHERE scene_id = $1 AND "
+                "to_version = $2)"
+                for t, c in (("buildings", "building_id"), ("floors", "floor_id"),
+                             ("rooms", "room_id"), ("objects", "object_id"),
+                             ("navnodes", "navnode_id"), ("frames", "frame_id")))
+            row = self.cur.execute(f"SELECT coalesce(greatest({parts}), 0)",
+                                   [self.sid, OPEN]).fetchall()
+            self._value = int(row[0][0]) + 1
+        value, self._value = self._value, self._value + 1
+        return value
 
 
-def load_part(cur, scene_id: int, params: dict, ops: list[Op]) -> Part:
+@dataclass
+class _Needs:
+    maps: set[int] = field(default_factory=set)          # floors whose map an op changes
+    taken: list[Box] = field(default_factory=list)       # footprints taken, discs blocked
+    joins: list[Box] = field(default_factory=list)       # where interactive nodes may join
+    navnodes: set[int] = field(default_factory=set)      # nav nodes named by id
+    points: set[int] = field(default_factory=set)        # objects whose points move or go
+    nav: bool = False                                    # any op reads nav nodes or edges
+
+
+def load_structure(cur, scene_id: int, version: int) -> Structure:
+    g = graph_from_tables({t: _version_rows(cur, t, scene_id, version) if t in (
+        "buildings", "floors", "rooms") else _NO_ROWS for t in TABLES},
+        source=None, params={}, stats={})
+    return Structure(g.buildings, g.floors, g.rooms)
+
+
+def load_part(cur, scene_id: int, structure: Structure, params: dict, ops: list[Op]) -> Part:
     """The rows of the scene's open (= current) version that `ops` can read or change."""
-    load = _Loader(cur, scene_id)
     named = sorted({op.args["object_id"] for op in ops if "object_id" in op.args})
-    old: dict[str, pa.Table] = {
-        "buildings": load.rows("buildings", "true", []),
-        "floors": load.rows("floors", "true", []),
-        "rooms": load.rows("rooms", "true", []),
-        "objects": load.rows("objects", "list_contains(?, object_id)", [named]),
-        "points": load.rows("points", "layer = 'object' AND list_contains(?, node_id)",
-                            [named]),
-    }
-    regions = _regions(ops, old, params)
-    old["floor_maps"] = load.rows("floor_maps", "list_contains(?, floor_id)",
-                                  [sorted({f for f, _, _ in regions})])
-    boxes = _padded(regions, old["floor_maps"], params)
-    ids = {op.args[k] for op in ops for k in ("src", "dst") if k in op.args}
-    if any(op.kind == "unblock_nav" and "centre" in op.args for op in ops):
-        ids |= {n for r in blocked_regions(params) for e in r["edges"] for n in e[:2]}
-    near = " OR ".join(["(floor_id = ? AND x BETWEEN ? AND ? AND y BETWEEN ? AND ?)"] *
-                       len(boxes)) or "false"
-    navnodes = load.rows(
-        "navnodes", f"(kind = 'interactive' AND list_contains(?, object_id)) OR "
-                    f"list_contains(?, navnode_id) OR {near}",
-        [named, sorted(ids), *[v for f, lo, hi in boxes for v in (f, lo[0], hi[0], lo[1], hi[1])]])
-    loaded = navnodes.column("navnode_id").to_pylist()
-    old["edges"] = _edges(load, loaded, boxes, old)
-    ends = sorted({n for c in ("src", "dst") for n in old["edges"].column(c).to_pylist()}
-                  - set(loaded) - _node_ids(old))
-    if ends:
-        navnodes = pa.concat_tables([navnodes, load.rows("navnodes",
-                                                         "list_contains(?, navnode_id)",
-                                                         [ends])])
-    old["navnodes"] = navnodes
-    tables = {t: old[t].drop_columns(["_rid"]) if t in old else _empty(cur, t) for t in TABLES}
+    old = {"objects": _rows(cur, "objects", scene_id, "list_contains(?, object_id)",
+                            [named])}
+    needs = _needs(ops, old["objects"], structure, params)
+    if needs.points:
+        old["points"] = _rows(cur, "points", scene_id,
+                              "layer = 'object' AND list_contains(?, node_id)",
+                              [sorted(needs.points)])
+    if needs.maps:
+        old["floor_maps"] = _rows(cur, "floor_maps", scene_id, "list_contains(?, floor_id)",
+                                  [sorted(needs.maps)])
+    if needs.nav:
+        res = {} if "floor_maps" not in old else dict(zip(
+            old["floor_maps"].column("floor_id").to_pylist(),
+            old["floor_maps"].column("resolution").to_pylist()))
+        _load_nav(cur, scene_id, old, named, needs, _Pad(params, res))
+    tables = {t: old[t].drop_columns(["_rid"]) if t in old else _NO_ROWS for t in TABLES}
     graph = graph_from_tables(tables, source=None, params=params, stats={})
-    return Part(graph, old, _outside(old, set(named)), load.next_id())
+    graph.buildings, graph.floors, graph.rooms = (list(structure.buildings),
+                                                  list(structure.floors), list(structure.rooms))
+    return Part(graph, old, _outside(old, set(named)), NextId(cur, scene_id))
 
 
-def _empty(cur, table: str) -> pa.Table:
-    return cur.sql(f"SELECT * EXCLUDE (scene_id, from_version, to_version) FROM "
-                   f"store.{table}_rows LIMIT 0").to_arrow_table()
+_NO_ROWS = pa.table({})
 
 
-def _node_ids(old: dict[str, pa.Table]) -> set[int]:
-    out: set[int] = set()
-    for t, c in (("buildings", "building_id"), ("floors", "floor_id"), ("rooms", "room_id"),
-                 ("objects", "object_id")):
-        out |= set(old[t].column(c).to_pylist())
+def changed_tables(part: Part, tables: dict[str, pa.Table]) -> dict[str, pa.Table]:
+    """Of validated tables of the edited part, what is to be compared with `part.old`: the
+    tables it loaded, `contains` edges only into its objects (the others are not loaded)."""
+    out = {t: rows for t, rows in tables.items() if t in part.old}
+    if "edges" in out:
+        e = out["edges"]
+        objects = pa.array(tables["objects"].column("object_id").to_pylist()
+                           + part.old["objects"].column("object_id").to_pylist(), pa.int64())
+        keep = pc.or_(pc.not_equal(e.column("kind"), "contains"),
+                      pc.is_in(e.column("dst"), value_set=objects))
+        out["edges"] = e.filter(keep)
     return out
 
 
-def _edges(load: _Loader, navnodes: list[int], boxes: list, old: dict) -> pa.Table:
-    """Contains edges into loaded nodes; other edges touching a loaded nav node or whose
-    segment's bounding box meets a region."""
+def _rows(cur, table: str, sid: int, where: str, params: list) -> pa.Table:
+    return cur.sql(
+        f"SELECT rowid AS _rid, * EXCLUDE (scene_id, from_version, to_version) FROM "
+        f"store.{table}_rows WHERE scene_id = ? AND to_version = ? AND ({where})",
+        params=[sid, OPEN, *params]).to_arrow_table()
+
+
+def _version_rows(cur, table: str, sid: int, version: int) -> pa.Table:
+    return cur.sql(f"SELECT * EXCLUDE (scene_id, from_version, to_version) FROM "
+                   f"store.{table}_rows WHERE scene_id = ? AND from_version <= ? AND "
+                   "to_version > ?", params=[sid, version, version]).to_arrow_table()
+
+
+class _Pad:
+    """How far around a box the part must reach."""
+
+    def __init__(self, params: dict, resolution: dict[int, float]) -> None:
+        self.robot, self.join = robot_and_join_radius(params)
+        self.res = resolution
+
+    def cells(self, box: Box) -> Box:
+        """The box grown by the cells the robot radius dilates (what a taken footprint can
+        block)."""
+        f, lo, hi = box
+        pad = self.robot + 2 * self.res.get(f, 0.0)
+        return f, lo - pad, hi + pad
+
+    def reach(self, box: Box) -> Box:
+        """The box's centre grown by the join radius plus an interactive node's padded
+        footprint there (`join_candidate` looks no farther)."""
+        f, lo, hi = box
+        half = (hi - lo) / 2 + self.robot + 2 * self.res.get(f, 0.0)
+        reach = self.join + float(np.hypot(*half))
+        return f, (lo + hi) / 2 - reach, (lo + hi) / 2 + reach
+
+
+def _load_nav(cur, sid: int, old: dict, named: list[int], needs: _Needs, pad: _Pad) -> None:
+    joins = [pad.reach(b) for b in needs.joins]
+    taken = [pad.cells(b) for b in needs.taken]
+    near, near_args = _in_boxes("", joins)
+    old["navnodes"] = _rows(cur, "navnodes", sid,
+                            "(kind = 'interactive' AND list_contains(?, object_id)) OR "
+                            f"list_contains(?, navnode_id) OR {near}",
+                            [named, sorted(needs.navnodes), *near_args])
+    loaded = old["navnodes"].column("navnode_id").to_pylist()
+    old["edges"] = _edges(cur, sid, loaded, named, taken)
+    nav = old["edges"].filter(pc.not_equal(old["edges"].column("kind"), "contains"))
+    ends = sorted({n for c in ("src", "dst") for n in nav.column(c).to_pylist()} - set(loaded))
+    if ends:
+        old["navnodes"] = pa.concat_tables([old["navnodes"], _rows(
+            cur, "navnodes", sid, "list_contains(?, navnode_id)", [ends])])
+
+
+def _in_boxes(prefix: str, boxes: list[Box]) -> tuple[str, list]:
+    """SQL: a point (x, y) of floor_id lies in one of the boxes."""
+    sql = " OR ".join([f"({prefix}floor_id = ? AND {prefix}x BETWEEN ? AND ? AND "
+                       f"{prefix}y BETWEEN ? AND ?)"] * len(boxes)) or "false"
+    return sql, [v for f, lo, hi in boxes for v in (f, lo[0], hi[0], lo[1], hi[1])]
+
+
+def _edges(cur, sid: int, navnodes: list[int], objects: list[int], taken: list[Box]
+           ) -> pa.Table:
+    """Contains edges into the loaded objects; other edges touching a loaded nav node; nav
+    edges whose segment's bounding box meets a taken box."""
+    where = ("CASE WHEN kind = 'contains' THEN list_contains(?, dst) ELSE "
+             "list_contains(?, src) OR list_contains(?, dst) END")
+    edges = _rows(cur, "edges", sid, where, [objects, navnodes, navnodes])
+    if not taken:
+        return edges
     crossing = " OR ".join(
         ["(a.floor_id = ? AND least(a.x, b.x) <= ? AND greatest(a.x, b.x) >= ? AND "
-         "least(a.y, b.y) <= ? AND greatest(a.y, b.y) >= ?)"] * len(boxes)) or "false"
-    args = [v for f, lo, hi in boxes for v in (f, hi[0], lo[0], hi[1], lo[1])]
-    return load.cur.sql(
+         "least(a.y, b.y) <= ? AND greatest(a.y, b.y) >= ?)"] * len(taken))
+    args = [v for f, lo, hi in taken for v in (f, hi[0], lo[0], hi[1], lo[1])]
+    more = cur.sql(
         "WITH n AS (SELECT navnode_id, floor_id, x, y FROM store.navnodes_rows WHERE "
-        "scene_id = $sid AND to_version = $open) "
+        "scene_id = ? AND to_version = ?) "
         "SELECT e.rowid AS _rid, e.* EXCLUDE (scene_id, from_version, to_version) "
-        "FROM store.edges_rows e LEFT JOIN n a ON e.src = a.navnode_id "
-        "LEFT JOIN n b ON e.dst = b.navnode_id "
-        "WHERE e.scene_id = $sid AND e.to_version = $open AND CASE WHEN e.kind = 'contains' "
-        "THEN list_contains($parents, e.dst) ELSE list_contains($nav, e.src) OR "
-        f"list_contains($nav, e.dst) OR ({_numbered(crossing)}) END",
-        params={"sid": load.sid, "open": OPEN, "nav": navnodes,
-                "parents": sorted(_node_ids(old)), **{f"p{i}": v for i, v in enumerate(args)}}
-    ).to_arrow_table()
+        "FROM store.edges_rows e JOIN n a ON e.src = a.navnode_id "
+        "JOIN n b ON e.dst = b.navnode_id WHERE e.scene_id = ? AND e.to_version = ? AND "
+        f"e.kind != 'contains' AND NOT list_contains(?, e.src) AND "
+        f"NOT list_contains(?, e.dst) AND ({crossing})",
+        params=[sid, OPEN, sid, OPEN, navnodes, navnodes, *args]).to_arrow_table()
+    return pa.concat_tables([edges, more]) if more.num_rows else edges
 
 
-def _numbered(sql: str) -> str:
-    """`?` placeholders as `$p0, $p1, ...` (the query also uses named parameters)."""
-    pieces = sql.split("?")
-    return "".join(p + (f"$p{i}" if i < len(pieces) - 1 else "") for i, p in
-                   enumerate(pieces))
-
-
-def _regions(ops: list[Op], old: dict[str, pa.Table], params: dict
-             ) -> list[tuple[int, np.ndarray, np.ndarray]]:
-    """(floor, x-y min, x-y max) of every footprint an op frees or takes and every disc it
-    blocks or unblocks, following moves in op order."""
-    objects = {int(r["object_id"]): (int(r["floor_id"]), np.asarray(r["bbox_min"], float),
-                                     np.asarray(r["bbox_max"], float),
-                                     np.asarray(r["centroid"], float))
-               for r in old["objects"].to_pylist()}
-    floors = old["floors"].to_pylist()
-    rooms = {int(r["room_id"]): int(r["floor_id"]) for r in old["rooms"].to_pylist()}
-    out = [(f, lo[:2], hi[:2]) for f, lo, hi, _ in objects.values()]
+def _needs(ops: list[Op], objects: pa.Table, structure: Structure, params: dict) -> _Needs:
+    """What the ops read, following moves in op order (as `World` applies them)."""
+    boxes = {int(r["object_id"]): (int(r["floor_id"]), np.asarray(r["bbox_min"], float),
+                                   np.asarray(r["bbox_max"], float),
+                                   np.asarray(r["centroid"], float))
+             for r in objects.to_pylist()}
+    floors = [(f.id, f.z_floor, f.z_ceiling) for f in structure.floors]
+    room_floor = {r.id: r.floor_id for r in structure.rooms}
+    n = _Needs()
     for op in ops:
         a = op.args
-        if op.kind == "move_object" and a["object_id"] in objects:
-            f, lo, hi, centroid = objects[a["object_id"]]
+        here = boxes.get(a.get("object_id", -1))
+        box = None if here is None else (here[0], here[1][:2], here[2][:2])
+        if op.kind != "set_label":
+            n.nav = True
+        if op.kind == "move_object" and here is not None:
+            f, lo, hi, centroid = here
             if "centroid" in a:       # as World.move_object: the bbox moves with the centroid
                 shift = np.asarray(a["centroid"]) - centroid
                 lo, hi, centroid = lo + shift, hi + shift, np.asarray(a["centroid"])
             else:
                 lo, hi = np.asarray(a["bbox_min"]), np.asarray(a["bbox_max"])
                 centroid = (lo + hi) / 2
-            objects[a["object_id"]] = (f, lo, hi, centroid)
-            out.append((f, lo[:2], hi[:2]))
+            boxes[a["object_id"]] = (f, lo, hi, centroid)
+            n.maps.add(f)
+            n.taken.append((f, lo[:2], hi[:2]))
+            n.joins.append((f, lo[:2], hi[:2]))
+            n.points.add(a["object_id"])
+        elif op.kind == "remove_object" and box is not None:
+            n.maps.add(box[0])
+            n.points.add(a["object_id"])
+        elif op.kind == "set_movable" and a["movable"] and box is not None:
+            n.maps.add(box[0])
+            n.joins.append(box)
         elif op.kind == "add_object":
-            f = a.get("floor_id", rooms.get(a.get("room_id", -1)))
+            f = a.get("floor_id", room_floor.get(a.get("room_id", -1)))
             if f is None:
-                f = next((int(x["floor_id"]) for x in floors
-                          if x["z_floor"] - 0.5 <= a["bbox_min"][2] < x["z_ceiling"]), None)
+                f = next((i for i, lo_z, hi_z in floors
+                          if lo_z - 0.5 <= a["bbox_min"][2] < hi_z), None)
             if f is not None:
-                out.append((f, np.asarray(a["bbox_min"][:2]), np.asarray(a["bbox_max"][:2])))
+                new = (f, np.asarray(a["bbox_min"][:2]), np.asarray(a["bbox_max"][:2]))
+                n.maps.add(f)
+                n.taken.append(new)
+                n.joins.append(new)
         elif "centre" in a:
-            f = disc_floor(op, floors)
-            if f is None:
-                continue
-            c, r = np.asarray(a["centre"][:2]), a["radius"]
-            out.append((f, c - r, c + r))
-            if op.kind == "unblock_nav":        # the blocks it may lift
-                out += [(f, np.asarray(b["centre"]) - b["radius"],
-                         np.asarray(b["centre"]) + b["radius"])
-                        for b in blocked_regions(params) if b["floor_id"] == f]
-    return out
+            _disc_needs(n, op, floors, params)
+        elif "src" in a:
+            n.navnodes |= {a["src"], a["dst"]}
+    return n
 
 
-def _padded(regions: list, floor_maps: pa.Table, params: dict) -> list:
-    """Each region grown by what an interactive node there can join (the join radius plus
-    its padded footprint) and the cells the robot radius dilates."""
-    robot, join = robot_and_join_radius(params)
-    res = dict(zip(floor_maps.column("floor_id").to_pylist(),
-                   floor_maps.column("resolution").to_pylist()))
-    out = []
-    for f, lo, hi in regions:
-        half = (hi - lo) / 2 + robot + 2 * res.get(f, 0.0)
-        reach = join + float(np.hypot(*half)) + robot + 2 * res.get(f, 0.0)
-        out.append((int(f), ((lo + hi) / 2 - reach).tolist(), ((lo + hi) / 2 + reach).tolist()))
-    return out
+def _disc_needs(n: _Needs, op: Op, floors: list, params: dict) -> None:
+    f = disc_floor(op, floors)
+    if f is None:
+        return
+    c, r = np.asarray(op.args["centre"][:2]), op.args["radius"]
+    n.maps.add(f)
+    if op.kind == "block_nav":
+        n.taken.append((f, c - r, c + r))
+    else:                            # the ends of the edges the blocks it may lift dropped
+        n.navnodes |= {x for b in blocked_regions(params) if b["floor_id"] == f
+                       for e in b["edges"] for x in e[:2]}
 
 
 def _outside(old: dict[str, pa.Table], named: set[int]) -> dict[str, set[int]]:
-    """Objects that loaded nav nodes and edges refer to but the part does not hold. They exist
-    in the version (it was valid) and stay: removing one needs it named by an op, so loaded."""
-    refs = set(old["navnodes"].column("object_id").drop_null().to_pylist())
-    refs |= set(old["edges"].column("via_object").drop_null().to_pylist())
+    """Objects that loaded nav nodes and edges refer to but the part does not hold, and the
+    parents of loaded `contains` edges. They exist in the version (it was valid) and stay:
+    removing an object needs it named by an op, so loaded."""
+    refs: set[int] = set()
+    if "navnodes" in old:
+        refs |= set(old["navnodes"].column("object_id").drop_null().to_pylist())
+        refs |= set(old["edges"].column("via_object").drop_null().to_pylist())
     return {"object": refs - named}

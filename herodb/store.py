@@ -27,7 +27,6 @@ from typing import Any
 import duckdb
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 
 from herodb import sql as sqlguard
 from herodb.dbdir import DB_FILE, locked_error, require_database
@@ -56,6 +55,7 @@ NODE_TABLES = {"buildings": "building_id", "floors": "floor_id", "rooms": "room_
 _WRITE_LOCKS: dict[str, threading.RLock] = {}
 _WRITE_LOCKS_GUARD = threading.Lock()
 _GENERATIONS: dict[str, int] = {}     # commits per database directory in this process
+_SMALL_VECTOR_WRITES: dict[str, int] = {}   # updates that wrote vectors, per directory
 
 
 def _write_lock(path: Path) -> threading.RLock:
@@ -316,27 +316,30 @@ class Database:
             return self._update_part(cur, scene, sid, current, parsed)
 
     def _update_part(self, cur, name: str, sid: int, current: int, parsed: list) -> int:
-        from herodb.neighbourhood import load_part
+        from herodb.neighbourhood import changed_tables, load_part, load_structure
         from herodb.updates import apply_ops, reembed
         source, params, stats, spaces = cur.execute(
             "SELECT source, params, stats, embeddings FROM store.scene_versions WHERE "
             "scene_id = ? AND version = ?", [sid, current]).fetchall()[0]
         params, spaces = json.loads(params or "{}"), json.loads(spaces or "[]")
-        part = load_part(cur, sid, params, parsed)
-        world = apply_ops(part.graph, params, parsed, part.next_id)
-        tables = {t: rows for t, rows in validate(world.g, outside=part.outside).items()
-                  if t in part.old}
+        structure = self.derived.get(sid, current, "structure",
+                                     lambda: load_structure(cur, sid, current))
+        part = load_part(cur, sid, structure, params, parsed)
+        world = apply_ops(part.graph, params, parsed, part.next_id.take)
+        tables = changed_tables(part, validate(world.g, outside=part.outside))
         nodes = node_layers(tables)
         moved = _vector_changes(part.old, tables, world.relabelled) if spaces else set()
-        embeddings = []
+        embeddings, old_vectors = [], {}
         if moved:
-            world.g.embeddings = self._part_embeddings(sid, spaces, moved, nodes)
+            world.g.embeddings, old_vectors = self._part_embeddings(sid, spaces, moved, nodes)
             reembed(world)
             embeddings = validate_embeddings(world.g.embeddings, nodes)
         meta = (_dumps(params, "params"), stats or json.dumps({}))
-        return self._commit(name, tables, nodes, embeddings, source or "client", meta,
-                            ops=[op.kind for op in parsed], base_version=current,
-                            old=part.old, moved=moved, base_spaces=spaces)
+        version = self._commit(name, tables, nodes, embeddings, source or "client", meta,
+                               ops=[op.kind for op in parsed], base_version=current,
+                               old=part.old, old_vectors=old_vectors, base_spaces=spaces)
+        self.derived.put(sid, version, "structure", structure)     # no op changes it
+        return version
 
     def _update_whole(self, base, parsed: list) -> int:
         """An update applied to the whole current version, committed as a full copy."""
@@ -352,19 +355,20 @@ class Database:
                             ops=[op.kind for op in parsed], base_version=base.version)
 
     def _part_embeddings(self, sid: int, spaces: list[dict], ids: set[int], nodes: dict
-                         ) -> list:
-        """The open vectors of nodes `ids` (those still in the version) in every space."""
+                         ) -> tuple[list, dict[str, pa.Table]]:
+        """The open vectors of nodes `ids` still in the version, per space, and the open
+        vector rows of `ids`, per model id."""
         from herodb.model import EmbeddingSet
-        out = []
+        out, old = [], {}
         for s in spaces:
-            t = self.vectors.open_rows(s["model_id"], sid, ids)
+            t = old[s["model_id"]] = self.vectors.open_rows(s["model_id"], sid, ids)
             keep = [i for i, n in enumerate(t.column("node_id").to_pylist()) if n in nodes]
             t = t.take(pa.array(keep, pa.int64()))
             vec = t.column("vector").combine_chunks().flatten().to_numpy(zero_copy_only=False)
             out.append(EmbeddingSet(s["model_id"], np.asarray(t.column("node_id").to_pylist(),
                                                               np.int64),
                                     np.asarray(vec, np.float32).reshape(len(t), s["dim"]).copy()))
-        return out
+        return out, old
 
     def report_interaction(self, scene: str, object_id: int, succeeded: bool,
                            new_centroid=None, expected_version: int | None = None) -> int:
@@ -375,7 +379,8 @@ class Database:
     def _commit(self, name: str, tables: dict[str, pa.Table], nodes: dict, embeddings: list,
                 source: str, meta: tuple[str, str], *, ops: list[str],
                 base_version: int | None = None, old: dict[str, pa.Table] | None = None,
-                moved: set[int] | None = None, base_spaces: list[dict] | None = None) -> int:
+                old_vectors: dict[str, pa.Table] | None = None,
+                base_spaces: list[dict] | None = None) -> int:
         """Commit validated tables as the next version (the caller holds the write lock).
         `base_version`: the version the tables were derived from; refused if no longer
         current, like a stale `expected_version`. `old`: the tables are a part of the version
@@ -393,9 +398,9 @@ class Database:
             cur.execute("BEGIN TRANSACTION")
             if not part:
                 spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables)
-            elif moved:
-                spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables,
-                                             touched=moved, base_spaces=base_spaces)
+            elif old_vectors:
+                spaces = self._write_part_vectors(sid, version, embeddings, nodes, tables,
+                                                  old_vectors, base_spaces or [])
             else:
                 spaces = base_spaces or []
             changed: set[int] = set()
@@ -407,9 +412,20 @@ class Database:
         except BaseException:
             self._abandon(cur, sid, version)
             raise
-        if (self.path / "vectors").exists() and (not part or moved):
-            self.vectors.optimize(max_fragments=16 if part else None)
+        if not part:
+            if (self.path / "vectors").exists():
+                self.vectors.optimize()
+        elif old_vectors:
+            self._after_small_vector_write()
         return version
+
+    def _after_small_vector_write(self) -> None:
+        """Small updates leave a fragment or two per write: compact once enough piled up,
+        checked every 16th such write in this process (counting fragments costs more than
+        the write)."""
+        n = _SMALL_VECTOR_WRITES[self._key] = _SMALL_VECTOR_WRITES.get(self._key, 0) + 1
+        if n % 16 == 0:
+            self.vectors.optimize(max_fragments=16)
 
     def _check_writable(self) -> None:
         if self.read_only:
@@ -464,10 +480,9 @@ class Database:
             if gone:
                 if table in NODE_TABLES:
                     changed |= set(old.column(NODE_TABLES[table]).take(gone).to_pylist())
-                cur.register("_closing", _take(old.select(["_rid"]), gone))
+                rids = ", ".join(str(int(r)) for r in old.column("_rid").take(gone).to_pylist())
                 cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE rowid IN "
-                            "(SELECT _rid FROM _closing)", [version])
-                cur.unregister("_closing")
+                            f"({rids})", [version])
         if fresh:
             rows = _take(data, fresh)
             if table in NODE_TABLES:
@@ -482,57 +497,56 @@ class Database:
         return changed
 
     def _write_vectors(self, sid: int, version: int, base: int | None, embeddings: list,
-                       nodes: dict, tables: dict[str, pa.Table],
-                       touched: set[int] | None = None,
-                       base_spaces: list[dict] | None = None) -> list[dict]:
+                       nodes: dict, tables: dict[str, pa.Table]) -> list[dict]:
         """Add the vector rows that differ from the open ones and close those they replace,
-        in every space (spaces the new version lacks are closed for this scene). With
-        `touched`, only those nodes' rows are compared (`embeddings` holds theirs, in every
-        space of `base_spaces`, the base version's)."""
+        in every space (spaces the new version lacks are closed for this scene)."""
         text_of = _node_texts(tables)
         spaces = []
         kept = set()
         for s, vec in embeddings:
-            ids = np.asarray(s.node_ids, dtype=np.int64).reshape(-1)
-            n_rows = ids.size
-            info = [nodes[int(i)] for i in ids]
-            rows = pa.table({
-                "scene_id": pa.array(np.full(ids.size, sid), pa.int64()),
-                "version": pa.array(np.full(ids.size, version), pa.int64()),
-                "layer": pa.array([x[0] for x in info], pa.string()),
-                "node_id": pa.array(ids, pa.int64()),
-                "floor_id": pa.array([x[1] for x in info], pa.int64()),
-                "room_id": pa.array([x[2] for x in info], pa.int64()),
-                "label": pa.array([text_of.get(int(i), ("", ""))[0] for i in ids], pa.string()),
-                "text": pa.array([text_of.get(int(i), ("", ""))[1] for i in ids], pa.string()),
-                "vector": pa.FixedSizeListArray.from_arrays(
-                    pa.array(vec.reshape(-1), pa.float32()), vec.shape[1]),
-            })
+            rows = _vector_rows(sid, version, s, vec, nodes, text_of)
             known = self._dim_of(s.model_id)
             if known is not None and base is not None:
-                if touched is not None:      # only touched nodes can differ
-                    ids_t = pa.array(sorted(touched), pa.int64())
-                    rows = rows.filter(pc.is_in(rows.column("node_id"), value_set=ids_t))
-                old = self.vectors.open_rows(s.model_id, sid, touched)
-                same = _VECTOR_SAME
-                gone, fresh = _diff(old.select(same), rows.select(same))
-                gone_ids = old.column("node_id").take(gone).to_pylist() if gone else []
-                self.vectors.close(s.model_id, sid, version, gone_ids)
-                rows = _take(rows, fresh)
-                if touched is not None:
-                    count = {x["model_id"]: x["rows"] for x in base_spaces or []}
-                    n_rows = count.get(s.model_id, 0) + len(fresh) - len(gone)
+                rows = self._close_replaced(s.model_id, sid, version,
+                                            self.vectors.open_rows(s.model_id, sid), rows)[0]
             elif known is not None:
                 self.vectors.close(s.model_id, sid, version, None)
             self.vectors.add(s.model_id, int(vec.shape[1]), rows)
             kept.add(s.model_id)
             spaces.append({"model_id": s.model_id, "dim": int(vec.shape[1]),
-                           "rows": int(n_rows)})
-        if (self.path / "vectors").exists() and touched is None:
+                           "rows": int(len(s.node_ids))})
+        if (self.path / "vectors").exists():
             for space in self.vectors.spaces():
                 if space["model_id"] not in kept:
                     self.vectors.close(space["model_id"], sid, version, None)
         return spaces
+
+    def _write_part_vectors(self, sid: int, version: int, embeddings: list, nodes: dict,
+                            tables: dict[str, pa.Table], old: dict[str, pa.Table],
+                            base_spaces: list[dict]) -> list[dict]:
+        """`_write_vectors` for a part: `embeddings` holds, in every space of the base
+        version, the vectors of the part's nodes whose rows can differ, `old` their open
+        rows; returns the new version's spaces (row counts follow the changes)."""
+        text_of = _node_texts(tables)
+        by_model = {s.model_id: (s, vec) for s, vec in embeddings}
+        spaces = []
+        for space in base_spaces:
+            s, vec = by_model[space["model_id"]]
+            rows = _vector_rows(sid, version, s, vec, nodes, text_of)
+            rows, delta = self._close_replaced(s.model_id, sid, version, old[s.model_id], rows)
+            self.vectors.add(s.model_id, int(vec.shape[1]), rows)
+            spaces.append({**space, "rows": int(space["rows"]) + delta})
+        return spaces
+
+    def _close_replaced(self, model_id: str, sid: int, version: int, old: pa.Table,
+                        rows: pa.Table) -> tuple[pa.Table, int]:
+        """Close the open rows `old` that `rows` lacks; the rows `old` lacks, and the change
+        in row count."""
+        gone, fresh = _diff(old.select(_VECTOR_SAME), rows.select(_VECTOR_SAME))
+        if gone:
+            self.vectors.close(model_id, sid, version,
+                               old.column("node_id").take(gone).to_pylist())
+        return _take(rows, fresh), len(fresh) - len(gone)
 
     def _dim_of(self, model_id: str) -> int | None:
         if not (self.path / "vectors").exists():
@@ -724,6 +738,25 @@ def _frozen(value: Any) -> Any:
     return value
 
 
+def _vector_rows(sid: int, version: int, s, vec: np.ndarray, nodes: dict,
+                 text_of: dict[int, tuple[str, str]]) -> pa.Table:
+    """The vector rows of one embedding set for scene `sid` at `version`."""
+    ids = np.asarray(s.node_ids, dtype=np.int64).reshape(-1)
+    info = [nodes[int(i)] for i in ids]
+    return pa.table({
+        "scene_id": pa.array(np.full(ids.size, sid), pa.int64()),
+        "version": pa.array(np.full(ids.size, version), pa.int64()),
+        "layer": pa.array([x[0] for x in info], pa.string()),
+        "node_id": pa.array(ids, pa.int64()),
+        "floor_id": pa.array([x[1] for x in info], pa.int64()),
+        "room_id": pa.array([x[2] for x in info], pa.int64()),
+        "label": pa.array([text_of.get(int(i), ("", ""))[0] for i in ids], pa.string()),
+        "text": pa.array([text_of.get(int(i), ("", ""))[1] for i in ids], pa.string()),
+        "vector": pa.FixedSizeListArray.from_arrays(
+            pa.array(vec.reshape(-1), pa.float32()), vec.shape[1]),
+    })
+
+
 def _vector_changes(old: dict[str, pa.Table], new: dict[str, pa.Table], relabelled: set[int]
                     ) -> set[int]:
     """Nodes of a part whose vector rows can differ: added, removed, relabelled, or with a
@@ -738,6 +771,8 @@ def _node_texts(tables: dict[str, pa.Table]) -> dict[int, tuple[str, str]]:
     """node id -> (label, label + caption) for full-text search."""
     out: dict[int, tuple[str, str]] = {}
     for table, idc in (("rooms", "room_id"), ("objects", "object_id")):
+        if table not in tables:
+            continue
         t = tables[table]
         for i, label, caption in zip(t.column(idc).to_pylist(), t.column("label").to_pylist(),
                                      t.column("caption").to_pylist()):

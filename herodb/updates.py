@@ -18,10 +18,11 @@ the others are refused with FailedPrecondition.
 """
 from __future__ import annotations
 
+import itertools
 import math
 import operator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from scipy import ndimage
@@ -173,16 +174,17 @@ def robot_and_join_radius(params: dict) -> tuple[float, float]:
 
 class World:
     """A graph being edited by a batch of ops: the whole version, or the part of it the ops
-    can read and change (`herodb.neighbourhood`), with `next_id` the version's next free
+    can read and change (`herodb.neighbourhood`); `new_id()` gives the version's next free
     node id."""
 
-    def __init__(self, graph: SceneGraph, params: dict, next_id: int | None = None) -> None:
+    def __init__(self, graph: SceneGraph, params: dict,
+                 new_id: Callable[[], int] | None = None) -> None:
         self.g, self.params = graph, params
         self.robot_radius, self.join_radius = robot_and_join_radius(params)
-        self.next_id = next_id if next_id is not None else 1 + max(
+        self.new_id = new_id or itertools.count(1 + max(
             [0] + [x.id for layer in (graph.buildings, graph.floors, graph.rooms,
                                       graph.objects, graph.navnodes, graph.frames)
-                   for x in layer])
+                   for x in layer])).__next__
         self.changed: set[int] = set()
         self.relabelled: set[int] = set()
 
@@ -269,10 +271,9 @@ class World:
             room_id = self.room_at(floor_id, centroid[:2])
         elif not any(r.id == room_id and r.floor_id == floor_id for r in self.g.rooms):
             raise NotFound(f"ops[{op.index}].room_id: no room {room_id} on floor {floor_id}")
-        o = Object(self.next_id, room_id, floor_id, centroid.tolist(), lo.tolist(), hi.tolist(),
+        o = Object(self.new_id(), room_id, floor_id, centroid.tolist(), lo.tolist(), hi.tolist(),
                    label=a["label"], caption=a.get("caption"), movable=False,
                    movability_source="user")
-        self.next_id += 1
         self.g.objects.append(o)
         self.changed.add(o.id)
         self._footprint_change(floor_id, None, (lo, hi))
@@ -531,10 +532,9 @@ class World:
                                self.join_radius).tolist()
         if not joins:
             return
-        node = NavNode(self.next_id, o.floor_id, float(cand.position[0]),
+        node = NavNode(self.new_id(), o.floor_id, float(cand.position[0]),
                        float(cand.position[1]), float(cand.position[2]), kind="interactive",
                        room_id=self.room_at(o.floor_id, cand.position[:2]), object_id=o.id)
-        self.next_id += 1
         self.g.navnodes.append(node)
         by_id = {n.id: n for n in free}
         for w in joins:
@@ -583,10 +583,10 @@ def _disc_cells(fm, centre: np.ndarray, radius: float) -> np.ndarray:
 
 
 def apply_ops(graph: SceneGraph, params: dict, ops: list[Op],
-              next_id: int | None = None) -> World:
+              new_id: Callable[[], int] | None = None) -> World:
     """`graph` (edited in place) with the parsed `ops` applied in order. Raises on the first
     op that does not fit the graph; nothing is written here."""
-    world = World(graph, params, next_id)
+    world = World(graph, params, new_id)
     for op in ops:
         world.apply(op)
     return world

@@ -429,7 +429,7 @@ def _points(rows: list[PointSet], ids: dict[str, set[int]]) -> pa.Table:
 
 
 def node_layers(tables: dict[str, pa.Table]) -> dict[int, tuple[str, int | None, int | None]]:
-    """node id -> (layer, floor_id, room_id), for vector rows."""
+    """node id -> (layer, floor_id, room_id), for vector rows (of the node tables given)."""
     out: dict[int, tuple[str, int | None, int | None]] = {}
     spec = {"buildings": ("building", "building_id", None, None),
             "floors": ("floor", "floor_id", "floor_id", None),
@@ -437,6 +437,8 @@ def node_layers(tables: dict[str, pa.Table]) -> dict[int, tuple[str, int | None,
             "objects": ("object", "object_id", "floor_id", "room_id"),
             "navnodes": ("navnode", "navnode_id", "floor_id", "room_id")}
     for table, (layer, idc, flc, rmc) in spec.items():
+        if table not in tables:
+            continue
         t = tables[table]
         idv = t.column(idc).to_pylist()
         flv = t.column(flc).to_pylist() if flc else [None] * len(idv)
