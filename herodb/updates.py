@@ -364,11 +364,11 @@ class World:
             "edges": dropped, "cells": cells}]
 
     def _unblock_disc(self, op: Op) -> None:
-        """Lift every block of the floor whose centre lies in the disc: its cells become
-        navigable again unless another block covers them or an occupied cell is now within
-        the robot radius, its edges come back where both ends still exist, no other block
-        lies across them and (with a floor map) the line of sight holds. What another block
-        still covers passes to that block."""
+        """Lift every block of the floor whose centre lies in the disc: its cells (those it
+        cleared, less what footprints have taken since, plus what freed footprints gave it)
+        become navigable again unless another block covers them, its edges come back where
+        both ends still exist, no other block lies across them and (with a floor map) the
+        line of sight holds. What another block still covers passes to that block."""
         floor, centre, radius = self._disc(op)
         regions = blocked_regions(self.params)
         lifted = [b for b in regions if b["floor_id"] == floor and
@@ -402,14 +402,13 @@ class World:
 
     def _restore_cells(self, fm, lifted: list[dict], rest: list[dict]) -> None:
         nav = fm.navigable.copy().reshape(-1)
-        near = ndimage.binary_dilation(fm.occupancy == 1, self._robot(fm)).reshape(-1)
         others = [(b, _disc_cells(fm, np.asarray(b["centre"]), b["radius"]).reshape(-1))
                   for b in rest if b["floor_id"] == fm.floor_id]
         for cell in sorted({c for b in lifted for c in b["cells"]}):
             holder = next((b for b, mask in others if mask[cell]), None)
             if holder is not None:
                 holder["cells"] = sorted(set(holder["cells"]) | {cell})
-            elif not near[cell]:
+            else:
                 nav[cell] = True
         fm.navigable = nav.reshape(fm.navigable.shape)
         self.changed.add(fm.floor_id)
@@ -454,15 +453,18 @@ class World:
             zone = ndimage.binary_dilation(freed, robot)
             clear = (occ == 0) & ~ndimage.binary_dilation(occ == 1, robot)
             nav[zone] |= clear[zone]
+        lost = np.zeros_like(nav)
         if new is not None:
             taken = self._cells(fm, *new)
             occ[taken] = 1
-            nav[ndimage.binary_dilation(taken, robot)] = False
-        for b in blocked_regions(self.params):   # freed cells in a blocked disc stay blocked
+            lost = ndimage.binary_dilation(taken, robot)
+            nav[lost] = False
+        # a blocked disc stays blocked; what it will give back follows the footprints
+        for b in blocked_regions(self.params):
             if b["floor_id"] == floor_id:
                 inside = _disc_cells(fm, np.asarray(b["centre"]), b["radius"])
-                b["cells"] = sorted(set(b["cells"]) | set(np.flatnonzero(
-                    inside & nav & ~before).tolist()))
+                b["cells"] = sorted((set(b["cells"]) - set(np.flatnonzero(lost).tolist()))
+                                    | set(np.flatnonzero(inside & nav & ~before).tolist()))
                 nav &= ~inside
         fm.occupancy, fm.navigable = occ, nav
         self._drop_blocked_edges(fm, before)

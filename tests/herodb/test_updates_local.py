@@ -1,0 +1,218 @@
+"""The touched-rows-only update path (herodb/neighbourhood.py) against the whole-graph one, and
+block_nav / unblock_nav on disc regions.
+
+Every batch is applied twice: by `db.update` (loads only the part of the version the ops can
+read or change) and by applying the same ops to the whole current graph and writing it with
+`write_scene` (a rebuild of the changed world). The current versions must be equal row for row,
+vectors and params included. The small house: corridor y = 1.5, door at x = 4, carton 23 in it
+with interactive node 50 joined to waypoints 33 (3.0, 1.5) and 34 (5.0, 1.5)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import herodb
+from factories import SPACE, small_house
+from herodb.errors import FailedPrecondition, InvalidArgument, NotFound
+from herodb.model import Edge, NavNode
+from herodb.schema import TABLES
+from herodb.updates import apply_ops, parse_ops, reembed
+
+DOOR = {"centre": [4.0, 1.5], "radius": 0.4}
+
+
+def _world():
+    """The house with 30 more objects and a long nav edge 60-61 down the corridor, whose ends
+    lie beyond the reach of an obstacle put in its middle."""
+    g = small_house(n_extra_objects=30, seed=3)
+    g.navnodes += [NavNode(60, 2, 0.3, 1.55, 0.0, room_id=10),
+                   NavNode(61, 2, 7.7, 1.55, 0.0, room_id=11)]
+    g.edges.append(Edge(60, 61, "nav", 7.4))
+    return g
+
+
+def _snapshot(scene) -> dict:
+    out = {t: sorted(map(repr, scene.table(t).to_pylist())) for t in TABLES}
+    es = scene.embedding_set(SPACE)
+    order = np.argsort(es.node_ids)
+    out["vectors"] = (es.node_ids[order].tolist(), es.vectors[order].tobytes())
+    out["params"] = scene.params
+    return out
+
+
+def _whole_graph_update(db, ops) -> None:
+    scene = db.scene("house")
+    graph = scene.graph()
+    world = apply_ops(graph, graph.params, parse_ops(ops))
+    reembed(world)
+    db.write_scene("house", world.g)
+
+
+def _new_object(scene, label: str) -> int:
+    return max(o["object_id"] for o in scene.table("objects").to_pylist()
+               if o["label"] == label)
+
+
+BATCHES = [
+    lambda s: [{"op": "set_label", "object_id": 22, "label": "sofa", "caption": "green"}],
+    lambda s: [{"op": "add_object", "label": "stool", "bbox_min": [4.3, 1.45, 0.0],
+                "bbox_max": [4.5, 1.65, 0.5]}],
+    lambda s: [{"op": "move_object", "object_id": 21, "centroid": [6.0, 0.8, 0.4]}],
+    lambda s: [{"op": "set_movable", "object_id": 23, "movable": False}],
+    lambda s: [{"op": "set_movable", "object_id": 23, "movable": True, "source": "verifier"}],
+    lambda s: [{"op": "add_object", "label": "chair", "bbox_min": [5.8, 1.3, 0.0],
+                "bbox_max": [6.2, 1.7, 0.9]}],
+    lambda s: [{"op": "set_movable", "object_id": _new_object(s, "chair"), "movable": True}],
+    lambda s: [{"op": "move_object", "object_id": 23, "centroid": [2.0, 1.5, 0.25]}],
+    lambda s: [{"op": "remove_object", "object_id": 20},
+               {"op": "set_label", "object_id": 101, "caption": "a red box"},
+               {"op": "move_object", "object_id": 102, "bbox_min": [0.5, 0.5, 0.0],
+                "bbox_max": [0.9, 0.9, 0.4]}],
+    lambda s: [{"op": "block_nav", "centre": [6.0, 1.5, 0.0], "radius": 0.3}],
+    lambda s: [{"op": "add_object", "label": "crate", "bbox_min": [6.5, 0.3, 0.0],
+                "bbox_max": [7.0, 0.8, 0.5], "movable": True},
+               {"op": "remove_object", "object_id": _new_object(s, "chair")}],
+    lambda s: [{"op": "unblock_nav", "centre": [6.0, 1.5], "radius": 0.5}],
+    lambda s: [{"op": "block_nav", "src": 36, "dst": 37},
+               {"op": "move_object", "object_id": 103, "centroid": [3.0, 1.5, 0.3]},
+               {"op": "remove_object", "object_id": 104}],
+    lambda s: [{"op": "move_object", "object_id": 23, "centroid": [4.0, 1.5, 0.25]},
+               {"op": "set_movable", "object_id": 23, "movable": True,
+                "source": "interaction"}],
+]
+
+
+def test_local_updates_equal_the_whole_graph_path(tmp_path):
+    with herodb.open(tmp_path / "local") as local, herodb.open(tmp_path / "whole") as whole:
+        for db in (local, whole):
+            db.write_scene("house", _world())
+        history = {1: _snapshot(local.scene("house"))}
+        assert frozenset((60, 61)) in _nav_edges(local.scene("house"))
+        for i, batch in enumerate(BATCHES):
+            ops = batch(local.scene("house"))
+            version = local.update("house", ops)
+            _whole_graph_update(whole, ops)
+            got, want = _snapshot(local.scene("house")), _snapshot(whole.scene("house"))
+            for key in want:
+                assert got[key] == want[key], f"batch {i} ({ops}): {key} differ"
+            history[version] = got
+            if i == 1:      # the stool cut the long edge far from both its ends
+                assert frozenset((60, 61)) not in _nav_edges(local.scene("house"))
+        # every older version still reads exactly as it was committed
+        for version, snap in history.items():
+            assert _snapshot(local.scene("house", version)) == snap
+
+
+def test_one_object_update_stores_only_its_rows(tmp_path):
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", small_house(n_extra_objects=30))
+        count = {t: db.sql(f"SELECT count(*) AS n FROM store.{t}_rows")["n"][0].as_py()
+                 for t in TABLES}
+        db.update("house", [{"op": "set_movable", "object_id": 22, "movable": False,
+                             "source": "user"}])
+        grown = {t: db.sql(f"SELECT count(*) AS n FROM store.{t}_rows")["n"][0].as_py()
+                 - count[t] for t in TABLES}
+        assert grown == {t: int(t == "objects") for t in TABLES}
+        assert db.changes("house", 1)[0]["nodes"] == [22]
+
+
+@pytest.fixture
+def db(tmp_path):
+    with herodb.open(tmp_path / "db") as d:
+        d.write_scene("house", small_house())
+        yield d
+
+
+def _nav_edges(scene) -> set[frozenset]:
+    return {frozenset((r["src"], r["dst"])) for r in scene.table("edges").to_pylist()
+            if r["kind"] in ("nav", "interacts")}
+
+
+def test_block_a_disc_then_unblock_restores_the_version(db):
+    first = db.scene("house")
+    db.update("house", [{"op": "block_nav", **DOOR}])
+    blocked = db.scene("house")
+    assert _nav_edges(first) - _nav_edges(blocked) == {frozenset((33, 50)),
+                                                       frozenset((50, 34))}
+    assert not blocked.plan_path(30, 37).reachable
+    fm, res = blocked.floor_map(2), 0.05
+    assert not fm.navigable[int(1.5 / res), int(4.0 / res)]           # the disc's centre
+    assert not fm.navigable[int(1.5 / res), int(3.7 / res)]           # 0.3 m from it
+    assert fm.navigable[int(1.5 / res), int(3.5 / res)]               # 0.5 m away: outside
+    [region] = blocked.params["blocked_regions"]
+    assert region["floor_id"] == 2 and len(region["edges"]) == 2
+    db.update("house", [{"op": "unblock_nav", **DOOR}])
+    again = db.scene("house")
+    assert _nav_edges(again) == _nav_edges(first)
+    assert np.array_equal(again.floor_map(2).navigable, first.floor_map(2).navigable)
+    assert "blocked_regions" not in again.params
+    assert again.plan_path(30, 37).reachable
+    assert _nav_edges(db.scene("house", 2)) == _nav_edges(blocked)     # v2 unchanged
+
+
+def test_overlapping_blocks_and_a_footprint_inside_one(db):
+    first = db.scene("house")
+    db.update("house", [{"op": "block_nav", "centre": [5.4, 1.5], "radius": 0.3},
+                        {"op": "block_nav", "centre": [5.7, 1.5], "radius": 0.3}])
+    # edge 34-35 (5.0 -> 5.5) crosses both discs; the first block dropped it
+    db.update("house", [{"op": "unblock_nav", "centre": [5.4, 1.5], "radius": 0.01}])
+    half = db.scene("house")
+    assert frozenset((34, 35)) not in _nav_edges(half)          # the second still lies across
+    [left] = half.params["blocked_regions"]
+    assert left["centre"] == [5.7, 1.5] and [34, 35] == left["edges"][0][:2]
+    # an object put inside the remaining block and removed again changes nothing it returns
+    db.update("house", [{"op": "add_object", "label": "box", "bbox_min": [5.6, 1.4, 0.0],
+                         "bbox_max": [5.8, 1.6, 0.3]}])
+    box = max(o["object_id"] for o in db.scene("house").table("objects").to_pylist())
+    db.update("house", [{"op": "remove_object", "object_id": box}])
+    db.update("house", [{"op": "unblock_nav", "centre": [5.7, 1.5], "radius": 0.01}])
+    last = db.scene("house")
+    assert _nav_edges(last) == _nav_edges(first)
+    fm0, fm = first.floor_map(2), last.floor_map(2)
+    # everything comes back except where the freed footprint's rule is conservative: cells
+    # within the robot radius of an occupied cell (none here) stay as the ingest left them
+    assert np.array_equal(fm.navigable, fm0.navigable)
+    assert last.plan_path(30, 37).reachable
+
+
+def test_disc_ops_are_checked_and_write_nothing_on_failure(db):
+    bad = [
+        ({"op": "block_nav", "centre": [4.0, 1.5]}, InvalidArgument, r"ops\[0\]\.radius"),
+        ({"op": "block_nav", "centre": [4.0], "radius": 1}, InvalidArgument,
+         r"ops\[0\]\.centre"),
+        ({"op": "block_nav", "centre": [4.0, 1.5], "radius": -1}, InvalidArgument,
+         r"ops\[0\]\.radius"),
+        ({"op": "block_nav", "src": 33, "centre": [4.0, 1.5], "radius": 1}, InvalidArgument,
+         r"ops\[0\]\.centre"),
+        ({"op": "block_nav", "src": 33}, InvalidArgument, r"ops\[0\]\.dst"),
+        ({"op": "unblock_nav"}, InvalidArgument, r"ops\[0\]\.src"),
+        ({"op": "block_nav", "centre": [4.0, 1.5, 9.0], "radius": 1}, InvalidArgument,
+         r"ops\[0\]\.floor_id"),
+        # found when applied: after a good op, so nothing of that one is written either
+        ({"op": "block_nav", "centre": [4.0, 1.5], "radius": 1, "floor_id": 7}, NotFound,
+         r"ops\[1\]\.floor_id"),
+        ({"op": "unblock_nav", **DOOR}, NotFound, r"ops\[1\]\.centre"),
+        ({"op": "block_nav", "centre": [50.0, 50.0], "radius": 0.5}, FailedPrecondition,
+         r"ops\[1\].*blocks no nav edge"),
+    ]
+    for op, error, where in bad:
+        with pytest.raises(error, match=where):
+            db.update("house", [op] if error is InvalidArgument else
+                      [{"op": "set_label", "object_id": 21, "label": "x"}, op])
+    assert db.scenes()[0].versions == (1,)
+
+
+def test_disc_block_on_a_connectivity_graph_scene(tmp_path):
+    world = small_house()
+    world.floor_maps = []
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("graph", world)
+        first = db.scene("graph")
+        db.update("graph", [{"op": "block_nav", "centre": [6.0, 1.5], "radius": 0.2}])
+        blocked = db.scene("graph")
+        # by geometry alone: the one edge whose segment passes within 0.2 m of (6.0, 1.5)
+        assert _nav_edges(first) - _nav_edges(blocked) == {frozenset((35, 36))}
+        assert not blocked.plan_path(34, 37).reachable
+        db.update("graph", [{"op": "unblock_nav", "centre": [6.0, 1.5], "radius": 0.2}])
+        assert _nav_edges(db.scene("graph")) == _nav_edges(first)
+        assert db.scene("graph").plan_path(34, 37).reachable
