@@ -4,7 +4,9 @@
 
 The scene is the test house (rooms, corridor, a door with a movable carton, floor map) with
 N extra objects, each with a vector in a precomputed space. Measured in one run:
-- `db.update` of one object (set_label / move_object / set_movable in turn): p50/p99 ms;
+- `db.update` of one object (set_label / move_object / set_movable in turn): p50/p99 ms, also
+  per op (set_label and a move across rooms rewrite the object's vector row in LanceDB;
+  set_movable writes DuckDB rows only);
 - bytes the store grows per one-object update (DuckDB checkpointed, LanceDB as left by the
   writes) against the bytes of the whole scene (what each version cost when every version was
   a copy), and table rows + vector rows added per update against the scene's rows;
@@ -92,12 +94,13 @@ def run(n_objects: int, dim: int, n_updates: int, tmp: Path) -> dict:
         rows0, vrows0 = stored_rows(db), vector_rows(db)
         before, rows1, vrows1 = scene_bytes, rows0, vrows0
 
-        update_s = []
+        update_s, by_op = [], {}
         for i in range(n_updates):
             op = one_object_op(i, rng, n_objects)
             t0 = time.perf_counter()
             db.update("house", [op])
             update_s.append(time.perf_counter() - t0)
+            by_op.setdefault(op["op"], []).append(update_s[-1])
         grown = disk_bytes(db) - before
         rows_added = (stored_rows(db) - rows1) / n_updates
         vrows_added = (vector_rows(db) - vrows1) / n_updates
@@ -121,7 +124,8 @@ def run(n_objects: int, dim: int, n_updates: int, tmp: Path) -> dict:
     up, base = ms(update_s), ms(baseline_s)
     return {
         "objects": n_objects + 4, "dim": dim, "scene_rows": rows0, "scene_vector_rows": vrows0,
-        "update": up, "baseline_rewrite": base,
+        "update": up, "update_by_op": {k: ms(v) for k, v in by_op.items()},
+        "baseline_rewrite": base,
         "speedup_p50": base["p50_ms"] / up["p50_ms"],
         "scene_bytes": scene_bytes,
         "bytes_per_update": grown / n_updates,

@@ -303,24 +303,26 @@ class Database:
         self._check_writable()
         with self._write_lock:
             cur = self.cursor()
-            row = cur.execute("SELECT scene_id, current_version, last_version FROM store.scenes "
-                              "WHERE name = ?", [scene]).fetchall()
+            row = cur.execute(
+                "SELECT s.scene_id, s.current_version, s.last_version, v.source, v.params, "
+                "v.stats, v.embeddings FROM store.scenes s JOIN store.scene_versions v ON "
+                "v.scene_id = s.scene_id AND v.version = s.current_version WHERE s.name = ?",
+                [scene]).fetchall()
             if not row:
                 raise NotFound(f"no scene named {scene!r}")
-            sid, current, last = (int(x) for x in row[0])
+            sid, current, last = (int(x) for x in row[0][:3])
             if expected_version is not None and expected_version != current:
                 raise Aborted(f"scene {scene!r} is at version {current}, not the expected "
                               f"version {expected_version}; re-read it and retry")
             if current != last:        # open rows are not the current version's: full copy
                 return self._update_whole(self.scene(scene), parsed)
-            return self._update_part(cur, scene, sid, current, parsed)
+            return self._update_part(cur, scene, sid, current, row[0][3:], parsed)
 
-    def _update_part(self, cur, name: str, sid: int, current: int, parsed: list) -> int:
+    def _update_part(self, cur, name: str, sid: int, current: int, meta: tuple,
+                     parsed: list) -> int:
         from herodb.neighbourhood import changed_tables, load_part, load_structure
         from herodb.updates import apply_ops, reembed
-        source, params, stats, spaces = cur.execute(
-            "SELECT source, params, stats, embeddings FROM store.scene_versions WHERE "
-            "scene_id = ? AND version = ?", [sid, current]).fetchall()[0]
+        source, params, stats, spaces = meta
         params, spaces = json.loads(params or "{}"), json.loads(spaces or "[]")
         structure = self.derived.get(sid, current, "structure",
                                      lambda: load_structure(cur, sid, current))
@@ -337,7 +339,8 @@ class Database:
         meta = (_dumps(params, "params"), stats or json.dumps({}))
         version = self._commit(name, tables, nodes, embeddings, source or "client", meta,
                                ops=[op.kind for op in parsed], base_version=current,
-                               old=part.old, old_vectors=old_vectors, base_spaces=spaces)
+                               old=part.old, old_vectors=old_vectors, base_spaces=spaces,
+                               scene_row=(sid, current))
         self.derived.put(sid, version, "structure", structure)     # no op changes it
         return version
 
@@ -380,7 +383,8 @@ class Database:
                 source: str, meta: tuple[str, str], *, ops: list[str],
                 base_version: int | None = None, old: dict[str, pa.Table] | None = None,
                 old_vectors: dict[str, pa.Table] | None = None,
-                base_spaces: list[dict] | None = None) -> int:
+                base_spaces: list[dict] | None = None,
+                scene_row: tuple[int, int] | None = None) -> int:
         """Commit validated tables as the next version (the caller holds the write lock).
         `base_version`: the version the tables were derived from; refused if no longer
         current, like a stale `expected_version`. `old`: the tables are a part of the version
