@@ -40,6 +40,11 @@ class DerivedCache:
                     self._values.popitem(last=False)
             return value
 
+    def peek(self, scene_id: int, version: int, what: Hashable) -> Any:
+        """The value if it has been built, else None (builds nothing)."""
+        with self._lock:
+            return self._values.get((int(scene_id), int(version), what))
+
     def put(self, scene_id: int, version: int, what: Hashable, value: Any) -> None:
         """Store a value known for (scene_id, version), e.g. one an update carried over
         unchanged from the version it followed."""

@@ -27,6 +27,7 @@ from typing import Any
 import duckdb
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from herodb import sql as sqlguard
 from herodb.dbdir import DB_FILE, locked_error, require_database
@@ -342,6 +343,9 @@ class Database:
                                old=part.old, old_vectors=old_vectors, base_spaces=spaces,
                                scene_row=(sid, current))
         self.derived.put(sid, version, "structure", structure)     # no op changes it
+        nav = self.derived.peek(sid, current, "nav_graph")
+        if nav is not None and _same_nav_graph(part.old, tables):
+            self.derived.put(sid, version, "nav_graph", nav)
         return version
 
     def _update_whole(self, base, parsed: list) -> int:
@@ -740,6 +744,23 @@ def _frozen(value: Any) -> Any:
     if isinstance(value, list):
         return tuple(_frozen(v) for v in value)
     return value
+
+
+def _same_nav_graph(old: dict[str, pa.Table], new: dict[str, pa.Table]) -> bool:
+    """Whether a part's changes leave the nav graph as it was: no nav node or non-`contains`
+    edge changed, and no changed object's label or interaction cost (what the graph reads of
+    objects)."""
+    def nav_edges(t: pa.Table) -> pa.Table:
+        return t.filter(pc.not_equal(t.column("kind"), "contains"))
+    for table, pick in (("navnodes", None), ("edges", nav_edges)):
+        if table in new:
+            before, after = old[table].drop_columns(["_rid"]), new[table]
+            if pick is not None:
+                before, after = pick(before), pick(after)
+            if _diff(before.select(after.column_names), after) != ([], []):
+                return False
+    cols = ["object_id", "label", "interaction_cost"]
+    return _diff(old["objects"].select(cols), new["objects"].select(cols)) == ([], [])
 
 
 def _vector_rows(sid: int, version: int, s, vec: np.ndarray, nodes: dict,

@@ -216,3 +216,14 @@ def test_disc_block_on_a_connectivity_graph_scene(tmp_path):
         db.update("graph", [{"op": "unblock_nav", "centre": [6.0, 1.5], "radius": 0.2}])
         assert _nav_edges(db.scene("graph")) == _nav_edges(first)
         assert db.scene("graph").plan_path(34, 37).reachable
+
+
+def test_an_update_that_leaves_navigation_alone_keeps_the_nav_graph(db):
+    graph = db.scene("house").nav_graph()
+    v2 = db.update("house", [{"op": "set_label", "object_id": 22, "caption": "a big bed"},
+                             {"op": "set_movable", "object_id": 21, "movable": False}])
+    assert db.scene("house", v2).nav_graph() is graph        # carried over, not rebuilt
+    v3 = db.scene("house").report_interaction(23, succeeded=False)
+    fresh = db.scene("house", v3).nav_graph()
+    assert fresh is not graph and 50 not in fresh.ids.tolist()
+    assert not db.scene("house", v3).plan_path(33, 34).reachable
