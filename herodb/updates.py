@@ -13,8 +13,13 @@ the same commit:
 - the obstacle's interactive nav node: kept at its footprint's centre and joined to waypoints
   by the ingest's own rule (`planner.traversability.join_candidate`, footprint padded by the
   robot radius and a cell), removed when the object is fixed or gone.
-Scenes without a floor map (built from a connectivity graph) take the ops that need no raster;
-the others are refused with FailedPrecondition.
+- a blocked disc (`block_nav` with centre and radius): the nav edges whose segment meets it
+  dropped, its navigable cells cleared, both remembered in the version's params
+  (`blocked_regions`) until `unblock_nav` lifts the block and restores them.
+Scenes without a floor map (built from a connectivity graph) take the ops that need no raster
+(disc blocks act on edges by geometry); the others are refused with FailedPrecondition.
+The ops run on a whole graph or on the part of a version they can read or change
+(`herodb.neighbourhood`, what `Database.update` loads): the same code either way.
 """
 from __future__ import annotations
 
