@@ -52,6 +52,9 @@ class SceneInfo:
 
 NODE_TABLES = {"buildings": "building_id", "floors": "floor_id", "rooms": "room_id",
                "objects": "object_id", "navnodes": "navnode_id"}
+# the node ids a changed row of a table names (for the change feed's changed node ids)
+NODE_COLUMNS = {**{t: (c,) for t, c in NODE_TABLES.items()}, "edges": ("src", "dst"),
+                "floor_maps": ("floor_id",), "points": ("node_id",)}
 
 _WRITE_LOCKS: dict[str, threading.RLock] = {}
 _WRITE_LOCKS_GUARD = threading.Lock()
@@ -486,15 +489,13 @@ class Database:
                               params=[sid, OPEN]).to_arrow_table()
             gone, fresh = _diff(old.select(cols), data)
             if gone:
-                if table in NODE_TABLES:
-                    changed |= set(old.column(NODE_TABLES[table]).take(gone).to_pylist())
+                changed |= _named_nodes(old.take(pa.array(gone, pa.int64())), table)
                 rids = ", ".join(str(int(r)) for r in old.column("_rid").take(gone).to_pylist())
                 cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE rowid IN "
                             f"({rids})", [version])
         if fresh:
             rows = _take(data, fresh)
-            if table in NODE_TABLES:
-                changed |= set(rows.column(NODE_TABLES[table]).to_pylist())
+            changed |= _named_nodes(rows, table)
             n = rows.num_rows
             rows = rows.add_column(0, "scene_id", pa.array(np.full(n, sid), pa.int32()))
             rows = rows.add_column(1, "from_version", pa.array(np.full(n, version), pa.int32()))
@@ -744,6 +745,10 @@ def _frozen(value: Any) -> Any:
     if isinstance(value, list):
         return tuple(_frozen(v) for v in value)
     return value
+
+
+def _named_nodes(rows: pa.Table, table: str) -> set[int]:
+    return {int(n) for c in NODE_COLUMNS.get(table, ()) for n in rows.column(c).to_pylist()}
 
 
 def _same_nav_graph(old: dict[str, pa.Table], new: dict[str, pa.Table]) -> bool:

@@ -139,6 +139,8 @@ def test_block_a_disc_then_unblock_restores_the_version(db):
     assert not fm.navigable[int(1.5 / res), int(4.0 / res)]           # the disc's centre
     assert not fm.navigable[int(1.5 / res), int(3.7 / res)]           # 0.3 m from it
     assert fm.navigable[int(1.5 / res), int(3.5 / res)]               # 0.5 m away: outside
+    # the change feed names the floor (its map) and the ends of the dropped edges
+    assert db.changes("house", 1)[0]["nodes"] == [2, 33, 34, 50]
     [region] = blocked.params["blocked_regions"]
     assert region["floor_id"] == 2 and len(region["edges"]) == 2
     db.update("house", [{"op": "unblock_nav", **DOOR}])

@@ -29,8 +29,9 @@ def test_update_watch_compact_embedded(tmp_path):
     done = _herodb("update", "house", "--op", op, "--expected-version", "1", "--db", db,
                    "--format", "json")
     assert done.returncode == 0, done.stderr
+    # the carton, its interactive node, and the waypoints 33 and 34 that lost their edge to it
     assert json.loads(done.stdout) == {"scene": "house", "version": 2, "ops": ["set_movable"],
-                                       "changed_node_ids": [23, 50]}
+                                       "changed_node_ids": [23, 33, 34, 50]}
     stale = _herodb("update", "house", "--op", op, "--expected-version", "1", "--db", db)
     assert stale.returncode == 2 and "Aborted" in stale.stderr and "version 2" in stale.stderr
     bad = _herodb("update", "house", "--op", '{"op": "move_object", "object_id": 23}',
