@@ -126,6 +126,8 @@ class Compiled:
     # arguments, hop and LIMIT counts)
     slots: dict[str, list[str]] = field(default_factory=dict)
     structural: frozenset[str] = frozenset()
+    # the in-memory plan of the same query (herodb.query.memory), None where SQL answers it
+    memory: Any = None
 
 
 def compile_query(query: ast.Query, params: dict[str, Any], text: str) -> Compiled:
@@ -450,7 +452,9 @@ class _Compiler:
         self.cte(walk, f"SELECT {f} AS s, {t} AS n, 1 AS d FROM {pairs}{seeded} UNION "
                        f"SELECT w.s, p.{t}, w.d + 1 FROM {walk} w JOIN {pairs} p ON p.{f} = w.n "
                        f"WHERE w.d < {hi_p}")
-        body = f"SELECT s, n, min(d) AS hops FROM {walk} WHERE s <> n GROUP BY s, n"
+        # the walk starts at one hop, so *0..0 needs the bound here too
+        body = (f"SELECT s, n, min(d) AS hops FROM {walk} WHERE s <> n AND d <= {hi_p} "
+                "GROUP BY s, n")
         if lo == 0:
             lab = tail.label
             ids = tail.seed or (f"SELECT {lab.props['id'][0]} FROM store.{lab.table} WHERE "

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import dataclasses
+import functools
 import re
 import threading
 import time
@@ -16,7 +17,7 @@ import pyarrow as pa
 
 from herodb import sql as sqlguard
 from herodb.errors import DeadlineExceeded, InvalidArgument, QueryError
-from herodb.query import ast
+from herodb.query import ast, memory
 from herodb.query.compiler import (CallRequest, Compiled, SimRequest, compile_query,
                                    type_of)
 from herodb.query.parser import parse
@@ -83,39 +84,99 @@ _SCENE_KEYS: "weakref.WeakKeyDictionary[Database, tuple[int, dict]]" = \
 _SCENE_KEYS_LOCK = threading.Lock()
 
 
+ENGINES = ("auto", "sql", "memory")
+
+
 def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
             max_rows: int = sqlguard.DEFAULT_MAX_ROWS,
-            timeout: float = sqlguard.DEFAULT_TIMEOUT) -> pa.Table:
+            timeout: float = sqlguard.DEFAULT_TIMEOUT, engine: str = "auto") -> pa.Table:
     """Run one HQL query (docs/hql.md) and return its rows. `timeout` bounds the whole query
-    (procedures, similarity candidates and the statement together)."""
+    (procedures, similarity candidates and the statement together). `engine`: "auto" matches
+    small pattern queries in memory (herodb.query.memory) and runs the rest as SQL; "sql"
+    always runs the statement; "memory" refuses what the in-memory matcher does not answer."""
     deadline = time.monotonic() + timeout
+    if engine not in ENGINES:
+        raise InvalidArgument(f"engine is one of {', '.join(ENGINES)}, got {engine!r}",
+                              field="engine")
     params = _check_params(params or {})
     tree, compiled = _COMPILES.get(text, params)
     if compiled.explain:
         return pa.table({"sql": pa.array([compiled.sql], pa.string())})
+    if engine == "memory" and compiled.memory is None:
+        raise InvalidArgument("this query is not answered in memory (OPTIONAL MATCH, WITH, "
+                              "CALL, similarity() or an expression the matcher lacks); use "
+                              "engine='sql' or 'auto'", field="engine")
     name, version = _scene_ref(tree, params)
     cur = db.cursor()
     try:
         scene_id, version = _resolved(db, cur, name, version)
-        bound = dict(compiled.params, scene=scene_id, version=version)
-        scene = db.scene(name, version) if compiled.calls or compiled.sims else None
-        for call in compiled.calls:
-            cur.register(call.table, _call(scene, call, deadline))
-        for sim in compiled.sims:
-            found = _run(cur, sim.candidates_sql, bound, max_rows, deadline)
-            cur.register(sim.table, _similarity(scene, sim, found))
-        result = _run(cur, compiled.sql, bound, max_rows, deadline)
+        result = None
+        if engine != "sql" and compiled.memory is not None and \
+                compiled.memory.schema is not None:
+            result = _in_memory(db, compiled, scene_id, version, params, max_rows, deadline,
+                                engine == "memory")
+        if result is None:
+            result = _statement(db, cur, compiled, name, scene_id, version, max_rows,
+                                deadline)
+            if compiled.memory is not None and compiled.memory.schema is None:
+                compiled.memory.schema = result.schema     # what every later run gives
+                if engine == "memory":
+                    result = _in_memory(db, compiled, scene_id, version, params, max_rows,
+                                        deadline, True)
     finally:
         cur.close()
     return result.rename_columns(compiled.columns)
 
 
+def _statement(db: "Database", cur, compiled: Compiled, name: str | None, scene_id: int,
+               version: int, max_rows: int, deadline: float) -> pa.Table:
+    """The compiled statement's rows, after its procedures and similarity scores."""
+    bound = dict(compiled.params, scene=scene_id, version=version)
+    scene = db.scene(name, version) if compiled.calls or compiled.sims else None
+    for call in compiled.calls:
+        cur.register(call.table, _call(scene, call, deadline))
+    for sim in compiled.sims:
+        found = _run(cur, sim.candidates_sql, bound, max_rows, deadline)
+        cur.register(sim.table, _similarity(scene, sim, found))
+    return _run(cur, compiled.sql, bound, max_rows, deadline)
+
+
+def _in_memory(db: "Database", compiled: Compiled, scene_id: int, version: int,
+               params: dict[str, Any], max_rows: int, deadline: float, forced: bool
+               ) -> pa.Table | None:
+    """The in-memory plan's rows over the version's snapshot; None where the statement
+    should answer instead (too much work or values past the matcher's semantics)."""
+    snap = db.derived.get(scene_id, version, "hql", lambda: memory.Snapshot(
+        functools.partial(_view_rows, db, scene_id, version)))
+    try:
+        return compiled.memory.run(snap, params, max_rows, deadline)
+    except memory.Fallback:
+        if forced:
+            raise InvalidArgument("this query needs more work (or values) than the in-memory "
+                                  "matcher takes; use engine='sql' or 'auto'",
+                                  field="engine") from None
+        return None
+
+
+def _view_rows(db: "Database", scene_id: int, version: int, view: str) -> pa.Table:
+    """One store view's rows of a version (`view` comes from herodb.query.schema)."""
+    cur = db.cursor()
+    try:
+        return cur.sql(f"SELECT * EXCLUDE (scene_id, version) FROM store.{view} WHERE "
+                       "scene_id = ? AND version = ?", params=[scene_id, version]
+                       ).to_arrow_table()
+    finally:
+        cur.close()
+
+
 def _compile(tree: ast.Query, params: dict[str, Any], text: str) -> Compiled:
     try:
-        return compile_query(tree, params, text)
+        compiled = compile_query(tree, params, text)
     except RecursionError:   # a chain of thousands of operators
         raise QueryError("the query's expressions nest too deeply to compile; split it"
                          ) from None
+    compiled.memory = memory.plan(tree, params, text)
+    return compiled
 
 
 def _run(cur, sql: str, params: dict[str, Any], max_rows: int, deadline: float) -> pa.Table:
