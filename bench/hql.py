@@ -238,16 +238,21 @@ def against_kuzu(reps: int) -> None:
     start = sorted(degree, key=lambda n: (degree[n], n))[len(degree) // 2]
     params = {"id": start}
     print(f"start node {start} (degree {degree[start]}); p50 of {reps} interleaved runs; "
-          "Kuzu through Connection.execute, HQL through db.query")
-    print(f"\n{'query':22} {'HQL p50':>9} {'Kuzu p50':>9} {'HQL/Kuzu':>9} rows")
+          "Kuzu through Connection.execute, HQL through db.query (default engine: matched in "
+          "memory; 'HQL sql': engine='sql', the compiled statement in DuckDB)")
+    print(f"\n{'query':22} {'HQL p50':>9} {'HQL sql':>9} {'Kuzu p50':>9} {'HQL/Kuzu':>9} "
+          f"{'sql/Kuzu':>9} rows")
     for name, hql, cypher in KUZU_CASES:
         used = {k: v for k, v in params.items() if f"${k}" in cypher}
-        ours = [tuple(r.values()) for r in db.query(hql, used).to_pylist()]
         theirs = [tuple(r) for r in conn.execute(cypher, used).get_all()]
-        assert ours == theirs, (name, ours[:5], theirs[:5])
-        h, k = median_times([lambda: db.query(hql, used),  # noqa: B023
-                             lambda: conn.execute(cypher, used).get_all()], reps)  # noqa: B023
-        print(f"{name:22} {h * 1e3:7.2f}ms {k * 1e3:7.2f}ms {h / k:9.2f} {len(ours)}")
+        for engine in ("sql", "memory", "auto"):
+            ours = [tuple(r.values()) for r in db.query(hql, used, engine=engine).to_pylist()]
+            assert ours == theirs, (name, engine, ours[:5], theirs[:5])
+        h, s, k = median_times([lambda: db.query(hql, used),  # noqa: B023
+                                lambda: db.query(hql, used, engine="sql"),  # noqa: B023
+                                lambda: conn.execute(cypher, used).get_all()], reps)  # noqa: B023
+        print(f"{name:22} {h * 1e3:7.2f}ms {s * 1e3:7.2f}ms {k * 1e3:7.2f}ms {h / k:9.2f} "
+              f"{s / k:9.2f} {len(ours)}")
     db.close()
 
 
