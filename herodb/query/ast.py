@@ -169,3 +169,4 @@ class Query:
     explain: bool = False
     scene: Expr | None = None        # Literal name or Param
     version: Expr | None = None
+    all_scenes: bool = False         # USE SCENES *: every scene's current version

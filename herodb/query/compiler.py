@@ -31,7 +31,7 @@ _SCALARS = {   # name -> (SQL function, argument type, result type); "same" keep
     "upper": ("upper", "string", "string"), "trim": ("trim", "string", "string"),
 }
 _OTHER_FUNCS = {"distance", "similarity", "id", "size", "length", "coalesce", "tostring",
-                "tointeger", "tofloat", "point"}
+                "tointeger", "tofloat", "point", "scene"}
 FUNCTIONS = sorted(AGGREGATES | set(_SCALARS) | _OTHER_FUNCS)
 
 
@@ -91,6 +91,9 @@ class Ctx:
     sim_joins: dict[tuple[str, str], str] = field(default_factory=dict)
     pending_sims: list["SimRequest"] = field(default_factory=list)
     allow_sim: bool = True
+    # SQL of the row's scene id and version: the bound scene, or under USE SCENES * the
+    # columns of the scene each row comes from
+    scene: tuple[str, str] = ("$scene", "$version")
 
     def add_from(self, item: str) -> None:
         self.froms.append(item if not self.froms else "CROSS JOIN " + item)
@@ -145,6 +148,7 @@ class _Compiler:
         self.slots: dict[str, list[str]] = {}
         self.structural: set[str] = set()
         self.n = 0
+        self.all_scenes = False          # USE SCENES *
 
     # -- helpers ----------------------------------------------------------------------------
     def err(self, message: str, pos: ast.Pos | None) -> QueryError:
@@ -162,8 +166,14 @@ class _Compiler:
         self.params[name] = value
         return f"${name}"
 
-    def scene_filter(self, alias: str) -> str:
-        return f"{alias}.scene_id = $scene AND {alias}.version = $version"
+    def scene_filter(self, ctx: Ctx, alias: str) -> str:
+        return f"{alias}.scene_id = {ctx.scene[0]} AND {alias}.version = {ctx.scene[1]}"
+
+    def current(self, alias: str) -> str:
+        """JOIN that keeps the rows of `alias` from each scene's current version."""
+        c = self.fresh("c")
+        return (f"JOIN store.scenes AS {c} ON {alias}.scene_id = {c}.scene_id AND "
+                f"{alias}.version = {c}.current_version")
 
     def cte(self, name: str, body: str, inline: bool = False) -> str:
         """Add a CTE; `inline` ones are NOT MATERIALIZED so filters push into them."""
@@ -196,6 +206,11 @@ class _Compiler:
             raise self.err("a query ends with RETURN (or with a CALL)",
                            ast.Pos(len(lines), len(lines[-1]) + 1))
         ctx = Ctx({})
+        if q.all_scenes:
+            self.all_scenes = True
+            ctx.add_from(self.cte("_scenes", "SELECT scene_id, current_version AS version "
+                                             "FROM store.scenes") + " AS _s0")
+            ctx.scene = ("_s0.scene_id", "_s0.version")
         for c in clauses:
             if isinstance(c, ast.Match):
                 self.match(ctx, c)
@@ -229,7 +244,7 @@ class _Compiler:
             if m.where is not None:
                 self.where(ctx, m.where)
             return
-        sub = Ctx(dict(ctx.scope), allow_sim=False)
+        sub = Ctx(dict(ctx.scope), allow_sim=False, scene=ctx.scene)
         self.patterns(sub, m.patterns)
         if m.where is not None:
             self.where(sub, m.where)
@@ -344,7 +359,7 @@ class _Compiler:
             label = LABELS[label_name]
             alias = self.fresh("n")
             ctx.add_from(f"store.{label.table} AS {alias}")
-            ctx.where.append((self.scene_filter(alias), False))
+            ctx.where.append((self.scene_filter(ctx, alias), False))
             var = NodeVar(label, {p: f"{alias}.{c}" for p, (c, _) in label.props.items()})
             if n.var:
                 ctx.scope[n.var] = var
@@ -358,8 +373,9 @@ class _Compiler:
             values[prop] = self.equal(ctx, var.cols[prop], var.label.props[prop][1], e, prop)
         if fresh and values and all(t.const for t in values.values()):
             a = self.fresh("s")
-            conds = [self.scene_filter(a)] + [f"{a}.{var.label.props[p][0]} = {t.sql}"
-                                              for p, t in values.items()]
+            # a superset of the ids; under USE SCENES * of every scene and version
+            conds = ([] if self.all_scenes else [self.scene_filter(Ctx({}), a)]) + \
+                [f"{a}.{var.label.props[p][0]} = {t.sql}" for p, t in values.items()]
             var.seed = (f"SELECT {a}.{var.label.props['id'][0]} FROM store.{var.label.table} "
                         f"AS {a} WHERE {' AND '.join(conds)}")
         return var
@@ -392,6 +408,9 @@ class _Compiler:
             ctx.add_from(f"{cte} AS {alias}")
             a, b = (head, tail) if rel.inverse else (tail, head)
             ctx.where.append((f"{alias}.a = {a.id} AND {alias}.b = {b.id}", False))
+            if self.all_scenes:
+                ctx.where.append((f"{alias}.sid = {ctx.scene[0]} AND "
+                                  f"{alias}.ver = {ctx.scene[1]}", False))
             edges.append((rel.edge_kinds[0], f"{alias}.a", f"{alias}.b"))
             binding = RelVar(rel, {p: (f"{alias}.{c}", t) for p, (c, t) in rel.props.items()},
                              f"{alias}.a")
@@ -424,11 +443,16 @@ class _Compiler:
 
     def edge_cte(self, rel: RelType, undirected: bool) -> str:
         kinds = ", ".join(f"'{k}'" for k in rel.edge_kinds)     # schema constants
-        src = ("FROM store.edges WHERE scene_id = $scene AND version = $version AND kind IN "
-               f"({kinds})")
-        body = f"SELECT src AS a, dst AS b, kind, length, cost, via_object {src}"
+        if self.all_scenes:   # every scene's current edges, with their scene (sid, ver)
+            src = f"FROM store.edges AS x {self.current('x')} WHERE x.kind IN ({kinds})"
+            cols = "kind, length, cost, via_object, x.scene_id AS sid, x.version AS ver"
+        else:
+            src = ("FROM store.edges WHERE scene_id = $scene AND version = $version AND kind "
+                   f"IN ({kinds})")
+            cols = "kind, length, cost, via_object"
+        body = f"SELECT src AS a, dst AS b, {cols} {src}"
         if undirected:
-            body += f" UNION ALL SELECT dst, src, kind, length, cost, via_object {src}"
+            body += f" UNION ALL SELECT dst, src, {cols} {src}"
         name = f"_e_{rel.edge_kinds[0]}{'_u' if undirected else ''}"
         return self.cte(name, body, inline=True)
 
@@ -449,22 +473,32 @@ class _Compiler:
         walk, reach = self.fresh("_walk"), self.fresh("_reach")
         hi_p, lo_p = self.bind(hi), self.bind(lo)
         seeded = f" WHERE {f} IN ({tail.seed})" if tail.seed else ""
-        self.cte(walk, f"SELECT {f} AS s, {t} AS n, 1 AS d FROM {pairs}{seeded} UNION "
-                       f"SELECT w.s, p.{t}, w.d + 1 FROM {walk} w JOIN {pairs} p ON p.{f} = w.n "
-                       f"WHERE w.d < {hi_p}")
+        # under USE SCENES * a walk stays in its scene: (sid, ver) go along
+        sc, wsc = ("sid, ver, ", "w.sid, w.ver, ") if self.all_scenes else ("", "")
+        same = " AND p.sid = w.sid AND p.ver = w.ver" if self.all_scenes else ""
+        self.cte(walk, f"SELECT {sc}{f} AS s, {t} AS n, 1 AS d FROM {pairs}{seeded} UNION "
+                       f"SELECT {wsc}w.s, p.{t}, w.d + 1 FROM {walk} w JOIN {pairs} p ON "
+                       f"p.{f} = w.n{same} WHERE w.d < {hi_p}")
         # the walk starts at one hop, so *0..0 needs the bound here too
-        body = (f"SELECT s, n, min(d) AS hops FROM {walk} WHERE s <> n AND d <= {hi_p} "
-                "GROUP BY s, n")
+        body = (f"SELECT {sc}s, n, min(d) AS hops FROM {walk} WHERE s <> n AND d <= {hi_p} "
+                f"GROUP BY {sc}s, n")
         if lo == 0:
-            lab = tail.label
-            ids = tail.seed or (f"SELECT {lab.props['id'][0]} FROM store.{lab.table} WHERE "
-                                "scene_id = $scene AND version = $version")
-            body += f" UNION ALL SELECT id, id, 0 FROM ({ids}) AS z(id)"
+            lab, idc = tail.label, tail.label.props["id"][0]
+            if self.all_scenes:
+                body += (f" UNION ALL SELECT z.scene_id, z.version, z.{idc}, z.{idc}, 0 FROM "
+                         f"store.{lab.table} AS z {self.current('z')}")
+            else:
+                ids = tail.seed or (f"SELECT {idc} FROM store.{lab.table} WHERE "
+                                    "scene_id = $scene AND version = $version")
+                body += f" UNION ALL SELECT id, id, 0 FROM ({ids}) AS z(id)"
         self.cte(reach, body)
         alias = self.fresh("v")
         ctx.add_from(f"{reach} AS {alias}")
         ctx.where.append((f"{alias}.s = {tail.id} AND {alias}.n = {head.id} AND "
                           f"{alias}.hops >= {lo_p}", False))
+        if self.all_scenes:
+            ctx.where.append((f"{alias}.sid = {ctx.scene[0]} AND {alias}.ver = {ctx.scene[1]}",
+                              False))
         return RelVar(rel, {"hops": (f"{alias}.hops", "int")}, f"{alias}.hops")
 
     # -- CALL -------------------------------------------------------------------------------
@@ -473,6 +507,9 @@ class _Compiler:
             raise self.err(f"unknown procedure {c.name!r}" + suggest(c.name, list(PROCEDURES)),
                            c.pos)
         name = c.name.lower()
+        if self.all_scenes:
+            raise self.err(f"CALL {name}() reads one scene; it does not go with USE SCENES *",
+                           c.pos)
         arg_names, columns = PROCEDURES[name]
         required = len(arg_names) - 1                    # the options map is optional
         if not required <= len(c.args) <= len(arg_names):
@@ -551,9 +588,12 @@ class _Compiler:
                 col = name_col(i)
                 cols.append((t.sql, col))
                 scope[alias] = Scalar(f"{name}.{col}", t.type)
+        if self.all_scenes:          # each row keeps its scene into the next part
+            cols += [(ctx.scene[0], "_sid"), (ctx.scene[1], "_ver")]
         body = self.select(ctx, p, items, cols)
         self.cte(name, body)
-        nxt = Ctx(scope)
+        nxt = Ctx(scope, scene=(f"{name}._sid", f"{name}._ver") if self.all_scenes else
+                  ctx.scene)
         nxt.add_from(f"{name} AS {name}")
         if p.where is not None:
             self.where(nxt, p.where)
@@ -601,7 +641,7 @@ class _Compiler:
                 ref = name_col(texts[key])
             else:
                 t = self.expr(Ctx(sort_scope, sim_joins=ctx.sim_joins,
-                                  pending_sims=ctx.pending_sims), s.expr)
+                                  pending_sims=ctx.pending_sims, scene=ctx.scene), s.expr)
                 if p.distinct or (agg and not t.agg and not t.const):
                     raise self.err("with DISTINCT or aggregates, ORDER BY uses the projected "
                                    "columns", s.expr.pos)
@@ -812,6 +852,10 @@ class _Compiler:
             self.arity(e, 2)
             pts = [self.point(a, x) for a, x in zip(args, e.args)]
             return T(f"list_distance({pts[0]}, {pts[1]})", "float", **flags)
+        if name == "scene":
+            self.arity(e, 0)
+            return T(f"(SELECT name FROM store.scenes WHERE scene_id = {ctx.scene[0]})",
+                     "string")
         if name == "id":
             self.arity(e, 1)
             if not isinstance(args[0].ref, NodeVar):
@@ -866,6 +910,10 @@ class _Compiler:
         if a.agg:
             raise self.err(f"aggregates do not nest: `{e.pos.text}`", e.pos)
         d = "DISTINCT " if e.distinct else ""
+        if e.name == "count" and e.distinct and self.all_scenes and isinstance(a.ref, NodeVar):
+            # node ids repeat across scenes: a node is its (scene, id)
+            key = f"CASE WHEN {a.sql} IS NULL THEN NULL ELSE [{ctx.scene[0]}, {a.sql}] END"
+            return T(f"count(DISTINCT {key})", "int", agg=True, sim=a.sim)
         if e.name == "count":
             return T(f"count({d}{a.sql})", "int", agg=True, sim=a.sim)
         if e.name == "collect":
@@ -884,6 +932,10 @@ class _Compiler:
     def similarity(self, ctx: Ctx, e: ast.Func) -> T:
         if not 2 <= len(e.args) <= 3:
             raise self.err("similarity(node, text or vector [, space]) takes 2 or 3 arguments",
+                           e.pos)
+        if self.all_scenes:
+            raise self.err("similarity() scores one scene's vectors; it does not go with USE "
+                           "SCENES * (search all scenes with herodb.catalog.search_scenes)",
                            e.pos)
         if not ctx.allow_sim:
             raise self.err("similarity() inside OPTIONAL MATCH ... WHERE is not supported; "

@@ -109,7 +109,9 @@ def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
     name, version = _scene_ref(tree, params)
     cur = db.cursor()
     try:
-        scene_id, version = _resolved(db, cur, name, version)
+        # USE SCENES *: the statement reads every scene's current version itself
+        scene_id, version = (None, None) if tree.all_scenes else \
+            _resolved(db, cur, name, version)
         result = None
         if engine != "sql" and compiled.memory is not None and \
                 compiled.memory.schema is not None:
@@ -128,8 +130,9 @@ def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
     return result.rename_columns(compiled.columns)
 
 
-def _statement(db: "Database", cur, compiled: Compiled, name: str | None, scene_id: int,
-               version: int, max_rows: int, deadline: float) -> pa.Table:
+def _statement(db: "Database", cur, compiled: Compiled, name: str | None,
+               scene_id: int | None, version: int | None, max_rows: int, deadline: float
+               ) -> pa.Table:
     """The compiled statement's rows, after its procedures and similarity scores."""
     bound = dict(compiled.params, scene=scene_id, version=version)
     scene = db.scene(name, version) if compiled.calls or compiled.sims else None

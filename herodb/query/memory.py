@@ -217,7 +217,7 @@ def plan(tree: ast.Query, params: dict[str, Any], text: str) -> Plan | None:
     """The in-memory plan of a compiled query, or None when it has a construct the matcher
     does not answer (then SQL does). Depends on the parameters' types only, and on the values
     of LIMIT and SKIP (the compile cache keys on both)."""
-    if tree.explain or not tree.clauses:
+    if tree.explain or tree.all_scenes or not tree.clauses:
         return None
     *matches, last = tree.clauses
     if not matches or not isinstance(last, ast.Projection) or not last.final or not all(

@@ -15,6 +15,7 @@ from herodb.query import ast
 
 MAX_QUERY_CHARS = 100_000
 MAX_NESTING = 64            # brackets inside brackets (the parse tree is walked recursively)
+_ALL_SCENES = "USE SCENES *"
 _ESCAPES = {"n": "\n", "t": "\t", "r": "\r", "b": "\b", "f": "\f", "0": "\0"}
 # readable names of the grammar's terminals, for "expected ..." messages
 _TERMINALS = {"LPAR": "'('", "RPAR": "')'", "LSQB": "'['", "RSQB": "']'", "LBRACE": "'{'",
@@ -170,6 +171,8 @@ class _Build(Transformer):
         for c in children:
             if c == "EXPLAIN":
                 q.explain = True
+            elif c == _ALL_SCENES:
+                q.all_scenes = True
             elif isinstance(c, tuple):
                 q.scene, q.version = c
             else:
@@ -181,6 +184,9 @@ class _Build(Transformer):
 
     def use_scene(self, meta, children):
         return children[0], (children[1] if len(children) > 1 else None)
+
+    def use_all_scenes(self, meta, children):
+        return _ALL_SCENES
 
     def scene_ref(self, meta, children):
         tok = children[0]
