@@ -1,8 +1,10 @@
 """HQL syntax tree -> one DuckDB statement with named parameters.
 
 Shape of the output: every MATCH/CALL/WITH segment up to a WITH becomes a CTE `w<k>`; the final
-RETURN is the main SELECT. Node variables carry all their properties as columns from part to
-part; edges come from per-query CTEs over `store.edges`; variable-length relationships are
+RETURN is the main SELECT. Nodes and edges are read from the store's physical tables
+(`store.<layer>_rows`, filtered to the rows valid in the version), not its versioned views. Node
+variables carry all their properties as columns from part to part; edges come from per-query
+CTEs over `store.edges_rows`; variable-length relationships are
 recursive CTEs; `similarity()` joins an Arrow table the executor registers (`_hql_sim<k>`)
 after scoring the candidate nodes against the vector index; CALL procedures join their result
 tables (`_hql_call<k>`). User values only ever travel as parameters ($p<n>); identifiers come
@@ -166,14 +168,29 @@ class _Compiler:
         self.params[name] = value
         return f"${name}"
 
-    def scene_filter(self, ctx: Ctx, alias: str) -> str:
-        return f"{alias}.scene_id = {ctx.scene[0]} AND {alias}.version = {ctx.scene[1]}"
+    @staticmethod
+    def rows_of(table: str) -> str:
+        """A layer's physical table (`store.<layer>_rows`, each row with its validity range
+        [from_version, to_version)); the `nodes` view has none. The executor only reads
+        committed versions, so the versioned views' join with scene_versions adds nothing
+        but time."""
+        return "store.nodes" if table == "nodes" else f"store.{table}_rows"
 
-    def current(self, alias: str) -> str:
-        """JOIN that keeps the rows of `alias` from each scene's current version."""
+    def scene_filter(self, ctx: Ctx, alias: str, table: str) -> str:
+        """The rows of `alias` (over rows_of(table)) valid in the row's scene version."""
+        sid, ver = ctx.scene
+        if table == "nodes":
+            return f"{alias}.scene_id = {sid} AND {alias}.version = {ver}"
+        return (f"{alias}.scene_id = {sid} AND {alias}.from_version <= {ver} AND "
+                f"{ver} < {alias}.to_version")
+
+    def current(self, alias: str, table: str) -> tuple[str, str]:
+        """(JOIN keeping the rows of `alias` valid in each scene's current version, SQL of that
+        version)."""
         c = self.fresh("c")
-        return (f"JOIN store.scenes AS {c} ON {alias}.scene_id = {c}.scene_id AND "
-                f"{alias}.version = {c}.current_version")
+        return (f"JOIN store.scenes AS {c} ON " +
+                self.scene_filter(Ctx({}, scene=(f"{c}.scene_id", f"{c}.current_version")),
+                                  alias, table), f"{c}.current_version")
 
     def cte(self, name: str, body: str, inline: bool = False) -> str:
         """Add a CTE; `inline` ones are NOT MATERIALIZED so filters push into them."""
@@ -358,8 +375,8 @@ class _Compiler:
         if fresh:
             label = LABELS[label_name]
             alias = self.fresh("n")
-            ctx.add_from(f"store.{label.table} AS {alias}")
-            ctx.where.append((self.scene_filter(ctx, alias), False))
+            ctx.add_from(f"{self.rows_of(label.table)} AS {alias}")
+            ctx.where.append((self.scene_filter(ctx, alias, label.table), False))
             var = NodeVar(label, {p: f"{alias}.{c}" for p, (c, _) in label.props.items()})
             if n.var:
                 ctx.scope[n.var] = var
@@ -374,9 +391,11 @@ class _Compiler:
         if fresh and values and all(t.const for t in values.values()):
             a = self.fresh("s")
             # a superset of the ids; under USE SCENES * of every scene and version
-            conds = ([] if self.all_scenes else [self.scene_filter(Ctx({}), a)]) + \
+            conds = ([] if self.all_scenes else
+                     [self.scene_filter(Ctx({}), a, var.label.table)]) + \
                 [f"{a}.{var.label.props[p][0]} = {t.sql}" for p, t in values.items()]
-            var.seed = (f"SELECT {a}.{var.label.props['id'][0]} FROM store.{var.label.table} "
+            var.seed = (f"SELECT {a}.{var.label.props['id'][0]} FROM "
+                        f"{self.rows_of(var.label.table)} "
                         f"AS {a} WHERE {' AND '.join(conds)}")
         return var
 
@@ -444,11 +463,12 @@ class _Compiler:
     def edge_cte(self, rel: RelType, undirected: bool) -> str:
         kinds = ", ".join(f"'{k}'" for k in rel.edge_kinds)     # schema constants
         if self.all_scenes:   # every scene's current edges, with their scene (sid, ver)
-            src = f"FROM store.edges AS x {self.current('x')} WHERE x.kind IN ({kinds})"
-            cols = "kind, length, cost, via_object, x.scene_id AS sid, x.version AS ver"
+            join, ver = self.current("x", "edges")
+            src = f"FROM store.edges_rows AS x {join} WHERE x.kind IN ({kinds})"
+            cols = f"kind, length, cost, via_object, x.scene_id AS sid, {ver} AS ver"
         else:
-            src = ("FROM store.edges WHERE scene_id = $scene AND version = $version AND kind "
-                   f"IN ({kinds})")
+            src = (f"FROM store.edges_rows AS x WHERE {self.scene_filter(Ctx({}), 'x', 'edges')}"
+                   f" AND kind IN ({kinds})")
             cols = "kind, length, cost, via_object"
         body = f"SELECT src AS a, dst AS b, {cols} {src}"
         if undirected:
@@ -485,11 +505,12 @@ class _Compiler:
         if lo == 0:
             lab, idc = tail.label, tail.label.props["id"][0]
             if self.all_scenes:
-                body += (f" UNION ALL SELECT z.scene_id, z.version, z.{idc}, z.{idc}, 0 FROM "
-                         f"store.{lab.table} AS z {self.current('z')}")
+                join, ver = self.current("z", lab.table)
+                body += (f" UNION ALL SELECT z.scene_id, {ver}, z.{idc}, z.{idc}, 0 FROM "
+                         f"{self.rows_of(lab.table)} AS z {join}")
             else:
-                ids = tail.seed or (f"SELECT {idc} FROM store.{lab.table} WHERE "
-                                    "scene_id = $scene AND version = $version")
+                ids = tail.seed or (f"SELECT z.{idc} FROM {self.rows_of(lab.table)} AS z WHERE "
+                                    + self.scene_filter(Ctx({}), "z", lab.table))
                 body += f" UNION ALL SELECT id, id, 0 FROM ({ids}) AS z(id)"
         self.cte(reach, body)
         alias = self.fresh("v")
