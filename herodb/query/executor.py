@@ -161,15 +161,18 @@ def _in_memory(db: "Database", compiled: Compiled, scene_id: int, version: int,
         return None
 
 
-def _view_rows(db: "Database", scene_id: int, version: int, view: str) -> pa.Table:
-    """One store view's rows of a version (`view` comes from herodb.query.schema)."""
+def _view_rows(db: "Database", scene_id: int, version: int, view: str, limit: int
+               ) -> pa.Table | None:
+    """One store view's rows of a version (`view` comes from herodb.query.schema); None when
+    it has more than `limit`."""
     cur = db.cursor()
     try:
-        return cur.sql(f"SELECT * EXCLUDE (scene_id, version) FROM store.{view} WHERE "
-                       "scene_id = ? AND version = ?", params=[scene_id, version]
-                       ).to_arrow_table()
+        rows = cur.sql(f"SELECT * EXCLUDE (scene_id, version) FROM store.{view} WHERE "
+                       "scene_id = ? AND version = ? LIMIT ?",
+                       params=[scene_id, version, limit + 1]).to_arrow_table()
     finally:
         cur.close()
+    return None if rows.num_rows > limit else rows
 
 
 def _compile(tree: ast.Query, params: dict[str, Any], text: str) -> Compiled:

@@ -26,6 +26,7 @@ from herodb.query.compiler import PARENT_COLUMN, Ctx, NodeVar, _Compiler, type_o
 from herodb.query.schema import LABELS, MAX_HOPS, RELS, Label, RelType
 
 BUDGET = 20_000          # bindings one query may build in memory before SQL answers it
+MAX_TABLE = 100_000      # rows of one view a snapshot holds; a bigger layer stays in SQL
 _INT64 = (-2**63, 2**63 - 1)
 _SCALAR = {"int", "float", "string", "bool", "null"}
 _CMP: dict[str, Callable[[Any, Any], bool]] = {
@@ -86,33 +87,36 @@ class Nodes(Rows):
 
 class Snapshot:
     """The node tables and edges of one committed scene version, each loaded on first use by
-    `load(view name)`."""
+    `load(view name, at most rows)` (None: it has more; then SQL answers what needs it)."""
 
-    def __init__(self, load: Callable[[str], pa.Table]) -> None:
+    def __init__(self, load: Callable[[str, int], pa.Table | None]) -> None:
         self._load = load
-        self._nodes: dict[str, Nodes] = {}
+        self._nodes: dict[str, Nodes | None] = {}
         self._edges: Rows | None = None
+        self._big_edges = False
         self._adjacency: dict[tuple, tuple[dict, dict]] = {}
         self._lock = threading.Lock()
 
     def nodes(self, label: Label) -> Nodes:
-        found = self._nodes.get(label.table)
-        if found is None:
+        if label.table not in self._nodes:
             with self._lock:
-                found = self._nodes.get(label.table)
-                if found is None:
-                    found = Nodes(self._load(label.table), label.props["id"][0])
-                    self._nodes[label.table] = found
-        if not found.unique or found.has_nan:
+                if label.table not in self._nodes:
+                    rows = self._load(label.table, MAX_TABLE)
+                    self._nodes[label.table] = None if rows is None else \
+                        Nodes(rows, label.props["id"][0])
+        found = self._nodes[label.table]
+        if found is None or not found.unique or found.has_nan:
             raise Fallback
         return found
 
     def edges(self) -> Rows:
-        if self._edges is None:
+        if self._edges is None and not self._big_edges:
             with self._lock:
-                if self._edges is None:
-                    self._edges = Rows(self._load("edges"))
-        if self._edges.has_nan:
+                if self._edges is None and not self._big_edges:
+                    rows = self._load("edges", MAX_TABLE)
+                    self._big_edges = rows is None
+                    self._edges = None if rows is None else Rows(rows)
+        if self._edges is None or self._edges.has_nan:
             raise Fallback
         return self._edges
 

@@ -294,3 +294,17 @@ def test_random_valid_queries_agree(hql_db, text):
         assert hql_db.query(text, engine="memory").num_rows == sql.num_rows
     else:
         both(hql_db, text, ordered=total)
+
+
+def test_a_layer_past_the_table_cap_stays_in_sql(tmp_path, monkeypatch):
+    monkeypatch.setattr(memory, "MAX_TABLE", 20)     # the toy house v2 has 34 objects
+    db = herodb.open(tmp_path / "db")
+    db.write_scene("house", toy_house(n_extra_objects=30))
+    text = "MATCH (o:Object {id: 23}) RETURN o.label AS l"
+    assert db.query(text).to_pylist() == db.query(text).to_pylist() == [{"l": "carton"}]
+    with pytest.raises(InvalidArgument, match="more work"):
+        db.query(text, engine="memory")
+    both(db, "MATCH (n:NavNode) WHERE n.x > 3 RETURN n.id")      # 9 nav nodes: in memory
+    with pytest.raises(InvalidArgument, match="more work"):         # 46 edges: not
+        db.query("MATCH (a:NavNode {id: 30})-[:NAV]-(b) RETURN b.id", engine="memory")
+    db.close()
