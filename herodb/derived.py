@@ -1,7 +1,9 @@
 """Values derived from a committed scene version (nav graphs, ...), computed once per
 database handle: a committed version never changes, so nothing derived from it goes stale.
 Entries of a scene are dropped when the scene or a version of it is deleted (its id and
-version numbers may be given out again)."""
+version numbers may be given out again). Each kind of value (`what`, or its first item: nav
+graphs, vector matrices, HQL snapshots) keeps its own `capacity` most recently used entries,
+so one kind never evicts another."""
 from __future__ import annotations
 
 import threading
@@ -36,8 +38,9 @@ class DerivedCache:
                     self._building.pop(key, None)
             with self._lock:
                 self._values[key] = value
-                while len(self._values) > self.capacity:
-                    self._values.popitem(last=False)
+                same = [k for k in self._values if _kind(k[2]) == _kind(what)]
+                for old in same[:max(0, len(same) - self.capacity)]:   # oldest first
+                    del self._values[old]
             return value
 
     def forget(self, scene_id: int, version: int | None = None) -> None:
@@ -45,3 +48,7 @@ class DerivedCache:
             for key in [k for k in self._values if k[0] == scene_id
                         and (version is None or k[1] == version)]:
                 del self._values[key]
+
+
+def _kind(what: Hashable) -> Hashable:
+    return what[0] if isinstance(what, tuple) and what else what
