@@ -415,6 +415,10 @@ class _Compiler:
                 raise self.err("PASSES is one hop; it cannot be variable-length", r.pos)
             if tail.label.name != "NavNode":
                 tail, head = head, tail
+            if tail.label.name != "NavNode":     # an end bound before as an unlabelled node
+                raise self.err("PASSES joins a NavNode to an Object; neither end is bound as "
+                               "a NavNode here (label the variable where it is first matched)",
+                               r.pos)
             ctx.where.append((f"{tail.cols['object_id']} = {head.id}", False))
             binding = RelVar(rel, {}, tail.id)
         elif r.variable:

@@ -102,3 +102,10 @@ def test_two_scenes_need_use_scene(tmp_path):
             db.query("MATCH (o:Object) RETURN count(*) AS n")
         assert db.query("USE SCENE b MATCH (o:Object) RETURN count(*) AS n")["n"][0].as_py() \
             == 7
+
+
+def test_passes_from_an_unlabelled_bound_node_is_a_clear_error(hql_db):
+    e = error(hql_db, "MATCH (n) MATCH (n)-[:PASSES]->(o) RETURN n.id")
+    assert "PASSES joins a NavNode" in str(e) and (e.line, e.column) == (1, 20)
+    ok = hql_db.query("MATCH (n:NavNode) MATCH (n)-[:PASSES]->(o) RETURN n.id AS id")
+    assert ok.column("id").to_pylist() == [50]
