@@ -37,11 +37,16 @@ class DerivedCache:
                 with self._lock:
                     self._building.pop(key, None)
             with self._lock:
-                self._values[key] = value
-                same = [k for k in self._values if _kind(k[2]) == _kind(what)]
-                for old in same[:max(0, len(same) - self.capacity)]:   # oldest first
-                    del self._values[old]
+                self._store(key, value)
             return value
+
+    def _store(self, key: tuple, value: Any) -> None:
+        """Keep `value` (the caller holds the lock), evicting the oldest of its kind."""
+        self._values[key] = value
+        self._values.move_to_end(key)
+        same = [k for k in self._values if _kind(k[2]) == _kind(key[2])]
+        for old in same[:max(0, len(same) - self.capacity)]:   # oldest first
+            del self._values[old]
 
     def peek(self, scene_id: int, version: int, what: Hashable) -> Any:
         """The value if it has been built, else None (builds nothing)."""
@@ -52,9 +57,7 @@ class DerivedCache:
         """Store a value known for (scene_id, version), e.g. one an update carried over
         unchanged from the version it followed."""
         with self._lock:
-            self._values[(int(scene_id), int(version), what)] = value
-            while len(self._values) > self.capacity:
-                self._values.popitem(last=False)
+            self._store((int(scene_id), int(version), what), value)
 
     def forget(self, scene_id: int, version: int | None = None) -> None:
         with self._lock:
