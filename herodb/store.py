@@ -152,6 +152,10 @@ class Database:
                     for cur in list(self._cursors):
                         cur.interrupt()
                     time.sleep(0.01)
+                except duckdb.ConnectionException as exc:
+                    if "closed" not in str(exc):
+                        raise
+                    return          # the refused close went through after all
             self._con.close()
 
     def __enter__(self) -> "Database":
