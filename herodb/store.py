@@ -307,7 +307,6 @@ class Database:
                                              not isinstance(expected_version, int)):
             raise InvalidArgument(f"expected an integer version, got {expected_version!r}",
                                   field="expected_version")
-        parsed = parse_ops(ops)
         self._check_writable()
         with self._write_lock:
             cur = self.cursor()
@@ -322,6 +321,7 @@ class Database:
             if expected_version is not None and expected_version != current:
                 raise Aborted(f"scene {scene!r} is at version {current}, not the expected "
                               f"version {expected_version}; re-read it and retry")
+            parsed = parse_ops(ops)        # after the version check, as a stale read is told
             if current != last:        # open rows are not the current version's: full copy
                 return self._update_whole(self.scene(scene), parsed)
             return self._update_part(cur, scene, sid, current, row[0][3:], parsed)
