@@ -13,6 +13,8 @@ embedded (the baseline) and served, and the served/embedded ratios; any error fa
 from __future__ import annotations
 
 import argparse
+import functools
+import operator
 import os
 import random
 import subprocess
@@ -154,6 +156,12 @@ def remote_call(client, scene: str):
             "Query": lambda a: client.query(a[0], a[1])}
 
 
+def _dealer(clients: list, scene: str, call: str):
+    """A maker of `call` functions, each on the next of `clients` (one per worker)."""
+    pool = iter(clients)
+    return lambda: remote_call(next(pool), scene)[call]
+
+
 def hammer(make_call, args: list, clients: int, seconds: float) -> Stats:
     """`clients` threads calling back to back for `seconds`."""
     stats, lock = Stats(), threading.Lock()
@@ -244,8 +252,8 @@ def main(argv: list[str] | None = None) -> int:
         embedded = embedded_call(db, scene)          # one Scene shared, as in the server
         for call, args_list in calls.items():
             embedded[call](args_list[0])                                  # warm
-            local[scene, call] = hammer(lambda: embedded[call], args_list, args.clients,
-                                        args.seconds)
+            local[scene, call] = hammer(functools.partial(operator.getitem, embedded, call),
+                                        args_list, args.clients, args.seconds)
     db.close()
     proc, port = serve(db_path)
     served = {}
@@ -258,9 +266,8 @@ def main(argv: list[str] | None = None) -> int:
             for call, args_list in calls.items():
                 clients = [Client(f"127.0.0.1:{port}", timeout=30)
                            for _ in range(args.clients)]
-                pool = iter(clients)
-                served[scene, call] = hammer(lambda: remote_call(next(pool), scene)[call],
-                                             args_list, args.clients, args.seconds)
+                served[scene, call] = hammer(_dealer(clients, scene, call), args_list,
+                                             args.clients, args.seconds)
                 for c in clients:
                     c.close()
     finally:
