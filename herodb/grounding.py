@@ -83,15 +83,23 @@ def _unit(cos: float) -> float:
     return (float(cos) + 1.0) / 2.0
 
 
+def _objects(scene: "Scene") -> tuple[list[dict], dict[int, dict]]:
+    """The version's objects (id, room, label, centroid) and the same by id, read once per
+    committed version (shared: never modify them)."""
+    def read() -> tuple[list[dict], dict[int, dict]]:
+        rows = scene.table("objects").select(["object_id", "room_id", "label", "centroid"]
+                                             ).to_pylist()
+        return rows, {o["object_id"]: o for o in rows}
+    return scene.db.derived.get(scene.scene_id, scene.version, "ground_objects", read)
+
+
 def ground(scene: "Scene", text: str, *, k_rooms: int = 3, k_objects: int = 5,
            space: str | None = None) -> GroundResult:
     if not text or not text.strip():
         raise InvalidArgument("the instruction is empty", field="text")
     target, room_phrase = split_instruction(text)
     result = GroundResult(target, room_phrase)
-    objects = scene.table("objects").select(["object_id", "room_id", "label", "centroid"]
-                                            ).to_pylist()
-    by_id = {o["object_id"]: o for o in objects}
+    objects, by_id = _objects(scene)
     room_score: dict[int | None, float] = {}
     if room_phrase:
         hits = scene.search(room_phrase, layer="room", k=k_rooms, space=space)
@@ -112,7 +120,8 @@ def ground(scene: "Scene", text: str, *, k_rooms: int = 3, k_objects: int = 5,
     for oid, s in scores.items():
         o = by_id[oid]
         combined = _unit(s) * room_score.get(o["room_id"], 1.0)
-        ranked.append(ObjectHit(oid, o["room_id"], o["label"], o["centroid"], combined, float(s)))
+        ranked.append(ObjectHit(oid, o["room_id"], o["label"], list(o["centroid"]), combined,
+                                float(s)))
     ranked.sort(key=lambda h: -h.score)
     result.objects = ranked[:k_objects]
     return result

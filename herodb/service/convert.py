@@ -232,16 +232,19 @@ def path_response(r) -> pb.PlanPathResponse:
     from planner.poses import path_poses
 
     waypoints = np.asarray(r.waypoints, np.float64).reshape(-1, 3)
+    poses = path_poses(waypoints).tolist()     # one conversion, not one per coordinate
     return pb.PlanPathResponse(
         reachable=bool(r.reachable), length=float(r.length), cost=float(r.cost),
-        waypoints=[point(w) for w in np.asarray(r.waypoints, np.float64).reshape(-1, 3)],
+        waypoints=[pb.Point3(x=x, y=y, z=z) for x, y, z in waypoints.tolist()],
         node_ids=[int(n) for n in r.node_ids],
         interactions=[pb.Interaction(object_id=int(i.object_id), label=i.label or "",
                                      cost=float(i.cost), node_id=int(i.node_id),
                                      position=point(i.position)) for i in r.interactions],
         start_snap=float(r.start_snap), goal_snap=float(r.goal_snap), refined=bool(r.refined),
         refine_failed=bool(r.refine_failed), message=r.message or "",
-        poses=[pose(p) for p in path_poses(waypoints)], frame_id=ros.FRAME_ID)
+        poses=[pb.Pose(position=pb.Point3(x=x, y=y, z=z),
+                       orientation=pb.Quaternion(x=qx, y=qy, z=qz, w=qw))
+               for x, y, z, qx, qy, qz, qw in poses], frame_id=ros.FRAME_ID)
 
 
 def pose(p: np.ndarray) -> pb.Pose:

@@ -75,3 +75,18 @@ def test_ground_never_returns_structure_unless_asked(scene):
     assert scene.search("plaster surface", layer="object", k=1)["label"].to_pylist() == ["wall"]
     r = scene.ground("find the wall in the bedroom")
     assert r.objects[0].object_id == 25
+
+
+def test_grounding_reads_each_version_once_and_hands_out_copies(scene):
+    """The objects grounding ranks are read once per committed version: a result a caller
+    changes does not change the next one, and a new version (an object moved) is seen."""
+    first = scene.ground("find the table in the bedroom").objects[0]
+    assert first.object_id == 24 and first.centroid == [7.0, 2.5, 0.4]
+    first.centroid[0] = -99.0
+    assert scene.ground("find the table in the bedroom").objects[0].centroid[0] == 7.0
+    db = scene.db
+    version = db.update("house", [{"op": "move_object", "object_id": 24,
+                                   "centroid": [7.0, 3.0, 0.4]}])
+    moved = db.scene("house", version).ground("find the table in the bedroom").objects[0]
+    assert moved.object_id == 24 and moved.centroid == [7.0, 3.0, 0.4]
+    assert scene.ground("find the table in the bedroom").objects[0].centroid == [7.0, 2.5, 0.4]
