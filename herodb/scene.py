@@ -220,8 +220,10 @@ class Scene:
 @functools.lru_cache(maxsize=4096)
 def embed_cached(embedder, text: str) -> np.ndarray:
     """The embedding of `text` by `embedder` (read-only; repeated texts, such as a robot's
-    standing instructions, are embedded once per process and embedder)."""
-    vec = np.asarray(embedder.embed_text([text])[0], dtype=np.float32)
+    standing instructions, are embedded once per process and embedder; texts missed by
+    several threads at once are embedded in one batch, see `herodb.embed.batch`)."""
+    from herodb.embed.batch import batcher_of
+    vec = batcher_of(embedder).embed(text)     # concurrent misses share one model call
     vec.flags.writeable = False
     return vec
 
