@@ -2,13 +2,22 @@
 time, against the same calls made embedded (N threads on the same database) in the same run.
 
     python bench/service.py [--clients 4] [--seconds 5] [--house SPEC] [--mp3d-scan SCAN]
+                            [--db DIR] [--baseline-tree DIR --rounds N]
+    python bench/service.py --soak 60 [--clients 16] [--db DIR]
 
 Scenes: a procedural house ingested from the synthetic source with the shipped text embedder
 (so Search and Ground embed their text), and one Matterport3D building from
 `../shared/data/mp3d-connectivity` (a navigation graph only: PlanPath and Query). Calls:
 Search (text embedded in the scene's space), Ground ("find the X in the Y"), PlanPath
 (interaction-aware, random node pairs), Query (HQL). Prints QPS and p50/p99 latency per call,
-embedded (the baseline) and served, and the served/embedded ratios; any error fails the run.
+embedded (the baseline) and served, the served/embedded ratios and the server's CPU time per
+call, with the cheapest served call (a health check) as the floor; with --baseline-tree also
+served by other code (an earlier commit) in the same run, rounds alternating. Any error fails
+the run.
+
+--soak: clients of mixed calls (all of the above and ListScenes) and one streamed ingest on
+one server for the given seconds; fails on any error or if the server's RSS at the end is
+more than 10% above its RSS after a warm-up that made each kind of call once.
 """
 from __future__ import annotations
 
@@ -39,6 +48,7 @@ class Stats:
     latencies: list[float] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
     elapsed: float = 0.0
+    server_cpu: float = float("nan")      # server CPU seconds per call (served only)
 
     def row(self) -> tuple[float, float, float]:
         lat = np.asarray(self.latencies) * 1e3
@@ -156,12 +166,6 @@ def remote_call(client, scene: str):
             "Query": lambda a: client.query(a[0], a[1])}
 
 
-def _dealer(clients: list, scene: str, call: str):
-    """A maker of `call` functions, each on the next of `clients` (one per worker)."""
-    pool = iter(clients)
-    return lambda: remote_call(next(pool), scene)[call]
-
-
 def hammer(make_call, args: list, clients: int, seconds: float) -> Stats:
     """`clients` threads calling back to back for `seconds`."""
     stats, lock = Stats(), threading.Lock()
@@ -191,49 +195,256 @@ def hammer(make_call, args: list, clients: int, seconds: float) -> Stats:
     return stats
 
 
-def serve(db_path: Path) -> tuple[subprocess.Popen, int]:
+def serve(db_path: Path, tree: Path = ROOT) -> tuple[subprocess.Popen, int]:
+    """`herodb serve` over `db_path`, run from the source tree `tree` (this one, or a checkout
+    of the code to compare against)."""
+    path = os.pathsep.join([str(tree), str(tree / "clients" / "python"),
+                            os.environ.get("PYTHONPATH", "")])
     proc = subprocess.Popen([sys.executable, "-m", "herodb.cli", "serve", "--db", str(db_path),
-                             "--port", "0"], stdout=subprocess.PIPE, text=True, cwd=ROOT,
-                            env={**os.environ, "HF_HUB_OFFLINE": "1"})
+                             "--port", "0"], stdout=subprocess.PIPE, text=True, cwd=tree,
+                            env={**os.environ, "HF_HUB_OFFLINE": "1", "PYTHONPATH": path})
     line = proc.stdout.readline()
     if not line.startswith("herodb serving on"):
         raise SystemExit(f"the server did not start: {line!r}")
     return proc, int(line.rsplit(":", 1)[1])
 
 
-def report(args, notes: dict, local: dict, served: dict) -> bool:
-    print(f"{args.clients} concurrent clients, {args.seconds:g} s per call and mode; "
-          "baseline: the same calls embedded (threads on one herodb.Database)")
+def stop(proc: subprocess.Popen) -> None:
+    proc.terminate()
+    proc.wait(30)
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process `pid` so far (Linux /proc; NaN elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of process `pid` in MiB (Linux /proc; NaN elsewhere)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
+
+
+def health_call(client):
+    """The cheapest call there is (grpc.health.v1 Check): the floor under every served call."""
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+    stub = health_pb2_grpc.HealthStub(client._channel)
+    return lambda a: stub.Check(health_pb2.HealthCheckRequest(), timeout=30)
+
+
+def served_phase(db_path: Path, tree: Path, work: dict, args) -> dict:
+    """Every call served by a server from `tree`: {(scene, call): Stats}, with the server's
+    CPU seconds per call in `Stats.server_cpu`."""
+    from herodb_client import Client
+    proc, port = serve(db_path, tree)
+    out = {}
+    try:
+        with Client(f"127.0.0.1:{port}", timeout=120) as warm:   # load embedders, graphs
+            for scene, calls in work.items():
+                for call, args_list in calls.items():
+                    remote_call(warm, scene)[call](args_list[0])
+        plan = [(scene, call, args_list) for scene, calls in work.items()
+                for call, args_list in calls.items()] + [("-", "Health", [()])]
+        for scene, call, args_list in plan:
+            clients = [Client(f"127.0.0.1:{port}", timeout=30) for _ in range(args.clients)]
+            cpu0 = cpu_seconds(proc.pid)
+            out[scene, call] = st = hammer(_dealer(clients, scene, call), args_list,
+                                           args.clients, args.seconds)
+            st.server_cpu = (cpu_seconds(proc.pid) - cpu0) / max(len(st.latencies), 1)
+            for c in clients:
+                c.close()
+    finally:
+        stop(proc)
+    return out
+
+
+def _dealer(clients: list, scene: str, call: str):
+    """A maker of `call` functions, each on the next of `clients` (one per worker)."""
+    pool = iter(clients)
+    if call == "Health":
+        return lambda: health_call(next(pool))
+    return lambda: remote_call(next(pool), scene)[call]
+
+
+def merged(rounds: list[dict]) -> dict:
+    """Stats of several rounds of the same calls pooled (rounds alternate between trees, so
+    each tree sees the same mix of quiet and busy moments on a shared machine)."""
+    out = {}
+    for key in rounds[0]:
+        s = Stats()
+        for r in rounds:
+            s.latencies += r[key].latencies
+            s.errors += r[key].errors
+            s.elapsed += r[key].elapsed
+        s.server_cpu = float(np.mean([r[key].server_cpu for r in rounds]))
+        out[key] = s
+    return out
+
+
+def report(args, notes: dict, local: dict, served: dict, base: dict | None) -> bool:
+    print(f"{args.clients} concurrent clients, {args.seconds:g} s per call and mode, "
+          f"{args.rounds} round(s); baseline: the same calls embedded (threads on one "
+          "herodb.Database)" + (f"; and served by the code at {args.baseline_tree}"
+                                if base else ""))
     for name, note in notes.items():
         print(f"  {name}: {note}")
-    print(f"{'scene':6} {'call':9} {'embedded QPS':>12} {'p50 ms':>7} {'p99 ms':>7} "
-          f"{'served QPS':>10} {'p50 ms':>7} {'p99 ms':>7} {'p50 x':>6} {'+ms':>6} {'QPS x':>6} "
-          f"{'errors':>6}")
+    print("  Health: grpc.health.v1 Check, the cheapest served call (the floor under every "
+          "served call); srv ms: server CPU per call")
+    head = (f"{'scene':6} {'call':9} {'embedded QPS':>12} {'p50 ms':>7} {'p99 ms':>7} "
+            f"{'served QPS':>10} {'p50 ms':>7} {'p99 ms':>7} {'srv ms':>6} {'p50 x':>6} "
+            f"{'+ms':>6} {'QPS x':>6}")
+    if base:
+        head += f" {'base QPS':>8} {'p99 ms':>7} {'srv ms':>6} {'vs base':>7}"
+    print(head + f" {'errors':>6}")
     failed = False
-    for key, lo in local.items():
-        se = served[key]
-        (lq, l50, l99), (sq, s50, s99) = lo.row(), se.row()
-        errors = lo.errors + se.errors
-        print(f"{key[0]:6} {key[1]:9} {lq:12.1f} {l50:7.2f} {l99:7.2f} {sq:10.1f} "
-              f"{s50:7.2f} {s99:7.2f} {s50 / l50:6.2f} {s50 - l50:6.2f} {sq / lq:6.2f} "
-              f"{len(errors):6d}")
+    for key, se in served.items():
+        sq, s50, s99 = se.row()
+        lo = local.get(key)
+        errors = se.errors + (lo.errors if lo else []) + (base[key].errors if base else [])
+        if lo:
+            lq, l50, l99 = lo.row()
+            line = (f"{key[0]:6} {key[1]:9} {lq:12.1f} {l50:7.2f} {l99:7.2f} {sq:10.1f} "
+                    f"{s50:7.2f} {s99:7.2f} {se.server_cpu * 1e3:6.2f} {s50 / l50:6.2f} "
+                    f"{s50 - l50:6.2f} {sq / lq:6.2f}")
+        else:
+            line = (f"{key[0]:6} {key[1]:9} {'':>12} {'':>7} {'':>7} {sq:10.1f} {s50:7.2f} "
+                    f"{s99:7.2f} {se.server_cpu * 1e3:6.2f} {'':>6} {'':>6} {'':>6}")
+        if base:
+            bq, _, b99 = base[key].row()
+            line += f" {bq:8.1f} {b99:7.2f} {base[key].server_cpu * 1e3:6.2f} {sq / bq:7.2f}"
+        print(line + f" {len(errors):6d}")
         for e in errors[:3]:
             print(f"    error: {e}")
         failed |= bool(errors)
     return failed
 
 
+# -- soak -----------------------------------------------------------------------------------
+SOAK_FRAMES = "synthetic:seed=1,rooms=3,width=96,height=72,stride=30"
+SOAK_INGEST = {"embed": {"embedder": "none"}, "navigation": {"efficiency_threshold": 0.5}}
+
+
+def soak(db_path: Path, work: dict, args) -> bool:
+    """`args.clients` clients of mixed calls (every workload call, ListScenes) for
+    `args.soak` seconds while one client streams frames for an ingest. Memory is read after
+    a warm-up that made each kind of call once, the streamed ingest included, and again at
+    the end; the run fails on any error or if the end is more than 10% above the warm-up."""
+    from herodb_client import Client
+    from ingest.sources import open_source
+    frames = list(open_source(SOAK_FRAMES).frames())
+    mix = [(scene, call, a) for scene, calls in work.items() for call, args_list in calls.items()
+           for a in args_list[:16]] + [("-", "ListScenes", ())] * 8
+    proc, port = serve(db_path)
+    target = f"127.0.0.1:{port}"
+    stats: dict[str, Stats] = {}
+    lock = threading.Lock()
+
+    def record(kind: str, seconds: float, error: str | None) -> None:
+        with lock:
+            s = stats.setdefault(kind, Stats())
+            s.latencies.append(seconds)
+            if error:
+                s.errors.append(error)
+
+    def one(client, scene: str, call: str, a) -> None:
+        t0 = time.perf_counter()
+        try:
+            if call == "ListScenes":
+                client.list_scenes()
+            else:
+                remote_call(client, scene)[call](a)
+            record(f"{scene} {call}", time.perf_counter() - t0, None)
+        except Exception as exc:  # noqa: BLE001 - counted, reported, fails the run
+            record(f"{scene} {call}", time.perf_counter() - t0, f"{type(exc).__name__}: {exc}")
+
+    def ingest(client) -> None:
+        t0 = time.perf_counter()
+        try:
+            job = client.ingest_frames("soak", frames, config=SOAK_INGEST, source="soak")
+            final = client.wait_job(job.job_id, timeout=max(args.soak, 60) * 4)
+            error = None if final.state == "succeeded" else f"ingest {final.state}: {final.error}"
+        except Exception as exc:  # noqa: BLE001
+            error = f"{type(exc).__name__}: {exc}"
+        record("- IngestFrames", time.perf_counter() - t0, error)
+
+    try:
+        with Client(target, timeout=300) as c:           # warm-up: each kind once
+            for scene, call, a in {(s, k): (s, k, a) for s, k, a in mix}.values():
+                one(c, scene, call, a)
+            ingest(c)
+        warm = rss_mb(proc.pid)
+        stats.clear()
+        samples = [(0.0, warm)]
+        stop_at = time.perf_counter() + args.soak
+
+        def worker(k: int) -> None:
+            rng = random.Random(k)
+            with Client(target, timeout=60) as client:
+                while time.perf_counter() < stop_at:
+                    one(client, *rng.choice(mix))
+
+        threads = [threading.Thread(target=worker, args=(k,)) for k in range(args.clients)]
+        with Client(target, timeout=300) as streamer:
+            threads.append(threading.Thread(target=ingest, args=(streamer,)))
+            t0 = time.perf_counter()
+            for t in threads:
+                t.start()
+            while any(t.is_alive() for t in threads):
+                time.sleep(min(5.0, max(stop_at - time.perf_counter(), 0.5)))
+                samples.append((time.perf_counter() - t0, rss_mb(proc.pid)))
+            for t in threads:
+                t.join()
+        end = rss_mb(proc.pid)
+    finally:
+        stop(proc)
+    print(f"soak: {args.clients} clients of mixed calls for {args.soak:g} s and one streamed "
+          f"ingest ({len(frames)} frames of {SOAK_FRAMES}) on one server")
+    print(f"{'call':16} {'calls':>7} {'p50 ms':>8} {'p99 ms':>8} {'errors':>6}")
+    failed = False
+    for kind in sorted(stats):
+        s = stats[kind]
+        lat = np.asarray(s.latencies) * 1e3
+        print(f"{kind:16} {len(lat):7d} {np.percentile(lat, 50):8.1f} "
+              f"{np.percentile(lat, 99):8.1f} {len(s.errors):6d}")
+        for e in s.errors[:3]:
+            print(f"    error: {e}")
+        failed |= bool(s.errors)
+    growth = end / warm - 1
+    print("server RSS MiB over time: " + ", ".join(f"{t:.0f}s {m:.0f}" for t, m in samples))
+    print(f"server RSS after warm-up {warm:.0f} MiB, at the end {end:.0f} MiB "
+          f"({growth:+.1%}; limit +10%)")
+    failed |= not growth <= 0.10
+    total = sum(len(s.errors) for s in stats.values())
+    print("zero errors" if not total else f"ERRORS: {total}")
+    return failed
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--clients", type=int, default=4)
+    p.add_argument("--clients", type=int, help="concurrent clients (default 4; soak 16)")
     p.add_argument("--seconds", type=float, default=5.0, help="per call and mode")
     p.add_argument("--house", default="synthetic:seed=1,rooms=4,width=128,height=96,stride=8")
     p.add_argument("--mp3d-scan", default="8WUmhLawc2A")
     p.add_argument("--db", type=Path, help="reuse (or create) this database directory")
+    p.add_argument("--baseline-tree", type=Path, help="also serve from the source tree at "
+                   "this path (e.g. `git archive` of an earlier commit), alternating with "
+                   "this tree, and report this tree against it")
+    p.add_argument("--rounds", type=int, default=1, help="served rounds per tree")
+    p.add_argument("--soak", type=float, metavar="SECONDS",
+                   help="instead: a soak of mixed calls and one streamed ingest")
     args = p.parse_args(argv)
+    args.clients = args.clients or (16 if args.soak else 4)
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     import herodb
-    from herodb_client import Client
 
     db_path = args.db or Path(tempfile.mkdtemp(prefix="herodb-bench-")) / "db"
     notes = {}
@@ -242,6 +453,9 @@ def main(argv: list[str] | None = None) -> int:
     # DuckDB lets one process hold the database: embedded first, then the server over it
     db = herodb.open(db_path)
     work = {scene: workloads(db, scene) for scene in ("house", "mp3d")}
+    if args.soak:
+        db.close()
+        return 1 if soak(db_path, work, args) else 0
     for scene in work:
         s, c = db.scene(scene), db.scene(scene).counts()
         notes.setdefault(scene, f"source {s.source}")
@@ -255,25 +469,12 @@ def main(argv: list[str] | None = None) -> int:
             local[scene, call] = hammer(functools.partial(operator.getitem, embedded, call),
                                         args_list, args.clients, args.seconds)
     db.close()
-    proc, port = serve(db_path)
-    served = {}
-    try:
-        with Client(f"127.0.0.1:{port}", timeout=120) as warm:   # load embedders, graphs
-            for scene, calls in work.items():
-                for call, args_list in calls.items():
-                    remote_call(warm, scene)[call](args_list[0])
-        for scene, calls in work.items():
-            for call, args_list in calls.items():
-                clients = [Client(f"127.0.0.1:{port}", timeout=30)
-                           for _ in range(args.clients)]
-                served[scene, call] = hammer(_dealer(clients, scene, call), args_list,
-                                             args.clients, args.seconds)
-                for c in clients:
-                    c.close()
-    finally:
-        proc.terminate()
-        proc.wait(30)
-    failed = report(args, notes, local, served)
+    mine, base = [], []
+    for _ in range(args.rounds):
+        if args.baseline_tree:
+            base.append(served_phase(db_path, args.baseline_tree.resolve(), work, args))
+        mine.append(served_phase(db_path, ROOT, work, args))
+    failed = report(args, notes, local, merged(mine), merged(base) if base else None)
     print("zero errors" if not failed else "ERRORS: see above")
     return 1 if failed else 0
 
