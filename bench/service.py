@@ -336,8 +336,9 @@ SOAK_INGEST = {"embed": {"embedder": "none"}, "navigation": {"efficiency_thresho
 def soak(db_path: Path, work: dict, args) -> bool:
     """`args.clients` clients of mixed calls (every workload call, ListScenes) for
     `args.soak` seconds while one client streams frames for an ingest. Memory is read after
-    a warm-up that made each kind of call once, the streamed ingest included, and again at
-    the end; the run fails on any error or if the end is more than 10% above the warm-up."""
+    a warm-up (each kind of call once, the streamed ingest included, then `args.warmup`
+    seconds of the mixed calls) and again at the end; the run fails on any error or if the
+    end is more than 10% above the warm-up."""
     from herodb_client import Client
     from ingest.sources import open_source
     frames = list(open_source(SOAK_FRAMES).frames())
@@ -376,15 +377,9 @@ def soak(db_path: Path, work: dict, args) -> bool:
             error = f"{type(exc).__name__}: {exc}"
         record("- IngestFrames", time.perf_counter() - t0, error)
 
-    try:
-        with Client(target, timeout=300) as c:           # warm-up: each kind once
-            for scene, call, a in {(s, k): (s, k, a) for s, k, a in mix}.values():
-                one(c, scene, call, a)
-            ingest(c)
-        warm = rss_mb(proc.pid)
-        stats.clear()
-        samples = [(0.0, warm)]
-        stop_at = time.perf_counter() + args.soak
+    def mixed(seconds: float, streamed: bool) -> list[tuple[float, float]]:
+        """All clients calling for `seconds` (and one streamed ingest); RSS samples."""
+        stop_at = time.perf_counter() + seconds
 
         def worker(k: int) -> None:
             rng = random.Random(k)
@@ -394,22 +389,39 @@ def soak(db_path: Path, work: dict, args) -> bool:
 
         threads = [threading.Thread(target=worker, args=(k,)) for k in range(args.clients)]
         with Client(target, timeout=300) as streamer:
-            threads.append(threading.Thread(target=ingest, args=(streamer,)))
+            if streamed:
+                threads.append(threading.Thread(target=ingest, args=(streamer,)))
             t0 = time.perf_counter()
             for t in threads:
                 t.start()
+            samples = [(0.0, rss_mb(proc.pid))]
             while any(t.is_alive() for t in threads):
                 time.sleep(min(5.0, max(stop_at - time.perf_counter(), 0.5)))
                 samples.append((time.perf_counter() - t0, rss_mb(proc.pid)))
             for t in threads:
                 t.join()
+        return samples
+
+    try:
+        with Client(target, timeout=300) as c:     # warm-up: each kind of call once, then
+            for scene, call, a in {(s, k): (s, k, a) for s, k, a in mix}.values():
+                one(c, scene, call, a)
+            ingest(c)
+        mixed(args.warmup, streamed=False)       # all clients at once (threads, buffers)
+        warm = rss_mb(proc.pid)
+        warm_errors = [e for st in stats.values() for e in st.errors]
+        stats.clear()
+        samples = mixed(args.soak, streamed=True)
         end = rss_mb(proc.pid)
     finally:
         stop(proc)
     print(f"soak: {args.clients} clients of mixed calls for {args.soak:g} s and one streamed "
-          f"ingest ({len(frames)} frames of {SOAK_FRAMES}) on one server")
+          f"ingest ({len(frames)} frames of {SOAK_FRAMES}) on one server, after a warm-up of "
+          f"each kind of call once (an ingest too) and {args.warmup:g} s of the mixed calls")
     print(f"{'call':16} {'calls':>7} {'p50 ms':>8} {'p99 ms':>8} {'errors':>6}")
-    failed = False
+    failed = bool(warm_errors)
+    for e in warm_errors[:3]:
+        print(f"    error in the warm-up: {e}")
     for kind in sorted(stats):
         s = stats[kind]
         lat = np.asarray(s.latencies) * 1e3
@@ -423,7 +435,7 @@ def soak(db_path: Path, work: dict, args) -> bool:
     print(f"server RSS after warm-up {warm:.0f} MiB, at the end {end:.0f} MiB "
           f"({growth:+.1%}; limit +10%)")
     failed |= not growth <= 0.10
-    total = sum(len(s.errors) for s in stats.values())
+    total = sum(len(s.errors) for s in stats.values()) + len(warm_errors)
     print("zero errors" if not total else f"ERRORS: {total}")
     return failed
 
@@ -441,6 +453,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=1, help="served rounds per tree")
     p.add_argument("--soak", type=float, metavar="SECONDS",
                    help="instead: a soak of mixed calls and one streamed ingest")
+    p.add_argument("--warmup", type=float, default=10.0, help="soak: seconds of mixed calls "
+                   "before the first memory reading")
     args = p.parse_args(argv)
     args.clients = args.clients or (16 if args.soak else 4)
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
