@@ -112,6 +112,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         self.max_rows = max_rows
         self._scenes: OrderedDict[tuple[str, int], Any] = OrderedDict()
         self._current_of: tuple[dict[str, int], int] = ({}, -1)   # (name -> version, gen)
+        self._catalogs: dict[bool, tuple[int, tuple[list, dict]]] = {}   # redact -> (gen, ..)
         self._lock = threading.Lock()
         self.stopping = threading.Event()      # set on shutdown: change feeds end cleanly
 
@@ -152,6 +153,19 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
                 self._current_of[0][name] = int(row[0][0])
         return int(row[0][0])
 
+    def _catalog(self, redact: bool) -> tuple[list, dict[int, list[pb.SceneVersion]]]:
+        """`db.scenes()` and the committed versions by scene id, read again only after this
+        server committed something (as `_current_version`)."""
+        generation = self.db.generation
+        with self._lock:
+            known = self._catalogs.get(redact)
+        if known is not None and known[0] == generation:
+            return known[1]
+        value = (self.db.scenes(), convert.versions_by_scene(self.db, redact=redact))
+        with self._lock:
+            self._catalogs[redact] = (generation, value)
+        return value
+
     def forget_scenes(self) -> None:
         with self._lock:
             self._scenes.clear()
@@ -177,8 +191,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     # -- scenes -----------------------------------------------------------------------------
     @rpc
     def ListScenes(self, request, context):
-        infos = self.db.scenes()
-        versions = convert.versions_by_scene(self.db, redact=_reader())
+        infos, versions = self._catalog(redact=_reader())
         return pb.ListScenesResponse(scenes=[
             convert.scene_info(i, versions.get(i.scene_id, []), i.current_version, i.counts)
             for i in infos])
@@ -186,9 +199,12 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def GetScene(self, request, context):
         scene = self.scene(request.scene)
-        info = next(i for i in self.db.scenes() if i.name == scene.name)
-        return convert.scene_info(info, convert.versions_by_scene(self.db, _reader()).get(
-            scene.scene_id, []), scene.version, scene.counts())
+        infos, versions = self._catalog(redact=_reader())
+        info = next((i for i in infos if i.name == scene.name), None)
+        if info is None:    # deleted since `scene` was resolved
+            raise NotFound(f"no scene named {scene.name!r}")
+        counts = self.db.derived.get(scene.scene_id, scene.version, "counts", scene.counts)
+        return convert.scene_info(info, versions.get(scene.scene_id, []), scene.version, counts)
 
     @rpc
     def DeleteScene(self, request, context):

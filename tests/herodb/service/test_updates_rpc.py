@@ -149,3 +149,21 @@ def test_relabel_and_add_reembed_in_a_space_herodb_can_embed_into(tmp_path):
         # grounding on the new version finds the relabelled object by its new text
         hits = db.scene("words").search("bed", layer="object", k=2)["node_id"].to_pylist()
         assert 21 in hits
+
+
+def test_listings_follow_each_commit(served):
+    """ListScenes and GetScene are read once per commit of the server: a listing read before
+    an update is not served after it."""
+    with client_for(served, "write") as c:
+        before = {s.name: s for s in c.list_scenes()}["house"]
+        assert c.get_scene("house").counts["objects"] == before.counts["objects"]
+        c.update_scene("house", [{"op": "add_object", "label": "lamp", "room_id": 10,
+                                  "bbox_min": [1, 1, 0], "bbox_max": [1.2, 1.2, 0.5]}])
+        after = {s.name: s for s in c.list_scenes()}["house"]
+        assert after.current_version == before.current_version + 1
+        assert [v.version for v in after.versions][-1] == after.current_version
+        assert after.counts["objects"] == before.counts["objects"] + 1
+        info = c.get_scene("house")
+        assert info.current_version == after.current_version
+        assert info.counts["objects"] == after.counts["objects"]
+        assert c.get_scene("house", before.current_version).counts == before.counts
