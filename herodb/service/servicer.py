@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import threading
 import time
 from collections import OrderedDict
@@ -12,7 +13,7 @@ from typing import Any, Callable
 
 import grpc
 import pyarrow as pa
-from google.protobuf import json_format, struct_pb2
+from google.protobuf import struct_pb2
 
 from herodb.errors import (DeadlineExceeded, HeroDBError, InvalidArgument, NotFound,
                            QueryError, ResourceExhausted)
@@ -363,8 +364,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def Query(self, request, context):
         rows, timeout = self._limits(request.max_rows, context)
-        params = _whole(json_format.MessageToDict(request.params)) if request.HasField(
-            "params") else {}
+        params = _plain(request.params) if request.HasField("params") else {}
         try:
             table = self.db.query(request.text, params, max_rows=rows, timeout=timeout)
         except ModuleNotFoundError as exc:
@@ -377,7 +377,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def Sql(self, request, context):
         rows, timeout = self._limits(request.max_rows, context)
-        params = [_whole(json_format.MessageToDict(v)) for v in request.params]
+        params = [_plain(v) for v in request.params]
         return self._arrow(self.db.sql(request.statement, max_rows=rows, timeout=timeout,
                                        params=params or None,
                                        hidden=READER_HIDDEN if _reader() else frozenset()))
@@ -424,7 +424,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     def _config(self, struct: struct_pb2.Struct | None):
         """The operator's ingest config with the client's (checked) choices."""
         return self.settings.ingest_config(
-            _whole(json_format.MessageToDict(struct)) if struct is not None else None)
+            _plain(struct, "config") if struct is not None else None)
 
     def _ingest(self, source, scene: str, config):
         def work(progress) -> int:
@@ -463,7 +463,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def UpdateScene(self, request, context):
         scene = _scene_name(request.scene, "scene")
-        ops = [_whole(json_format.MessageToDict(op)) for op in request.ops]
+        ops = [_plain(op, "ops") for op in request.ops]
         expected = request.expected_version if request.HasField("expected_version") else None
         return self._committed(scene, self.db.update(scene, ops, expected_version=expected))
 
@@ -512,16 +512,26 @@ def _page_offset(token: str) -> int:
     return int(token)
 
 
-def _whole(value: Any) -> Any:
-    """protobuf Values carry every number as a double: whole numbers become ints again (a
-    VERSION, a LIMIT or an id must be an integer)."""
-    if isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
-        return int(value)
-    if isinstance(value, dict):
-        return {k: _whole(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_whole(v) for v in value]
-    return value
+def _plain(msg: struct_pb2.Struct | struct_pb2.Value | struct_pb2.ListValue,
+           field: str = "params") -> Any:
+    """A protobuf Struct, Value or ListValue as plain Python (what json_format.MessageToDict
+    gives, read directly). Values carry every number as a double: whole numbers become ints
+    again (a VERSION, a LIMIT or an id must be an integer)."""
+    if isinstance(msg, struct_pb2.Struct):
+        return {k: _plain(v, field) for k, v in msg.fields.items()}
+    if isinstance(msg, struct_pb2.ListValue):
+        return [_plain(v, field) for v in msg.values]
+    kind = msg.WhichOneof("kind")
+    if kind == "number_value":
+        value = msg.number_value
+        if not math.isfinite(value):
+            raise InvalidArgument(f"numbers must be finite, got {value}", field=field)
+        return int(value) if value.is_integer() and abs(value) < 2**53 else value
+    if kind == "struct_value":
+        return _plain(msg.struct_value, field)
+    if kind == "list_value":
+        return _plain(msg.list_value, field)
+    return None if kind in (None, "null_value") else getattr(msg, kind)
 
 
 def _length(source) -> int:

@@ -93,3 +93,28 @@ def test_failed_auth_is_logged_boundedly(server, caplog):
                 c.list_scenes()
     refusals = [r for r in caplog.records if "refused" in r.getMessage()]
     assert 1 <= len(refusals) <= 10
+
+
+def test_wire_values_become_plain_python():
+    """Struct/Value/ListValue parameters read as MessageToDict would, whole numbers as ints."""
+    from google.protobuf import struct_pb2
+    from herodb.service.servicer import _plain
+    s = struct_pb2.Struct()
+    s.update({"id": 12.0, "ratio": 0.5, "big": 2.0**60, "name": "bed", "flag": True,
+              "none": None, "ids": [1.0, 2.5, "x", [3.0]], "nested": {"k": 4.0, "l": []}})
+    assert _plain(s) == {"id": 12, "ratio": 0.5, "big": 2.0**60, "name": "bed", "flag": True,
+                         "none": None, "ids": [1, 2.5, "x", [3]],
+                         "nested": {"k": 4, "l": []}}
+    assert isinstance(_plain(s)["id"], int)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_non_finite_parameters_are_invalid_arguments(server, value):
+    with client_for(server, "read") as c:
+        req = pb.QueryRequest(text="USE SCENE house MATCH (o:Object) WHERE o.id = $id "
+                              "RETURN o.id")
+        req.params.update({"id": value})
+        with pytest.raises(grpc.RpcError) as e:
+            c._stub.Query(req, metadata=c._metadata, timeout=30)
+        assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+        assert "finite" in e.value.details()
