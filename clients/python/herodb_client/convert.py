@@ -73,7 +73,9 @@ def path(m: pb.PlanPathResponse) -> t.PathResult:
         [t.Interaction(i.object_id, i.label, i.cost, i.node_id, xyz(i.position))
          for i in m.interactions],
         m.start_snap, m.goal_snap, m.refined, m.refine_failed, m.message,
-        np.array([pose(p) for p in m.poses], np.float64).reshape(-1, 7), m.frame_id)
+        np.array([[p.position.x, p.position.y, p.position.z, p.orientation.x,
+                   p.orientation.y, p.orientation.z, p.orientation.w] for p in m.poses],
+                 np.float64).reshape(-1, 7), m.frame_id)
 
 
 def pose(m: pb.Pose) -> np.ndarray:
