@@ -202,8 +202,10 @@ class VersionMatrix:
         order = np.lexsort((self.node_id[rows], -scores))[:k]
         rows, scores = rows[order], scores[order]
 
-        def ids(values: np.ndarray) -> pa.Array:
-            return pa.array(values, pa.float64(), mask=np.isnan(values)).cast(pa.int64())
+        def ids(values: np.ndarray) -> pa.Array:     # NaN: none (no compute cast per call)
+            missing = np.isnan(values)
+            return pa.array(np.where(missing, 0, values).astype(np.int64), pa.int64(),
+                            mask=missing)
 
         return pa.table({"node_id": pa.array(self.node_id[rows], pa.int64()),
                          "layer": pa.array(self.layer[rows].tolist(), pa.string()),
