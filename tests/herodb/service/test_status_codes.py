@@ -95,5 +95,7 @@ def test_deadline_expires_mid_query(client, caplog):
 
 
 def test_deadline_already_spent_by_path_search(client):
-    e = _code(client.plan_path, "house", 30, 37, timeout=0.000001)
+    # refined, so the call's work (a floor map read, rasters, OMPL) surely outlasts the 1 ms
+    # the client sends: a bare path search on this small house can now answer within 1 ms
+    e = _code(client.plan_path, "house", 30, 37, refine=True, timeout=0.000001)
     assert e.code == grpc.StatusCode.DEADLINE_EXCEEDED
