@@ -188,18 +188,19 @@ def bfs(scene, start: int, depth: int, kinds: set[str], max_nodes: int):
 
 
 # -- search, grounding, paths ---------------------------------------------------------------
-def search_hits(table: pa.Table) -> list[pb.SearchHit]:
-    out = []
-    for r in table.select(["node_id", "layer", "label", "floor_id", "room_id", "score"]
-                          ).to_pylist():
-        h = pb.SearchHit(node_id=int(r["node_id"]), layer=LAYER_ENUM[r["layer"]],
-                         label=r["label"] or "", score=float(r["score"]))
-        if r["floor_id"] is not None:
-            h.floor_id = int(r["floor_id"])
-        if r["room_id"] is not None:
-            h.room_id = int(r["room_id"])
-        out.append(h)
-    return out
+def search_response(table: pa.Table) -> pb.SearchResponse:
+    """Hits added in place, read column by column (no per-row dicts, no message copies)."""
+    resp = pb.SearchResponse()
+    add = resp.hits.add
+    columns = [table.column(c).to_pylist() for c in ("node_id", "layer", "label", "floor_id",
+                                                      "room_id", "score")]
+    for node_id, layer, label, floor_id, room_id, score in zip(*columns):
+        h = add(node_id=node_id, layer=LAYER_ENUM[layer], label=label or "", score=score)
+        if floor_id is not None:
+            h.floor_id = floor_id
+        if room_id is not None:
+            h.room_id = room_id
+    return resp
 
 
 def ground_response(g) -> pb.GroundResponse:

@@ -296,7 +296,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
             room_id=request.room_id if request.HasField("room_id") else None,
             node_ids=list(request.node_ids) or None, space=request.space or None,
             mode=_MODES.get(request.mode, "vector"))
-        return pb.SearchResponse(hits=convert.search_hits(hits))
+        return convert.search_response(hits)
 
     @rpc
     def Ground(self, request, context):
