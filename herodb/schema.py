@@ -56,6 +56,14 @@ TABLES: dict[str, str] = {
 V1_TABLES = ("buildings", "floors", "rooms", "objects", "navnodes", "edges", "frames",
              "floor_maps")
 
+# Rows per layer table of each committed version, written with the version (what `scenes()`
+# lists without counting validity ranges). Added within schema 3 (bundles are unaffected), so
+# stores written before it get it on their first writable open (`ensure_version_rows`).
+_VERSION_ROWS_DDL = """
+CREATE TABLE IF NOT EXISTS store.version_rows (
+    scene_id INTEGER NOT NULL, version INTEGER NOT NULL, table_name VARCHAR NOT NULL,
+    rows BIGINT NOT NULL);"""
+
 _META_DDL = f"""
 CREATE SCHEMA IF NOT EXISTS store;
 CREATE TABLE store.schema_info (key VARCHAR PRIMARY KEY, value VARCHAR NOT NULL);
@@ -68,6 +76,8 @@ CREATE TABLE store.scene_versions (
     embeddings JSON, changes JSON, PRIMARY KEY (scene_id, version));
 INSERT INTO store.schema_info VALUES ('schema_version', '{SCHEMA_VERSION}');
 INSERT INTO store.schema_info VALUES ('vector_ranges', '1');
+""" + _VERSION_ROWS_DDL + """
+INSERT INTO store.schema_info VALUES ('version_rows', '1');
 """
 
 # node id column and label expression per layer, for the `nodes` view.
@@ -179,3 +189,34 @@ def ensure_schema(con: duckdb.DuckDBPyConnection, path: str, read_only: bool = F
         con.execute("UPDATE store.schema_info SET value = ? WHERE key = 'schema_version'",
                     [str(version)])
         con.execute("COMMIT")
+    if not read_only:
+        ensure_version_rows(con)
+
+
+def count_version_rows(current_only: bool) -> str:
+    """SQL counting the rows each committed version (or each scene's current version) holds
+    per layer table, from the validity ranges: (scene_id, version, table_name, rows)."""
+    scope = ("JOIN store.scenes s ON s.scene_id = v.scene_id AND s.current_version = v.version"
+             if current_only else "")
+    return " UNION ALL ".join(
+        f"SELECT v.scene_id, v.version, '{name}' AS table_name, count(r.scene_id) AS rows "
+        f"FROM store.scene_versions v {scope} LEFT JOIN store.{name}_rows r ON "
+        "r.scene_id = v.scene_id AND r.from_version <= v.version AND r.to_version > v.version "
+        "WHERE v.status = 'committed' GROUP BY v.scene_id, v.version" for name in TABLES)
+
+
+def has_version_rows(con: duckdb.DuckDBPyConnection) -> bool:
+    """Whether this store keeps per-version row counts (else they are counted per read)."""
+    return bool(con.execute("SELECT count(*) FROM store.schema_info WHERE key = "
+                            "'version_rows'").fetchall()[0][0])
+
+
+def ensure_version_rows(con: duckdb.DuckDBPyConnection) -> None:
+    """Give a store written before `store.version_rows` existed its counts, once."""
+    if has_version_rows(con):
+        return
+    con.execute("BEGIN TRANSACTION")
+    con.execute(_VERSION_ROWS_DDL)
+    con.execute(f"INSERT INTO store.version_rows {count_version_rows(current_only=False)}")
+    con.execute("INSERT INTO store.schema_info VALUES ('version_rows', '1')")
+    con.execute("COMMIT")

@@ -34,7 +34,7 @@ from herodb.dbdir import DB_FILE, locked_error, require_database
 from herodb.derived import DerivedCache
 from herodb.errors import Aborted, InvalidArgument, NotFound, PermissionDenied, ValidationError
 from herodb.model import SceneGraph
-from herodb.schema import OPEN, TABLES, ensure_schema
+from herodb.schema import OPEN, TABLES, count_version_rows, ensure_schema, has_version_rows
 from herodb.validate import check_scene_name, node_layers, validate, validate_embeddings
 
 log = logging.getLogger(__name__)
@@ -106,6 +106,7 @@ class Database:
         self._con_lock = threading.Lock()
         self._cursors: weakref.WeakSet = weakref.WeakSet()
         ensure_schema(self._con, str(self.path / DB_FILE), read_only)
+        self._stored_counts = has_version_rows(self._con)
         self._write_lock = _write_lock(self.path)
         self.derived = DerivedCache()
         self._key = str(self.path.resolve())
@@ -175,20 +176,39 @@ class Database:
 
     # -- reading ----------------------------------------------------------------------------
     def scenes(self) -> list[SceneInfo]:
-        """Every scene with its committed versions and the row counts of its current version,
-        in one query."""
-        counts = ", ".join(
-            f"(SELECT count(*) FROM store.{t}_rows x WHERE x.scene_id = s.scene_id AND "
-            f"x.from_version <= s.current_version AND x.to_version > s.current_version) AS {t}"
-            for t in TABLES)
-        rows = self.cursor().execute(
-            f"SELECT s.scene_id, s.name, s.current_version, s.created_at, "
-            f"(SELECT list(v.version ORDER BY v.version) FROM store.scene_versions v WHERE "
-            f"v.scene_id = s.scene_id AND v.status = 'committed') AS versions, {counts} "
-            f"FROM store.scenes s ORDER BY s.name").fetchall()
+        """Every scene with its committed versions and the row counts of its current version
+        (stored with each version: no counting per call), in one query."""
+        cur = self.cursor()
+        counts = ("SELECT scene_id, version, table_name, rows FROM store.version_rows"
+                  if self._stored_counts else count_version_rows(current_only=True))
+        rows = cur.execute(
+            "WITH v AS (SELECT scene_id, list(version ORDER BY version) AS versions FROM "
+            "store.scene_versions WHERE status = 'committed' GROUP BY scene_id), "
+            f"c AS (SELECT scene_id, version, map(list(table_name), list(rows)) AS n FROM "
+            f"({counts}) GROUP BY scene_id, version) "
+            "SELECT s.scene_id, s.name, s.current_version, s.created_at, v.versions, c.n "
+            "FROM store.scenes s LEFT JOIN v USING (scene_id) LEFT JOIN c ON "
+            "c.scene_id = s.scene_id AND c.version = s.current_version ORDER BY s.name"
+            ).fetchall()
+        missing = [int(r[0]) for r in rows if r[5] is None]
+        counted = self._count_current(cur, missing) if missing else {}
         return [SceneInfo(int(sid), name, int(cur_v), tuple(versions or ()), created,
-                          dict(zip(TABLES, (int(n) for n in rest))))
-                for sid, name, cur_v, created, versions, *rest in rows]
+                          {t: int((n if n is not None else counted[int(sid)]).get(t, 0))
+                           for t in TABLES})
+                for sid, name, cur_v, created, versions, n in rows]
+
+    @staticmethod
+    def _count_current(cur, scene_ids: list[int]) -> dict[int, dict[str, int]]:
+        """Row counts of these scenes' current versions from their validity ranges (versions
+        a HeroDB without `store.version_rows` committed into this store)."""
+        out: dict[int, dict[str, int]] = {sid: {} for sid in scene_ids}
+        cur.register("_uncounted", pa.table({"scene_id": pa.array(scene_ids, pa.int32())}))
+        for sid, _, table, n in cur.execute(
+                f"SELECT * FROM ({count_version_rows(current_only=True)}) WHERE scene_id IN "
+                "(SELECT scene_id FROM _uncounted)").fetchall():
+            out[int(sid)][table] = int(n)
+        cur.unregister("_uncounted")
+        return out
 
     def scene(self, name: str | None = None, version: int | None = None):
         """The scene `name` (or the only scene) at `version` (default: current)."""
@@ -343,6 +363,7 @@ class Database:
             changed: set[int] = set()
             for table, data in tables.items():
                 changed |= self._write_rows(cur, table, sid, version, base, data, touched)
+            self._record_counts(cur, sid, version, tables)
             self._finish(cur, sid, version, name, new, source, meta, spaces,
                          {"ops": ops, "nodes": sorted(changed)})
         except BaseException:
@@ -351,6 +372,13 @@ class Database:
         if (self.path / "vectors").exists():
             self.vectors.optimize(max_fragments=None if touched is None else 16)
         return version
+
+    @staticmethod
+    def _record_counts(cur, sid: int, version: int, tables: dict[str, pa.Table]) -> None:
+        """Store the rows per table of the new version (`tables` is all of it)."""
+        cur.execute("INSERT INTO store.version_rows VALUES "
+                    + ", ".join(["(?, ?, ?, ?)"] * len(tables)),
+                    [x for name, t in tables.items() for x in (sid, version, name, t.num_rows)])
 
     def _check_writable(self) -> None:
         if self.read_only:
@@ -517,6 +545,7 @@ class Database:
             for table in TABLES:
                 cur.execute(f"DELETE FROM store.{table}_rows WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ?", [sid])
+            cur.execute("DELETE FROM store.version_rows WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scenes WHERE scene_id = ?", [sid])
             cur.execute("COMMIT")
             self.generation += 1
@@ -567,6 +596,8 @@ class Database:
         self._check_writable()
         cur.execute("BEGIN TRANSACTION")
         cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ? AND version IN "
+                    f"({', '.join('?' * len(drop))})", [sid, *drop])
+        cur.execute("DELETE FROM store.version_rows WHERE scene_id = ? AND version IN "
                     f"({', '.join('?' * len(drop))})", [sid, *drop])
         cur.execute("UPDATE store.scenes SET current_version = ? WHERE scene_id = ? AND "
                     f"current_version IN ({', '.join('?' * len(drop))})", [newest, sid, *drop])
