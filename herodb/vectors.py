@@ -401,25 +401,42 @@ class VectorIndex:
     def retain(self, last_versions: dict[int, int]) -> int:
         """Purge what writes that never committed left (`last_versions`: scene_id -> its
         newest committed version): rows of unknown scenes or newer versions are deleted, rows
-        closed by a newer version reopened; returns rows deleted."""
-        stale: Expr = lit(True)
-        for sid in sorted(last_versions):
-            stale = stale & (col("scene_id") != lit(_as_int(sid, "scene_id")))
-        for sid, last in sorted(last_versions.items()):
-            stale = stale | ((col("scene_id") == lit(sid)) & (col("version") > lit(int(last))))
-        deleted = self._delete_where(stale)
-        for sid, last in sorted(last_versions.items()):
-            self._reopen((col("scene_id") == lit(sid)) & (col("to_version") > lit(int(last)))
-                         & (col("to_version") < lit(OPEN)))
+        closed by a newer version reopened; returns rows deleted. One scan of the three range
+        columns finds them, so opening a store of many scenes writes nothing when there is
+        nothing to repair."""
+        deleted = 0
+        for space in self.spaces():
+            table = self._open(space["table"])
+            with self._prune_lock.shared():
+                ranges = table.search().select(["scene_id", "version", "to_version"]).to_arrow()
+            sids = ranges["scene_id"].to_numpy()
+            last = np.array([last_versions.get(int(s), -1) for s in sids], np.int64)
+            version, to_version = ranges["version"].to_numpy(), ranges["to_version"].to_numpy()
+            stale = np.unique(sids[version > last])
+            closed = np.unique(sids[(to_version > last) & (to_version < OPEN)
+                                    & (version <= last)])
+            for sid in stale.tolist():
+                expr = col("scene_id") == lit(sid)
+                if sid in last_versions:
+                    expr = expr & (col("version") > lit(int(last_versions[sid])))
+                n = table.count_rows(expr.to_sql())
+                table.delete(expr)
+                deleted += n
+            for sid in closed.tolist():
+                table.update(where=((col("scene_id") == lit(sid))
+                                    & (col("to_version") > lit(int(last_versions[sid])))
+                                    & (col("to_version") < lit(OPEN))).to_sql(),
+                             values={"to_version": OPEN})
+            if stale.size:
+                self._optimize_table(table)
         return deleted
 
     def collect(self, scene_id: int, committed: Sequence[int]) -> int:
         """Delete the rows of a scene that no version in `committed` reads; returns rows
         deleted."""
         sid = _as_int(scene_id, "scene_id")
-        read: Expr = lit(False)
-        for lo, hi in _runs(sorted(_as_int(v, "version") for v in committed)):
-            read = read | ((col("version") <= lit(hi)) & (col("to_version") > lit(lo)))
+        read = _any([(col("version") <= lit(hi)) & (col("to_version") > lit(lo))
+                     for lo, hi in _runs(sorted(_as_int(v, "version") for v in committed))])
         return self._delete_where((col("scene_id") == lit(sid)) & ~read)
 
     def upgrade(self, last_versions: dict[int, int]) -> None:
@@ -658,6 +675,16 @@ def _prune_lock(root: Path) -> _SharedExclusiveLock:
     others' searches before pruning files."""
     with _PRUNE_LOCKS_GUARD:
         return _PRUNE_LOCKS.setdefault(str(root.resolve()), _SharedExclusiveLock())
+
+
+def _any(terms: Sequence[Expr]) -> Expr:
+    """`terms` OR-ed as a balanced tree: LanceDB's SQL parser refuses nesting past ~50."""
+    if not terms:
+        return lit(False)
+    if len(terms) == 1:
+        return terms[0]
+    mid = len(terms) // 2
+    return _any(terms[:mid]) | _any(terms[mid:])
 
 
 def _runs(values: Sequence[int]) -> list[tuple[int, int]]:

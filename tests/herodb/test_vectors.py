@@ -8,6 +8,7 @@ import pyarrow as pa
 import pytest
 
 from herodb.errors import InvalidArgument, NotFound
+from herodb.schema import OPEN
 from herodb.vectors import LAYERS, VectorIndex, table_name
 
 MODEL = "test:space"
@@ -154,6 +155,31 @@ def test_retain_purges_uncommitted_versions(index: VectorIndex) -> None:
     assert index.search(MODEL, np.ones(DIM), scene_id=2, version=1, k=100).num_rows == 20
     assert {s["model_id"]: s["rows"] for s in index.spaces()} == {MODEL: 40, "test:other": 0}
     assert index.retain({}) == 40
+
+
+def test_retain_over_many_scenes_repairs_only_the_crashed_one(index: VectorIndex) -> None:
+    # 300 committed scenes (a filter naming each one once overflowed LanceDB's SQL parser)
+    rows = pa.concat_tables([make_rows(2, scene_id=sid, node_start=sid * 10)[0]
+                             for sid in range(1, 301)])
+    index.add(MODEL, DIM, rows.drop_columns(["to_version"]))       # open: still current
+    index.add(MODEL, DIM, make_rows(3, scene_id=7, version=2, node_start=70)[0])  # crashed
+    index.close(MODEL, 7, 2, [70])          # the crashed write closed node 70 of version 1
+    last = {sid: 1 for sid in range(1, 301)}
+    assert index.retain(last) == 3
+    assert index._space(MODEL).count_rows("to_version = 2") == 0     # 70 reopened
+    assert index._space(MODEL).count_rows(f"to_version = {OPEN}") == 600
+    assert index.search(MODEL, np.ones(DIM), scene_id=7, version=1, k=10).num_rows == 2
+    assert index.retain(last) == 0
+    assert index.retain({sid: 1 for sid in range(2, 301)}) == 2       # scene 1 unknown
+
+
+def test_collect_keeps_many_scattered_versions(index: VectorIndex) -> None:
+    for version in range(1, 121):
+        index.add(MODEL, DIM, make_rows(1, version=version, node_start=version)[0])
+    kept = list(range(1, 121, 2))           # 60 runs of one version each
+    assert index.collect(1, kept) == 60
+    assert all(index.search(MODEL, np.ones(DIM), scene_id=1, version=v).num_rows == 1
+               for v in (1, 59, 119))
 
 
 def test_delete_reclaims_rows_and_disk(index: VectorIndex) -> None:
