@@ -8,8 +8,16 @@
    embeddings) against a database of one house: p50 of listing (`db.scenes()` and the one-query
    `catalog`), a metadata filter, cross-scene search, one-scene HQL, `plan_path`, SQL over all
    scenes; and the time of deleting one scene at that size. Goal: <= 1.5x the 1-scene database.
+   `db.scenes()` is also timed against the query it replaced (row counts from the validity
+   ranges per call, `scenes() counted per call`) in the same run.
+3. Compaction at that size: every house copy gets `--versions` more versions (one relabelled
+   object each), then each is compacted to its newest version (`db.compact`, and one through
+   `herodb compact` in a fresh process); time per scene and the store's size before and after.
 
-    python bench/fleet.py [--houses 8] [--scenes 1000] [--skip-ray] [--json OUT]
+    python bench/fleet.py [--houses 8] [--scenes 1000] [--skip-ray] [--db DIR] [--json OUT]
+
+`--db DIR` keeps the many-scene database in DIR (filled on first use, reused after: compaction
+leaves it with the same scenes and one version of each house copy).
 """
 from __future__ import annotations
 
@@ -17,6 +25,7 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -29,6 +38,7 @@ os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 
 import herodb  # noqa: E402
 from herodb.catalog import catalog, find_scenes, search_scenes  # noqa: E402
+from herodb.schema import TABLES  # noqa: E402
 from ingest.fleet import Capture, build_payload, commit_payload, fingerprint, run_manifest  # noqa: E402
 
 MP3D = ROOT / ".." / "shared" / "data" / "mp3d-connectivity" / "connectivity"
@@ -97,6 +107,20 @@ def fill(db, n_scenes: int, house_payload: dict) -> float:
     return time.perf_counter() - t0
 
 
+def scenes_counted(db) -> list:
+    """The listing `db.scenes()` ran before per-version counts were stored (the baseline):
+    one correlated count over the validity ranges per table and scene."""
+    counts = ", ".join(
+        f"(SELECT count(*) FROM store.{t}_rows x WHERE x.scene_id = s.scene_id AND "
+        f"x.from_version <= s.current_version AND x.to_version > s.current_version) AS {t}"
+        for t in TABLES)
+    return db.cursor().execute(
+        f"SELECT s.scene_id, s.name, s.current_version, s.created_at, "
+        f"(SELECT list(v.version ORDER BY v.version) FROM store.scene_versions v WHERE "
+        f"v.scene_id = s.scene_id AND v.status = 'committed') AS versions, {counts} "
+        f"FROM store.scenes s ORDER BY s.name").fetchall()
+
+
 def calls(db, house: str, reps: int) -> dict[str, float]:
     scene = db.scene(house)
     start, goal = _far_pair(scene)
@@ -105,7 +129,8 @@ def calls(db, house: str, reps: int) -> dict[str, float]:
     sql = ("SELECT s.name, count(*) AS n FROM objects o JOIN scenes s USING (scene_id) "
            "GROUP BY s.name ORDER BY n DESC LIMIT 10")
     return {
-        "scenes()": _p50(db.scenes, max(3, reps // 10)),
+        "scenes()": _p50(db.scenes, reps),
+        "scenes() counted per call": _p50(lambda: scenes_counted(db), max(3, reps // 10)),
         "catalog (one query)": _p50(lambda: catalog(db), reps),
         "find_scenes(min_objects=1)": _p50(lambda: find_scenes(db, min_objects=1), reps),
         "search_scenes k=10": _p50(lambda: search_scenes(db, "a chair", k=10), reps),
@@ -116,28 +141,74 @@ def calls(db, house: str, reps: int) -> dict[str, float]:
     }
 
 
-def many_scenes(n_scenes: int, reps: int) -> dict:
+def _size_mb(path: Path) -> float:
+    return round(sum(f.stat().st_size for f in Path(path).rglob("*") if f.is_file()) / 2**20, 1)
+
+
+def compaction(db_dir: Path, versions: int) -> dict:
+    """`versions` more versions of every house copy (one relabelled object each), then each
+    compacted to its newest: the first through `herodb compact` in a fresh process (opening
+    the 1,000-scene store included), the others through `db.compact`; store size around it."""
+    with herodb.open(db_dir) as db:
+        houses = [n for n in catalog(db)["name"].to_pylist() if n.startswith("house-copy-")]
+        obj = db.scene(houses[0]).table("objects")["object_id"][0].as_py()
+        t0 = time.perf_counter()
+        for j in range(versions):
+            for h in houses:
+                db.update(h, [{"op": "set_label", "object_id": obj, "label": f"crate {j}"}])
+        update_s = time.perf_counter() - t0
+    before = _size_mb(db_dir)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "herodb.cli", "compact", houses[0], "--keep", "1",
+                    "--db", str(db_dir)], check=True, capture_output=True, env=os.environ)
+    cli_s = time.perf_counter() - t0
+    times = []
+    with herodb.open(db_dir) as db:
+        for h in houses[1:]:
+            t0 = time.perf_counter()
+            db.compact(h, 1)
+            times.append(time.perf_counter() - t0)
+        left = {s.name: s.versions for s in db.scenes() if s.name in houses}
+    assert all(len(v) == 1 for v in left.values()), "compaction left old versions"
+    return {"scenes_compacted": len(houses), "versions_dropped_each": versions,
+            "updates_s_mean": round(update_s / (versions * len(houses)), 3),
+            "herodb_compact_cli_s": round(cli_s, 2),
+            "db_compact_s_p50": round(statistics.median(times), 3),
+            "db_compact_s_max": round(max(times), 3), "db_compact_s_total": round(sum(times), 1),
+            "store_mb_before": before, "store_mb_after": _size_mb(db_dir)}
+
+
+def many_scenes(n_scenes: int, reps: int, versions: int, keep: str | None) -> dict:
     capture = Capture(HOUSE.format(seed=7), "house", overrides=[])   # text embedder: auto
     payload = build_payload(capture, fingerprint(capture))
     with tempfile.TemporaryDirectory(prefix="fleet1") as one_dir, \
-            tempfile.TemporaryDirectory(prefix="fleetN") as many_dir:
+            tempfile.TemporaryDirectory(prefix="fleetN") as tmp_dir:
+        many_dir = Path(keep or tmp_dir)
         with herodb.open(one_dir) as one:
             commit_payload(one, "house-copy-0000", payload)
             base = calls(one, "house-copy-0000", reps)
         with herodb.open(many_dir) as many:
-            fill_s = fill(many, n_scenes, payload)
+            have = len(catalog(many))
+            if have not in (0, n_scenes):
+                raise SystemExit(f"{many_dir} holds {have} scenes, not {n_scenes}")
+            fill_s = fill(many, n_scenes, payload) if have == 0 else None
             big = calls(many, "house-copy-0000", reps)
             t0 = time.perf_counter()
             many.delete_scene("house-copy-0010")
             delete_s = time.perf_counter() - t0
-            hits = search_scenes(many, "a chair", k=10)
             n = len(catalog(many))
+            commit_payload(many, "house-copy-0010", payload)      # back as it was
+            hits = search_scenes(many, "a chair", k=10)
+        compacted = compaction(many_dir, versions) if versions else None
     rows = {k: {"one_scene_ms": round(base[k] * 1e3, 2), "many_scenes_ms": round(big[k] * 1e3, 2),
                 "ratio": round(big[k] / base[k], 2)} for k in base}
-    return {"scenes": n_scenes, "fill_s": round(fill_s, 1),
-            "fill_per_scene_ms": round(fill_s / n_scenes * 1e3, 1),
+    old, new = big["scenes() counted per call"], big["scenes()"]
+    return {"scenes": n_scenes, "fill_s": None if fill_s is None else round(fill_s, 1),
+            "fill_per_scene_ms": None if fill_s is None else round(fill_s / n_scenes * 1e3, 1),
             "delete_one_scene_s": round(delete_s, 3), "scenes_after_delete": n,
-            "cross_scene_hit_scenes": sorted(set(hits["scene"].to_pylist()))[:5], "calls": rows}
+            "scenes_vs_counted_per_call": round(new / old, 3),
+            "cross_scene_hit_scenes": sorted(set(hits["scene"].to_pylist()))[:5], "calls": rows,
+            "compaction": compacted}
 
 
 def main() -> int:
@@ -147,18 +218,24 @@ def main() -> int:
     p.add_argument("--reps", type=int, default=30)
     p.add_argument("--skip-ray", action="store_true")
     p.add_argument("--skip-ingest", action="store_true")
+    p.add_argument("--versions", type=int, default=2,
+                   help="extra versions per house copy before compaction (0: no compaction)")
+    p.add_argument("--db", default=None, help="keep the many-scene database here (reused)")
     p.add_argument("--json", default=None)
     args = p.parse_args()
     result = {}
     if not args.skip_ingest:
         result["ingest_many"] = r = ingest_many(args.houses, args.skip_ray)
         print(json.dumps(r, indent=2), flush=True)
-    result["many_scenes"] = m = many_scenes(args.scenes, args.reps)
+    result["many_scenes"] = m = many_scenes(args.scenes, args.reps, args.versions, args.db)
     print(f"\n{m['scenes']} scenes filled in {m['fill_s']} s ({m['fill_per_scene_ms']} ms a "
-          f"scene); deleting one took {m['delete_one_scene_s']} s")
+          f"scene); deleting one took {m['delete_one_scene_s']} s; scenes() / the per-call "
+          f"count it replaced: {m['scenes_vs_counted_per_call']}")
     print(f"{'call':>28} {'1 scene ms':>11} {m['scenes']:>6} scenes ms {'ratio':>6}")
     for k, row in m["calls"].items():
         print(f"{k:>28} {row['one_scene_ms']:>11} {row['many_scenes_ms']:>16} {row['ratio']:>6}")
+    if m["compaction"]:
+        print("compaction:", json.dumps(m["compaction"]))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
     return 0
