@@ -1,110 +1,164 @@
-"""Vector search latency through `herodb.vectors.VectorIndex.search` against the same query
-issued as a raw LanceDB call (same table, same filter, same k), in one process run.
+"""Vector search over many scenes: HeroDB's ANN path (`VectorIndex.search_versions`, what
+`herodb.catalog.search_scenes` calls) against exact search in the same run.
 
-    .venv/bin/python bench/vector_search.py [--rows 50000] [--dim 512] [--queries 200]
+    python bench/vector_search.py [--rows 200000] [--scenes 1000] [--dim 384]
+                                  [--data clustered|random] [--queries 200] [--json OUT]
 
-Queries alternate between the two paths so machine noise hits both alike; the ratio of
-medians (p50) is the overhead HeroDB adds (validation, typed filter building, consistency
-check, result shaping). `bench/store.py` can call `run()` for its vector part.
+Every scene holds rows/scenes nodes at version 1; every 10th scene also has a version 2 that
+replaced a fifth of its rows (the replaced rows stay in the table, closed), so the filters have
+real work. `clustered` vectors are drawn around 2,000 centres (the same kinds of objects across
+buildings, as text/image embeddings are); `random` ones uniformly on the sphere (no
+neighbourhoods: the worst case for any ANN index). Reported: the build time of the index
+(`optimize()`: scalar, full-text and vector indexes), then per case recall@10 against exact
+cosine top-10 over the rows each query may see (numpy) and p50/p99 latency of HeroDB's
+call and of LanceDB's exact search (same table, same filter, `bypass_vector_index`) in
+alternation, so load hits both alike.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-import lancedb
 import numpy as np
 import pyarrow as pa
 
-from herodb.vectors import REFINE_FACTOR, VectorIndex
+from herodb.schema import OPEN
+from herodb.vectors import LAYERS, VectorIndex
 
 MODEL = "bench:vectors"
+CENTRES = 2000
 
 
-def _rows(n: int, dim: int, rng: np.random.Generator) -> pa.Table:
-    vectors = rng.normal(size=(n, dim)).astype(np.float32)
-    vectors /= np.linalg.norm(vectors, axis=1, keepdims=True)
-    layers = np.array(["object", "room", "navnode", "frame"])[rng.integers(0, 4, n)]
+def _vectors(n: int, dim: int, data: str, rng: np.random.Generator) -> np.ndarray:
+    if data == "random":
+        v = rng.normal(size=(n, dim))
+    else:
+        centres = np.random.default_rng(1).normal(size=(CENTRES, dim))
+        v = centres[rng.integers(0, CENTRES, n)] + 0.8 * rng.normal(size=(n, dim))
+    v = v.astype(np.float32)
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def _store(rows: int, scenes: int, dim: int, data: str, rng: np.random.Generator) -> dict:
+    """Rows of every scene as the store writes them: (scene, version, range, layer, vector)."""
+    per = rows // scenes
+    sid = np.repeat(np.arange(1, scenes + 1), per)
+    node = np.tile(np.arange(per), scenes)
+    version = np.ones(sid.size, np.int64)
+    to_version = np.full(sid.size, OPEN, np.int64)
+    replaced = (sid % 10 == 0) & (node % 5 == 0)          # closed by version 2
+    to_version[replaced] = 2
+    n2 = int(replaced.sum())
+    sid = np.concatenate([sid, sid[replaced]])
+    node = np.concatenate([node, node[replaced]])
+    version = np.concatenate([version, np.full(n2, 2)])
+    to_version = np.concatenate([to_version, np.full(n2, OPEN)])
+    layers = np.asarray(LAYERS, object)[node % len(LAYERS)]
+    return {"scene_id": sid, "node_id": node, "version": version, "to_version": to_version,
+            "layer": layers, "vector": _vectors(sid.size, dim, data, rng)}
+
+
+def _table(s: dict, lo: int, hi: int) -> pa.Table:
+    dim = s["vector"].shape[1]
+    n = hi - lo
     return pa.table({
-        "scene_id": np.ones(n, np.int64), "version": np.ones(n, np.int64),
-        "layer": layers.tolist(), "node_id": np.arange(n, dtype=np.int64),
-        "floor_id": rng.integers(0, 3, n), "room_id": rng.integers(0, 40, n),
-        "label": ["chair"] * n, "text": ["a chair"] * n,
-        "vector": pa.FixedSizeListArray.from_arrays(pa.array(vectors.ravel()), dim)})
+        "scene_id": s["scene_id"][lo:hi], "version": s["version"][lo:hi],
+        "layer": s["layer"][lo:hi].tolist(), "node_id": s["node_id"][lo:hi],
+        "floor_id": np.zeros(n, np.int64), "room_id": np.zeros(n, np.int64),
+        "label": ["thing"] * n, "text": ["a thing"] * n,
+        "vector": pa.FixedSizeListArray.from_arrays(pa.array(s["vector"][lo:hi].ravel()), dim),
+        "to_version": s["to_version"][lo:hi]})
 
 
 def _pct(samples: list[float], q: float) -> float:
-    return float(np.percentile(np.asarray(samples) * 1e3, q))
+    return round(float(np.percentile(np.asarray(samples) * 1e3, q)), 2)
 
 
-def run(rows: int = 50_000, dim: int = 512, queries: int = 200, k: int = 10,
-        ann_min_rows: int | None = None) -> dict:
+def run(rows: int = 200_000, scenes: int = 1000, dim: int = 384, data: str = "clustered",
+        queries: int = 200, k: int = 10) -> dict:
     rng = np.random.default_rng(0)
+    s = _store(rows, scenes, dim, data, rng)
+    versions = {sid: (2 if sid % 10 == 0 else 1) for sid in range(1, scenes + 1)}
+    subset = {sid: versions[sid] for sid in range(1, scenes + 1, 20)}     # 1 scene in 20
+    current = (s["to_version"] == OPEN)
+    cases = {
+        "all scenes": ({}, current, "to_version = {OPEN}"),
+        "all scenes, layer=object": ({"layer": "object"}, current & (s["layer"] == "object"),
+                                     "to_version = {OPEN} AND layer = 'object'"),
+        f"{len(subset)} scenes": ({"versions": subset},
+                                  current & np.isin(s["scene_id"], list(subset)),
+                                  "to_version = {OPEN} AND scene_id IN ("
+                                  + ", ".join(map(str, subset)) + ")"),
+    }
     with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp) / "vectors"
-        index = VectorIndex(root, **({} if ann_min_rows is None else
-                                     {"ann_min_rows": ann_min_rows}))
-        for start in range(0, rows, 10_000):
-            index.add(MODEL, dim, _rows(min(10_000, rows - start), dim, rng))
+        index = VectorIndex(Path(tmp) / "vectors")
+        n = s["scene_id"].size
+        for lo in range(0, n, 50_000):
+            index.add(MODEL, dim, _table(s, lo, min(n, lo + 50_000)))
         t0 = time.perf_counter()
         index.optimize()
         build_s = time.perf_counter() - t0
-        raw = lancedb.connect(root).open_table(index.spaces()[0]["table"])
-        ann = any("vector" in i.columns for i in raw.list_indices())
-        columns = ["node_id", "layer", "floor_id", "room_id", "label", "_distance"]
-        cases = {"scene+version": ({}, "scene_id = 1 AND version = 1"),
-                 "+layer+room": ({"layer": "object", "room_id": 7},
-                                 "scene_id = 1 AND version = 1 AND layer = 'object' "
-                                 "AND room_id = 7")}
-        report = {"rows": rows, "dim": dim, "queries": queries, "k": k, "ann": ann,
-                  "optimize_s": build_s}
-        for name, (filters, where) in cases.items():
-            ours, theirs, recall = [], [], []
-            qs = rng.normal(size=(queries + 10, dim)).astype(np.float32)
+        table = index._space(MODEL)
+        kinds = [i.index_type for i in table.list_indices() if "vector" in i.columns]
+        report = {"rows": n, "current_rows": int(current.sum()), "scenes": scenes, "dim": dim,
+                  "data": data, "k": k, "queries": queries, "index": kinds,
+                  "optimize_s": round(build_s, 1), "cases": {}}
+        qs = _vectors(queries + 10, dim, data, rng)
+        for name, (args, visible, where) in cases.items():
+            where = where.format(OPEN=OPEN)
+            rows_visible = np.flatnonzero(visible)
+            matrix = s["vector"][rows_visible]
+            ours, exact_t, recall = [], [], []
             for i, q in enumerate(qs):
                 t0 = time.perf_counter()
-                a = index.search(MODEL, q, scene_id=1, version=1, k=k, **filters)
+                got = index.search_versions(MODEL, q, args.get("versions", versions), k=k,
+                                            layer=args.get("layer"),
+                                            all_scenes="versions" not in args)
                 t1 = time.perf_counter()
-                query = (raw.search(q).distance_type("cosine").where(where, prefilter=True)
-                         .limit(k).select(columns))
-                b = (query.refine_factor(REFINE_FACTOR) if ann else query).to_arrow()
+                (table.search(q).distance_type("cosine").where(where, prefilter=True).limit(k)
+                 .select(["scene_id", "node_id", "_distance"]).bypass_vector_index().to_arrow())
                 t2 = time.perf_counter()
-                exact = (raw.search(q).distance_type("cosine").where(where, prefilter=True)
-                         .limit(k).select(columns).bypass_vector_index().to_arrow())
-                recall.append(len(set(a["node_id"].to_pylist())
-                                  & set(exact["node_id"].to_pylist())) / max(1, exact.num_rows))
-                if a["node_id"].to_pylist() != b["node_id"].to_pylist():
-                    raise AssertionError(f"{name}: HeroDB and raw LanceDB disagree")
-                if i >= 10:  # warm-up excluded
+                scores = matrix @ q
+                best = rows_visible[np.argsort(-scores, kind="stable")[:k]]
+                truth = set(zip(s["scene_id"][best].tolist(), s["node_id"][best].tolist()))
+                hits = set(zip(got["scene_id"].to_pylist(), got["node_id"].to_pylist()))
+                recall.append(len(truth & hits) / k)
+                if i >= 10:                    # warm-up excluded
                     ours.append(t1 - t0)
-                    theirs.append(t2 - t1)
-            report[name] = {"herodb_p50_ms": _pct(ours, 50), "herodb_p99_ms": _pct(ours, 99),
-                            "raw_p50_ms": _pct(theirs, 50), "raw_p99_ms": _pct(theirs, 99),
-                            "overhead_p50": _pct(ours, 50) / _pct(theirs, 50),
-                            "recall": float(np.mean(recall))}
+                    exact_t.append(t2 - t1)
+            report["cases"][name] = {
+                "recall_at_10": round(float(np.mean(recall)), 4),
+                "herodb_p50_ms": _pct(ours, 50), "herodb_p99_ms": _pct(ours, 99),
+                "exact_p50_ms": _pct(exact_t, 50), "exact_p99_ms": _pct(exact_t, 99),
+                "speedup_p50": round(_pct(exact_t, 50) / _pct(ours, 50), 2)}
     return report
 
 
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rows", type=int, default=50_000)
-    parser.add_argument("--dim", type=int, default=512)
+    parser.add_argument("--rows", type=int, default=200_000)
+    parser.add_argument("--scenes", type=int, default=1000)
+    parser.add_argument("--dim", type=int, default=384)
+    parser.add_argument("--data", choices=("clustered", "random"), default="clustered")
     parser.add_argument("--queries", type=int, default=200)
-    parser.add_argument("--ann-min-rows", type=int, default=None,
-                        help="override herodb.vectors.ANN_MIN_ROWS (IVF-PQ from this size)")
+    parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    report = run(args.rows, args.dim, args.queries, ann_min_rows=args.ann_min_rows)
-    print(f"vector search, {report['rows']} rows x {report['dim']}-d, k={report['k']}, "
-          f"{'IVF-PQ' if report['ann'] else 'exact'} (optimize {report['optimize_s']:.1f} s), "
-          f"{report['queries']} queries per path (baseline: raw LanceDB, same table+filter)")
-    for name in ("scene+version", "+layer+room"):
-        r = report[name]
-        print(f"  {name:14s} herodb p50 {r['herodb_p50_ms']:.2f} ms p99 {r['herodb_p99_ms']:.2f}"
-              f" ms | raw p50 {r['raw_p50_ms']:.2f} ms p99 {r['raw_p99_ms']:.2f} ms | "
-              f"overhead {r['overhead_p50']:.2f}x | recall@{report['k']} {r['recall']:.3f}")
+    r = run(args.rows, args.scenes, args.dim, args.data, args.queries)
+    print(f"{r['rows']} vectors ({r['current_rows']} current) x {r['dim']}-d over {r['scenes']} "
+          f"scenes, {r['data']}; index {r['index'] or 'none (exact)'} built by optimize() in "
+          f"{r['optimize_s']} s; {r['queries']} queries a case, k={r['k']}")
+    for name, c in r["cases"].items():
+        print(f"  {name:26s} recall@10 {c['recall_at_10']:.3f} | herodb p50 {c['herodb_p50_ms']}"
+              f" ms p99 {c['herodb_p99_ms']} ms | exact p50 {c['exact_p50_ms']} ms p99 "
+              f"{c['exact_p99_ms']} ms | {c['speedup_p50']}x")
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=2))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -13,8 +13,10 @@ Filters are built with `lancedb.expr` (typed column/literal nodes), never by for
 caller strings into SQL: ids are checked to be integers and layers to be one of `LAYERS`.
 
 Search is exact (flat cosine over the prefiltered rows) until a table holds `ann_min_rows`
-rows; `optimize()` then trains an IVF-PQ index, and queries re-rank `REFINE_FACTOR * k`
-candidates by exact distance so returned scores stay exact cosine similarities.
+rows; `optimize()` then trains an IVF-SQ index (k-means partitions, 8-bit scalar-quantised
+vectors), queries probe `NPROBES` partitions and re-rank `REFINE_FACTOR * k` candidates by exact
+distance, so returned scores stay exact cosine similarities. Filters (scene, version range,
+layer...) are applied exactly whichever way the candidates are found.
 """
 from __future__ import annotations
 
@@ -34,7 +36,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 from lancedb.expr import Expr, col, lit
-from lancedb.index import FTS, BTree, Bitmap, IvfPq
+from lancedb.index import FTS, BTree, Bitmap, IvfSq
 from lancedb.query import MatchQuery
 from lancedb.rerankers import RRFReranker
 
@@ -42,19 +44,21 @@ from herodb.errors import InvalidArgument, NotFound
 from herodb.model import SEARCH_LAYERS as LAYERS
 from herodb.schema import OPEN
 
-# Exact search below this many rows per table; IVF-PQ at and above. Measured with
-# bench/vector_search.py (50k x 512-d, loaded 2-core box): exact p50 ~80 ms; IVF-PQ with
-# 1024 rows a partition, 4 dims a PQ code and 10x exact re-ranking p50 ~30 ms at recall@10
-# 0.92 (random vectors, the worst case), but training took minutes. A prefilter on one scene
-# version usually leaves far fewer rows than the table holds, so ANN pays off only beyond
-# 100k rows, where its one-off training cost is amortised.
+# Exact search below this many rows per table; IVF-SQ at and above. Measured with
+# bench/vector_search.py (200k x 384-d over 1,000 scenes, clustered like embeddings of the same
+# objects across buildings, loaded 2-core box): index built in ~15-25 s, cross-scene top-10
+# p50 a few ms at recall@10 ~1.0 against exact search (docs/scale.md has the table). IVF-PQ
+# took 76 s to train at that size for no better recall; HNSW on IVF was slower to query. On
+# uniformly random vectors (no neighbourhoods) no setting that stays fast reaches 0.95.
 ANN_MIN_ROWS = 100_000
 # A scene version with at most this many rows in a space is searched in memory: its matrix is
 # read once (a committed version never changes) and a query is one matrix-vector product,
 # where a LanceDB call on a tiny prefiltered table costs milliseconds.
 EXACT_MAX_ROWS = 50_000
-ROWS_PER_PARTITION = 1024
-REFINE_FACTOR = 10
+ROWS_PER_PARTITION = 800
+KMEANS_ITERATIONS = 20
+NPROBES = 20
+REFINE_FACTOR = 5
 MAX_K = 10_000
 
 _META_MODEL = b"herodb.model_id"
@@ -501,11 +505,9 @@ class VectorIndex:
         if "text" not in present:
             table.create_index("text", config=FTS(with_position=False))
         if "vector" not in present and rows >= self.ann_min_rows:
-            dim = table.schema.field("vector").type.list_size
-            table.create_index("vector", config=IvfPq(
-                distance_type="cosine",
-                num_partitions=max(1, rows // ROWS_PER_PARTITION),
-                num_sub_vectors=_sub_vectors(dim)))
+            table.create_index("vector", config=IvfSq(
+                distance_type="cosine", num_partitions=max(1, rows // ROWS_PER_PARTITION),
+                max_iterations=KMEANS_ITERATIONS))
 
     # ---- queries ------------------------------------------------------------------------
 
@@ -518,9 +520,10 @@ class VectorIndex:
         where = _filter(scene_id, version, layer, floor_id, room_id, node_ids)
         table = self._space(model_id, v.size)
         k = _as_k(k)
-        # The refine factor only acts once an IVF-PQ index exists (a flat search is exact).
+        # nprobes and the refine factor only act once an index exists (a flat search is exact).
         query = (table.search(v).distance_type("cosine").where(where, prefilter=True)
-                 .limit(k).refine_factor(REFINE_FACTOR).select(_RESULT_COLUMNS + ["_distance"]))
+                 .limit(k).nprobes(NPROBES).refine_factor(REFINE_FACTOR)
+                 .select(_RESULT_COLUMNS + ["_distance"]))
         with self._prune_lock.shared():
             hits = query.to_arrow()
         return _result(hits, pc.subtract(1.0, hits["_distance"]))
@@ -570,7 +573,8 @@ class VectorIndex:
         k = _as_k(k)
         query = (table.search(query_type="hybrid").vector(v).text(MatchQuery(text, "text"))
                  .distance_type("cosine").where(where, prefilter=True).limit(k)
-                 .refine_factor(REFINE_FACTOR).rerank(RRFReranker()).select(_RESULT_COLUMNS))
+                 .nprobes(NPROBES).refine_factor(REFINE_FACTOR).rerank(RRFReranker())
+                 .select(_RESULT_COLUMNS))
         with self._prune_lock.shared():
             hits = query.to_arrow()
         return _result(hits, hits["_relevance_score"])
@@ -616,7 +620,7 @@ class VectorIndex:
         limit = 2 * k
         while True:
             query = (table.search(v).distance_type("cosine").where(where, prefilter=True)
-                     .limit(limit).refine_factor(REFINE_FACTOR)
+                     .limit(limit).nprobes(NPROBES).refine_factor(REFINE_FACTOR)
                      .select(_RESULT_COLUMNS + ["scene_id", "version", "_distance"]))
             with self._prune_lock.shared():
                 hits = query.to_arrow()
@@ -696,8 +700,3 @@ def _runs(values: Sequence[int]) -> list[tuple[int, int]]:
         else:
             runs.append((v, v))
     return runs
-
-
-def _sub_vectors(dim: int) -> int:
-    """PQ sub-vectors: about 4 dimensions each (dim/4 bytes a vector), a divisor of `dim`."""
-    return max(d for d in range(1, max(1, dim // 4) + 1) if dim % d == 0)

@@ -90,7 +90,7 @@ def test_ann_index_keeps_recall_and_exact_scores(tmp_path: Path) -> None:
     index.add(MODEL, 32, rows)
     index.optimize()
     table = index._space(MODEL, 32)
-    assert any(i.index_type == "IvfPq" for i in table.list_indices())
+    assert any(i.index_type == "IvfSq" for i in table.list_indices())
     rng = np.random.default_rng(3)
     recalls = []
     for _ in range(10):
@@ -102,6 +102,44 @@ def test_ann_index_keeps_recall_and_exact_scores(tmp_path: Path) -> None:
         unit = vectors[node] / np.linalg.norm(vectors[node], axis=1, keepdims=True)
         exact = unit @ query / np.linalg.norm(query)
         np.testing.assert_allclose(got["score"].to_numpy(), exact, atol=1e-4)
+    assert np.mean(recalls) >= 0.9
+
+
+def test_cross_scene_ann_search_filters_exactly(tmp_path: Path) -> None:
+    """With an IVF index over 3 scenes: hits are only rows valid at each scene's version
+    (closed rows and rows of a newer, uncommitted version never), recall against numpy."""
+    index = VectorIndex(tmp_path / "vectors", ann_min_rows=2000)
+    parts = [make_rows(1200, scene_id=sid, seed=sid, dim=32) for sid in (1, 2, 3)]
+    old = parts[1][0].set_column(9, "to_version", pa.array(np.full(1200, 2), pa.int64()))
+    new = make_rows(1200, scene_id=2, version=2, seed=9, dim=32, node_start=5000)
+    uncommitted = make_rows(300, scene_id=3, version=2, seed=11, dim=32, node_start=9000)
+    tables = [parts[0][0].drop_columns(["to_version"]), old, new[0].drop_columns(["to_version"]),
+              parts[2][0].drop_columns(["to_version"]), uncommitted[0].drop_columns(["to_version"])]
+    for t in tables:
+        index.add(MODEL, 32, t)
+    index.optimize()
+    assert any(i.index_type == "IvfSq" for i in index._space(MODEL, 32).list_indices())
+    # what each query may see: scene 1 v1, scene 2 v2 (v1 rows closed), scene 3 v1
+    seen = pa.concat_tables([tables[0], new[0].drop_columns(["to_version"]), tables[3]])
+    seen_vec = np.concatenate([parts[0][1], new[1], parts[2][1]])
+    sids, nodes = seen["scene_id"].to_numpy(), seen["node_id"].to_numpy()
+    unit = seen_vec / np.linalg.norm(seen_vec, axis=1, keepdims=True)
+    allowed = set(zip(sids.tolist(), nodes.tolist()))
+    versions = {1: 1, 2: 2, 3: 1}
+    rng = np.random.default_rng(5)
+    recalls = []
+    for _ in range(10):
+        query = rng.normal(size=32).astype(np.float32)
+        for chosen in ({1, 2, 3}, {2}):
+            got = index.search_versions(MODEL, query, {s: versions[s] for s in chosen}, k=10,
+                                        all_scenes=len(chosen) == 3)
+            assert got.num_rows == 10
+            keys = set(zip(got["scene_id"].to_pylist(), got["node_id"].to_pylist()))
+            assert keys <= {key for key in allowed if key[0] in chosen}
+            idx = np.flatnonzero(np.isin(sids, list(chosen)))
+            top = idx[np.argsort(-(unit[idx] @ query), kind="stable")[:10]]
+            truth = set(zip(sids[top].tolist(), nodes[top].tolist()))
+            recalls.append(len(keys & truth) / 10)
     assert np.mean(recalls) >= 0.9
 
 
