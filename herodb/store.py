@@ -179,29 +179,33 @@ class Database:
         """Every scene with its committed versions and the row counts of its current version
         (stored with each version: no counting per call), in one query."""
         cur = self.cursor()
-        counts = ("SELECT scene_id, version, table_name, rows FROM store.version_rows"
-                  if self._stored_counts else count_version_rows(current_only=True))
-        rows = cur.execute(
+        counts = ("store.version_rows" if self._stored_counts else
+                  f"({count_version_rows(current_only=True)})")
+        per_table = ", ".join(f"sum(rows) FILTER (WHERE table_name = '{t}') AS {t}"
+                              for t in TABLES)
+        rows = cur.sql(
             "WITH v AS (SELECT scene_id, list(version ORDER BY version) AS versions FROM "
             "store.scene_versions WHERE status = 'committed' GROUP BY scene_id), "
-            f"c AS (SELECT scene_id, version, map(list(table_name), list(rows)) AS n FROM "
-            f"({counts}) GROUP BY scene_id, version) "
-            "SELECT s.scene_id, s.name, s.current_version, s.created_at, v.versions, c.n "
-            "FROM store.scenes s LEFT JOIN v USING (scene_id) LEFT JOIN c ON "
-            "c.scene_id = s.scene_id AND c.version = s.current_version ORDER BY s.name"
-            ).fetchall()
-        missing = [int(r[0]) for r in rows if r[5] is None]
+            f"c AS (SELECT scene_id, version, count(*) AS stored, {per_table} FROM {counts} "
+            "GROUP BY scene_id, version) "
+            f"SELECT s.scene_id, s.name, s.current_version, s.created_at, v.versions, "
+            f"c.stored, {', '.join(f'c.{t}' for t in TABLES)} FROM store.scenes s "
+            "LEFT JOIN v USING (scene_id) LEFT JOIN c ON c.scene_id = s.scene_id AND "
+            "c.version = s.current_version ORDER BY s.name").to_arrow_table().to_pydict()
+        missing = [sid for sid, n in zip(rows["scene_id"], rows["stored"]) if n is None]
         counted = self._count_current(cur, missing) if missing else {}
-        return [SceneInfo(int(sid), name, int(cur_v), tuple(versions or ()), created,
-                          {t: int((n if n is not None else counted[int(sid)]).get(t, 0))
-                           for t in TABLES})
-                for sid, name, cur_v, created, versions, n in rows]
+        return [SceneInfo(sid, name, cur_v, tuple(versions or ()), created,
+                          counted[sid] if stored is None else
+                          {t: int(n or 0) for t, n in zip(TABLES, ns)})
+                for sid, name, cur_v, created, versions, stored, *ns in zip(
+                    *(rows[c] for c in ("scene_id", "name", "current_version", "created_at",
+                                        "versions", "stored", *TABLES)))]
 
     @staticmethod
     def _count_current(cur, scene_ids: list[int]) -> dict[int, dict[str, int]]:
         """Row counts of these scenes' current versions from their validity ranges (versions
         a HeroDB without `store.version_rows` committed into this store)."""
-        out: dict[int, dict[str, int]] = {sid: {} for sid in scene_ids}
+        out: dict[int, dict[str, int]] = {sid: dict.fromkeys(TABLES, 0) for sid in scene_ids}
         cur.register("_uncounted", pa.table({"scene_id": pa.array(scene_ids, pa.int32())}))
         for sid, _, table, n in cur.execute(
                 f"SELECT * FROM ({count_version_rows(current_only=True)}) WHERE scene_id IN "
