@@ -12,7 +12,9 @@ neighbourhoods: the worst case for any ANN index). Reported: the build time of t
 (`optimize()`: scalar, full-text and vector indexes), then per case recall@10 against exact
 cosine top-10 over the rows each query may see (numpy) and p50/p99 latency of HeroDB's
 call and of LanceDB's exact search (same table, same filter, `bypass_vector_index`) in
-alternation, so load hits both alike.
+alternation, so load hits both alike. The last case is how `search_scenes` serves a few named
+scenes (at most `FEW_SCENES`): each version's matrix in memory, cached (warm after the first
+query), merged.
 """
 from __future__ import annotations
 
@@ -22,10 +24,13 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pyarrow as pa
 
+from herodb.catalog import FEW_SCENES, _search_each
+from herodb.derived import DerivedCache
 from herodb.schema import OPEN
 from herodb.vectors import LAYERS, VectorIndex
 
@@ -84,18 +89,24 @@ def run(rows: int = 200_000, scenes: int = 1000, dim: int = 384, data: str = "cl
     s = _store(rows, scenes, dim, data, rng)
     versions = {sid: (2 if sid % 10 == 0 else 1) for sid in range(1, scenes + 1)}
     subset = {sid: versions[sid] for sid in range(1, scenes + 1, 20)}     # 1 scene in 20
+    few = {sid: versions[sid] for sid in range(5, scenes + 1, scenes // FEW_SCENES)}
     current = (s["to_version"] == OPEN)
     cases = {
         "all scenes": ({}, current, "to_version = {OPEN}"),
         "all scenes, layer=object": ({"layer": "object"}, current & (s["layer"] == "object"),
                                      "to_version = {OPEN} AND layer = 'object'"),
-        f"{len(subset)} scenes": ({"versions": subset},
-                                  current & np.isin(s["scene_id"], list(subset)),
-                                  "to_version = {OPEN} AND scene_id IN ("
-                                  + ", ".join(map(str, subset)) + ")"),
+        f"{len(subset)} scenes (index)": ({"versions": subset},
+                                          current & np.isin(s["scene_id"], list(subset)),
+                                          "to_version = {OPEN} AND scene_id IN ("
+                                          + ", ".join(map(str, subset)) + ")"),
+        f"{len(few)} scenes (one by one)": ({"versions": few, "each": True},
+                                            current & np.isin(s["scene_id"], list(few)),
+                                            "to_version = {OPEN} AND scene_id IN ("
+                                            + ", ".join(map(str, few)) + ")"),
     }
     with tempfile.TemporaryDirectory() as tmp:
         index = VectorIndex(Path(tmp) / "vectors")
+        db = SimpleNamespace(vectors=index, derived=DerivedCache())   # what catalog reads
         n = s["scene_id"].size
         for lo in range(0, n, 50_000):
             index.add(MODEL, dim, _table(s, lo, min(n, lo + 50_000)))
@@ -115,9 +126,13 @@ def run(rows: int = 200_000, scenes: int = 1000, dim: int = 384, data: str = "cl
             ours, exact_t, recall = [], [], []
             for i, q in enumerate(qs):
                 t0 = time.perf_counter()
-                got = index.search_versions(MODEL, q, args.get("versions", versions), k=k,
-                                            layer=args.get("layer"),
-                                            all_scenes="versions" not in args)
+                if args.get("each"):      # search_scenes(scenes=<a few>): cached matrices
+                    got = _search_each(db, MODEL, q, [{"scene_id": sid, "version": v} for
+                                                      sid, v in args["versions"].items()], k, None)
+                else:
+                    got = index.search_versions(MODEL, q, args.get("versions", versions), k=k,
+                                                layer=args.get("layer"),
+                                                all_scenes="versions" not in args)
                 t1 = time.perf_counter()
                 (table.search(q).distance_type("cosine").where(where, prefilter=True).limit(k)
                  .select(["scene_id", "node_id", "_distance"]).bypass_vector_index().to_arrow())
@@ -152,7 +167,7 @@ def main() -> int:
           f"scenes, {r['data']}; index {r['index'] or 'none (exact)'} built by optimize() in "
           f"{r['optimize_s']} s; {r['queries']} queries a case, k={r['k']}")
     for name, c in r["cases"].items():
-        print(f"  {name:26s} recall@10 {c['recall_at_10']:.3f} | herodb p50 {c['herodb_p50_ms']}"
+        print(f"  {name:28s} recall@10 {c['recall_at_10']:.3f} | herodb p50 {c['herodb_p50_ms']}"
               f" ms p99 {c['herodb_p99_ms']} ms | exact p50 {c['exact_p50_ms']} ms p99 "
               f"{c['exact_p99_ms']} ms | {c['speedup_p50']}x")
     if args.json:

@@ -20,6 +20,10 @@ import pyarrow as pa
 
 from herodb.errors import FailedPrecondition, InvalidArgument
 
+# At most this many named scenes are searched one by one, exactly (their matrices cached in
+# memory); more go to the vector index (db.derived holds 64 values).
+FEW_SCENES = 32
+
 
 def catalog(db) -> pa.Table:
     """One row per scene at its current version, from a single query."""
@@ -88,11 +92,34 @@ def search_scenes(db, text: str | None = None, vector: Sequence[float] | None = 
     if vector.size != spaces[space]:
         raise InvalidArgument(f"query vector has {vector.size} dimensions; space {space!r} has "
                               f"{spaces[space]}", field="vector")
-    hits = db.vectors.search_versions(space, vector, {r["scene_id"]: r["version"] for r in rows},
-                                      k=int(k), layer=layer, all_scenes=scenes is None)
+    if scenes is not None and len(rows) <= FEW_SCENES:
+        hits = _search_each(db, space, vector, rows, int(k), layer)
+    else:
+        hits = db.vectors.search_versions(space, vector,
+                                          {r["scene_id"]: r["version"] for r in rows},
+                                          k=int(k), layer=layer, all_scenes=scenes is None)
     names = {r["scene_id"]: r["name"] for r in rows}
     return hits.append_column("scene", pa.array([names[s] for s in hits["scene_id"].to_pylist()],
                                                 pa.string()))
+
+
+def _search_each(db, space: str, vector: np.ndarray, rows: list[dict], k: int,
+                 layer: str | None) -> pa.Table:
+    """Exact top-k over a few named scenes: each version's matrix in memory (cached per
+    committed version, as `Scene.search` does), merged; an IVF index probed under a filter
+    that keeps a few scenes misses neighbours outside the probed partitions."""
+    parts = []
+    for r in rows:
+        sid, version = r["scene_id"], r["version"]
+        matrix = db.derived.get(sid, version, ("matrix", space),
+                                lambda sid=sid, version=version: db.vectors.version_matrix(
+                                    space, scene_id=sid, version=version))
+        hits = (matrix.search(vector, k=k, layer=layer) if matrix is not None else
+                db.vectors.search(space, vector, scene_id=sid, version=version, k=k,
+                                  layer=layer))
+        parts.append(hits.append_column("scene_id", pa.array([sid] * hits.num_rows, pa.int64())))
+    order = [("score", "descending"), ("scene_id", "ascending"), ("node_id", "ascending")]
+    return pa.concat_tables(parts).sort_by(order).slice(0, k)
 
 
 @lru_cache(maxsize=4)

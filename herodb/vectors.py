@@ -604,8 +604,8 @@ class VectorIndex:
         """Nearest rows over many scenes at once, each at its current version in `versions`
         (scene_id -> version); a `scene_id` column says whose each hit is. Rows still valid
         (`to_version` OPEN) are searched; rows of a version newer than the given one (a write
-        in progress) are skipped, fetching more candidates until k remain. `all_scenes`:
-        `versions` holds every scene of the database (no scene filter needed)."""
+        in progress) are skipped, fetching more candidates until k remain (or none are left).
+        `all_scenes`: `versions` holds every scene of the database (no scene filter needed)."""
         v = _query_vector(vector)
         k = _as_k(k)
         if not versions:
@@ -617,9 +617,13 @@ class VectorIndex:
         if layer is not None:
             where = where & (col("layer") == lit(_as_layer(layer)))
         table = self._space(model_id, v.size)
-        limit = 2 * k
+        # With an ANN index, first the nearest candidates filtered afterwards (a prefilter over
+        # the whole table costs as much as the ANN search itself); if fewer than k of them are
+        # current (many closed rows, a small subset of scenes), prefiltered searches for more.
+        prefilter = table.count_rows() < self.ann_min_rows
+        limit = 2 * k if prefilter else 4 * k
         while True:
-            query = (table.search(v).distance_type("cosine").where(where, prefilter=True)
+            query = (table.search(v).distance_type("cosine").where(where, prefilter=prefilter)
                      .limit(limit).nprobes(NPROBES).refine_factor(REFINE_FACTOR)
                      .select(_RESULT_COLUMNS + ["scene_id", "version", "_distance"]))
             with self._prune_lock.shared():
@@ -627,9 +631,9 @@ class VectorIndex:
             wanted = pa.array([versions.get(int(sid), -1)
                                for sid in hits["scene_id"].to_pylist()], pa.int64())
             current = hits.filter(pc.less_equal(pc.cast(hits["version"], pa.int64()), wanted))
-            if current.num_rows >= k or hits.num_rows < limit:
+            if current.num_rows >= k or (prefilter and hits.num_rows < limit):
                 break
-            limit *= 4
+            limit, prefilter = (limit * 4 if prefilter else 2 * k), True
         out = current.select(_RESULT_COLUMNS).append_column(
             "score", pc.cast(pc.subtract(1.0, current["_distance"]), pa.float32())
         ).append_column("scene_id", pc.cast(current["scene_id"], pa.int64()))

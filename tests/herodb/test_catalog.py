@@ -48,6 +48,16 @@ def test_search_over_all_scenes_names_each_hit_and_uses_current_versions(fleet):
     assert hits["scene"].to_pylist().count("house-0") == 1
     only = search_scenes(fleet, vector=box, k=3, scenes=["house-3"])
     assert set(only["scene"].to_pylist()) == {"house-3"}
+    # a few named scenes are searched one by one in memory: what the index finds for them
+    names = ["house-0", "house-3"]
+    each = search_scenes(fleet, vector=box, k=5, scenes=names)
+    ids = {r["name"]: (r["scene_id"], r["version"]) for r in catalog(fleet).to_pylist()}
+    indexed = fleet.vectors.search_versions(fleet.vectors.spaces()[0]["model_id"], box,
+                                            dict(ids[n] for n in names), k=5)
+    # (the houses are copies: equal scores, whose order across scenes float noise decides)
+    np.testing.assert_allclose(each["score"].to_numpy(), indexed["score"].to_numpy(), atol=1e-5)
+    assert sorted(each["node_id"].to_pylist()) == sorted(indexed["node_id"].to_pylist())
+    assert set(each["scene"].to_pylist()) <= set(names)
     labels = fleet.sql("SELECT s.name FROM objects o JOIN scenes s USING (scene_id) "
                        "WHERE o.label = 'piano'")
     assert labels.column("name").to_pylist() == ["house-3"]
