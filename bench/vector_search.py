@@ -89,7 +89,7 @@ def run(rows: int = 200_000, scenes: int = 1000, dim: int = 384, data: str = "cl
     s = _store(rows, scenes, dim, data, rng)
     versions = {sid: (2 if sid % 10 == 0 else 1) for sid in range(1, scenes + 1)}
     subset = {sid: versions[sid] for sid in range(1, scenes + 1, 20)}     # 1 scene in 20
-    few = {sid: versions[sid] for sid in range(5, scenes + 1, scenes // FEW_SCENES)}
+    few = {sid: versions[sid] for sid in list(range(5, scenes + 1, scenes // FEW_SCENES))[:FEW_SCENES]}
     current = (s["to_version"] == OPEN)
     cases = {
         "all scenes": ({}, current, "to_version = {OPEN}"),

@@ -25,6 +25,7 @@ import operator
 from dataclasses import dataclass
 import re
 import threading
+import time
 import warnings
 from collections.abc import Iterable, Sequence
 from contextlib import contextmanager
@@ -229,6 +230,7 @@ class VectorIndex:
         self._db = lancedb.connect(self.root, read_consistency_interval=timedelta(0))
         self._tables: dict[str, lancedb.table.Table] = {}
         self._models: dict[str, tuple[int, str]] = {}  # model_id -> (dim, table name)
+        self._large_seen: dict[str, bool | float] = {}  # table -> True, or when found small
         self._lock = threading.Lock()
         self._prune_lock = _prune_lock(self.root)
 
@@ -540,6 +542,17 @@ class VectorIndex:
             return None
         return VersionMatrix.of(self.rows(model_id, scene_id=scene_id, version=version))
 
+    def _large(self, table) -> bool:
+        """Whether `table` has reached `ann_min_rows` (so has, or soon will have, an ANN
+        index); a row count costs a LanceDB call, so a "no" is re-checked every few seconds
+        (only the speed of a search depends on it, never its result)."""
+        checked = self._large_seen.get(table.name)
+        if checked is True or (checked is not None and time.monotonic() - checked < 5.0):
+            return checked is True
+        large = table.count_rows() >= self.ann_min_rows
+        self._large_seen[table.name] = True if large else time.monotonic()
+        return large
+
     def text_search(self, model_id: str, query: str, *, scene_id: int, version: int,
                     k: int = 10, layer: str | None = None, floor_id: int | None = None,
                     room_id: int | None = None, node_ids: Iterable[int] | None = None
@@ -620,7 +633,7 @@ class VectorIndex:
         # With an ANN index, first the nearest candidates filtered afterwards (a prefilter over
         # the whole table costs as much as the ANN search itself); if fewer than k of them are
         # current (many closed rows, a small subset of scenes), prefiltered searches for more.
-        prefilter = table.count_rows() < self.ann_min_rows
+        prefilter = not self._large(table)
         limit = 2 * k if prefilter else 4 * k
         while True:
             query = (table.search(v).distance_type("cosine").where(where, prefilter=prefilter)
