@@ -11,8 +11,8 @@ buildings, as text/image embeddings are); `random` ones uniformly on the sphere 
 neighbourhoods: the worst case for any ANN index). Reported: the build time of the index
 (`optimize()`: scalar, full-text and vector indexes), then per case recall@10 against exact
 cosine top-10 over the rows each query may see (numpy) and p50/p99 latency of HeroDB's
-call and of LanceDB's exact search (same table, same filter, `bypass_vector_index`) in
-alternation, so load hits both alike. The last case is how `search_scenes` serves a few named
+call and of LanceDB's exact search (same table, same filter, `bypass_vector_index`), each
+in a block of its own (a 0.3 s exact scan between two ANN calls evicts what they cache). The last case is how `search_scenes` serves a few named
 scenes (at most `FEW_SCENES`): each version's matrix in memory, cached (warm after the first
 query), merged.
 """
@@ -124,7 +124,7 @@ def run(rows: int = 200_000, scenes: int = 1000, dim: int = 384, data: str = "cl
             rows_visible = np.flatnonzero(visible)
             matrix = s["vector"][rows_visible]
             ours, exact_t, recall = [], [], []
-            for i, q in enumerate(qs):
+            for i, q in enumerate(qs):         # HeroDB's calls in a block, then the exact ones
                 t0 = time.perf_counter()
                 if args.get("each"):      # search_scenes(scenes=<a few>): cached matrices
                     got = _search_each(db, MODEL, q, [{"scene_id": sid, "version": v} for
@@ -133,18 +133,19 @@ def run(rows: int = 200_000, scenes: int = 1000, dim: int = 384, data: str = "cl
                     got = index.search_versions(MODEL, q, args.get("versions", versions), k=k,
                                                 layer=args.get("layer"),
                                                 all_scenes="versions" not in args)
-                t1 = time.perf_counter()
-                (table.search(q).distance_type("cosine").where(where, prefilter=True).limit(k)
-                 .select(["scene_id", "node_id", "_distance"]).bypass_vector_index().to_arrow())
-                t2 = time.perf_counter()
+                if i >= 10:                    # warm-up excluded
+                    ours.append(time.perf_counter() - t0)
                 scores = matrix @ q
                 best = rows_visible[np.argsort(-scores, kind="stable")[:k]]
                 truth = set(zip(s["scene_id"][best].tolist(), s["node_id"][best].tolist()))
                 hits = set(zip(got["scene_id"].to_pylist(), got["node_id"].to_pylist()))
                 recall.append(len(truth & hits) / k)
-                if i >= 10:                    # warm-up excluded
-                    ours.append(t1 - t0)
-                    exact_t.append(t2 - t1)
+            for i, q in enumerate(qs):
+                t0 = time.perf_counter()
+                (table.search(q).distance_type("cosine").where(where, prefilter=True).limit(k)
+                 .select(["scene_id", "node_id", "_distance"]).bypass_vector_index().to_arrow())
+                if i >= 10:
+                    exact_t.append(time.perf_counter() - t0)
             report["cases"][name] = {
                 "recall_at_10": round(float(np.mean(recall)), 4),
                 "herodb_p50_ms": _pct(ours, 50), "herodb_p99_ms": _pct(ours, 99),
