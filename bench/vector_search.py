@@ -123,7 +123,7 @@ def run(rows: int = 200_000, scenes: int = 1000, dim: int = 384, data: str = "cl
             where = where.format(OPEN=OPEN)
             rows_visible = np.flatnonzero(visible)
             matrix = s["vector"][rows_visible]
-            ours, exact_t, recall = [], [], []
+            ours, exact_t, recall, found = [], [], [], []
             for i, q in enumerate(qs):         # HeroDB's calls in a block, then the exact ones
                 t0 = time.perf_counter()
                 if args.get("each"):      # search_scenes(scenes=<a few>): cached matrices
@@ -135,7 +135,9 @@ def run(rows: int = 200_000, scenes: int = 1000, dim: int = 384, data: str = "cl
                                                 all_scenes="versions" not in args)
                 if i >= 10:                    # warm-up excluded
                     ours.append(time.perf_counter() - t0)
-                scores = matrix @ q
+                found.append(got)
+            for q, got in zip(qs, found):      # recall after timing (a 300 MB matrix product
+                scores = matrix @ q            # between two calls evicts their caches)
                 best = rows_visible[np.argsort(-scores, kind="stable")[:k]]
                 truth = set(zip(s["scene_id"][best].tolist(), s["node_id"][best].tolist()))
                 hits = set(zip(got["scene_id"].to_pylist(), got["node_id"].to_pylist()))
