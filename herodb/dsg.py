@@ -6,8 +6,12 @@ has no floor layer: floors travel in the building's metadata (`herodb_floors`) a
 metadata names its `floor_id`; a file without them gets one floor per building spanning its
 nodes. Parent links are interlayer edges (building-room, room-object, room-place, and
 place-object for an interactive nav node's obstacle); place-place edges are nav edges (their
-`kind`, `cost` in metadata: nav, stairs, interacts), room-room edges are adjacency. Everything
-else HeroDB keeps (captions, movability, polygons, areas) rides in node metadata."""
+`kind`, `cost` in metadata: nav, stairs, interacts), room-room and object-object edges are
+adjacency. Everything else HeroDB keeps (captions, movability, polygons, areas) rides in node
+metadata. What an import cannot keep is counted in its stats (`dsg.skipped`): nodes of other
+layers or partitions (agents, mesh places) and their edges, building-building edges, a second
+parent of the same layer, and the place-object edges of free places (used to find the object's
+room, not stored)."""
 from __future__ import annotations
 
 import dataclasses
@@ -146,19 +150,29 @@ class _Reader:
                       for layer in SYMBOL}
         self.layer_of = {n.id.value: layer for layer, ns in self.nodes.items() for n in ns}
         self.ids = self._ids()
+        self.skipped: dict[str, int] = defaultdict(int)
         self.parents: dict[int, list[int]] = defaultdict(list)   # child value -> parents
         self.links: dict[int, list[int]] = defaultdict(list)     # place -> objects
-        for e in G.interlayer_edges:
+        self.same_layer: dict[int, list] = defaultdict(list)     # layer -> its edges
+        for n in G.nodes:
+            if n.id.value not in self.layer_of:
+                self.skipped[f"layer {n.layer} nodes"] += 1
+        for e in G.edges:
             a, b = e.source, e.target
             if a not in self.layer_of or b not in self.layer_of:
-                continue
-            if self.layer_of[a] < self.layer_of[b]:
-                a, b = b, a                                        # a is the upper layer
-            if (self.layer_of[a], self.layer_of[b]) == (PLACES, OBJECTS):
-                self.links[a].append(b)
+                self.skipped["edges to nodes not imported"] += 1
+            elif self.layer_of[a] == self.layer_of[b]:
+                self.same_layer[self.layer_of[a]].append(e)
             else:
-                self.parents[b].append(a)
-        self.skipped: dict[str, int] = defaultdict(int)
+                if self.layer_of[a] < self.layer_of[b]:
+                    a, b = b, a                                    # a is the upper layer
+                if (self.layer_of[a], self.layer_of[b]) == (PLACES, OBJECTS):
+                    self.links[a].append(b)
+                else:
+                    self.parents[b].append(a)
+        for ups in self.parents.values():
+            layers = [self.layer_of[p] for p in ups]
+            self.skipped["second parents"] += len(layers) - len(set(layers))
 
     def _ids(self) -> dict[int, int]:
         """HeroDB id per symbol value: the symbol's index when indices are unique, else a
@@ -263,16 +277,14 @@ class _Reader:
                 object_id=self.ids[objs[0]] if kind == "interactive" else None,
                 clearance=meta.get("clearance", p.attributes.distance),
                 name=meta.get("name") or p.attributes.name or None))
-        for layer, kind in ((PLACES, "nav"), (ROOMS, "adjacent")):
-            if self.G.has_layer(layer):
-                for e in self.G.get_layer(layer).edges:
-                    g.edges.append(self._edge(e, kind, interactive))
-        for layer in (OBJECTS, BUILDINGS):
-            if self.G.has_layer(layer):
-                self.skipped[f"{SYMBOL[layer]}-{SYMBOL[layer]} edges"] += \
-                    self.G.get_layer(layer).num_edges()
+        for layer, kind in ((PLACES, "nav"), (ROOMS, "adjacent"), (OBJECTS, "adjacent")):
+            g.edges += [self._edge(e, kind, interactive) for e in self.same_layer[layer]]
+        if self.same_layer[BUILDINGS]:           # HeroDB relates buildings only by parents
+            self.skipped["B-B edges"] += len(self.same_layer[BUILDINGS])
+        self.skipped["p-O edges of free places"] += sum(
+            len(objs) for p, objs in self.links.items() if p not in interactive)
         g.stats = {"dsg": {"nodes": {SYMBOL[k]: len(v) for k, v in self.nodes.items()},
-                           "skipped": dict(self.skipped)}}
+                           "skipped": {k: n for k, n in self.skipped.items() if n}}}
         return g
 
     def _edge(self, e, default: str, interactive: set[int]) -> m.Edge:

@@ -84,7 +84,7 @@ class Edge:
     dst: int
     # nav | stairs between nav nodes; interacts: a nav edge to or from an interactive node,
     # whose passage moves `via_object` (derived from that node's object_id when None);
-    # adjacent: room-room. `contains` edges are derived from parent ids.
+    # adjacent: room-room or object-object. `contains` edges are derived from parent ids.
     kind: str
     length: float | None = None
     cost: float | None = None

@@ -253,6 +253,8 @@ class _World:
         self._footprint_change(o.floor_id, (np.asarray(o.bbox_min), np.asarray(o.bbox_max)),
                                None)
         self.g.objects.remove(o)
+        self.g.edges = [e for e in self.g.edges if not (
+            e.kind == "adjacent" and o.id in (e.src, e.dst))]         # object-object ones
         self.g.points = [ps for ps in self.g.points if ps.node_id != o.id]
         for e in self.g.embeddings:
             keep = e.node_ids != o.id

@@ -306,9 +306,10 @@ def _edges(rows: list[Edge], ids: dict[str, set[int]], layers: dict[str, list]) 
             elif e.via_object is not None and int(e.via_object) not in moved:
                 c.fail(i, "via_object", f"{e.via_object} is not the obstacle of either end "
                                         f"({sorted(moved)})")
-        elif e.kind == "adjacent":
-            c.ref(i, "src", e.src, ids["room"], "room")
-            c.ref(i, "dst", e.dst, ids["room"], "room")
+        elif e.kind == "adjacent":         # two rooms, or two objects, next to each other
+            layer = "object" if int(e.src) in objects else "room"
+            c.ref(i, "src", e.src, ids[layer], "room or object")
+            c.ref(i, "dst", e.dst, ids[layer], layer)
         if e.length is not None and c.scalar(i, "length", e.length) < 0:
             c.fail(i, "length", "must be >= 0")
         if e.cost is not None and c.scalar(i, "cost", e.cost) < 0:

@@ -72,7 +72,8 @@ RELS: dict[str, RelType] = {r.name: r for r in (
     RelType("IN", ("contains",), False, True, tuple((b, a) for a, b in _HIERARCHY), {}),
     RelType("NAV", ("nav", "stairs", "interacts"), True, False, (("NavNode", "NavNode"),),
             _EDGE_PROPS),
-    RelType("ADJACENT", ("adjacent",), True, False, (("Room", "Room"),), _EDGE_PROPS),
+    RelType("ADJACENT", ("adjacent",), True, False, (("Room", "Room"), ("Object", "Object")),
+            _EDGE_PROPS),
     RelType("PASSES", (), False, False, (("NavNode", "Object"),), {}),
 )}
 

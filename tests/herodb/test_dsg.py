@@ -1,6 +1,7 @@
 """Spark-DSG in and out, read back with the reference library (`spark_dsg`)."""
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -12,6 +13,7 @@ import herodb
 from factories import small_house
 from herodb.dsg import export_dsg, read_dsg
 from herodb.errors import InvalidArgument, ValidationError
+from herodb.model import Edge
 
 LAYERS = {"objects": dsg.DsgLayers.OBJECTS, "navnodes": dsg.DsgLayers.PLACES,
           "rooms": dsg.DsgLayers.ROOMS, "buildings": dsg.DsgLayers.BUILDINGS}
@@ -45,7 +47,9 @@ def _without_floor_id(meta: dict) -> dict:
 @pytest.mark.parametrize("suffix", [".json", ".sparkdsg"])
 def test_export_load_import_round_trip(tmp_path, suffix):
     with herodb.open(tmp_path / "db") as db:
-        db.write_scene("house", small_house())
+        house = small_house()
+        house.edges.append(Edge(20, 21, "adjacent", 1.5))          # fridge beside table
+        db.write_scene("house", house)
         scene = db.scene("house")
         g = scene.graph()
         out = export_dsg(scene, tmp_path / f"house{suffix}")
@@ -53,6 +57,9 @@ def test_export_load_import_round_trip(tmp_path, suffix):
         for table, layer in LAYERS.items():
             assert G.get_layer(layer).num_nodes() == len(getattr(g, table)), table
         assert dsg_edges(G) == herodb_edges(g)
+        objects = G.get_layer(dsg.DsgLayers.OBJECTS)
+        assert [(G.get_node(e.source).id.category_id, G.get_node(e.target).id.category_id)
+                for e in objects.edges] == [(20, 21)]
         carton = G.get_node(dsg.NodeSymbol("O", 23)).attributes
         assert carton.metadata.get()["movable"] is True and carton.name == "carton"
         assert carton.metadata.get()["interaction_cost"] == 2.0
@@ -114,6 +121,9 @@ def hydra_like(path) -> None:
         G.add_node(dsg.DsgLayers.OBJECTS, dsg.NodeSymbol("O", i), o)
         G.insert_edge(dsg.NodeSymbol("p", int(x)), dsg.NodeSymbol("O", i))
     G.insert_edge(dsg.NodeSymbol("O", 0), dsg.NodeSymbol("O", 1))
+    agent = dsg.AgentNodeAttributes()                 # a robot pose: layer 2, partition 1
+    G.add_node(dsg.LayerKey(2, 1), dsg.NodeSymbol("a", 0), agent)
+    G.insert_edge(dsg.NodeSymbol("a", 0), dsg.NodeSymbol("p", 0))
     G.save(str(path))
 
 
@@ -124,7 +134,10 @@ def test_a_hydra_graph_imports_with_labels_rooms_and_a_plannable_nav_graph(tmp_p
                         "--scene", "hydra", "--format", "json"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0, r.stderr
-    assert '"O-O edges": 1' in r.stdout                       # reported, not silently lost
+    # what cannot be kept is reported, not silently lost
+    assert json.loads(r.stdout)["skipped"] == {"layer 2[1] nodes": 1,
+                                               "edges to nodes not imported": 1,
+                                               "p-O edges of free places": 2}
     with herodb.open(tmp_path / "db") as db:
         scene = db.scene("hydra")
         g = scene.graph()
@@ -141,6 +154,14 @@ def test_a_hydra_graph_imports_with_labels_rooms_and_a_plannable_nav_graph(tmp_p
         assert sorted(e.length for e in g.edges if e.kind == "nav") == [1.0] * 4
         p = scene.plan_path((0, 0, 0.5), (4, 0, 0.5))
         assert p.reachable and p.length == pytest.approx(4.0)
+        chair, box = (o.id for o in g.objects)
+        assert [(e.src, e.dst, e.kind) for e in g.edges if e.kind == "adjacent"] == \
+            [(chair, box, "adjacent")]                          # the object-object edge
+        rows = db.query("USE SCENE hydra MATCH (a:Object)-[:ADJACENT]->(b:Object) "
+                        "RETURN a.label AS a, b.label AS b").to_pylist()
+        assert sorted((r["a"], r["b"]) for r in rows) == [("box", "chair"), ("chair", "box")]
+        db.update("hydra", [{"op": "remove_object", "object_id": chair}])   # takes its edges
+        assert not [e for e in db.scene("hydra").graph().edges if e.kind == "adjacent"]
 
 
 def test_bad_files_are_refused_with_their_path(tmp_path):
