@@ -2,9 +2,10 @@
 
 Layer mapping: objects <-> OBJECTS (2), nav nodes <-> PLACES (3), rooms <-> ROOMS (4),
 buildings <-> BUILDINGS (5); node symbols O/p/R/B carry the HeroDB id as their index. Spark-DSG
-has no floor layer: floors travel in the building's metadata (`herodb_floors`) and each node's
-metadata names its `floor_id`; a file without them gets one floor per building spanning its
-nodes. Parent links are interlayer edges (building-room, room-object, room-place, and
+has no floor layer: floors travel in the building's metadata (`herodb_floors`, their floor maps
+in `herodb_floor_maps`) and each node's metadata names its `floor_id`; a file without them gets
+one floor per building spanning its nodes, and a floor map derived from its places' free radii
+(`planner.free_space`) where they have one. Parent links are interlayer edges (building-room, room-object, room-place, and
 place-object for an interactive nav node's obstacle); place-place edges are nav edges (their
 `kind`, `cost` in metadata: nav, stairs, interacts), room-room and object-object edges are
 adjacency. Everything else HeroDB keeps (captions, movability, polygons, areas) rides in node
@@ -14,7 +15,9 @@ parent of the same layer, and the place-object edges of free places (used to fin
 room, not stored)."""
 from __future__ import annotations
 
+import base64
 import dataclasses
+import zlib
 from collections import defaultdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -47,8 +50,11 @@ def export_dsg(scene: "Scene", out: Path) -> Path:
     for b in g.buildings:
         a = dsg.SemanticNodeAttributes()
         a.name = b.name or ""
+        mine = {f.id for f in g.floors if f.building_id == b.id}
         a.metadata.set({"herodb_floors": [dataclasses.asdict(f) for f in g.floors
-                                          if f.building_id == b.id]})
+                                          if f.id in mine],
+                        "herodb_floor_maps": [_pack_map(fm) for fm in g.floor_maps
+                                              if fm.floor_id in mine]})
         G.add_node(BUILDINGS, sym[b.id], a)
     labels = {ROOMS: _labelspace(r.label for r in g.rooms),
               OBJECTS: _labelspace(o.label for o in g.objects)}
@@ -207,6 +213,8 @@ class _Reader:
         buildings = [(self.ids[b.id.value], b.attributes.name or "",
                       b.attributes.metadata.get().get("herodb_floors") or [])
                      for b in self.nodes[BUILDINGS]]
+        stored_maps = [fm for b in self.nodes[BUILDINGS]
+                       for fm in b.attributes.metadata.get().get("herodb_floor_maps") or []]
         if not buildings:                      # a graph without a building gets one
             buildings = [(max(used, default=0) + 1, "", [])]
             used.add(buildings[0][0])
@@ -283,9 +291,39 @@ class _Reader:
             self.skipped["B-B edges"] += len(self.same_layer[BUILDINGS])
         self.skipped["p-O edges of free places"] += sum(
             len(objs) for p, objs in self.links.items() if p not in interactive)
+        g.floor_maps, how = self._floor_maps(g, stored_maps)
         g.stats = {"dsg": {"nodes": {SYMBOL[k]: len(v) for k, v in self.nodes.items()},
-                           "skipped": {k: n for k, n in self.skipped.items() if n}}}
+                           "skipped": {k: n for k, n in self.skipped.items() if n},
+                           "floor_maps": how}}
         return g
+
+    def _floor_maps(self, g: m.SceneGraph, stored: list[dict]
+                    ) -> tuple[list[m.FloorMap], dict[str, str]]:
+        """The floor maps a HeroDB export carried, else one per floor derived from its places'
+        free radii (planner.free_space); how each floor got its map, or why it has none."""
+        from planner.free_space import free_space_raster
+
+        maps = {fm.floor_id: fm for fm in (_unpack_map(d, self.path) for d in stored)}
+        how = {str(f): "stored in the file" for f in maps}
+        for f in g.floors:
+            if f.id in maps:
+                continue
+            places = [n for n in g.navnodes if n.floor_id == f.id and (n.clearance or 0) > 0]
+            if not places:
+                how[str(f.id)] = "none: no place on this floor has a free radius (distance)"
+                continue
+            mine = {n.id for n in places}
+            index = {n.id: i for i, n in enumerate(places)}
+            edges = [(index[e.src], index[e.dst]) for e in g.edges if e.kind in (
+                "nav", "interacts") and e.src in mine and e.dst in mine]
+            boxes = [[*o.bbox_min[:2], *o.bbox_max[:2]] for o in g.objects if o.floor_id == f.id]
+            space = free_space_raster(
+                np.array([[n.x, n.y] for n in places]), np.array([n.clearance for n in places]),
+                np.array(edges).reshape(-1, 2), np.array(boxes).reshape(-1, 4))
+            maps[f.id] = m.FloorMap(f.id, space.resolution, space.origin, space.occupancy,
+                                    space.navigable)
+            how[str(f.id)] = f"derived from the free radii of {len(places)} places"
+        return list(maps.values()), how
 
     def _edge(self, e, default: str, interactive: set[int]) -> m.Edge:
         meta = e.info.metadata.get()
@@ -329,6 +367,28 @@ class _Reader:
         zs = [float(np.asarray(n.attributes.position)[2]) for layer in (ROOMS, OBJECTS, PLACES)
               for n in self.nodes[layer]]
         return (min(zs), max(zs)) if zs else (0.0, 2.5)
+
+
+def _pack_map(fm: m.FloorMap) -> dict[str, Any]:
+    h, w = fm.occupancy.shape
+    return {"floor_id": fm.floor_id, "resolution": fm.resolution, "origin": list(fm.origin),
+            "height": h, "width": w,
+            "occupancy": base64.b64encode(zlib.compress(fm.occupancy.tobytes())).decode(),
+            "navigable": base64.b64encode(zlib.compress(
+                fm.navigable.astype(np.uint8).tobytes())).decode()}
+
+
+def _unpack_map(d: dict[str, Any], path: Path) -> m.FloorMap:
+    try:
+        shape = (int(d["height"]), int(d["width"]))
+        occ, nav = (np.frombuffer(zlib.decompress(base64.b64decode(d[k])), np.uint8).reshape(
+            shape) for k in ("occupancy", "navigable"))
+        return m.FloorMap(int(d["floor_id"]), float(d["resolution"]),
+                          (float(d["origin"][0]), float(d["origin"][1])), occ.copy(),
+                          nav.astype(bool))
+    except (KeyError, TypeError, ValueError, IndexError, zlib.error) as exc:
+        raise ValidationError(f"herodb_floor_maps: a floor map that cannot be read ({exc})",
+                              path=str(path)) from None
 
 
 def _floats(v) -> list[float]:

@@ -112,7 +112,12 @@ def _refine(scene: "Scene", graph: planner.NavGraph, result: planner.PathResult,
         result.message = "refinement is per floor; this path crosses floors, coarse path kept"
         result.refine_failed = True
         return result
-    fmap = scene.floor_map(floors.pop())
+    try:
+        fmap = scene.floor_map(floors.pop())
+    except NotFound as exc:      # e.g. a Spark-DSG import whose places carry no free radius
+        result.message = f"{exc}: nothing to refine in, coarse path kept"
+        result.refine_failed = True
+        return result
     moved = {i.object_id for i in result.interactions}
     boxes = scene.table("objects").select(["object_id", "bbox_min", "bbox_max"]).to_pylist()
     footprints = [np.array([[b["bbox_min"][0], b["bbox_min"][1]], [b["bbox_max"][0],

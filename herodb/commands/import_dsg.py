@@ -21,6 +21,8 @@ def run(args) -> int:
     with open_db(args, create=True) as db:
         version = import_dsg(db, Path(args.file), args.scene)
         scene = db.scene(args.scene, version)
+        dsg = scene.stats.get("dsg", {})
         emit({"scene": args.scene, "version": version, **scene.counts(),
-              "skipped": scene.stats.get("dsg", {}).get("skipped", {})}, args)
+              "skipped": dsg.get("skipped", {}),
+              "floor_map_sources": dsg.get("floor_maps", {})}, args)
     return 0

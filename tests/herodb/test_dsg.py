@@ -73,8 +73,11 @@ def test_export_load_import_round_trip(tmp_path, suffix):
         version = db.write_scene("again", back)
         again = db.scene("again", version)
         counts, original = again.counts(), scene.counts()
-        for table in ("buildings", "floors", "rooms", "objects", "navnodes", "edges"):
+        for table in ("buildings", "floors", "rooms", "objects", "navnodes", "edges",
+                      "floor_maps"):
             assert counts[table] == original[table], table
+        assert again.table("floor_maps").to_pylist() == scene.table("floor_maps").to_pylist()
+        assert back.stats["dsg"]["floor_maps"] == {"2": "stored in the file"}
         key = lambda e: (e["src"], e["dst"], e["kind"], e["via_object"])   # noqa: E731
         assert sorted(map(key, again.table("edges").to_pylist())) == \
             sorted(map(key, scene.table("edges").to_pylist()))
@@ -86,6 +89,8 @@ def test_export_load_import_round_trip(tmp_path, suffix):
         # paths plan on the imported places, moving the carton in the doorway
         p = again.plan_path((0.5, 1.5, 0), (7.5, 1.5, 0))
         assert p.reachable and [i.object_id for i in p.interactions] == [23]
+        refined = again.plan_path((0.5, 1.5, 0), (7.5, 1.5, 0), refine=True)
+        assert refined.refined and not refined.refine_failed
 
 
 def hydra_like(path) -> None:
@@ -138,6 +143,9 @@ def test_a_hydra_graph_imports_with_labels_rooms_and_a_plannable_nav_graph(tmp_p
     assert json.loads(r.stdout)["skipped"] == {"layer 2[1] nodes": 1,
                                                "edges to nodes not imported": 1,
                                                "p-O edges of free places": 2}
+    out = json.loads(r.stdout)
+    assert out["floor_maps"] == 1 and list(out["floor_map_sources"].values()) == [
+        "derived from the free radii of 5 places"]
     with herodb.open(tmp_path / "db") as db:
         scene = db.scene("hydra")
         g = scene.graph()
@@ -160,8 +168,47 @@ def test_a_hydra_graph_imports_with_labels_rooms_and_a_plannable_nav_graph(tmp_p
         rows = db.query("USE SCENE hydra MATCH (a:Object)-[:ADJACENT]->(b:Object) "
                         "RETURN a.label AS a, b.label AS b").to_pylist()
         assert sorted((r["a"], r["b"]) for r in rows) == [("box", "chair"), ("chair", "box")]
+        # a floor map from the places' free radii: free round them, the objects occupied
+        [floor] = g.floors
+        assert scene.stats["dsg"]["floor_maps"] == {
+            str(floor.id): "derived from the free radii of 5 places"}
+        fmap = scene.floor_map(floor.id)
+
+        def at(x, y):
+            c, r = ((np.array([x, y]) - fmap.origin) // fmap.resolution).astype(int)
+            return fmap.occupancy[r, c]
+        assert at(2.0, 0.0) == 0 and at(1.0, 0.8) == 1 and at(2.0, 0.9) == 255
+        refined = scene.plan_path((0, 0, 0.5), (4, 0, 0.5), refine=True)
+        assert refined.refined and not refined.refine_failed
+        assert refined.length == pytest.approx(4.0, abs=0.3)
         db.update("hydra", [{"op": "remove_object", "object_id": chair}])   # takes its edges
         assert not [e for e in db.scene("hydra").graph().edges if e.kind == "adjacent"]
+    r = subprocess.run([sys.executable, "-m", "herodb.cli", "render", "hydra", "--db",
+                        str(tmp_path / "db"), "--path", "0,0,0.5:4,0,0.5", "--out",
+                        str(tmp_path / "hydra.png")], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "hydra.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_places_without_free_radii_give_no_floor_map_and_refine_says_so(tmp_path):
+    G = dsg.DynamicSceneGraph()
+    for i in range(3):
+        p = dsg.PlaceNodeAttributes()
+        p.position = np.array([float(i), 0.0, 0.0])       # distance stays 0
+        G.add_node(dsg.DsgLayers.PLACES, dsg.NodeSymbol("p", i), p)
+        if i:
+            G.insert_edge(dsg.NodeSymbol("p", i - 1), dsg.NodeSymbol("p", i))
+    G.save(str(tmp_path / "bare.json"))
+    with herodb.open(tmp_path / "db") as db:
+        version = db.write_scene("bare", read_dsg(tmp_path / "bare.json"))
+        scene = db.scene("bare", version)
+        [(floor, why)] = scene.stats["dsg"]["floor_maps"].items()
+        assert why == "none: no place on this floor has a free radius (distance)"
+        assert scene.counts()["floor_maps"] == 0
+        p = scene.plan_path((0, 0, 0), (2, 0, 0), refine=True)
+        assert p.reachable and p.length == pytest.approx(2.0) and p.refine_failed
+        assert not p.refined and f"no floor map for floor {floor}" in p.message
 
 
 def test_bad_files_are_refused_with_their_path(tmp_path):
