@@ -18,7 +18,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from herodb.errors import FailedPrecondition, HeroDBError, InvalidArgument, NotFound
+from herodb.errors import (DeadlineExceeded, FailedPrecondition, HeroDBError, InvalidArgument,
+                           NotFound)
 
 if TYPE_CHECKING:
     from herodb.connection import Connection
@@ -354,6 +355,8 @@ class Viewer:
                         return
                     if change.version > self.data.version:
                         self._show(change.version)
+            except DeadlineExceeded:     # a remote feed lasts the client's deadline: resume
+                continue
             except Exception as exc:  # noqa: BLE001 - keep following; report, then resume
                 if self._stop.is_set():
                     return

@@ -112,10 +112,10 @@ def test_view_search_plan_and_follow(tmp_path):
             viewer.stop()
 
 
-def serve(db) -> tuple[subprocess.Popen, int]:
+def serve(db, *extra: str) -> tuple[subprocess.Popen, int]:
     proc = subprocess.Popen([sys.executable, "-m", "herodb.cli", "serve", "--db", str(db),
-                             "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                             "--port", "0", *extra], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
     line = proc.stdout.readline()
     assert line.startswith("herodb serving on 127.0.0.1:"), proc.stderr.read()
     return proc, int(line.rsplit(":", 1)[1])
@@ -149,17 +149,21 @@ def test_herodb_view_from_a_server_shows_versions_another_client_commits(tmp_pat
 
     with herodb.open(tmp_path / "db") as db:
         db.write_scene("house", house_with_points())
-    server, port = serve(tmp_path / "db")
+    tokens = tmp_path / "tokens.txt"
+    tokens.write_text("r-0123456789abcdef read\nw-0123456789abcdef write\n")
+    (tmp_path / "read.token").write_text("r-0123456789abcdef\n")
+    server, port = serve(tmp_path / "db", "--token-file", str(tokens))
     viewer, line = None, ""
     try:
-        vport = free_port()
-        viewer, line = view("--server", f"127.0.0.1:{port}", "--port", str(vport))
+        vport = free_port()                          # the viewer holds a read token only
+        viewer, line = view("--server", f"127.0.0.1:{port}", "--token-file",
+                            str(tmp_path / "read.token"), "--port", str(vport))
         assert line == f"viewing house v1 at http://127.0.0.1:{vport}/ (Ctrl-C to stop)\n", \
             viewer.stderr.read() if not line else line
         page = Browser(f"http://127.0.0.1:{vport}/")
         try:
             search_and_plan(page)                   # through Search and PlanPath
-            with Client(f"127.0.0.1:{port}", timeout=30) as c:
+            with Client(f"127.0.0.1:{port}", token="w-0123456789abcdef", timeout=30) as c:
                 got = c.update_scene("house", [{"op": "set_label", "object_id": 23,
                                                 "label": "crate"}])
             assert got.version == 2
