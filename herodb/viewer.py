@@ -193,8 +193,8 @@ class Viewer:
         image[fmap.data == 100] = MAP_OCCUPIED
         w, h = fmap.width * fmap.resolution, fmap.height * fmap.resolution
         x0, y0 = fmap.origin[:2]
-        # grid row 0 is the lowest y; an image's row 0 is drawn at its top (+y)
-        self.server.scene.add_image(name, np.flipud(image), w, h, format="png",
+        # grid row 0 is the lowest y, as viser draws an image's row 0 (checked in a browser)
+        self.server.scene.add_image(name, image, w, h, format="png",
                                     position=(x0 + w / 2, y0 + h / 2, z), cast_shadow=False,
                                     receive_shadow=False)
 
