@@ -37,6 +37,10 @@ ROOM_FILL_OPACITY = 0.3
 # floor map cells as drawn (RGBA): unknown is transparent
 MAP_FREE, MAP_NAVIGABLE, MAP_OCCUPIED = (238, 238, 238, 255), (214, 234, 214, 255), \
     (120, 120, 120, 255)
+MAX_OBJECT_LABELS = 400   # viser sends one message per label: beyond this, boxes only
+CORNER_BITS = np.array([[(k >> i) & 1 for i in range(3)] for k in range(8)], bool)
+BOX_EDGES = np.array([(a, b) for a in range(8) for b in range(8)
+                      if a < b and bin(a ^ b).count("1") == 1])      # the 12 edges of a box
 LAYER_TABLES = ("floors", "rooms", "objects", "navnodes", "edges", "points")
 RESUME_PAUSE = 1.0        # seconds before the change feed is asked again after it broke off
 
@@ -169,13 +173,17 @@ class Viewer:
             cx, cy = r["centroid"][:2]
             sc.add_label(f"/rooms/{r['room_id']}/label", f"{r['label'] or 'room'} #{r['room_id']}",
                          position=(cx, cy, z + 0.1))
-        for o in d.objects.values():
-            self._box(f"/objects/{o['object_id']}", o, MOVABLE if o["movable"] else FIXED)
-            if o["movable"] or o["label"]:
-                text = f"{o['label'] or 'object'}" + (" (movable)" if o["movable"] else "")
-                cx, cy = o["centroid"][:2]      # at floor height: no parallax from above
-                sc.add_label(f"/object_labels/{o['object_id']}", text,
-                             position=(cx, cy, z_of.get(o["floor_id"], self.z_floor) + 0.05))
+        for kind, colour in (("movable", MOVABLE), ("fixed", FIXED)):
+            self._wireframes(f"/objects/{kind}", [o for o in d.objects.values()
+                                                   if o["movable"] == (kind == "movable")],
+                             colour)
+        labelled = sorted((o for o in d.objects.values() if o["movable"] or o["label"]),
+                          key=lambda o: not o["movable"])[:MAX_OBJECT_LABELS]
+        for o in labelled:
+            text = f"{o['label'] or 'object'}" + (" (movable)" if o["movable"] else "")
+            cx, cy = o["centroid"][:2]      # at floor height: no parallax from above
+            sc.add_label(f"/object_labels/{o['object_id']}", text,
+                         position=(cx, cy, z_of.get(o["floor_id"], self.z_floor) + 0.05))
         self._nav_graph()
         self._frame_camera()
         self.status.content = (f"**{d.name}** v{d.version}: {len(d.rooms)} rooms, "
@@ -220,6 +228,16 @@ class Viewer:
         ring = np.column_stack([poly, np.full(len(poly), z)])
         segs = np.stack([ring, np.roll(ring, -1, axis=0)], axis=1)
         self.server.scene.add_line_segments(name, segs, colour, thickness=thickness)
+
+    def _wireframes(self, name: str, objects: list[dict], colour) -> None:
+        """The objects' boxes as one set of line segments (one scene node, not one each)."""
+        if not objects:
+            return
+        lo = np.array([o["bbox_min"] for o in objects], np.float64)
+        hi = np.array([o["bbox_max"] for o in objects], np.float64)
+        corners = np.where(CORNER_BITS[None, :, :], hi[:, None, :], lo[:, None, :])
+        segs = corners[:, BOX_EDGES].reshape(-1, 2, 3)
+        self.server.scene.add_line_segments(name, segs, colour, thickness=0.02)
 
     def _box(self, name: str, o: dict, colour, opacity: float | None = None) -> None:
         lo, hi = np.asarray(o["bbox_min"]), np.asarray(o["bbox_max"])
