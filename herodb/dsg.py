@@ -4,8 +4,9 @@ Layer mapping: objects <-> OBJECTS (2), nav nodes <-> PLACES (3), rooms <-> ROOM
 buildings <-> BUILDINGS (5); node symbols O/p/R/B carry the HeroDB id as their index. Spark-DSG
 has no floor layer: floors travel in the building's metadata (`herodb_floors`, their floor maps
 in `herodb_floor_maps`) and each node's metadata names its `floor_id`; a file without them gets
-one floor per building spanning its nodes, and a floor map derived from its places' free radii
-(`planner.free_space`) where they have one. Parent links are interlayer edges (building-room, room-object, room-place, and
+one floor per building spanning its nodes (and its mesh), a floor map derived from its places'
+free radii and its mesh (`planner.free_space`) where they give one, and the mesh's vertices as
+stored points (object, else room, else floor; voxel-downsampled). Parent links are interlayer edges (building-room, room-object, room-place, and
 place-object for an interactive nav node's obstacle); place-place edges are nav edges (their
 `kind`, `cost` in metadata: nav, stairs, interacts), room-room and object-object edges are
 adjacency. Everything else HeroDB keeps (captions, movability, polygons, areas) rides in node
@@ -31,6 +32,9 @@ if TYPE_CHECKING:
     from herodb.scene import Scene
 
 OBJECTS, PLACES, ROOMS, BUILDINGS = 2, 3, 4, 5
+# a mesh's vertices in a floor map (the ingest's navigation defaults) and as stored points
+FLOOR_BAND, OBSTACLE_MIN, OBSTACLE_MAX = 0.1, 0.1, 1.5     # metres from the floor
+VOXEL = 0.05                                               # metres per stored point
 SYMBOL = {OBJECTS: "O", PLACES: "p", ROOMS: "R", BUILDINGS: "B"}
 
 
@@ -156,6 +160,7 @@ class _Reader:
                       for layer in SYMBOL}
         self.layer_of = {n.id.value: layer for layer, ns in self.nodes.items() for n in ns}
         self.ids = self._ids()
+        self.mesh = _mesh(G)
         self.skipped: dict[str, int] = defaultdict(int)
         self.parents: dict[int, list[int]] = defaultdict(list)   # child value -> parents
         self.links: dict[int, list[int]] = defaultdict(list)     # place -> objects
@@ -292,6 +297,7 @@ class _Reader:
         self.skipped["p-O edges of free places"] += sum(
             len(objs) for p, objs in self.links.items() if p not in interactive)
         g.floor_maps, how = self._floor_maps(g, stored_maps)
+        g.points = self._points(g)
         g.stats = {"dsg": {"nodes": {SYMBOL[k]: len(v) for k, v in self.nodes.items()},
                            "skipped": {k: n for k, n in self.skipped.items() if n},
                            "floor_maps": how}}
@@ -309,8 +315,14 @@ class _Reader:
             if f.id in maps:
                 continue
             places = [n for n in g.navnodes if n.floor_id == f.id and (n.clearance or 0) > 0]
-            if not places:
-                how[str(f.id)] = "none: no place on this floor has a free radius (distance)"
+            ground = walls = np.zeros((0, 2))
+            if self.mesh is not None:
+                h = self.mesh[0][:, 2] - f.z_floor
+                ground = self.mesh[0][np.abs(h) <= FLOOR_BAND, :2]
+                walls = self.mesh[0][(h > OBSTACLE_MIN) & (h < OBSTACLE_MAX), :2]
+            if not places and not len(ground):
+                how[str(f.id)] = ("none: no place on this floor has a free radius (distance) "
+                                  "and no mesh vertex lies at its floor level")
                 continue
             mine = {n.id for n in places}
             index = {n.id: i for i, n in enumerate(places)}
@@ -319,11 +331,37 @@ class _Reader:
             boxes = [[*o.bbox_min[:2], *o.bbox_max[:2]] for o in g.objects if o.floor_id == f.id]
             space = free_space_raster(
                 np.array([[n.x, n.y] for n in places]), np.array([n.clearance for n in places]),
-                np.array(edges).reshape(-1, 2), np.array(boxes).reshape(-1, 4))
+                np.array(edges).reshape(-1, 2), np.array(boxes).reshape(-1, 4),
+                floor_points=ground, obstacle_points=walls)
             maps[f.id] = m.FloorMap(f.id, space.resolution, space.origin, space.occupancy,
                                     space.navigable)
-            how[str(f.id)] = f"derived from the free radii of {len(places)} places"
+            how[str(f.id)] = f"derived from the free radii of {len(places)} places" + (
+                f" and {len(ground) + len(walls)} mesh vertices" if len(ground) + len(walls)
+                else "")
         return list(maps.values()), how
+
+    def _points(self, g: m.SceneGraph) -> list[m.PointSet]:
+        """The mesh's vertices as stored points: each in the object whose box holds it, else
+        the room whose outline holds it (on its floor), else its floor; voxel-downsampled."""
+        if self.mesh is None:
+            return []
+        import shapely
+
+        from ingest.pointsets import point_sets
+
+        xyz, rgb = self.mesh
+        floors = sorted(g.floors, key=lambda f: f.z_floor)
+        starts = np.array([f.z_floor for f in floors])
+        on = np.clip(np.searchsorted(starts, xyz[:, 2] + FLOOR_BAND, "right") - 1, 0, None)
+        owner = np.array([f.id for f in floors], np.int64)[on]
+        for r in g.rooms:
+            k = next(i for i, f in enumerate(floors) if f.id == r.floor_id)
+            inside = shapely.intersects_xy(shapely.Polygon(r.polygon), xyz[:, 0], xyz[:, 1])
+            owner[inside & (on == k)] = r.id
+        for o in g.objects:
+            lo, hi = np.asarray(o.bbox_min), np.asarray(o.bbox_max)
+            owner[np.all((xyz >= lo) & (xyz <= hi), axis=1)] = o.id
+        return point_sets(xyz, rgb, owner, VOXEL)
 
     def _edge(self, e, default: str, interactive: set[int]) -> m.Edge:
         meta = e.info.metadata.get()
@@ -366,7 +404,21 @@ class _Reader:
     def _z_span(self) -> tuple[float, float]:
         zs = [float(np.asarray(n.attributes.position)[2]) for layer in (ROOMS, OBJECTS, PLACES)
               for n in self.nodes[layer]]
+        if self.mesh is not None:           # the floor the mesh shows, not the nodes above it
+            zs += np.percentile(self.mesh[0][:, 2], [1, 99]).tolist()
         return (min(zs), max(zs)) if zs else (0.0, 2.5)
+
+
+def _mesh(G) -> tuple[np.ndarray, np.ndarray] | None:
+    """The mesh's vertices (N x 3) and colours (N x 3 uint8), or None without a mesh."""
+    if not G.has_mesh() or G.mesh.num_vertices() == 0:
+        return None
+    v = np.asarray(G.mesh.get_vertices(), np.float64)
+    xyz = np.ascontiguousarray(v[:3].T)
+    rgb = np.clip(np.rint(v[3:6].T * 255), 0, 255).astype(np.uint8) if len(v) >= 6 else \
+        np.full((len(xyz), 3), 180, np.uint8)
+    keep = np.isfinite(xyz).all(1)
+    return xyz[keep], rgb[keep]
 
 
 def _pack_map(fm: m.FloorMap) -> dict[str, Any]:

@@ -93,10 +93,20 @@ def test_export_load_import_round_trip(tmp_path, suffix):
         assert refined.refined and not refined.refine_failed
 
 
-def hydra_like(path) -> None:
+def hydra_like(path, mesh: bool = False) -> None:
     """A graph as Hydra writes it: no HeroDB metadata, objects under places, labels in a
-    labelspace, rooms with boxes, a building, place edges without weights."""
+    labelspace, rooms with boxes, a building, place edges without weights; with `mesh`, a
+    mesh: a floor at z = 0 over x -0.5..4.5, y -1..1 (grey) and a wall along y = 1.02 (red)."""
     G = dsg.DynamicSceneGraph()
+    if mesh:
+        fx, fy = np.meshgrid(np.arange(-0.5, 4.5, 0.04), np.arange(-1.0, 1.0, 0.04))
+        wx, wz = np.meshgrid(np.arange(-0.5, 4.5, 0.04), np.arange(0.0, 1.2, 0.04))
+        xyz = np.r_[np.column_stack([fx.ravel(), fy.ravel(), np.zeros(fx.size)]),
+                    np.column_stack([wx.ravel(), np.full(wx.size, 1.02), wz.ravel()])]
+        rgb = np.r_[np.full((fx.size, 3), 0.5), np.tile([0.9, 0.1, 0.1], (wx.size, 1))]
+        m = dsg.Mesh()
+        m.set_vertices(np.column_stack([xyz, rgb]).T)
+        G.mesh = m
     G.set_labelspace(dsg.Labelspace({3: "chair", 8: "box"}), 2, 0)
     G.set_labelspace(dsg.Labelspace({1: "kitchen"}), 4, 0)
     b = dsg.SemanticNodeAttributes()
@@ -204,7 +214,8 @@ def test_places_without_free_radii_give_no_floor_map_and_refine_says_so(tmp_path
         version = db.write_scene("bare", read_dsg(tmp_path / "bare.json"))
         scene = db.scene("bare", version)
         [(floor, why)] = scene.stats["dsg"]["floor_maps"].items()
-        assert why == "none: no place on this floor has a free radius (distance)"
+        assert why == ("none: no place on this floor has a free radius (distance) and no "
+                       "mesh vertex lies at its floor level")
         assert scene.counts()["floor_maps"] == 0
         p = scene.plan_path((0, 0, 0), (2, 0, 0), refine=True)
         assert p.reachable and p.length == pytest.approx(2.0) and p.refine_failed
@@ -228,3 +239,36 @@ def test_bad_files_are_refused_with_their_path(tmp_path):
         export_dsg(db.scene("h"), tmp_path / "h.json")
         with pytest.raises(InvalidArgument, match="exists"):
             export_dsg(db.scene("h"), tmp_path / "h.json")
+
+
+def test_a_mesh_gives_the_floor_its_height_a_floor_map_and_stored_points(tmp_path):
+    hydra_like(tmp_path / "mesh.sparkdsg", mesh=True)
+    with herodb.open(tmp_path / "db") as db:
+        version = db.write_scene("m", read_dsg(tmp_path / "mesh.sparkdsg"))
+        scene = db.scene("m", version)
+        g = scene.graph()
+        [floor] = g.floors
+        assert floor.z_floor == pytest.approx(0.0)               # the mesh's floor, not 0.4
+        assert "and " in scene.stats["dsg"]["floor_maps"][str(floor.id)]
+        fmap = scene.floor_map(floor.id)
+
+        def at(x, y):
+            c, r = ((np.array([x, y]) - fmap.origin) // fmap.resolution).astype(int)
+            return fmap.occupancy[r, c]
+        assert at(2.0, -0.9) == 0                # floor vertices, far from every place
+        assert at(2.0, 1.02) == 1                # the wall
+        assert at(1.0, 0.8) == 1                 # the chair's box
+        # points: the floor in the room's outline is the room's, the wall outside it the
+        # floor's, what is in the boxes the objects'
+        room_xyz, room_rgb = scene.points("room")
+        assert len(room_xyz) > 1000 and np.all(np.abs(room_rgb.astype(int) - 127) <= 1)
+        assert np.all(np.abs(room_xyz[:, 1]) <= 1.0) and np.all(room_xyz[:, 2] < 0.05)
+        wall_xyz, wall_rgb = scene.points("floor")
+        assert len(wall_xyz) > 100 and np.allclose(wall_xyz[:, 1], 1.02)
+        assert np.all(np.abs(wall_rgb.astype(int) - [229, 25, 25]) <= 1)
+        chair = g.objects[0]
+        xyz, _ = scene.points("object", chair.id)
+        assert len(xyz) and np.all(xyz >= np.asarray(chair.bbox_min) - 1e-6)
+        assert np.all(xyz <= np.asarray(chair.bbox_max) + 1e-6)
+        refined = scene.plan_path((0, 0, 0.5), (4, 0, 0.5), refine=True)
+        assert refined.refined and not refined.refine_failed
