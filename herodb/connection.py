@@ -374,11 +374,22 @@ class RemoteConnection(Connection):
                             expected_version=expected_version).version)
 
     def watch(self, scene: str, from_version: int = 0) -> Iterator[t.SceneChange]:
+        """One WatchScene stream lasts the client's deadline: the next one resumes after the
+        last version seen (or after the version current when the watch began), so the watch
+        follows until the server ends it or the connection closes."""
+        import grpc
+
         from herodb_client import HeroDBClientError
-        try:
-            yield from self.client.watch_scene(scene, from_version, timeout=None)
-        except HeroDBClientError as exc:
-            raise as_herodb_error(exc) from None
+        after = int(from_version) or self._do("get_scene", scene).current_version
+        while True:
+            try:
+                for change in self.client.watch_scene(scene, after, timeout=None):
+                    after = change.version
+                    yield change
+                return                                   # the server ended it (stopping)
+            except HeroDBClientError as exc:
+                if exc.code != grpc.StatusCode.DEADLINE_EXCEEDED:
+                    raise as_herodb_error(exc) from None
 
     def ingest(self, source: str | os.PathLike[str], scene: str, *, format: str | None = None,
                config: Any = None, progress: Progress | None = None) -> int:

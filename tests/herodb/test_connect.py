@@ -160,3 +160,33 @@ def test_update_both_ways(served, tmp_path):
             assert hits[0].label == "crate"
             with pytest.raises(herodb.errors.Aborted):
                 conn.update("house", [], expected_version=before)
+
+
+def test_a_remote_watch_outlives_the_client_deadline(tmp_path):
+    """Each WatchScene stream ends at the client's deadline (1 s here); the watch resumes
+    after the last version it saw and misses none."""
+    import threading
+    import time
+
+    fill(tmp_path / "db")
+    s = start(ServerConfig(db=tmp_path / "db", port=0, workers=4))
+    try:
+        with herodb.connect(f"grpc://127.0.0.1:{s.port}", timeout=1.0) as c:
+            seen: list[int] = []
+
+            def write() -> None:
+                with herodb.connect(f"grpc://127.0.0.1:{s.port}") as w:   # another client
+                    for k in range(3):
+                        time.sleep(1.3)
+                        w.update("house", [{"op": "set_label", "object_id": 21,
+                                            "label": f"table {k}"}])
+            writer = threading.Thread(target=write)
+            writer.start()
+            for change in c.watch("house"):
+                seen.append(change.version)
+                if len(seen) == 3:
+                    break
+            writer.join()
+        assert seen == [2, 3, 4]
+    finally:
+        s.stop(grace=1.0)
