@@ -152,7 +152,10 @@ class Database:
                     return
                 except duckdb.ResourceInUseException:
                     for cur in list(self._cursors):
-                        cur.interrupt()
+                        try:
+                            cur.interrupt()
+                        except duckdb.ConnectionException:   # that cursor is closed already
+                            pass
                     time.sleep(0.01)
             self._con.close()
 
