@@ -2,15 +2,23 @@
 
 Layer mapping: objects <-> OBJECTS (2), nav nodes <-> PLACES (3), rooms <-> ROOMS (4),
 buildings <-> BUILDINGS (5); node symbols O/p/R/B carry the HeroDB id as their index. Spark-DSG
-has no floor layer: floors travel in the building's metadata (`herodb_floors`) and each node's
-metadata names its `floor_id`; a file without them gets one floor per building spanning its
-nodes. Parent links are interlayer edges (building-room, room-object, room-place, and
+has no floor layer: floors travel in the building's metadata (`herodb_floors`, their floor maps
+in `herodb_floor_maps`) and each node's metadata names its `floor_id`; a file without them gets
+one floor per building spanning its nodes (and its mesh), a floor map derived from its places'
+free radii and its mesh (`planner.free_space`) where they give one, and the mesh's vertices as
+stored points (object, else room, else floor; voxel-downsampled). Parent links are interlayer edges (building-room, room-object, room-place, and
 place-object for an interactive nav node's obstacle); place-place edges are nav edges (their
-`kind`, `cost` in metadata: nav, stairs, interacts), room-room edges are adjacency. Everything
-else HeroDB keeps (captions, movability, polygons, areas) rides in node metadata."""
+`kind`, `cost` in metadata: nav, stairs, interacts), room-room and object-object edges are
+adjacency. Everything else HeroDB keeps (captions, movability, polygons, areas) rides in node
+metadata. What an import cannot keep is counted in its stats (`dsg.skipped`): nodes of other
+layers or partitions (agents, mesh places) and their edges, building-building edges, a second
+parent of the same layer, and the place-object edges of free places (used to find the object's
+room, not stored)."""
 from __future__ import annotations
 
+import base64
 import dataclasses
+import zlib
 from collections import defaultdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,6 +32,9 @@ if TYPE_CHECKING:
     from herodb.scene import Scene
 
 OBJECTS, PLACES, ROOMS, BUILDINGS = 2, 3, 4, 5
+# a mesh's vertices in a floor map (the ingest's navigation defaults) and as stored points
+FLOOR_BAND, OBSTACLE_MIN, OBSTACLE_MAX = 0.1, 0.1, 1.5     # metres from the floor
+VOXEL = 0.05                                               # metres per stored point
 SYMBOL = {OBJECTS: "O", PLACES: "p", ROOMS: "R", BUILDINGS: "B"}
 
 
@@ -43,8 +54,11 @@ def export_dsg(scene: "Scene", out: Path) -> Path:
     for b in g.buildings:
         a = dsg.SemanticNodeAttributes()
         a.name = b.name or ""
+        mine = {f.id for f in g.floors if f.building_id == b.id}
         a.metadata.set({"herodb_floors": [dataclasses.asdict(f) for f in g.floors
-                                          if f.building_id == b.id]})
+                                          if f.id in mine],
+                        "herodb_floor_maps": [_pack_map(fm) for fm in g.floor_maps
+                                              if fm.floor_id in mine]})
         G.add_node(BUILDINGS, sym[b.id], a)
     labels = {ROOMS: _labelspace(r.label for r in g.rooms),
               OBJECTS: _labelspace(o.label for o in g.objects)}
@@ -146,19 +160,30 @@ class _Reader:
                       for layer in SYMBOL}
         self.layer_of = {n.id.value: layer for layer, ns in self.nodes.items() for n in ns}
         self.ids = self._ids()
+        self.mesh = _mesh(G)
+        self.skipped: dict[str, int] = defaultdict(int)
         self.parents: dict[int, list[int]] = defaultdict(list)   # child value -> parents
         self.links: dict[int, list[int]] = defaultdict(list)     # place -> objects
-        for e in G.interlayer_edges:
+        self.same_layer: dict[int, list] = defaultdict(list)     # layer -> its edges
+        for n in G.nodes:
+            if n.id.value not in self.layer_of:
+                self.skipped[f"layer {n.layer} nodes"] += 1
+        for e in G.edges:
             a, b = e.source, e.target
             if a not in self.layer_of or b not in self.layer_of:
-                continue
-            if self.layer_of[a] < self.layer_of[b]:
-                a, b = b, a                                        # a is the upper layer
-            if (self.layer_of[a], self.layer_of[b]) == (PLACES, OBJECTS):
-                self.links[a].append(b)
+                self.skipped["edges to nodes not imported"] += 1
+            elif self.layer_of[a] == self.layer_of[b]:
+                self.same_layer[self.layer_of[a]].append(e)
             else:
-                self.parents[b].append(a)
-        self.skipped: dict[str, int] = defaultdict(int)
+                if self.layer_of[a] < self.layer_of[b]:
+                    a, b = b, a                                    # a is the upper layer
+                if (self.layer_of[a], self.layer_of[b]) == (PLACES, OBJECTS):
+                    self.links[a].append(b)
+                else:
+                    self.parents[b].append(a)
+        for ups in self.parents.values():
+            layers = [self.layer_of[p] for p in ups]
+            self.skipped["second parents"] += len(layers) - len(set(layers))
 
     def _ids(self) -> dict[int, int]:
         """HeroDB id per symbol value: the symbol's index when indices are unique, else a
@@ -193,6 +218,8 @@ class _Reader:
         buildings = [(self.ids[b.id.value], b.attributes.name or "",
                       b.attributes.metadata.get().get("herodb_floors") or [])
                      for b in self.nodes[BUILDINGS]]
+        stored_maps = [fm for b in self.nodes[BUILDINGS]
+                       for fm in b.attributes.metadata.get().get("herodb_floor_maps") or []]
         if not buildings:                      # a graph without a building gets one
             buildings = [(max(used, default=0) + 1, "", [])]
             used.add(buildings[0][0])
@@ -263,17 +290,78 @@ class _Reader:
                 object_id=self.ids[objs[0]] if kind == "interactive" else None,
                 clearance=meta.get("clearance", p.attributes.distance),
                 name=meta.get("name") or p.attributes.name or None))
-        for layer, kind in ((PLACES, "nav"), (ROOMS, "adjacent")):
-            if self.G.has_layer(layer):
-                for e in self.G.get_layer(layer).edges:
-                    g.edges.append(self._edge(e, kind, interactive))
-        for layer in (OBJECTS, BUILDINGS):
-            if self.G.has_layer(layer):
-                self.skipped[f"{SYMBOL[layer]}-{SYMBOL[layer]} edges"] += \
-                    self.G.get_layer(layer).num_edges()
+        for layer, kind in ((PLACES, "nav"), (ROOMS, "adjacent"), (OBJECTS, "adjacent")):
+            g.edges += [self._edge(e, kind, interactive) for e in self.same_layer[layer]]
+        if self.same_layer[BUILDINGS]:           # HeroDB relates buildings only by parents
+            self.skipped["B-B edges"] += len(self.same_layer[BUILDINGS])
+        self.skipped["p-O edges of free places"] += sum(
+            len(objs) for p, objs in self.links.items() if p not in interactive)
+        g.floor_maps, how = self._floor_maps(g, stored_maps)
+        g.points = self._points(g)
         g.stats = {"dsg": {"nodes": {SYMBOL[k]: len(v) for k, v in self.nodes.items()},
-                           "skipped": dict(self.skipped)}}
+                           "skipped": {k: n for k, n in self.skipped.items() if n},
+                           "floor_maps": how}}
         return g
+
+    def _floor_maps(self, g: m.SceneGraph, stored: list[dict]
+                    ) -> tuple[list[m.FloorMap], dict[str, str]]:
+        """The floor maps a HeroDB export carried, else one per floor derived from its places'
+        free radii (planner.free_space); how each floor got its map, or why it has none."""
+        from planner.free_space import free_space_raster
+
+        maps = {fm.floor_id: fm for fm in (_unpack_map(d, self.path) for d in stored)}
+        how = {str(f): "stored in the file" for f in maps}
+        for f in g.floors:
+            if f.id in maps:
+                continue
+            places = [n for n in g.navnodes if n.floor_id == f.id and (n.clearance or 0) > 0]
+            ground = walls = np.zeros((0, 2))
+            if self.mesh is not None:
+                h = self.mesh[0][:, 2] - f.z_floor
+                ground = self.mesh[0][np.abs(h) <= FLOOR_BAND, :2]
+                walls = self.mesh[0][(h > OBSTACLE_MIN) & (h < OBSTACLE_MAX), :2]
+            if not places and not len(ground):
+                how[str(f.id)] = ("none: no place on this floor has a free radius (distance) "
+                                  "and no mesh vertex lies at its floor level")
+                continue
+            mine = {n.id for n in places}
+            index = {n.id: i for i, n in enumerate(places)}
+            edges = [(index[e.src], index[e.dst]) for e in g.edges if e.kind in (
+                "nav", "interacts") and e.src in mine and e.dst in mine]
+            boxes = [[*o.bbox_min[:2], *o.bbox_max[:2]] for o in g.objects if o.floor_id == f.id]
+            space = free_space_raster(
+                np.array([[n.x, n.y] for n in places]), np.array([n.clearance for n in places]),
+                np.array(edges).reshape(-1, 2), np.array(boxes).reshape(-1, 4),
+                floor_points=ground, obstacle_points=walls)
+            maps[f.id] = m.FloorMap(f.id, space.resolution, space.origin, space.occupancy,
+                                    space.navigable)
+            how[str(f.id)] = f"derived from the free radii of {len(places)} places" + (
+                f" and {len(ground) + len(walls)} mesh vertices" if len(ground) + len(walls)
+                else "")
+        return list(maps.values()), how
+
+    def _points(self, g: m.SceneGraph) -> list[m.PointSet]:
+        """The mesh's vertices as stored points: each in the object whose box holds it, else
+        the room whose outline holds it (on its floor), else its floor; voxel-downsampled."""
+        if self.mesh is None:
+            return []
+        import shapely
+
+        from ingest.pointsets import point_sets
+
+        xyz, rgb = self.mesh
+        floors = sorted(g.floors, key=lambda f: f.z_floor)
+        starts = np.array([f.z_floor for f in floors])
+        on = np.clip(np.searchsorted(starts, xyz[:, 2] + FLOOR_BAND, "right") - 1, 0, None)
+        owner = np.array([f.id for f in floors], np.int64)[on]
+        for r in g.rooms:
+            k = next(i for i, f in enumerate(floors) if f.id == r.floor_id)
+            inside = shapely.intersects_xy(shapely.Polygon(r.polygon), xyz[:, 0], xyz[:, 1])
+            owner[inside & (on == k)] = r.id
+        for o in g.objects:
+            lo, hi = np.asarray(o.bbox_min), np.asarray(o.bbox_max)
+            owner[np.all((xyz >= lo) & (xyz <= hi), axis=1)] = o.id
+        return point_sets(xyz, rgb, owner, VOXEL)
 
     def _edge(self, e, default: str, interactive: set[int]) -> m.Edge:
         meta = e.info.metadata.get()
@@ -316,7 +404,43 @@ class _Reader:
     def _z_span(self) -> tuple[float, float]:
         zs = [float(np.asarray(n.attributes.position)[2]) for layer in (ROOMS, OBJECTS, PLACES)
               for n in self.nodes[layer]]
+        if self.mesh is not None:           # the floor the mesh shows, not the nodes above it
+            zs += np.percentile(self.mesh[0][:, 2], [1, 99]).tolist()
         return (min(zs), max(zs)) if zs else (0.0, 2.5)
+
+
+def _mesh(G) -> tuple[np.ndarray, np.ndarray] | None:
+    """The mesh's vertices (N x 3) and colours (N x 3 uint8), or None without a mesh."""
+    if not G.has_mesh() or G.mesh.num_vertices() == 0:
+        return None
+    v = np.asarray(G.mesh.get_vertices(), np.float64)
+    xyz = np.ascontiguousarray(v[:3].T)
+    rgb = np.clip(np.rint(v[3:6].T * 255), 0, 255).astype(np.uint8) if len(v) >= 6 else \
+        np.full((len(xyz), 3), 180, np.uint8)
+    keep = np.isfinite(xyz).all(1)
+    return xyz[keep], rgb[keep]
+
+
+def _pack_map(fm: m.FloorMap) -> dict[str, Any]:
+    h, w = fm.occupancy.shape
+    return {"floor_id": fm.floor_id, "resolution": fm.resolution, "origin": list(fm.origin),
+            "height": h, "width": w,
+            "occupancy": base64.b64encode(zlib.compress(fm.occupancy.tobytes())).decode(),
+            "navigable": base64.b64encode(zlib.compress(
+                fm.navigable.astype(np.uint8).tobytes())).decode()}
+
+
+def _unpack_map(d: dict[str, Any], path: Path) -> m.FloorMap:
+    try:
+        shape = (int(d["height"]), int(d["width"]))
+        occ, nav = (np.frombuffer(zlib.decompress(base64.b64decode(d[k])), np.uint8).reshape(
+            shape) for k in ("occupancy", "navigable"))
+        return m.FloorMap(int(d["floor_id"]), float(d["resolution"]),
+                          (float(d["origin"][0]), float(d["origin"][1])), occ.copy(),
+                          nav.astype(bool))
+    except (KeyError, TypeError, ValueError, IndexError, zlib.error) as exc:
+        raise ValidationError(f"herodb_floor_maps: a floor map that cannot be read ({exc})",
+                              path=str(path)) from None
 
 
 def _floats(v) -> list[float]:
