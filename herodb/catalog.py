@@ -21,7 +21,7 @@ import pyarrow as pa
 from herodb.errors import FailedPrecondition, InvalidArgument
 
 # At most this many named scenes are searched one by one, exactly (their matrices cached in
-# memory); more go to the vector index (db.derived holds 64 values).
+# memory); more go to the vector index (db.derived keeps 64 vector matrices: half of them).
 FEW_SCENES = 32
 
 
