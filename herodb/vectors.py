@@ -13,8 +13,10 @@ Filters are built with `lancedb.expr` (typed column/literal nodes), never by for
 caller strings into SQL: ids are checked to be integers and layers to be one of `LAYERS`.
 
 Search is exact (flat cosine over the prefiltered rows) until a table holds `ann_min_rows`
-rows; `optimize()` then trains an IVF-PQ index, and queries re-rank `REFINE_FACTOR * k`
-candidates by exact distance so returned scores stay exact cosine similarities.
+rows; `optimize()` then trains an IVF-SQ index (k-means partitions, 8-bit scalar-quantised
+vectors), queries probe `NPROBES` partitions and re-rank `REFINE_FACTOR * k` candidates by exact
+distance, so returned scores stay exact cosine similarities. Filters (scene, version range,
+layer...) are applied exactly whichever way the candidates are found.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ import operator
 from dataclasses import dataclass
 import re
 import threading
+import time
 import warnings
 from collections.abc import Iterable, Sequence
 from contextlib import contextmanager
@@ -34,7 +37,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 from lancedb.expr import Expr, col, lit
-from lancedb.index import FTS, BTree, Bitmap, IvfPq
+from lancedb.index import FTS, BTree, Bitmap, IvfSq
 from lancedb.query import MatchQuery
 from lancedb.rerankers import RRFReranker
 
@@ -42,19 +45,21 @@ from herodb.errors import InvalidArgument, NotFound
 from herodb.model import SEARCH_LAYERS as LAYERS
 from herodb.schema import OPEN
 
-# Exact search below this many rows per table; IVF-PQ at and above. Measured with
-# bench/vector_search.py (50k x 512-d, loaded 2-core box): exact p50 ~80 ms; IVF-PQ with
-# 1024 rows a partition, 4 dims a PQ code and 10x exact re-ranking p50 ~30 ms at recall@10
-# 0.92 (random vectors, the worst case), but training took minutes. A prefilter on one scene
-# version usually leaves far fewer rows than the table holds, so ANN pays off only beyond
-# 100k rows, where its one-off training cost is amortised.
+# Exact search below this many rows per table; IVF-SQ at and above. Measured with
+# bench/vector_search.py (200k x 384-d over 1,000 scenes, clustered like embeddings of the same
+# objects across buildings, loaded 2-core box): index built in ~15-25 s, cross-scene top-10
+# p50 a few ms at recall@10 ~1.0 against exact search (docs/scale.md has the table). IVF-PQ
+# took 76 s to train at that size for no better recall; HNSW on IVF was slower to query. On
+# uniformly random vectors (no neighbourhoods) no setting that stays fast reaches 0.95.
 ANN_MIN_ROWS = 100_000
 # A scene version with at most this many rows in a space is searched in memory: its matrix is
 # read once (a committed version never changes) and a query is one matrix-vector product,
 # where a LanceDB call on a tiny prefiltered table costs milliseconds.
 EXACT_MAX_ROWS = 50_000
-ROWS_PER_PARTITION = 1024
-REFINE_FACTOR = 10
+ROWS_PER_PARTITION = 800
+KMEANS_ITERATIONS = 20
+NPROBES = 20
+REFINE_FACTOR = 5
 MAX_K = 10_000
 
 _META_MODEL = b"herodb.model_id"
@@ -227,6 +232,7 @@ class VectorIndex:
         self._db = lancedb.connect(self.root, read_consistency_interval=timedelta(0))
         self._tables: dict[str, lancedb.table.Table] = {}
         self._models: dict[str, tuple[int, str]] = {}  # model_id -> (dim, table name)
+        self._large_seen: dict[str, bool | float] = {}  # table -> True, or when found small
         self._lock = threading.Lock()
         self._prune_lock = _prune_lock(self.root)
 
@@ -403,25 +409,42 @@ class VectorIndex:
     def retain(self, last_versions: dict[int, int]) -> int:
         """Purge what writes that never committed left (`last_versions`: scene_id -> its
         newest committed version): rows of unknown scenes or newer versions are deleted, rows
-        closed by a newer version reopened; returns rows deleted."""
-        stale: Expr = lit(True)
-        for sid in sorted(last_versions):
-            stale = stale & (col("scene_id") != lit(_as_int(sid, "scene_id")))
-        for sid, last in sorted(last_versions.items()):
-            stale = stale | ((col("scene_id") == lit(sid)) & (col("version") > lit(int(last))))
-        deleted = self._delete_where(stale)
-        for sid, last in sorted(last_versions.items()):
-            self._reopen((col("scene_id") == lit(sid)) & (col("to_version") > lit(int(last)))
-                         & (col("to_version") < lit(OPEN)))
+        closed by a newer version reopened; returns rows deleted. One scan of the three range
+        columns finds them, so opening a store of many scenes writes nothing when there is
+        nothing to repair."""
+        deleted = 0
+        for space in self.spaces():
+            table = self._open(space["table"])
+            with self._prune_lock.shared():
+                ranges = table.search().select(["scene_id", "version", "to_version"]).to_arrow()
+            sids = ranges["scene_id"].to_numpy()
+            last = np.array([last_versions.get(int(s), -1) for s in sids], np.int64)
+            version, to_version = ranges["version"].to_numpy(), ranges["to_version"].to_numpy()
+            stale = np.unique(sids[version > last])
+            closed = np.unique(sids[(to_version > last) & (to_version < OPEN)
+                                    & (version <= last)])
+            for sid in stale.tolist():
+                expr = col("scene_id") == lit(sid)
+                if sid in last_versions:
+                    expr = expr & (col("version") > lit(int(last_versions[sid])))
+                n = table.count_rows(expr.to_sql())
+                table.delete(expr)
+                deleted += n
+            for sid in closed.tolist():
+                table.update(where=((col("scene_id") == lit(sid))
+                                    & (col("to_version") > lit(int(last_versions[sid])))
+                                    & (col("to_version") < lit(OPEN))).to_sql(),
+                             values={"to_version": OPEN})
+            if stale.size:
+                self._optimize_table(table)
         return deleted
 
     def collect(self, scene_id: int, committed: Sequence[int]) -> int:
         """Delete the rows of a scene that no version in `committed` reads; returns rows
         deleted."""
         sid = _as_int(scene_id, "scene_id")
-        read: Expr = lit(False)
-        for lo, hi in _runs(sorted(_as_int(v, "version") for v in committed)):
-            read = read | ((col("version") <= lit(hi)) & (col("to_version") > lit(lo)))
+        read = _any([(col("version") <= lit(hi)) & (col("to_version") > lit(lo))
+                     for lo, hi in _runs(sorted(_as_int(v, "version") for v in committed))])
         return self._delete_where((col("scene_id") == lit(sid)) & ~read)
 
     def upgrade(self, last_versions: dict[int, int]) -> None:
@@ -486,11 +509,9 @@ class VectorIndex:
         if "text" not in present:
             table.create_index("text", config=FTS(with_position=False))
         if "vector" not in present and rows >= self.ann_min_rows:
-            dim = table.schema.field("vector").type.list_size
-            table.create_index("vector", config=IvfPq(
-                distance_type="cosine",
-                num_partitions=max(1, rows // ROWS_PER_PARTITION),
-                num_sub_vectors=_sub_vectors(dim)))
+            table.create_index("vector", config=IvfSq(
+                distance_type="cosine", num_partitions=max(1, rows // ROWS_PER_PARTITION),
+                max_iterations=KMEANS_ITERATIONS))
 
     # ---- queries ------------------------------------------------------------------------
 
@@ -503,9 +524,10 @@ class VectorIndex:
         where = _filter(scene_id, version, layer, floor_id, room_id, node_ids)
         table = self._space(model_id, v.size)
         k = _as_k(k)
-        # The refine factor only acts once an IVF-PQ index exists (a flat search is exact).
+        # nprobes and the refine factor only act once an index exists (a flat search is exact).
         query = (table.search(v).distance_type("cosine").where(where, prefilter=True)
-                 .limit(k).refine_factor(REFINE_FACTOR).select(_RESULT_COLUMNS + ["_distance"]))
+                 .limit(k).nprobes(NPROBES).refine_factor(REFINE_FACTOR)
+                 .select(_RESULT_COLUMNS + ["_distance"]))
         with self._prune_lock.shared():
             hits = query.to_arrow()
         return _result(hits, pc.subtract(1.0, hits["_distance"]))
@@ -521,6 +543,17 @@ class VectorIndex:
         if not 0 < n <= EXACT_MAX_ROWS:
             return None
         return VersionMatrix.of(self.rows(model_id, scene_id=scene_id, version=version))
+
+    def _large(self, table) -> bool:
+        """Whether `table` has reached `ann_min_rows` (so has, or soon will have, an ANN
+        index); a row count costs a LanceDB call, so a "no" is re-checked every few seconds
+        (only the speed of a search depends on it, never its result)."""
+        checked = self._large_seen.get(table.name)
+        if checked is True or (checked is not None and time.monotonic() - checked < 5.0):
+            return checked is True
+        large = table.count_rows() >= self.ann_min_rows
+        self._large_seen[table.name] = True if large else time.monotonic()
+        return large
 
     def text_search(self, model_id: str, query: str, *, scene_id: int, version: int,
                     k: int = 10, layer: str | None = None, floor_id: int | None = None,
@@ -555,7 +588,8 @@ class VectorIndex:
         k = _as_k(k)
         query = (table.search(query_type="hybrid").vector(v).text(MatchQuery(text, "text"))
                  .distance_type("cosine").where(where, prefilter=True).limit(k)
-                 .refine_factor(REFINE_FACTOR).rerank(RRFReranker()).select(_RESULT_COLUMNS))
+                 .nprobes(NPROBES).refine_factor(REFINE_FACTOR).rerank(RRFReranker())
+                 .select(_RESULT_COLUMNS))
         with self._prune_lock.shared():
             hits = query.to_arrow()
         return _result(hits, hits["_relevance_score"])
@@ -585,8 +619,8 @@ class VectorIndex:
         """Nearest rows over many scenes at once, each at its current version in `versions`
         (scene_id -> version); a `scene_id` column says whose each hit is. Rows still valid
         (`to_version` OPEN) are searched; rows of a version newer than the given one (a write
-        in progress) are skipped, fetching more candidates until k remain. `all_scenes`:
-        `versions` holds every scene of the database (no scene filter needed)."""
+        in progress) are skipped, fetching more candidates until k remain (or none are left).
+        `all_scenes`: `versions` holds every scene of the database (no scene filter needed)."""
         v = _query_vector(vector)
         k = _as_k(k)
         if not versions:
@@ -598,19 +632,23 @@ class VectorIndex:
         if layer is not None:
             where = where & (col("layer") == lit(_as_layer(layer)))
         table = self._space(model_id, v.size)
-        limit = 2 * k
+        # With an ANN index, first the nearest candidates filtered afterwards (a prefilter over
+        # the whole table costs as much as the ANN search itself); if fewer than k of them are
+        # current (many closed rows, a small subset of scenes), prefiltered searches for more.
+        prefilter = not self._large(table)
+        limit = 2 * k if prefilter else 4 * k
         while True:
-            query = (table.search(v).distance_type("cosine").where(where, prefilter=True)
-                     .limit(limit).refine_factor(REFINE_FACTOR)
+            query = (table.search(v).distance_type("cosine").where(where, prefilter=prefilter)
+                     .limit(limit).nprobes(NPROBES).refine_factor(REFINE_FACTOR)
                      .select(_RESULT_COLUMNS + ["scene_id", "version", "_distance"]))
             with self._prune_lock.shared():
                 hits = query.to_arrow()
             wanted = pa.array([versions.get(int(sid), -1)
                                for sid in hits["scene_id"].to_pylist()], pa.int64())
             current = hits.filter(pc.less_equal(pc.cast(hits["version"], pa.int64()), wanted))
-            if current.num_rows >= k or hits.num_rows < limit:
+            if current.num_rows >= k or (prefilter and hits.num_rows < limit):
                 break
-            limit *= 4
+            limit, prefilter = (limit * 4 if prefilter else 2 * k), True
         out = current.select(_RESULT_COLUMNS).append_column(
             "score", pc.cast(pc.subtract(1.0, current["_distance"]), pa.float32())
         ).append_column("scene_id", pc.cast(current["scene_id"], pa.int64()))
@@ -662,6 +700,16 @@ def _prune_lock(root: Path) -> _SharedExclusiveLock:
         return _PRUNE_LOCKS.setdefault(str(root.resolve()), _SharedExclusiveLock())
 
 
+def _any(terms: Sequence[Expr]) -> Expr:
+    """`terms` OR-ed as a balanced tree: LanceDB's SQL parser refuses nesting past ~50."""
+    if not terms:
+        return lit(False)
+    if len(terms) == 1:
+        return terms[0]
+    mid = len(terms) // 2
+    return _any(terms[:mid]) | _any(terms[mid:])
+
+
 def _runs(values: Sequence[int]) -> list[tuple[int, int]]:
     """Sorted integers as maximal runs of consecutive values [(lo, hi), ...]."""
     runs: list[tuple[int, int]] = []
@@ -671,8 +719,3 @@ def _runs(values: Sequence[int]) -> list[tuple[int, int]]:
         else:
             runs.append((v, v))
     return runs
-
-
-def _sub_vectors(dim: int) -> int:
-    """PQ sub-vectors: about 4 dimensions each (dim/4 bytes a vector), a divisor of `dim`."""
-    return max(d for d in range(1, max(1, dim // 4) + 1) if dim % d == 0)
