@@ -34,7 +34,7 @@ from herodb.dbdir import DB_FILE, locked_error, require_database
 from herodb.derived import DerivedCache
 from herodb.errors import Aborted, InvalidArgument, NotFound, PermissionDenied, ValidationError
 from herodb.model import SceneGraph
-from herodb.schema import OPEN, TABLES, ensure_schema
+from herodb.schema import OPEN, TABLES, count_version_rows, ensure_schema, has_version_rows
 from herodb.validate import check_scene_name, node_layers, validate, validate_embeddings
 
 log = logging.getLogger(__name__)
@@ -104,6 +104,7 @@ class Database:
         self._con_lock = threading.Lock()
         self._cursors: weakref.WeakSet = weakref.WeakSet()
         ensure_schema(self._con, str(self.path / DB_FILE), read_only)
+        self._stored_counts = has_version_rows(self._con)
         self._write_lock = _write_lock(self.path)
         self.derived = DerivedCache()
         self._key = str(self.path.resolve())
@@ -150,7 +151,10 @@ class Database:
                     return
                 except duckdb.ResourceInUseException:
                     for cur in list(self._cursors):
-                        cur.interrupt()
+                        try:
+                            cur.interrupt()
+                        except duckdb.ConnectionException:   # that cursor is closed already
+                            pass
                     time.sleep(0.01)
                 except duckdb.ConnectionException as exc:
                     if "closed" not in str(exc):
@@ -177,20 +181,43 @@ class Database:
 
     # -- reading ----------------------------------------------------------------------------
     def scenes(self) -> list[SceneInfo]:
-        """Every scene with its committed versions and the row counts of its current version,
-        in one query."""
-        counts = ", ".join(
-            f"(SELECT count(*) FROM store.{t}_rows x WHERE x.scene_id = s.scene_id AND "
-            f"x.from_version <= s.current_version AND x.to_version > s.current_version) AS {t}"
-            for t in TABLES)
-        rows = self.cursor().execute(
-            f"SELECT s.scene_id, s.name, s.current_version, s.created_at, "
-            f"(SELECT list(v.version ORDER BY v.version) FROM store.scene_versions v WHERE "
-            f"v.scene_id = s.scene_id AND v.status = 'committed') AS versions, {counts} "
-            f"FROM store.scenes s ORDER BY s.name").fetchall()
-        return [SceneInfo(int(sid), name, int(cur_v), tuple(versions or ()), created,
-                          dict(zip(TABLES, (int(n) for n in rest))))
-                for sid, name, cur_v, created, versions, *rest in rows]
+        """Every scene with its committed versions and the row counts of its current version
+        (stored with each version: no counting per call), in one query."""
+        cur = self.cursor()
+        counts = ("store.version_rows" if self._stored_counts else
+                  f"({count_version_rows(current_only=True)})")
+        per_table = ", ".join(f"sum(rows) FILTER (WHERE table_name = '{t}') AS {t}"
+                              for t in TABLES)
+        rows = cur.sql(
+            "WITH v AS (SELECT scene_id, list(version ORDER BY version) AS versions FROM "
+            "store.scene_versions WHERE status = 'committed' GROUP BY scene_id), "
+            f"c AS (SELECT scene_id, version, count(*) AS stored, {per_table} FROM {counts} "
+            "GROUP BY scene_id, version) "
+            f"SELECT s.scene_id, s.name, s.current_version, s.created_at, v.versions, "
+            f"c.stored, {', '.join(f'c.{t}' for t in TABLES)} FROM store.scenes s "
+            "LEFT JOIN v USING (scene_id) LEFT JOIN c ON c.scene_id = s.scene_id AND "
+            "c.version = s.current_version ORDER BY s.name").to_arrow_table().to_pydict()
+        missing = [sid for sid, n in zip(rows["scene_id"], rows["stored"]) if n is None]
+        counted = self._count_current(cur, missing) if missing else {}
+        return [SceneInfo(sid, name, cur_v, tuple(versions or ()), created,
+                          counted[sid] if stored is None else
+                          {t: int(n or 0) for t, n in zip(TABLES, ns)})
+                for sid, name, cur_v, created, versions, stored, *ns in zip(
+                    *(rows[c] for c in ("scene_id", "name", "current_version", "created_at",
+                                        "versions", "stored", *TABLES)))]
+
+    @staticmethod
+    def _count_current(cur, scene_ids: list[int]) -> dict[int, dict[str, int]]:
+        """Row counts of these scenes' current versions from their validity ranges (versions
+        a HeroDB without `store.version_rows` committed into this store)."""
+        out: dict[int, dict[str, int]] = {sid: dict.fromkeys(TABLES, 0) for sid in scene_ids}
+        cur.register("_uncounted", pa.table({"scene_id": pa.array(scene_ids, pa.int32())}))
+        for sid, _, table, n in cur.execute(
+                f"SELECT * FROM ({count_version_rows(current_only=True)}) WHERE scene_id IN "
+                "(SELECT scene_id FROM _uncounted)").fetchall():
+            out[int(sid)][table] = int(n)
+        cur.unregister("_uncounted")
+        return out
 
     def scene(self, name: str | None = None, version: int | None = None):
         """The scene `name` (or the only scene) at `version` (default: current)."""
@@ -419,9 +446,14 @@ class Database:
             else:
                 spaces = base_spaces or []
             changed: set[int] = set()
+            deltas: dict[str, int] = {}
             for table, data in tables.items():
                 changed |= self._write_rows(cur, table, sid, version, base, data,
-                                            old[table] if part and old else None)
+                                            old[table] if part and old else None, deltas)
+            if part:
+                self._record_part_counts(cur, sid, version - 1, version, deltas)
+            else:
+                self._record_counts(cur, sid, version, tables)
             self._finish(cur, sid, version, name, new, source, meta, spaces,
                          {"ops": ops, "nodes": sorted(changed)})
         except BaseException:
@@ -441,6 +473,24 @@ class Database:
         n = _SMALL_VECTOR_WRITES[self._key] = _SMALL_VECTOR_WRITES.get(self._key, 0) + 1
         if n % 16 == 0:
             self.vectors.optimize(max_fragments=16)
+
+    @staticmethod
+    def _record_counts(cur, sid: int, version: int, tables: dict[str, pa.Table]) -> None:
+        """Store the rows per table of the new version (`tables` is all of it)."""
+        cur.execute("INSERT INTO store.version_rows VALUES "
+                    + ", ".join(["(?, ?, ?, ?)"] * len(tables)),
+                    [x for name, t in tables.items() for x in (sid, version, name, t.num_rows)])
+
+    @staticmethod
+    def _record_part_counts(cur, sid: int, base: int, version: int, deltas: dict[str, int]
+                            ) -> None:
+        """The base version's rows per table, changed by what a part's write added less what
+        it closed."""
+        cases = " ".join(f"WHEN '{t}' THEN {int(d)}" for t, d in deltas.items() if t in TABLES)
+        delta = f"CASE table_name {cases} ELSE 0 END" if cases else "0"
+        cur.execute(f"INSERT INTO store.version_rows SELECT scene_id, ?, table_name, "
+                    f"rows + {delta} FROM store.version_rows WHERE scene_id = ? AND "
+                    "version = ?", [version, sid, base])
 
     def _check_writable(self) -> None:
         if self.read_only:
@@ -476,10 +526,12 @@ class Database:
         return int(sid), 1, True, None
 
     def _write_rows(self, cur, table: str, sid: int, version: int, base: int | None,
-                    data: pa.Table, old: pa.Table | None = None) -> set[int]:
+                    data: pa.Table, old: pa.Table | None = None,
+                    deltas: dict[str, int] | None = None) -> set[int]:
         """Close the open rows of `table` that `data` no longer has, insert the rows it adds
         (comparing with `old`, loaded open rows with `_rid`, if given, else with all open
-        rows); returns the node ids whose rows changed."""
+        rows); returns the node ids whose rows changed, adds rows added less rows closed to
+        `deltas[table]`."""
         cols = data.column_names
         changed: set[int] = set()
         if base is None:
@@ -492,6 +544,8 @@ class Database:
                               f"store.{table}_rows WHERE scene_id = ? AND to_version = ?",
                               params=[sid, OPEN]).to_arrow_table()
             gone, fresh = _diff(old.select(cols), data)
+            if deltas is not None:
+                deltas[table] = len(fresh) - len(gone)
             if gone:
                 changed |= _named_nodes(old.take(pa.array(gone, pa.int64())), table)
                 rids = ", ".join(str(int(r)) for r in old.column("_rid").take(gone).to_pylist())
@@ -599,6 +653,7 @@ class Database:
             for table in TABLES:
                 cur.execute(f"DELETE FROM store.{table}_rows WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ?", [sid])
+            cur.execute("DELETE FROM store.version_rows WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scenes WHERE scene_id = ?", [sid])
             cur.execute("COMMIT")
             self.generation += 1
@@ -649,6 +704,8 @@ class Database:
         self._check_writable()
         cur.execute("BEGIN TRANSACTION")
         cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ? AND version IN "
+                    f"({', '.join('?' * len(drop))})", [sid, *drop])
+        cur.execute("DELETE FROM store.version_rows WHERE scene_id = ? AND version IN "
                     f"({', '.join('?' * len(drop))})", [sid, *drop])
         cur.execute("UPDATE store.scenes SET current_version = ? WHERE scene_id = ? AND "
                     f"current_version IN ({', '.join('?' * len(drop))})", [newest, sid, *drop])

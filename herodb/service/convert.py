@@ -188,18 +188,19 @@ def bfs(scene, start: int, depth: int, kinds: set[str], max_nodes: int):
 
 
 # -- search, grounding, paths ---------------------------------------------------------------
-def search_hits(table: pa.Table) -> list[pb.SearchHit]:
-    out = []
-    for r in table.select(["node_id", "layer", "label", "floor_id", "room_id", "score"]
-                          ).to_pylist():
-        h = pb.SearchHit(node_id=int(r["node_id"]), layer=LAYER_ENUM[r["layer"]],
-                         label=r["label"] or "", score=float(r["score"]))
-        if r["floor_id"] is not None:
-            h.floor_id = int(r["floor_id"])
-        if r["room_id"] is not None:
-            h.room_id = int(r["room_id"])
-        out.append(h)
-    return out
+def search_response(table: pa.Table) -> pb.SearchResponse:
+    """Hits added in place, read column by column (no per-row dicts, no message copies)."""
+    resp = pb.SearchResponse()
+    add = resp.hits.add
+    columns = [table.column(c).to_pylist() for c in ("node_id", "layer", "label", "floor_id",
+                                                      "room_id", "score")]
+    for node_id, layer, label, floor_id, room_id, score in zip(*columns):
+        h = add(node_id=node_id, layer=LAYER_ENUM[layer], label=label or "", score=score)
+        if floor_id is not None:
+            h.floor_id = floor_id
+        if room_id is not None:
+            h.room_id = room_id
+    return resp
 
 
 def ground_response(g) -> pb.GroundResponse:
@@ -232,16 +233,19 @@ def path_response(r) -> pb.PlanPathResponse:
     from planner.poses import path_poses
 
     waypoints = np.asarray(r.waypoints, np.float64).reshape(-1, 3)
+    poses = path_poses(waypoints).tolist()     # one conversion, not one per coordinate
     return pb.PlanPathResponse(
         reachable=bool(r.reachable), length=float(r.length), cost=float(r.cost),
-        waypoints=[point(w) for w in np.asarray(r.waypoints, np.float64).reshape(-1, 3)],
+        waypoints=[pb.Point3(x=x, y=y, z=z) for x, y, z in waypoints.tolist()],
         node_ids=[int(n) for n in r.node_ids],
         interactions=[pb.Interaction(object_id=int(i.object_id), label=i.label or "",
                                      cost=float(i.cost), node_id=int(i.node_id),
                                      position=point(i.position)) for i in r.interactions],
         start_snap=float(r.start_snap), goal_snap=float(r.goal_snap), refined=bool(r.refined),
         refine_failed=bool(r.refine_failed), message=r.message or "",
-        poses=[pose(p) for p in path_poses(waypoints)], frame_id=ros.FRAME_ID)
+        poses=[pb.Pose(position=pb.Point3(x=x, y=y, z=z),
+                       orientation=pb.Quaternion(x=qx, y=qy, z=qz, w=qw))
+               for x, y, z, qx, qy, qz, qw in poses], frame_id=ros.FRAME_ID)
 
 
 def pose(p: np.ndarray) -> pb.Pose:

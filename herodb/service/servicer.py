@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import threading
 import time
 from collections import OrderedDict
@@ -12,7 +13,7 @@ from typing import Any, Callable
 
 import grpc
 import pyarrow as pa
-from google.protobuf import json_format, struct_pb2
+from google.protobuf import struct_pb2
 
 from herodb.errors import (DeadlineExceeded, HeroDBError, InvalidArgument, NotFound,
                            QueryError, ResourceExhausted)
@@ -112,6 +113,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         self.max_rows = max_rows
         self._scenes: OrderedDict[tuple[str, int], Any] = OrderedDict()
         self._current_of: tuple[dict[str, int], int] = ({}, -1)   # (name -> version, gen)
+        self._catalogs: dict[bool, tuple[int, tuple[list, dict]]] = {}   # redact -> (gen, ..)
         self._lock = threading.Lock()
         self.stopping = threading.Event()      # set on shutdown: change feeds end cleanly
 
@@ -152,6 +154,19 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
                 self._current_of[0][name] = int(row[0][0])
         return int(row[0][0])
 
+    def _catalog(self, redact: bool) -> tuple[list, dict[int, list[pb.SceneVersion]]]:
+        """`db.scenes()` and the committed versions by scene id, read again only after this
+        server committed something (as `_current_version`)."""
+        generation = self.db.generation
+        with self._lock:
+            known = self._catalogs.get(redact)
+        if known is not None and known[0] == generation:
+            return known[1]
+        value = (self.db.scenes(), convert.versions_by_scene(self.db, redact=redact))
+        with self._lock:
+            self._catalogs[redact] = (generation, value)
+        return value
+
     def forget_scenes(self) -> None:
         with self._lock:
             self._scenes.clear()
@@ -177,8 +192,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     # -- scenes -----------------------------------------------------------------------------
     @rpc
     def ListScenes(self, request, context):
-        infos = self.db.scenes()
-        versions = convert.versions_by_scene(self.db, redact=_reader())
+        infos, versions = self._catalog(redact=_reader())
         return pb.ListScenesResponse(scenes=[
             convert.scene_info(i, versions.get(i.scene_id, []), i.current_version, i.counts)
             for i in infos])
@@ -186,9 +200,12 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def GetScene(self, request, context):
         scene = self.scene(request.scene)
-        info = next(i for i in self.db.scenes() if i.name == scene.name)
-        return convert.scene_info(info, convert.versions_by_scene(self.db, _reader()).get(
-            scene.scene_id, []), scene.version, scene.counts())
+        infos, versions = self._catalog(redact=_reader())
+        info = next((i for i in infos if i.name == scene.name), None)
+        if info is None:    # deleted since `scene` was resolved
+            raise NotFound(f"no scene named {scene.name!r}")
+        counts = self.db.derived.get(scene.scene_id, scene.version, "counts", scene.counts)
+        return convert.scene_info(info, versions.get(scene.scene_id, []), scene.version, counts)
 
     @rpc
     def DeleteScene(self, request, context):
@@ -279,7 +296,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
             room_id=request.room_id if request.HasField("room_id") else None,
             node_ids=list(request.node_ids) or None, space=request.space or None,
             mode=_MODES.get(request.mode, "vector"))
-        return pb.SearchResponse(hits=convert.search_hits(hits))
+        return convert.search_response(hits)
 
     @rpc
     def Ground(self, request, context):
@@ -347,8 +364,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def Query(self, request, context):
         rows, timeout = self._limits(request.max_rows, context)
-        params = _whole(json_format.MessageToDict(request.params)) if request.HasField(
-            "params") else {}
+        params = _plain(request.params) if request.HasField("params") else {}
         try:
             table = self.db.query(request.text, params, max_rows=rows, timeout=timeout)
         except ModuleNotFoundError as exc:
@@ -361,7 +377,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def Sql(self, request, context):
         rows, timeout = self._limits(request.max_rows, context)
-        params = [_whole(json_format.MessageToDict(v)) for v in request.params]
+        params = [_plain(v) for v in request.params]
         return self._arrow(self.db.sql(request.statement, max_rows=rows, timeout=timeout,
                                        params=params or None,
                                        hidden=READER_HIDDEN if _reader() else frozenset()))
@@ -408,7 +424,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     def _config(self, struct: struct_pb2.Struct | None):
         """The operator's ingest config with the client's (checked) choices."""
         return self.settings.ingest_config(
-            _whole(json_format.MessageToDict(struct)) if struct is not None else None)
+            _plain(struct, "config") if struct is not None else None)
 
     def _ingest(self, source, scene: str, config):
         def work(progress) -> int:
@@ -447,7 +463,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def UpdateScene(self, request, context):
         scene = _scene_name(request.scene, "scene")
-        ops = [_whole(json_format.MessageToDict(op)) for op in request.ops]
+        ops = [_plain(op, "ops") for op in request.ops]
         expected = request.expected_version if request.HasField("expected_version") else None
         return self._committed(scene, self.db.update(scene, ops, expected_version=expected))
 
@@ -496,16 +512,26 @@ def _page_offset(token: str) -> int:
     return int(token)
 
 
-def _whole(value: Any) -> Any:
-    """protobuf Values carry every number as a double: whole numbers become ints again (a
-    VERSION, a LIMIT or an id must be an integer)."""
-    if isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
-        return int(value)
-    if isinstance(value, dict):
-        return {k: _whole(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_whole(v) for v in value]
-    return value
+def _plain(msg: struct_pb2.Struct | struct_pb2.Value | struct_pb2.ListValue,
+           field: str = "params") -> Any:
+    """A protobuf Struct, Value or ListValue as plain Python (what json_format.MessageToDict
+    gives, read directly). Values carry every number as a double: whole numbers become ints
+    again (a VERSION, a LIMIT or an id must be an integer)."""
+    if isinstance(msg, struct_pb2.Struct):
+        return {k: _plain(v, field) for k, v in msg.fields.items()}
+    if isinstance(msg, struct_pb2.ListValue):
+        return [_plain(v, field) for v in msg.values]
+    kind = msg.WhichOneof("kind")
+    if kind == "number_value":
+        value = msg.number_value
+        if not math.isfinite(value):
+            raise InvalidArgument(f"numbers must be finite, got {value}", field=field)
+        return int(value) if value.is_integer() and abs(value) < 2**53 else value
+    if kind == "struct_value":
+        return _plain(msg.struct_value, field)
+    if kind == "list_value":
+        return _plain(msg.list_value, field)
+    return None if kind in (None, "null_value") else getattr(msg, kind)
 
 
 def _length(source) -> int:

@@ -96,6 +96,7 @@ def test_local_updates_equal_the_whole_graph_path(tmp_path):
             for key in want:
                 assert got[key] == want[key], f"batch {i} ({ops}): {key} differ"
             history[version] = got
+            assert local.scenes()[0].counts == whole.scenes()[0].counts     # stored counts
             if i == 1:      # the stool cut the long edge far from both its ends
                 assert frozenset((60, 61)) not in _nav_edges(local.scene("house"))
         # every older version still reads exactly as it was committed
