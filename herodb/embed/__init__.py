@@ -1,5 +1,6 @@
 """Embedders: turn texts and images into unit vectors of a named embedding space."""
 from herodb.embed.base import Embedder
-from herodb.embed.registry import DEFAULT_TEXT_EMBEDDER, load_embedder, register
+from herodb.embed.registry import (DEFAULT_TEXT_EMBEDDER, is_loaded, load_embedder,
+                                   register)
 
-__all__ = ["DEFAULT_TEXT_EMBEDDER", "Embedder", "load_embedder", "register"]
+__all__ = ["DEFAULT_TEXT_EMBEDDER", "Embedder", "is_loaded", "load_embedder", "register"]

@@ -37,6 +37,12 @@ def load_embedder(spec: str) -> Embedder:
         return _cache[spec]
 
 
+def is_loaded(spec: str) -> bool:
+    """Whether `load_embedder(spec)` would return a cached embedder without building one."""
+    with _lock:
+        return spec in _cache
+
+
 def register(embedder: Embedder) -> Embedder:
     """Make `load_embedder(embedder.model_id)` return this instance (test models, or an
     embedder configured beyond what a spec says, e.g. another batch size)."""

@@ -77,6 +77,7 @@ class Server:
                                        settings=settings, ingest_root=ingest_root)
         pb_grpc.add_HeroDBServicer_to_server(self.servicer, self._grpc)
         self.health = health.HealthServicer()
+        self._set_health(health_pb2.HealthCheckResponse.NOT_SERVING)   # until models load
         health_pb2_grpc.add_HealthServicer_to_server(self.health, self._grpc)
         reflection.enable_server_reflection(
             (SERVICE_NAME, health_pb2.DESCRIPTOR.services_by_name["Health"].full_name,
@@ -90,12 +91,16 @@ class Server:
             self.db.close()
             raise InvalidArgument(f"cannot bind {address}: {exc}", field="port") from None
         self._grpc.start()
-        for name in ("", SERVICE_NAME):
-            self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
+        _load_embedders(self.db)
+        self._set_health(health_pb2.HealthCheckResponse.SERVING)
         self._stopped = threading.Event()
         log.info("HeroDB serving %s on %s:%d (%s, %s)", config.db, config.host, self.port,
                  "TLS" if creds else "plaintext",
                  "tokens" if config.token_file else "no authentication")
+
+    def _set_health(self, status: int) -> None:
+        for name in ("", SERVICE_NAME):
+            self.health.set(name, status)
 
     def stop(self, grace: float = 10.0) -> None:
         """Stop accepting calls, let running calls finish for `grace` seconds, let the running
@@ -142,6 +147,20 @@ def serve(config: ServerConfig, grace: float = 10.0) -> int:
     finally:
         remove_server_file(config.db)
     return 0
+
+
+def _load_embedders(db: herodb.Database) -> None:
+    """Load the embedder of every stored space now: loading one on the first Search holds the
+    GIL for seconds and stalls every RPC. One that cannot load is warned about; Search and
+    Ground in its space then fail with the loader's error, as they would without this."""
+    from herodb.embed import load_embedder
+
+    for space in db.vectors.spaces():
+        try:
+            load_embedder(space["model_id"])
+        except Exception as exc:   # any loader failure must leave the server serving
+            log.warning("embedding space %r: its embedder is not available (%s); Search and "
+                        "Ground in it will fail", space["model_id"], exc)
 
 
 def _check(c: ServerConfig) -> None:
