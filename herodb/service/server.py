@@ -155,6 +155,8 @@ def _load_embedders(db: herodb.Database) -> None:
     Ground in its space then fail with the loader's error, as they would without this."""
     from herodb.embed import load_embedder
 
+    if not (db.path / "vectors").exists():    # no spaces: not even worth importing LanceDB
+        return
     for space in db.vectors.spaces():
         try:
             load_embedder(space["model_id"])
