@@ -8,8 +8,8 @@ or takes a footprint or blocks a disc; the interactive nodes of the named object
 nodes within reach of a place where an interactive node may be (re)joined (the join radius
 plus its padded footprint); the edges that touch a loaded nav node, and the nav edges whose
 segment may cross a footprint an op takes or a disc it blocks; the far ends of loaded edges;
-the `contains` edges into loaded objects; the points of moved or removed objects. Rows
-outside the part cannot change: `herodb.updates.World` looks only at its graph, so diffing
+the `contains` and `adjacent` edges of loaded objects; the points of moved or removed objects.
+Rows outside the part cannot change: `herodb.updates.World` looks only at its graph, so diffing
 the part's rows before and after the ops gives the version's changes.
 """
 from __future__ import annotations
@@ -186,11 +186,12 @@ def _in_boxes(prefix: str, boxes: list[Box]) -> tuple[str, list]:
 
 def _edges(cur, sid: int, navnodes: list[int], objects: list[int], taken: list[Box]
            ) -> pa.Table:
-    """Contains edges into the loaded objects; other edges touching a loaded nav node; nav
-    edges whose segment's bounding box meets a taken box."""
-    where = ("CASE WHEN kind = 'contains' THEN list_contains(?, dst) ELSE "
+    """Contains edges into the loaded objects; adjacency touching them; other edges touching
+    a loaded nav node; nav edges whose segment's bounding box meets a taken box."""
+    where = ("CASE WHEN kind = 'contains' THEN list_contains(?, dst) "
+             "WHEN kind = 'adjacent' THEN list_contains(?, src) OR list_contains(?, dst) ELSE "
              "list_contains(?, src) OR list_contains(?, dst) END")
-    edges = _rows(cur, "edges", sid, where, [objects, navnodes, navnodes])
+    edges = _rows(cur, "edges", sid, where, [objects, objects, objects, navnodes, navnodes])
     if not taken:
         return edges
     crossing = " OR ".join(
@@ -274,11 +275,13 @@ def _disc_needs(n: _Needs, op: Op, floors: list, params: dict) -> None:
 
 
 def _outside(old: dict[str, pa.Table], named: set[int]) -> dict[str, set[int]]:
-    """Objects that loaded nav nodes and edges refer to but the part does not hold, and the
-    parents of loaded `contains` edges. They exist in the version (it was valid) and stay:
+    """Objects that loaded nav nodes and edges (adjacency's far ends too) refer to but the
+    part does not hold, and the parents of loaded `contains` edges. They exist in the version (it was valid) and stay:
     removing an object needs it named by an op, so loaded."""
     refs: set[int] = set()
     if "navnodes" in old:
         refs |= set(old["navnodes"].column("object_id").drop_null().to_pylist())
         refs |= set(old["edges"].column("via_object").drop_null().to_pylist())
+        adjacent = old["edges"].filter(pc.equal(old["edges"].column("kind"), "adjacent"))
+        refs |= {n for c in ("src", "dst") for n in adjacent.column(c).to_pylist()}
     return {"object": refs - named}

@@ -22,12 +22,13 @@ DOOR = {"centre": [4.0, 1.5], "radius": 0.4}
 
 
 def _world():
-    """The house with 30 more objects and a long nav edge 60-61 down the corridor, whose ends
-    lie beyond the reach of an obstacle put in its middle."""
+    """The house with 30 more objects, two object-object adjacencies and a long nav edge 60-61
+    down the corridor, whose ends lie beyond the reach of an obstacle put in its middle."""
     g = small_house(n_extra_objects=30, seed=3)
     g.navnodes += [NavNode(60, 2, 0.3, 1.55, 0.0, room_id=10),
                    NavNode(61, 2, 7.7, 1.55, 0.0, room_id=11)]
     g.edges.append(Edge(60, 61, "nav", 7.4))
+    g.edges += [Edge(20, 21, "adjacent"), Edge(102, 103, "adjacent")]   # as a DSG import has
     return g
 
 
