@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import logging
+from concurrent import futures
 import threading
 import time
 import weakref
@@ -107,6 +108,9 @@ class Database:
         self._stored_counts = has_version_rows(self._con)
         self._write_lock = _write_lock(self.path)
         self.derived = DerivedCache()
+        # scene name -> (generation, its scenes + current scene_versions row): what every
+        # update reads first; valid while no commit happened (this process is the only writer)
+        self._heads: dict[str, tuple[int, tuple]] = {}
         self._key = str(self.path.resolve())
         self._vectors = None
         if (self.path / "vectors").exists() and not read_only:
@@ -337,21 +341,32 @@ class Database:
         self._check_writable()
         with self._write_lock:
             cur = self.cursor()
-            row = cur.execute(
-                "SELECT s.scene_id, s.current_version, s.last_version, v.source, v.params, "
-                "v.stats, v.embeddings FROM store.scenes s JOIN store.scene_versions v ON "
-                "v.scene_id = s.scene_id AND v.version = s.current_version WHERE s.name = ?",
-                [scene]).fetchall()
-            if not row:
-                raise NotFound(f"no scene named {scene!r}")
-            sid, current, last = (int(x) for x in row[0][:3])
+            head = self._head(cur, scene)
+            sid, current, last = head[:3]
             if expected_version is not None and expected_version != current:
                 raise Aborted(f"scene {scene!r} is at version {current}, not the expected "
                               f"version {expected_version}; re-read it and retry")
             parsed = parse_ops(ops)        # after the version check, as a stale read is told
             if current != last:        # open rows are not the current version's: full copy
                 return self._update_whole(self.scene(scene), parsed)
-            return self._update_part(cur, scene, sid, current, row[0][3:], parsed)
+            return self._update_part(cur, scene, sid, current, head[3:], parsed)
+
+    def _head(self, cur, name: str) -> tuple:
+        """(scene_id, current_version, last_version, source, params, stats, embeddings) of
+        scene `name`, read once per commit generation (the caller holds the write lock)."""
+        cached = self._heads.get(name)
+        if cached is not None and cached[0] == self.generation:
+            return cached[1]
+        row = cur.execute(
+            "SELECT s.scene_id, s.current_version, s.last_version, v.source, v.params, "
+            "v.stats, v.embeddings FROM store.scenes s JOIN store.scene_versions v ON "
+            "v.scene_id = s.scene_id AND v.version = s.current_version WHERE s.name = ?",
+            [name]).fetchall()
+        if not row:
+            raise NotFound(f"no scene named {name!r}")
+        head = (*(int(x) for x in row[0][:3]), *row[0][3:])
+        self._heads[name] = (self.generation, head)
+        return head
 
     def _update_part(self, cur, name: str, sid: int, current: int, meta: tuple,
                      parsed: list) -> int:
@@ -372,10 +387,9 @@ class Database:
             reembed(world)
             embeddings = validate_embeddings(world.g.embeddings, nodes)
         meta = (_dumps(params, "params"), stats or json.dumps({}))
-        version = self._commit(name, tables, nodes, embeddings, source or "client", meta,
-                               ops=[op.kind for op in parsed], base_version=current,
-                               old=part.old, old_vectors=old_vectors, base_spaces=spaces,
-                               scene_row=(sid, current))
+        version = self._commit_part(cur, name, sid, current, tables, nodes, embeddings,
+                                    source or "client", meta, [op.kind for op in parsed],
+                                    part.old, old_vectors, spaces)
         self.derived.put(sid, version, "structure", structure)     # no op changes it
         nav = self.derived.peek(sid, current, "nav_graph")
         if nav is not None and _same_nav_graph(part.old, tables):
@@ -419,50 +433,66 @@ class Database:
 
     def _commit(self, name: str, tables: dict[str, pa.Table], nodes: dict, embeddings: list,
                 source: str, meta: tuple[str, str], *, ops: list[str],
-                base_version: int | None = None, old: dict[str, pa.Table] | None = None,
-                old_vectors: dict[str, pa.Table] | None = None,
-                base_spaces: list[dict] | None = None,
-                scene_row: tuple[int, int] | None = None) -> int:
-        """Commit validated tables as the next version (the caller holds the write lock).
-        `base_version`: the version the tables were derived from; refused if no longer
-        current, like a stale `expected_version`. `old`: the tables are a part of the version
-        (herodb.neighbourhood) and these its rows as loaded (with `_rid`): only they are
-        compared, and only the vectors of nodes `moved` (in `base_spaces`, the base version's
-        spaces, all of which `embeddings` holds) are."""
+                base_version: int | None = None) -> int:
+        """Commit validated tables (the whole version) as the next version (the caller holds
+        the write lock). `base_version`: the version the tables were derived from; refused if
+        no longer current, like a stale `expected_version`."""
         cur = self.cursor()
         sid, version, new, base = self._allocate(cur, name)
         current = None if new else self._current(cur, sid)
         if base_version is not None and base_version != current:
             raise Aborted(f"scene {name!r} is at version {current}, not the read version "
                           f"{base_version}; re-read it and retry")
-        part = old is not None and base is not None
         try:
             cur.execute("BEGIN TRANSACTION")
-            if not part:
-                spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables)
-            elif old_vectors:
-                spaces = self._write_part_vectors(sid, version, embeddings, nodes, tables,
-                                                  old_vectors, base_spaces or [])
-            else:
-                spaces = base_spaces or []
+            spaces = self._write_vectors(sid, version, base, embeddings, nodes, tables)
             changed: set[int] = set()
-            deltas: dict[str, int] = {}
             for table, data in tables.items():
-                changed |= self._write_rows(cur, table, sid, version, base, data,
-                                            old[table] if part and old else None, deltas)
-            if part:
-                self._record_part_counts(cur, sid, version - 1, version, deltas)
-            else:
-                self._record_counts(cur, sid, version, tables)
+                changed |= self._write_rows(cur, table, sid, version, base, data)
+            self._record_counts(cur, sid, version, tables)
             self._finish(cur, sid, version, name, new, source, meta, spaces,
                          {"ops": ops, "nodes": sorted(changed)})
         except BaseException:
             self._abandon(cur, sid, version)
             raise
-        if not part:
-            if (self.path / "vectors").exists():
-                self.vectors.optimize()
-        elif old_vectors:
+        if (self.path / "vectors").exists():
+            self.vectors.optimize()
+        return version
+
+    def _commit_part(self, cur, name: str, sid: int, base: int, tables: dict[str, pa.Table],
+                     nodes: dict, embeddings: list, source: str, meta: tuple[str, str],
+                     ops: list[str], old: dict[str, pa.Table],
+                     old_vectors: dict[str, pa.Table], base_spaces: list[dict]) -> int:
+        """Commit an update's part (herodb.neighbourhood) as version base + 1 (the caller
+        holds the write lock and read `base` as current and last under it). Only the part's
+        loaded rows `old` (with `_rid`) are compared; the vector rows of `old_vectors` are
+        replaced on a worker thread while the DuckDB rows are written, and the commit waits
+        for them (vectors land before the version does)."""
+        version = base + 1
+        vectors = None
+        try:
+            if old_vectors:
+                vectors = _VECTOR_WRITER.submit(self._write_part_vectors, sid, version,
+                                                embeddings, nodes, tables, old_vectors,
+                                                base_spaces)
+            cur.execute("BEGIN TRANSACTION")
+            changed: set[int] = set()
+            deltas: dict[str, int] = {}
+            for table, data in tables.items():
+                changed |= self._write_rows(cur, table, sid, version, base, data, old[table],
+                                            deltas)
+            self._record_part_counts(cur, sid, base, version, deltas)
+            spaces = base_spaces if vectors is None else vectors.result()
+            self._finish(cur, sid, version, name, False, source, meta, spaces,
+                         {"ops": ops, "nodes": sorted(changed)})
+        except BaseException:
+            if vectors is not None:
+                futures.wait([vectors])      # abandon only what it finished writing
+            self._abandon(cur, sid, version)
+            raise
+        self._heads[name] = (self.generation, (sid, version, version, source, meta[0], meta[1],
+                                               json.dumps(spaces)))
+        if old_vectors:
             self._after_small_vector_write()
         return version
 
@@ -558,9 +588,7 @@ class Database:
             rows = rows.add_column(0, "scene_id", pa.array(np.full(n, sid), pa.int32()))
             rows = rows.add_column(1, "from_version", pa.array(np.full(n, version), pa.int32()))
             rows = rows.add_column(2, "to_version", pa.array(np.full(n, OPEN), pa.int32()))
-            cur.register("_incoming", rows)
-            cur.execute(f"INSERT INTO store.{table}_rows BY NAME SELECT * FROM _incoming")
-            cur.unregister("_incoming")
+            _insert(cur, f"store.{table}_rows", rows)
         return changed
 
     def _write_vectors(self, sid: int, version: int, base: int | None, embeddings: list,
@@ -738,6 +766,27 @@ class Database:
     def import_scene(self, path: str | Path, name: str | None = None) -> tuple[str, int]:
         from herodb.bundle import import_bundle
         return import_bundle(self, Path(path), name)
+
+
+# Few rows go in as one parametrised VALUES statement: registering an Arrow table costs more
+# than the insert itself.
+_VALUES_MAX_ROWS = 32
+# Replaces an update's vector rows while its DuckDB rows are written (one at a time: writes
+# to a directory are serialised by its write lock anyway).
+_VECTOR_WRITER = futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="herodb-vectors")
+
+
+def _insert(cur, table: str, rows: pa.Table) -> None:
+    cols = ", ".join(rows.column_names)
+    if rows.num_rows <= _VALUES_MAX_ROWS:
+        values = [v for row in rows.to_pylist() for v in row.values()]
+        marks = "(" + ", ".join("?" * rows.num_columns) + ")"
+        cur.execute(f"INSERT INTO {table} ({cols}) VALUES "
+                    + ", ".join([marks] * rows.num_rows), values)
+        return
+    cur.register("_incoming", rows)
+    cur.execute(f"INSERT INTO {table} BY NAME SELECT * FROM _incoming")
+    cur.unregister("_incoming")
 
 
 def _dumps(value: dict, field: str) -> str:
