@@ -97,6 +97,10 @@ MAX_EXPANSION = 200          # decoded bytes per stored byte, beyond the allowan
 EXPANSION_ALLOWANCE = 64 << 20
 
 
+# Bundles of schema 3 differ only in floor maps without the `static` layer (read as unknown).
+READABLE_SCHEMAS = (3, SCHEMA_VERSION)
+
+
 def read_manifest(path: Path) -> dict:
     """The manifest, with its shape, every file's place and checksum verified."""
     mpath = path / "manifest.json"
@@ -116,7 +120,7 @@ def read_manifest(path: Path) -> dict:
         raise ValidationError(f"bundle format version {manifest.get('format_version')!r} is "
                               f"not supported (this HeroDB reads {FORMAT_VERSION})",
                               path=str(mpath), field="format_version")
-    if manifest.get("schema_version") != SCHEMA_VERSION:
+    if manifest.get("schema_version") not in READABLE_SCHEMAS:
         raise ValidationError(f"bundle schema version {manifest.get('schema_version')!r} is "
                               f"not supported (this HeroDB has schema {SCHEMA_VERSION})",
                               path=str(mpath), field="schema_version")

@@ -427,17 +427,22 @@ def _pack_map(fm: m.FloorMap) -> dict[str, Any]:
             "height": h, "width": w,
             "occupancy": base64.b64encode(zlib.compress(fm.occupancy.tobytes())).decode(),
             "navigable": base64.b64encode(zlib.compress(
-                fm.navigable.astype(np.uint8).tobytes())).decode()}
+                fm.navigable.astype(np.uint8).tobytes())).decode(),
+            **({} if fm.static is None else {"static": base64.b64encode(zlib.compress(
+                fm.static.astype(np.uint8).tobytes())).decode()})}
 
 
 def _unpack_map(d: dict[str, Any], path: Path) -> m.FloorMap:
     try:
         shape = (int(d["height"]), int(d["width"]))
-        occ, nav = (np.frombuffer(zlib.decompress(base64.b64decode(d[k])), np.uint8).reshape(
-            shape) for k in ("occupancy", "navigable"))
+        occ, nav, static = (np.frombuffer(zlib.decompress(base64.b64decode(d[k])),
+                                          np.uint8).reshape(shape) if k in d else None
+                            for k in ("occupancy", "navigable", "static"))
+        if occ is None or nav is None:
+            raise KeyError("occupancy" if occ is None else "navigable")
         return m.FloorMap(int(d["floor_id"]), float(d["resolution"]),
                           (float(d["origin"][0]), float(d["origin"][1])), occ.copy(),
-                          nav.astype(bool))
+                          nav.astype(bool), None if static is None else static.astype(bool))
     except (KeyError, TypeError, ValueError, IndexError, zlib.error) as exc:
         raise ValidationError(f"herodb_floor_maps: a floor map that cannot be read ({exc})",
                               path=str(path)) from None

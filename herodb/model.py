@@ -110,6 +110,9 @@ class FloorMap:
     origin: tuple[float, float]          # world (x, y) of cell (row 0, col 0)'s corner
     occupancy: np.ndarray                # H x W uint8: 0 free, 1 occupied, 255 unknown
     navigable: np.ndarray                # H x W bool
+    # H x W bool: cells the structure blocks (walls dilated by the robot radius, as the ingest
+    # computes them); None if unknown (maps written before schema 4)
+    static: np.ndarray | None = None
 
 
 POINT_LAYERS = ("object", "room", "floor")

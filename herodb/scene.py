@@ -251,9 +251,12 @@ def graph_from_tables(tables: dict[str, pa.Table], *, source: str | None, params
 
 def _floor_map(r: dict) -> FloorMap:
     shape = (r["height"], r["width"])
+    static = r.get("static")           # absent or null: written before schema 4
     return FloorMap(r["floor_id"], r["resolution"], (r["origin_x"], r["origin_y"]),
                     np.frombuffer(r["occupancy"], np.uint8).reshape(shape).copy(),
-                    np.frombuffer(r["navigable"], np.uint8).reshape(shape).astype(bool))
+                    np.frombuffer(r["navigable"], np.uint8).reshape(shape).astype(bool),
+                    None if static is None else
+                    np.frombuffer(static, np.uint8).reshape(shape).astype(bool))
 
 
 def _point_set(r: dict) -> PointSet:

@@ -10,7 +10,7 @@ import duckdb
 
 from herodb.errors import FailedPrecondition
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 OPEN = 2**31 - 1          # to_version of a row still valid in the newest version
 
 # Layer tables, in dependency order. Every row also carries scene_id and version.
@@ -44,7 +44,7 @@ TABLES: dict[str, str] = {
     "floor_maps": """
         floor_id BIGINT NOT NULL, resolution DOUBLE NOT NULL, origin_x DOUBLE NOT NULL,
         origin_y DOUBLE NOT NULL, height INTEGER NOT NULL, width INTEGER NOT NULL,
-        occupancy BLOB NOT NULL, navigable BLOB NOT NULL""",
+        occupancy BLOB NOT NULL, navigable BLOB NOT NULL, static BLOB""",
     # downsampled coloured points of one object, one room's structure (objects excluded) or
     # one floor's points outside every room: xyz float32 and rgb uint8, N x 3, row-major
     "points": """
@@ -55,6 +55,13 @@ TABLES: dict[str, str] = {
 # The layer tables of schema version 1 (what migration 1 -> 2 converts).
 V1_TABLES = ("buildings", "floors", "rooms", "objects", "navnodes", "edges", "frames",
              "floor_maps")
+
+# Layer columns that schema 4 changed, as schemas 1-3 had them (what migrations 1 -> 2 -> 3
+# write before 3 -> 4 adds the rest).
+COLUMNS_BEFORE_4 = {"floor_maps": """
+        floor_id BIGINT NOT NULL, resolution DOUBLE NOT NULL, origin_x DOUBLE NOT NULL,
+        origin_y DOUBLE NOT NULL, height INTEGER NOT NULL, width INTEGER NOT NULL,
+        occupancy BLOB NOT NULL, navigable BLOB NOT NULL"""}
 
 # Rows per layer table of each committed version, written with the version (what `scenes()`
 # lists without counting validity ranges). Added within schema 3 (bundles are unaffected), so
@@ -90,9 +97,10 @@ NODE_LAYERS = {
 }
 
 
-def _rows_ddl(name: str) -> str:
+def _rows_ddl(name: str, columns: str | None = None) -> str:
     return (f"CREATE TABLE store.{name}_rows (scene_id INTEGER NOT NULL, "
-            f"from_version INTEGER NOT NULL, to_version INTEGER NOT NULL, {TABLES[name]});")
+            f"from_version INTEGER NOT NULL, to_version INTEGER NOT NULL, "
+            f"{columns or TABLES[name]});")
 
 
 def _views_ddl(tables=None) -> str:
@@ -135,7 +143,7 @@ def _ranges_from_copies() -> str:
     parts = ["DROP VIEW IF EXISTS main.nodes; DROP VIEW IF EXISTS store.nodes;"]
     for name in V1_TABLES:
         parts.append(f"DROP VIEW IF EXISTS main.{name};")
-        parts.append(_rows_ddl(name))
+        parts.append(_rows_ddl(name, COLUMNS_BEFORE_4.get(name)))
         parts.append(
             f"INSERT INTO store.{name}_rows SELECT t.scene_id, t.version, CASE WHEN t.version "
             f"= s.last_version THEN {OPEN} ELSE t.version + 1 END, t.* EXCLUDE (scene_id, "
@@ -150,8 +158,12 @@ def _ranges_from_copies() -> str:
 
 # Migrations from an older schema version to the next one: {old_version: ddl}.
 # 2 -> 3: the `points` table (stored geometry); versions written before it have no points.
+# 3 -> 4: floor maps gain `static` (the structure's blocked cells), null in rows written
+# before it (updates then free footprints by the older, conservative rule).
 MIGRATIONS: dict[int, str] = {1: _ranges_from_copies(),
-                              2: _rows_ddl("points") + "\n" + _views_ddl(("points",))}
+                              2: _rows_ddl("points") + "\n" + _views_ddl(("points",)),
+                              3: "ALTER TABLE store.floor_maps_rows ADD COLUMN IF NOT EXISTS static BLOB;\n"
+                                 + _views_ddl(("floor_maps",))}
 
 
 def ensure_schema(con: duckdb.DuckDBPyConnection, path: str, read_only: bool = False) -> None:

@@ -352,8 +352,9 @@ class Database:
             return self._update_part(cur, scene, sid, current, head[3:], parsed)
 
     def _head(self, cur, name: str) -> tuple:
-        """(scene_id, current_version, last_version, source, params, stats, embeddings) of
-        scene `name`, read once per commit generation (the caller holds the write lock)."""
+        """(scene_id, current_version, last_version, source, params, stats, embeddings,
+        rows per table) of scene `name`'s current version, read once per commit generation
+        (the caller holds the write lock)."""
         cached = self._heads.get(name)
         if cached is not None and cached[0] == self.generation:
             return cached[1]
@@ -364,7 +365,10 @@ class Database:
             [name]).fetchall()
         if not row:
             raise NotFound(f"no scene named {name!r}")
-        head = (*(int(x) for x in row[0][:3]), *row[0][3:])
+        sid, current = int(row[0][0]), int(row[0][1])
+        counts = dict(cur.execute("SELECT table_name, rows FROM store.version_rows WHERE "
+                                  "scene_id = ? AND version = ?", [sid, current]).fetchall())
+        head = (sid, current, int(row[0][2]), *row[0][3:], counts)
         self._heads[name] = (self.generation, head)
         return head
 
@@ -372,7 +376,7 @@ class Database:
                      parsed: list) -> int:
         from herodb.neighbourhood import changed_tables, load_part, load_structure
         from herodb.updates import apply_ops, reembed
-        source, params, stats, spaces = meta
+        source, params, stats, spaces, counts = meta
         params, spaces = json.loads(params or "{}"), json.loads(spaces or "[]")
         structure = self.derived.get(sid, current, "structure",
                                      lambda: load_structure(cur, sid, current))
@@ -389,7 +393,7 @@ class Database:
         meta = (_dumps(params, "params"), stats or json.dumps({}))
         version = self._commit_part(cur, name, sid, current, tables, nodes, embeddings,
                                     source or "client", meta, [op.kind for op in parsed],
-                                    part.old, old_vectors, spaces)
+                                    part.old, old_vectors, spaces, counts)
         self.derived.put(sid, version, "structure", structure)     # no op changes it
         nav = self.derived.peek(sid, current, "nav_graph")
         if nav is not None and _same_nav_graph(part.old, tables):
@@ -462,7 +466,8 @@ class Database:
     def _commit_part(self, cur, name: str, sid: int, base: int, tables: dict[str, pa.Table],
                      nodes: dict, embeddings: list, source: str, meta: tuple[str, str],
                      ops: list[str], old: dict[str, pa.Table],
-                     old_vectors: dict[str, pa.Table], base_spaces: list[dict]) -> int:
+                     old_vectors: dict[str, pa.Table], base_spaces: list[dict],
+                     base_counts: dict[str, int]) -> int:
         """Commit an update's part (herodb.neighbourhood) as version base + 1 (the caller
         holds the write lock and read `base` as current and last under it). Only the part's
         loaded rows `old` (with `_rid`) are compared; the vector rows of `old_vectors` are
@@ -481,7 +486,8 @@ class Database:
             for table, data in tables.items():
                 changed |= self._write_rows(cur, table, sid, version, base, data, old[table],
                                             deltas)
-            self._record_part_counts(cur, sid, base, version, deltas)
+            counts = {t: n + deltas.get(t, 0) for t, n in base_counts.items()}
+            self._record_part_counts(cur, sid, version, counts)
             spaces = base_spaces if vectors is None else vectors.result()
             self._finish(cur, sid, version, name, False, source, meta, spaces,
                          {"ops": ops, "nodes": sorted(changed)})
@@ -491,7 +497,7 @@ class Database:
             self._abandon(cur, sid, version)
             raise
         self._heads[name] = (self.generation, (sid, version, version, source, meta[0], meta[1],
-                                               json.dumps(spaces)))
+                                               json.dumps(spaces), counts))
         if old_vectors:
             self._after_small_vector_write()
         return version
@@ -512,15 +518,13 @@ class Database:
                     [x for name, t in tables.items() for x in (sid, version, name, t.num_rows)])
 
     @staticmethod
-    def _record_part_counts(cur, sid: int, base: int, version: int, deltas: dict[str, int]
-                            ) -> None:
-        """The base version's rows per table, changed by what a part's write added less what
-        it closed."""
-        cases = " ".join(f"WHEN '{t}' THEN {int(d)}" for t, d in deltas.items() if t in TABLES)
-        delta = f"CASE table_name {cases} ELSE 0 END" if cases else "0"
-        cur.execute(f"INSERT INTO store.version_rows SELECT scene_id, ?, table_name, "
-                    f"rows + {delta} FROM store.version_rows WHERE scene_id = ? AND "
-                    "version = ?", [version, sid, base])
+    def _record_part_counts(cur, sid: int, version: int, counts: dict[str, int]) -> None:
+        """Store the new version's rows per table: the base version's changed by what the
+        part's write added less what it closed (none if the base version has no counts)."""
+        if counts:
+            cur.execute("INSERT INTO store.version_rows VALUES "
+                        + ", ".join(["(?, ?, ?, ?)"] * len(counts)),
+                        [x for t, n in counts.items() for x in (sid, version, t, n)])
 
     def _check_writable(self) -> None:
         if self.read_only:

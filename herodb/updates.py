@@ -456,9 +456,14 @@ class World:
         occ, nav = fm.occupancy.copy(), fm.navigable.copy()
         if old is not None:
             freed = self._cells(fm, *old)
-            occ[freed] = 0
             zone = ndimage.binary_dilation(freed, robot)
-            clear = (occ == 0) & ~ndimage.binary_dilation(occ == 1, robot)
+            if fm.static is None:     # walls and objects alike: free only what no cell blocks
+                occ[freed] = 0
+                clear = (occ == 0) & ~ndimage.binary_dilation(occ == 1, robot)
+            else:                     # as the ingest: known, off the structure, clear of objects
+                occ[freed & ~fm.static] = 0
+                objects = (occ == 1) & ~fm.static
+                clear = (occ == 0) & ~fm.static & ~ndimage.binary_dilation(objects, robot)
             nav[zone] |= clear[zone]
         lost = np.zeros_like(nav)
         if new is not None:

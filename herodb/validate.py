@@ -369,7 +369,7 @@ def _frames(rows: list[FrameRecord], ids: dict[str, set[int]]) -> pa.Table:
 def _floor_maps(rows: list[FloorMap], ids: dict[str, set[int]]) -> pa.Table:
     c = _Checker("floor_maps")
     seen: set[int] = set()
-    occ, nav, shapes = [], [], []
+    occ, nav, static, shapes = [], [], [], []
     for i, m in enumerate(rows):
         fid = c.ref(i, "floor_id", m.floor_id, ids["floor"], "floor")
         if fid in seen:
@@ -382,8 +382,12 @@ def _floor_maps(rows: list[FloorMap], ids: dict[str, set[int]]) -> pa.Table:
             c.fail(i, "occupancy", f"must be a non-empty 2-D raster, got shape {o.shape}")
         if n.shape != o.shape:
             c.fail(i, "navigable", f"shape {n.shape} differs from occupancy {o.shape}")
+        s = None if m.static is None else np.asarray(m.static)
+        if s is not None and s.shape != o.shape:
+            c.fail(i, "static", f"shape {s.shape} differs from occupancy {o.shape}")
         occ.append(np.ascontiguousarray(o, dtype=np.uint8).tobytes())
         nav.append(np.ascontiguousarray(n, dtype=bool).astype(np.uint8).tobytes())
+        static.append(None if s is None else s.astype(bool).astype(np.uint8).tobytes())
         shapes.append(o.shape)
     return pa.table({
         "floor_id": pa.array([m.floor_id for m in rows], pa.int64()),
@@ -393,7 +397,8 @@ def _floor_maps(rows: list[FloorMap], ids: dict[str, set[int]]) -> pa.Table:
         "height": pa.array([s[0] for s in shapes], pa.int32()),
         "width": pa.array([s[1] for s in shapes], pa.int32()),
         "occupancy": pa.array(occ, pa.binary()),
-        "navigable": pa.array(nav, pa.binary())})
+        "navigable": pa.array(nav, pa.binary()),
+        "static": pa.array(static, pa.binary())})
 
 
 def _points(rows: list[PointSet], ids: dict[str, set[int]]) -> pa.Table:

@@ -41,6 +41,7 @@ class FloorArea:
     occupancy: np.ndarray      # H x W uint8: 0 free, 1 occupied, 255 unknown
     open_area: np.ndarray      # H x W bool: navigable if no object were there
     obstacle_cells: dict[int, np.ndarray] = field(default_factory=dict)  # object index -> bool mask
+    static: np.ndarray | None = None   # H x W bool: walls dilated by the robot radius
 
 
 def navigable_area(cloud: FusedCloud, floor: FloorInterval, layout: FloorLayout,
@@ -75,7 +76,7 @@ def navigable_area(cloud: FusedCloud, floor: FloorInterval, layout: FloorLayout,
     occupancy = np.full(grid.shape, 255, np.uint8)
     occupancy[known] = 0
     occupancy[static | objects] = 1
-    return FloorArea(navigable, occupancy, open_area, cells)
+    return FloorArea(navigable, occupancy, open_area, cells, static)
 
 
 def candidate_objects(area: FloorArea, resolution: float, distance: float) -> list[int]:

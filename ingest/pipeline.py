@@ -191,7 +191,8 @@ def _graph(source, cloud: FusedCloud, floors, layouts, objects, room_of_object,
                               visibility_weight=float(views.weight[i]))
                 for i, v in enumerate(cloud.views)]
     g.floor_maps = [m.FloorMap(floor_ids[nav.floor], layouts[nav.floor].grid.resolution,
-                               layouts[nav.floor].grid.origin, nav.area.occupancy, nav.area.navigable)
+                               layouts[nav.floor].grid.origin, nav.area.occupancy, nav.area.navigable,
+                               nav.area.static)
                     for nav in navs]
     g.points = _point_sets(cloud, layouts, rooms, objects.objects, floor_ids, room_ids,
                            object_ids, cfg)

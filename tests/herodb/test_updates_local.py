@@ -231,3 +231,94 @@ def test_an_update_that_leaves_navigation_alone_keeps_the_nav_graph(db):
     fresh = db.scene("house", v3).nav_graph()
     assert fresh is not graph and 50 not in fresh.ids.tolist()
     assert not db.scene("house", v3).plan_path(33, 34).reachable
+
+
+def _ingest_like_house():
+    """The house with a floor map built as the ingest builds one: the structure's cells
+    (`static`) are the walls dilated by the robot radius, occupancy is static or object,
+    navigable is known and off the structure and not within the robot radius of an object."""
+    from scipy import ndimage
+    from skimage.draw import disk
+
+    from herodb.updates import ROBOT_RADIUS
+    g = small_house()
+    fm = g.floor_maps[0]
+    r = max(1, round(ROBOT_RADIUS / fm.resolution))
+    robot = np.zeros((2 * r + 1,) * 2, bool)
+    robot[disk((r, r), r + 0.5, shape=robot.shape)] = True
+    walls = fm.occupancy == 1
+    static = ndimage.binary_dilation(walls, robot)
+    h, w = walls.shape
+    xs, ys = (np.arange(w) + 0.5) * fm.resolution, (np.arange(h) + 0.5) * fm.resolution
+    objects = np.zeros_like(walls)
+    for o in g.objects:
+        objects |= (((ys >= o.bbox_min[1]) & (ys <= o.bbox_max[1]))[:, None]
+                    & ((xs >= o.bbox_min[0]) & (xs <= o.bbox_max[0]))[None, :])
+    fm.occupancy = np.where(static | objects, 1, 0).astype(np.uint8)
+    fm.navigable = ~static & ~ndimage.binary_dilation(objects, robot)
+    fm.static = static
+    return g
+
+
+def test_a_box_against_a_wall_added_and_removed_gives_back_every_navigable_cell(tmp_path):
+    """Freeing a footprint restores what a re-ingest of the world without the box has: the
+    structure's cells stay blocked, the cells the box blocked become navigable again, none
+    lost along the wall (the wall band is not dilated a second time)."""
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", _ingest_like_house())
+        before = db.scene("house").floor_map(2)
+        assert before.static is not None and before.static.any()
+        v = db.update("house", [{"op": "add_object", "label": "box", "bbox_min": [1.0, 0.05, 0.0],
+                                 "bbox_max": [1.6, 0.6, 0.5]}])
+        added = db.scene("house").floor_map(2)
+        assert added.navigable.sum() < before.navigable.sum()
+        box = _new_object(db.scene("house"), "box")
+        db.update("house", [{"op": "remove_object", "object_id": box}], expected_version=v)
+        after = db.scene("house").floor_map(2)
+        assert after.navigable.sum() == before.navigable.sum()
+        assert np.array_equal(after.navigable, before.navigable)
+        assert np.array_equal(after.occupancy, before.occupancy)
+        assert np.array_equal(after.static, before.static)
+
+
+def test_a_floor_map_without_a_static_layer_keeps_the_conservative_rule(tmp_path):
+    """Maps written before schema 4 (static unknown): freeing makes navigable only what no
+    occupied cell blocks, so nothing next to a wall becomes navigable that was not."""
+    g = _ingest_like_house()
+    g.floor_maps[0].static = None
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", g)
+        before = db.scene("house").floor_map(2)
+        assert before.static is None
+        db.update("house", [{"op": "add_object", "label": "box", "bbox_min": [1.0, 0.05, 0.0],
+                             "bbox_max": [1.6, 0.6, 0.5]}])
+        box = _new_object(db.scene("house"), "box")
+        db.update("house", [{"op": "remove_object", "object_id": box}])
+        after = db.scene("house").floor_map(2)
+        assert not (after.navigable & ~before.navigable).any()
+        assert after.navigable.sum() < before.navigable.sum()
+
+
+def test_the_static_layer_travels_through_bundles_and_old_stores_open(tmp_path):
+    with herodb.open(tmp_path / "a") as db:
+        db.write_scene("house", _ingest_like_house())
+        static = db.scene("house").floor_map(2).static
+        db.export_scene("house", tmp_path / "bundle")
+    with herodb.open(tmp_path / "b") as db:
+        db.import_scene(tmp_path / "bundle")
+        assert np.array_equal(db.scene("house").floor_map(2).static, static)
+        db.export_scene("house", tmp_path / "again")
+    for f in sorted((tmp_path / "bundle" / "tables").iterdir()):
+        assert f.read_bytes() == (tmp_path / "again" / "tables" / f.name).read_bytes(), f.name
+    # a schema-3 store (floor maps without the column) opens migrated, its maps' static unknown
+    import duckdb
+    con = duckdb.connect(str(tmp_path / "a" / "herodb.duckdb"))
+    con.execute("ALTER TABLE store.floor_maps_rows DROP COLUMN static; UPDATE store.schema_info "
+                "SET value = '3' WHERE key = 'schema_version'")
+    con.close()
+    with herodb.open(tmp_path / "a") as db:
+        assert db.scene("house").floor_map(2).static is None
+        assert db.sql("SELECT value FROM store.schema_info WHERE key = 'schema_version'"
+                      ).column(0).to_pylist() == ["4"]
+        assert db.update("house", [{"op": "move_object", "object_id": 21,
+                                    "centroid": [6.0, 0.8, 0.4]}]) == 2

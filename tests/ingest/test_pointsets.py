@@ -2,6 +2,7 @@ import numpy as np
 
 import herodb
 from herodb.model import PointSet
+from herodb.schema import SCHEMA_VERSION
 from ingest.pointsets import owners, point_sets
 
 
@@ -87,7 +88,7 @@ def test_a_schema_2_database_gains_the_points_table(tmp_path):
     with herodb.open(tmp_path / "db") as db:
         assert db.scene("h").points("object")[0].shape == (0, 3)
         assert db.sql("SELECT value FROM store.schema_info WHERE key = 'schema_version'"
-                      ).column(0).to_pylist() == ["3"]
+                      ).column(0).to_pylist() == [str(SCHEMA_VERSION)]
 
 
 def test_points_follow_a_moved_object_and_leave_with_a_removed_one(tmp_path):
