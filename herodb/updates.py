@@ -31,7 +31,7 @@ from typing import Any, Callable
 
 import numpy as np
 from scipy import ndimage
-from skimage.draw import disk as _disk
+from skimage import morphology
 from skimage.measure import points_in_poly
 
 from herodb.errors import FailedPrecondition, InvalidArgument, NotFound
@@ -482,11 +482,9 @@ class World:
         self._drop_blocked_edges(fm, before)
 
     def _robot(self, fm) -> np.ndarray:
-        """The robot's disc in cells (a structuring element)."""
-        r = max(1, round(self.robot_radius / fm.resolution))
-        robot = np.zeros((2 * r + 1,) * 2, bool)
-        robot[_disk((r, r), r + 0.5, shape=robot.shape)] = True
-        return robot
+        """The robot's disc in cells (a structuring element): the ingest's
+        (`ingest.navigation.navigable_area`), so footprints dilate as a re-ingest would."""
+        return morphology.disk(max(1, round(self.robot_radius / fm.resolution))).astype(bool)
 
     @staticmethod
     def _cells(fm, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -238,14 +238,12 @@ def _ingest_like_house():
     (`static`) are the walls dilated by the robot radius, occupancy is static or object,
     navigable is known and off the structure and not within the robot radius of an object."""
     from scipy import ndimage
-    from skimage.draw import disk
+    from skimage.morphology import disk
 
     from herodb.updates import ROBOT_RADIUS
     g = small_house()
     fm = g.floor_maps[0]
-    r = max(1, round(ROBOT_RADIUS / fm.resolution))
-    robot = np.zeros((2 * r + 1,) * 2, bool)
-    robot[disk((r, r), r + 0.5, shape=robot.shape)] = True
+    robot = disk(max(1, round(ROBOT_RADIUS / fm.resolution))).astype(bool)
     walls = fm.occupancy == 1
     static = ndimage.binary_dilation(walls, robot)
     h, w = walls.shape

@@ -133,3 +133,26 @@ def test_seven_scenes_kitchen(shared_data, tmp_path):
     cams = result.cloud.camera_positions[:, 2] - g.floors[0].z_floor
     assert 1.2 < np.median(cams) < 1.8
     assert render_result(result, tmp_path / "kitchen.png").stat().st_size > 10_000
+
+
+def test_floor_maps_keep_the_static_layer_so_a_box_by_a_wall_comes_and_goes(house_result, tmp_path):
+    g = house_result[0].graph
+    for fm in g.floor_maps:
+        assert fm.static is not None and fm.static.shape == fm.occupancy.shape
+        assert (fm.occupancy[fm.static] == 1).all() and not (fm.navigable & fm.static).any()
+    fm = g.floor_maps[0]
+    # a navigable cell right next to the wall band: a 0.3 m box there reaches into the band
+    near = np.argwhere(fm.navigable & np.roll(fm.static, 3, axis=0))[0]
+    x, y = (fm.origin[0] + (near[1] + 0.5) * fm.resolution, fm.origin[1] + (near[0] + 0.5) * fm.resolution)
+    z = next(f.z_floor for f in g.floors if f.id == fm.floor_id)
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("h", g)
+        before = db.scene("h").floor_map(fm.floor_id)
+        db.update("h", [{"op": "add_object", "label": "box", "bbox_min": [x - 0.15, y - 0.3, z],
+                         "bbox_max": [x + 0.15, y + 0.02, z + 0.4], "floor_id": fm.floor_id}])
+        box = max(o["object_id"] for o in db.scene("h").table("objects").to_pylist() if o["label"] == "box")
+        assert db.scene("h").floor_map(fm.floor_id).navigable.sum() < before.navigable.sum()
+        db.update("h", [{"op": "remove_object", "object_id": box}])
+        after = db.scene("h").floor_map(fm.floor_id)
+        assert np.array_equal(after.navigable, before.navigable)
+        assert np.array_equal(after.occupancy, before.occupancy)
