@@ -380,6 +380,7 @@ class Database:
         params, spaces = json.loads(params or "{}"), json.loads(spaces or "[]")
         structure = self.derived.get(sid, current, "structure",
                                      lambda: load_structure(cur, sid, current))
+        prefetch = self._prefetch_vectors(sid, spaces, parsed)
         part = load_part(cur, sid, structure, params, parsed)
         world = apply_ops(part.graph, params, parsed, part.next_id.take)
         tables = changed_tables(part, validate(world.g, outside=part.outside))
@@ -387,7 +388,8 @@ class Database:
         moved = _vector_changes(part.old, tables, world.relabelled) if spaces else set()
         embeddings, old_vectors = [], {}
         if moved:
-            world.g.embeddings, old_vectors = self._part_embeddings(sid, spaces, moved, nodes)
+            world.g.embeddings, old_vectors = self._part_embeddings(sid, spaces, moved, nodes,
+                                                                    prefetch)
             reembed(world)
             embeddings = validate_embeddings(world.g.embeddings, nodes)
         meta = (_dumps(params, "params"), stats or json.dumps({}))
@@ -413,14 +415,34 @@ class Database:
         return self._commit(base.name, tables, nodes, embeddings, base.source or "client", meta,
                             ops=[op.kind for op in parsed], base_version=base.version)
 
-    def _part_embeddings(self, sid: int, spaces: list[dict], ids: set[int], nodes: dict
-                         ) -> tuple[list, dict[str, pa.Table]]:
+    def _prefetch_vectors(self, sid: int, spaces: list[dict], parsed: list):
+        """Start reading the open vector rows of the objects the ops name, on the vector
+        worker while the part loads, where the ops usually change them (a new label, room or
+        removal): (ids, future of {model id: rows}), or None."""
+        ids = sorted({op.args["object_id"] for op in parsed if "object_id" in op.args
+                      and op.kind in ("set_label", "move_object", "remove_object")})
+        if not spaces or not ids:
+            return None
+        return set(ids), _VECTOR_WRITER.submit(
+            lambda: {s["model_id"]: self.vectors.open_rows(s["model_id"], sid, ids)
+                     for s in spaces})
+
+    def _part_embeddings(self, sid: int, spaces: list[dict], ids: set[int], nodes: dict,
+                         prefetch=None) -> tuple[list, dict[str, pa.Table]]:
         """The open vectors of nodes `ids` still in the version, per space, and the open
-        vector rows of `ids`, per model id."""
+        vector rows of `ids`, per model id (from `prefetch` where it read them all: the open
+        rows cannot change while the write lock is held)."""
         from herodb.model import EmbeddingSet
+        fetched = prefetch[1].result() if prefetch is not None and ids <= prefetch[0] else None
         out, old = [], {}
         for s in spaces:
-            t = old[s["model_id"]] = self.vectors.open_rows(s["model_id"], sid, ids)
+            if fetched is None:
+                t = self.vectors.open_rows(s["model_id"], sid, ids)
+            else:
+                t = fetched[s["model_id"]]
+                t = t.filter(pc.is_in(t.column("node_id"),
+                                      value_set=pa.array(sorted(ids), pa.int64())))
+            old[s["model_id"]] = t
             keep = [i for i, n in enumerate(t.column("node_id").to_pylist()) if n in nodes]
             t = t.take(pa.array(keep, pa.int64()))
             vec = t.column("vector").combine_chunks().flatten().to_numpy(zero_copy_only=False)
