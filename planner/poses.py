@@ -10,28 +10,24 @@ def path_yaws(waypoints: np.ndarray) -> np.ndarray:
     """Heading (radians, about +z from +x) at each of the N x 3 waypoints; zero-length segments
     keep the previous heading (0 before any)."""
     pts = np.asarray(waypoints, dtype=np.float64).reshape(-1, 3)
-    if len(pts) == 0:
-        return np.zeros(0)
     d = np.diff(pts[:, :2], axis=0)
     moving = np.hypot(d[:, 0], d[:, 1]) > 1e-9
-    yaw = np.zeros(len(pts))
-    heading = 0.0
-    for i in range(len(pts) - 1):
-        if moving[i]:
-            heading = float(np.arctan2(d[i, 1], d[i, 0]))
-        yaw[i] = heading
-    yaw[-1] = heading
-    # a stationary start takes the first real heading
-    first = np.flatnonzero(moving)
-    if len(first):
-        yaw[:first[0]] = yaw[first[0]]
+    if not moving.any():
+        return np.zeros(len(pts))
+    # each waypoint takes the last real heading so far; a stationary start takes the first
+    last = np.maximum.accumulate(np.where(moving, np.arange(len(d)), -1))
+    last[last < 0] = np.argmax(moving)
+    yaw = np.empty(len(pts))
+    yaw[:-1] = np.arctan2(d[last, 1], d[last, 0])
+    yaw[-1] = yaw[-2]
     return yaw
 
 
 def path_poses(waypoints: np.ndarray) -> np.ndarray:
     """N x 7 poses (x, y, z, qx, qy, qz, qw) along the waypoints."""
     pts = np.asarray(waypoints, dtype=np.float64).reshape(-1, 3)
-    yaw = path_yaws(pts)
-    quat = np.column_stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2),
-                            np.cos(yaw / 2)])
-    return np.hstack([pts, quat])
+    half = path_yaws(pts) / 2
+    poses = np.zeros((len(pts), 7))
+    poses[:, :3] = pts
+    poses[:, 5], poses[:, 6] = np.sin(half), np.cos(half)
+    return poses

@@ -230,22 +230,29 @@ def endpoint(e: pb.Endpoint, field: str) -> Any:
 
 
 def path_response(r) -> pb.PlanPathResponse:
+    """Repeated fields filled in place from plain lists (one message built per element, none
+    copied: building nested messages and copying them in cost more than the path search)."""
     from planner.poses import path_poses
 
     waypoints = np.asarray(r.waypoints, np.float64).reshape(-1, 3)
-    poses = path_poses(waypoints).tolist()     # one conversion, not one per coordinate
-    return pb.PlanPathResponse(
+    resp = pb.PlanPathResponse(
         reachable=bool(r.reachable), length=float(r.length), cost=float(r.cost),
-        waypoints=[pb.Point3(x=x, y=y, z=z) for x, y, z in waypoints.tolist()],
-        node_ids=[int(n) for n in r.node_ids],
-        interactions=[pb.Interaction(object_id=int(i.object_id), label=i.label or "",
-                                     cost=float(i.cost), node_id=int(i.node_id),
-                                     position=point(i.position)) for i in r.interactions],
-        start_snap=float(r.start_snap), goal_snap=float(r.goal_snap), refined=bool(r.refined),
-        refine_failed=bool(r.refine_failed), message=r.message or "",
-        poses=[pb.Pose(position=pb.Point3(x=x, y=y, z=z),
-                       orientation=pb.Quaternion(x=qx, y=qy, z=qz, w=qw))
-               for x, y, z, qx, qy, qz, qw in poses], frame_id=ros.FRAME_ID)
+        node_ids=[int(n) for n in r.node_ids], start_snap=float(r.start_snap),
+        goal_snap=float(r.goal_snap), refined=bool(r.refined),
+        refine_failed=bool(r.refine_failed), message=r.message or "", frame_id=ros.FRAME_ID)
+    add_waypoint, add_pose = resp.waypoints.add, resp.poses.add
+    for x, y, z in waypoints.tolist():
+        add_waypoint(x=x, y=y, z=z)
+    for x, y, z, qx, qy, qz, qw in path_poses(waypoints).tolist():
+        pose = add_pose()
+        position, orientation = pose.position, pose.orientation
+        position.x, position.y, position.z = x, y, z
+        orientation.x, orientation.y, orientation.z, orientation.w = qx, qy, qz, qw
+    for i in r.interactions:
+        resp.interactions.add(object_id=int(i.object_id), label=i.label or "",
+                              cost=float(i.cost), node_id=int(i.node_id),
+                              position=point(i.position))
+    return resp
 
 
 def pose(p: np.ndarray) -> pb.Pose:

@@ -115,6 +115,22 @@ def test_plan_path_interactive_static_and_refined(client):
     assert np.allclose(refined.waypoints[0][:2], [0.5, 1.5], atol=0.1)
 
 
+def test_plan_path_served_matches_embedded_field_by_field(client, embedded):
+    from planner.poses import path_poses
+    for start, goal in [((0.5, 1.5, 0.0), (7.5, 1.5, 0.0)), (30, 33), (33, 30)]:
+        served = client.plan_path("house", start, goal)
+        local = embedded.scene("house").plan_path(start, goal)
+        assert served.node_ids == list(local.node_ids) and served.reachable == local.reachable
+        np.testing.assert_array_equal(served.waypoints, np.asarray(local.waypoints))
+        np.testing.assert_array_equal(served.poses, path_poses(np.asarray(local.waypoints)))
+        assert (served.length, served.cost, served.start_snap, served.goal_snap) == (
+            local.length, local.cost, local.start_snap, local.goal_snap)
+        assert [(i.object_id, i.label, i.cost, i.node_id, i.position.tolist())
+                for i in served.interactions] == [
+            (i.object_id, i.label, i.cost, i.node_id, list(i.position))
+            for i in local.interactions]
+
+
 def test_plan_path_options(client):
     forbid = client.plan_path("house", 30, 37, forbidden_categories=["carton"])
     assert not forbid.reachable
