@@ -1,28 +1,37 @@
-"""Service overhead: N concurrent clients on loopback against `herodb serve` for a bounded
-time, against the same calls made embedded (N threads on the same database) in the same run.
+"""Service overhead: concurrent clients on loopback against `herodb serve` for a bounded
+time, against the same calls made embedded (threads on the same database) in the same run.
 
-    python bench/service.py [--clients 4] [--seconds 5] [--house SPEC] [--mp3d-scan SCAN]
-                            [--db DIR] [--baseline-tree DIR --rounds N]
+    python bench/service.py [--clients 1,4] [--seconds 5] [--house SPEC] [--mp3d-scan SCAN]
+                            [--db DIR] [--calls PlanPath,Health] [--baseline-tree DIR --rounds N]
     python bench/service.py --soak 60 [--clients 16] [--db DIR]
 
 Scenes: a procedural house ingested from the synthetic source with the shipped text embedder
 (so Search and Ground embed their text), and one Matterport3D building from
 `../shared/data/mp3d-connectivity` (a navigation graph only: PlanPath and Query). Calls:
 Search (text embedded in the scene's space), Ground ("find the X in the Y"), PlanPath
-(interaction-aware, random node pairs), Query (HQL). Prints QPS and p50/p99 latency per call,
-embedded (the baseline) and served, the served/embedded ratios and the server's CPU time per
-call, with the cheapest served call (a health check) as the floor; with --baseline-tree also
-served by other code (an earlier commit) in the same run, rounds alternating. Any error fails
-the run.
+(interaction-aware, random node pairs), Query (HQL). Each call runs at each client count
+(`--clients`, default 1 and 4). Prints QPS and p50/p99 latency per call, embedded (the
+baseline) and served, the served/embedded ratios, the latency overhead (served p50 minus
+embedded p50: at 1 client what one robot feels per call), the server's and the clients' CPU
+time per call, with the cheapest served call (a health check) as the floor; with
+--baseline-tree also served by other code (an earlier commit) in the same run, rounds
+alternating. Any error fails the run.
 
---soak: clients of mixed calls (all of the above and ListScenes) and one streamed ingest on
-one server for the given seconds; fails on any error or if the server's RSS at the end is
-more than 10% above its RSS after a warm-up that made each kind of call once.
+Method: each served client is its own process with its own channel (robots are separate
+processes); embedded clients are threads on one `herodb.Database` (embedded means in the
+caller's process). Until 2026-12-16 the served clients were threads of the bench process too:
+their gRPC and conversion work then shared one GIL, and each one waited for the others'
+Python work, which counted as server overhead.
+
+--soak: clients of mixed calls (all of the above and ListScenes; threads) and one streamed
+ingest on one server for the given seconds; fails on any error or if the server's RSS at the
+end is more than 10% above its RSS after a warm-up that made each kind of call once.
 """
 from __future__ import annotations
 
 import argparse
 import functools
+import multiprocessing
 import operator
 import os
 import random
@@ -49,6 +58,7 @@ class Stats:
     errors: list[str] = field(default_factory=list)
     elapsed: float = 0.0
     server_cpu: float = float("nan")      # server CPU seconds per call (served only)
+    client_cpu: float = float("nan")      # client CPU seconds per call (served only)
 
     def row(self) -> tuple[float, float, float]:
         lat = np.asarray(self.latencies) * 1e3
@@ -242,11 +252,12 @@ def health_call(client):
 
 
 def served_phase(db_path: Path, tree: Path, work: dict, args) -> dict:
-    """Every call served by a server from `tree`: {(scene, call): Stats}, with the server's
-    CPU seconds per call in `Stats.server_cpu`."""
+    """Every call served by a server from `tree` at each client count:
+    {(scene, call, clients): Stats}, with the server's and the clients' CPU seconds per call."""
     from herodb_client import Client
     proc, port = serve(db_path, tree)
     out = {}
+    pool = ClientPool(f"127.0.0.1:{port}", max(args.clients))
     try:
         with Client(f"127.0.0.1:{port}", timeout=120) as warm:   # load embedders, graphs
             for scene, calls in work.items():
@@ -255,24 +266,78 @@ def served_phase(db_path: Path, tree: Path, work: dict, args) -> dict:
         plan = [(scene, call, args_list) for scene, calls in work.items()
                 for call, args_list in calls.items()] + [("-", "Health", [()])]
         for scene, call, args_list in plan:
-            clients = [Client(f"127.0.0.1:{port}", timeout=30) for _ in range(args.clients)]
-            cpu0 = cpu_seconds(proc.pid)
-            out[scene, call] = st = hammer(_dealer(clients, scene, call), args_list,
-                                           args.clients, args.seconds)
-            st.server_cpu = (cpu_seconds(proc.pid) - cpu0) / max(len(st.latencies), 1)
-            for c in clients:
-                c.close()
+            if args.calls and call not in args.calls:
+                continue
+            for n in args.clients:
+                cpu0 = cpu_seconds(proc.pid)
+                out[scene, call, n] = st = pool.hammer(scene, call, args_list, n, args.seconds)
+                st.server_cpu = (cpu_seconds(proc.pid) - cpu0) / max(len(st.latencies), 1)
     finally:
+        pool.close()
         stop(proc)
     return out
 
 
-def _dealer(clients: list, scene: str, call: str):
-    """A maker of `call` functions, each on the next of `clients` (one per worker)."""
-    pool = iter(clients)
-    if call == "Health":
-        return lambda: health_call(next(pool))
-    return lambda: remote_call(next(pool), scene)[call]
+class ClientPool:
+    """`size` client processes, each with its own channel to `target`, that call on demand."""
+
+    def __init__(self, target: str, size: int) -> None:
+        ctx = multiprocessing.get_context("spawn")   # no fork of a process holding gRPC state
+        self.pipes, self.procs = [], []
+        for _ in range(size):
+            mine, theirs = ctx.Pipe()
+            p = ctx.Process(target=_client_process, args=(target, theirs), daemon=True)
+            p.start()
+            self.pipes.append(mine)
+            self.procs.append(p)
+        for pipe in self.pipes:
+            pipe.recv()                                # connected
+
+    def hammer(self, scene: str, call: str, args: list, clients: int, seconds: float
+               ) -> Stats:
+        """`clients` of the processes calling back to back for `seconds`, from the same
+        moment (argument k, k + clients, ... for client k)."""
+        start = time.time() + 0.3
+        for k, pipe in enumerate(self.pipes[:clients]):
+            pipe.send((scene, call, args, k, clients, start, seconds))
+        stats, cpu = Stats(), 0.0
+        for pipe in self.pipes[:clients]:
+            latencies, errors, used = pipe.recv()
+            stats.latencies += latencies
+            stats.errors += errors
+            cpu += used
+        stats.elapsed = seconds
+        stats.client_cpu = cpu / max(len(stats.latencies), 1)
+        return stats
+
+    def close(self) -> None:
+        for pipe in self.pipes:
+            pipe.send(None)
+        for p in self.procs:
+            p.join(30)
+
+
+def _client_process(target: str, pipe) -> None:
+    """One client: runs the calls the pool sends until it sends None."""
+    from herodb_client import Client
+    with Client(target, timeout=30) as client:
+        pipe.send("ready")
+        while (job := pipe.recv()) is not None:
+            scene, call, args, k, step, start, seconds = job
+            fn = health_call(client) if call == "Health" else remote_call(client, scene)[call]
+            fn(args[k % len(args)])                     # this channel's first call of it
+            latencies, errors, i = [], [], k
+            while time.time() < start:
+                time.sleep(0.001)
+            stop_at, cpu0 = time.perf_counter() + seconds, time.process_time()
+            while (t0 := time.perf_counter()) < stop_at:
+                try:
+                    fn(args[i % len(args)])
+                except Exception as exc:  # noqa: BLE001 - counted, reported, fails the run
+                    errors.append(f"{type(exc).__name__}: {exc}")
+                latencies.append(time.perf_counter() - t0)
+                i += step
+            pipe.send((latencies, errors, time.process_time() - cpu0))
 
 
 def merged(rounds: list[dict]) -> dict:
@@ -286,41 +351,48 @@ def merged(rounds: list[dict]) -> dict:
             s.errors += r[key].errors
             s.elapsed += r[key].elapsed
         s.server_cpu = float(np.mean([r[key].server_cpu for r in rounds]))
+        s.client_cpu = float(np.mean([r[key].client_cpu for r in rounds]))
         out[key] = s
     return out
 
 
 def report(args, notes: dict, local: dict, served: dict, base: dict | None) -> bool:
-    print(f"{args.clients} concurrent clients, {args.seconds:g} s per call and mode, "
-          f"{args.rounds} round(s); baseline: the same calls embedded (threads on one "
-          "herodb.Database)" + (f"; and served by the code at {args.baseline_tree}"
-                                if base else ""))
+    print(f"{', '.join(map(str, args.clients))} concurrent client(s), {args.seconds:g} s per "
+          f"call, client count and mode, {args.rounds} round(s); baseline: the same calls "
+          "embedded (threads on one herodb.Database)"
+          + (f"; and served by the code at {args.baseline_tree}" if base else ""))
     for name, note in notes.items():
         print(f"  {name}: {note}")
-    print("  Health: grpc.health.v1 Check, the cheapest served call (the floor under every "
-          "served call); srv ms: server CPU per call")
-    head = (f"{'scene':6} {'call':9} {'embedded QPS':>12} {'p50 ms':>7} {'p99 ms':>7} "
-            f"{'served QPS':>10} {'p50 ms':>7} {'p99 ms':>7} {'srv ms':>6} {'p50 x':>6} "
+    print("  n: concurrent clients (served: one process each); Health: grpc.health.v1 Check, "
+          "the cheapest served call (the floor under every served call); srv/cli ms: server / "
+          "client CPU per call; +ms: served p50 minus embedded p50")
+    head = (f"{'scene':6} {'call':9} {'n':>2} {'embedded QPS':>12} {'p50 ms':>7} {'p99 ms':>7} "
+            f"{'served QPS':>10} {'p50 ms':>7} {'p99 ms':>7} {'srv ms':>6} {'cli ms':>6} "
             f"{'+ms':>6} {'QPS x':>6}")
     if base:
-        head += f" {'base QPS':>8} {'p99 ms':>7} {'srv ms':>6} {'vs base':>7}"
+        head += (f" {'base QPS':>8} {'p50 ms':>7} {'p99 ms':>7} {'srv ms':>6} {'+ms':>6} "
+                 f"{'vs base':>7}")
     print(head + f" {'errors':>6}")
     failed = False
     for key, se in served.items():
         sq, s50, s99 = se.row()
         lo = local.get(key)
         errors = se.errors + (lo.errors if lo else []) + (base[key].errors if base else [])
+        line = (f"{key[0]:6} {key[1]:9} {key[2]:2d} ")
         if lo:
             lq, l50, l99 = lo.row()
-            line = (f"{key[0]:6} {key[1]:9} {lq:12.1f} {l50:7.2f} {l99:7.2f} {sq:10.1f} "
-                    f"{s50:7.2f} {s99:7.2f} {se.server_cpu * 1e3:6.2f} {s50 / l50:6.2f} "
-                    f"{s50 - l50:6.2f} {sq / lq:6.2f}")
+            line += f"{lq:12.1f} {l50:7.2f} {l99:7.2f} "
         else:
-            line = (f"{key[0]:6} {key[1]:9} {'':>12} {'':>7} {'':>7} {sq:10.1f} {s50:7.2f} "
-                    f"{s99:7.2f} {se.server_cpu * 1e3:6.2f} {'':>6} {'':>6} {'':>6}")
+            l50 = float("nan")
+            line += f"{'':>12} {'':>7} {'':>7} "
+        line += (f"{sq:10.1f} {s50:7.2f} {s99:7.2f} {se.server_cpu * 1e3:6.2f} "
+                 f"{se.client_cpu * 1e3:6.2f} " + (f"{s50 - l50:6.2f} {sq / lo.row()[0]:6.2f}"
+                                                   if lo else f"{'':>6} {'':>6}"))
         if base:
-            bq, _, b99 = base[key].row()
-            line += f" {bq:8.1f} {b99:7.2f} {base[key].server_cpu * 1e3:6.2f} {sq / bq:7.2f}"
+            bq, b50, b99 = base[key].row()
+            plus = f"{b50 - l50:6.2f}" if lo else f"{'':>6}"
+            line += (f" {bq:8.1f} {b50:7.2f} {b99:7.2f} {base[key].server_cpu * 1e3:6.2f} "
+                     f"{plus} {sq / bq:7.2f}")
         print(line + f" {len(errors):6d}")
         for e in errors[:3]:
             print(f"    error: {e}")
@@ -334,7 +406,7 @@ SOAK_INGEST = {"embed": {"embedder": "none"}, "navigation": {"efficiency_thresho
 
 
 def soak(db_path: Path, work: dict, args) -> bool:
-    """`args.clients` clients of mixed calls (every workload call, ListScenes) for
+    """`max(args.clients)` clients of mixed calls (every workload call, ListScenes) for
     `args.soak` seconds while one client streams frames for an ingest. Memory is read after
     a warm-up (each kind of call once, the streamed ingest included, then `args.warmup`
     seconds of the mixed calls) and again at the end; the run fails on any error or if the
@@ -387,7 +459,8 @@ def soak(db_path: Path, work: dict, args) -> bool:
                 while time.perf_counter() < stop_at:
                     one(client, *rng.choice(mix))
 
-        threads = [threading.Thread(target=worker, args=(k,)) for k in range(args.clients)]
+        threads = [threading.Thread(target=worker, args=(k,))
+                   for k in range(max(args.clients))]
         with Client(target, timeout=300) as streamer:
             if streamed:
                 threads.append(threading.Thread(target=ingest, args=(streamer,)))
@@ -415,7 +488,7 @@ def soak(db_path: Path, work: dict, args) -> bool:
         end = rss_mb(proc.pid)
     finally:
         stop(proc)
-    print(f"soak: {args.clients} clients of mixed calls for {args.soak:g} s and one streamed "
+    print(f"soak: {max(args.clients)} clients of mixed calls for {args.soak:g} s and one streamed "
           f"ingest ({len(frames)} frames of {SOAK_FRAMES}) on one server, after a warm-up of "
           f"each kind of call once (an ingest too) and {args.warmup:g} s of the mixed calls")
     print(f"{'call':16} {'calls':>7} {'p50 ms':>8} {'p99 ms':>8} {'errors':>6}")
@@ -442,7 +515,7 @@ def soak(db_path: Path, work: dict, args) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--clients", type=int, help="concurrent clients (default 4; soak 16)")
+    p.add_argument("--clients", help="concurrent clients, a comma list (default 1,4; soak 16)")
     p.add_argument("--seconds", type=float, default=5.0, help="per call and mode")
     p.add_argument("--house", default="synthetic:seed=1,rooms=4,width=128,height=96,stride=8")
     p.add_argument("--mp3d-scan", default="8WUmhLawc2A")
@@ -451,12 +524,15 @@ def main(argv: list[str] | None = None) -> int:
                    "this path (e.g. `git archive` of an earlier commit), alternating with "
                    "this tree, and report this tree against it")
     p.add_argument("--rounds", type=int, default=1, help="served rounds per tree")
+    p.add_argument("--calls", help="only these calls (a comma list of Search, Ground, "
+                   "PlanPath, Query, Health)")
     p.add_argument("--soak", type=float, metavar="SECONDS",
                    help="instead: a soak of mixed calls and one streamed ingest")
     p.add_argument("--warmup", type=float, default=10.0, help="soak: seconds of mixed calls "
                    "before the first memory reading")
     args = p.parse_args(argv)
-    args.clients = args.clients or (16 if args.soak else 4)
+    args.clients = [int(n) for n in (args.clients or ("16" if args.soak else "1,4")).split(",")]
+    args.calls = set(args.calls.split(",")) if args.calls else None
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     import herodb
 
@@ -479,9 +555,13 @@ def main(argv: list[str] | None = None) -> int:
     for scene, calls in work.items():
         embedded = embedded_call(db, scene)          # one Scene shared, as in the server
         for call, args_list in calls.items():
+            if args.calls and call not in args.calls:
+                continue
             embedded[call](args_list[0])                                  # warm
-            local[scene, call] = hammer(functools.partial(operator.getitem, embedded, call),
-                                        args_list, args.clients, args.seconds)
+            for n in args.clients:
+                local[scene, call, n] = hammer(functools.partial(operator.getitem, embedded,
+                                                                 call), args_list, n,
+                                               args.seconds)
     db.close()
     mine, base = [], []
     for _ in range(args.rounds):

@@ -3,24 +3,27 @@ segment that reaches it), as a yaw about z and as a unit quaternion (x, y, z, w)
 `geometry_msgs/Pose` carries it."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
 def path_yaws(waypoints: np.ndarray) -> np.ndarray:
     """Heading (radians, about +z from +x) at each of the N x 3 waypoints; zero-length segments
     keep the previous heading (0 before any)."""
-    pts = np.asarray(waypoints, dtype=np.float64).reshape(-1, 3)
-    d = np.diff(pts[:, :2], axis=0)
-    moving = np.hypot(d[:, 0], d[:, 1]) > 1e-9
-    if not moving.any():
-        return np.zeros(len(pts))
-    # each waypoint takes the last real heading so far; a stationary start takes the first
-    last = np.maximum.accumulate(np.where(moving, np.arange(len(d)), -1))
-    last[last < 0] = np.argmax(moving)
-    yaw = np.empty(len(pts))
-    yaw[:-1] = np.arctan2(d[last, 1], d[last, 0])
-    yaw[-1] = yaw[-2]
-    return yaw
+    xy = np.asarray(waypoints, dtype=np.float64).reshape(-1, 3)[:, :2].tolist()
+    yaw = [0.0] * len(xy)      # plain floats: a path is short, numpy per step costs more
+    heading, first = 0.0, None
+    for i, ((x0, y0), (x1, y1)) in enumerate(zip(xy, xy[1:])):
+        if math.hypot(x1 - x0, y1 - y0) > 1e-9:
+            heading = math.atan2(y1 - y0, x1 - x0)
+            first = i if first is None else first
+        yaw[i] = heading
+    if xy:
+        yaw[-1] = heading
+    if first:       # a stationary start takes the first real heading
+        yaw[:first] = [yaw[first]] * first
+    return np.array(yaw, np.float64)
 
 
 def path_poses(waypoints: np.ndarray) -> np.ndarray:
