@@ -146,23 +146,69 @@ def edge(src, dst, kind, length, cost, via) -> pb.Edge:
     return e
 
 
+class EdgeIndex:
+    """The edges of one committed version for walking: columns as arrays (kinds coded) and,
+    per node, its edge rows in compressed form (about 40 bytes an edge, built once per
+    version through `Database.derived`)."""
+
+    def __init__(self, table: pa.Table) -> None:
+        self.src = table["src"].to_numpy().astype(np.int64)
+        self.dst = table["dst"].to_numpy().astype(np.int64)
+        kinds = table["kind"].dictionary_encode().combine_chunks()
+        self.kinds = kinds.dictionary.to_pylist()
+        self.kind = kinds.indices.to_numpy(zero_copy_only=False)
+        self.length, self.cost, self.via = (   # NaN: none
+            table[c].to_numpy(zero_copy_only=False).astype(np.float64)
+            for c in ("length", "cost", "via_object"))
+        ends = np.concatenate([self.src, self.dst])
+        order = np.argsort(ends, kind="stable")
+        self.rows = np.concatenate([np.arange(len(self.src))] * 2)[order]
+        self.nodes, self.start = np.unique(ends[order], return_index=True)
+        self.start = np.append(self.start, len(ends))
+
+    @classmethod
+    def of(cls, scene) -> "EdgeIndex":
+        return scene.db.derived.get(scene.scene_id, scene.version, "edge_index",
+                                    lambda: cls(scene.table("edges")))
+
+    def rows_of(self, node: int, kinds: set[int] | None) -> list[int]:
+        """Edge rows touching `node` (of the coded `kinds`; None: all), in stored order."""
+        at = int(np.searchsorted(self.nodes, node))
+        if at == len(self.nodes) or self.nodes[at] != node:
+            return []
+        rows = self.rows[self.start[at]:self.start[at + 1]]
+        if kinds is not None:
+            rows = rows[np.isin(self.kind[rows], list(kinds))]
+        return rows.tolist()
+
+    def edge(self, i: int) -> pb.Edge:
+        via = self.via[i]
+        return edge(self.src[i], self.dst[i], self.kinds[self.kind[i]], self.length[i],
+                    self.cost[i], None if math.isnan(via) else via)
+
+
 def bfs(scene, start: int, depth: int, kinds: set[str], max_nodes: int):
     """Per hop: (node ids first reached, edges reaching or joining them, truncated)."""
-    rows = scene.db.cursor().execute(
-        "SELECT src, dst, kind, length, cost, via_object FROM store.edges WHERE scene_id = ? "
-        "AND version = ?", [scene.scene_id, scene.version]).fetchall()
-    adjacent: dict[int, list[int]] = defaultdict(list)
-    for i, (src, dst, kind, *_rest) in enumerate(rows):
-        if not kinds or kind in kinds:
-            adjacent[int(src)].append(i)
-            adjacent[int(dst)].append(i)
+    index = EdgeIndex.of(scene)
+    codes = {i for i, k in enumerate(index.kinds) if k in kinds} if kinds else None
+    adjacent: dict[int, list[int]] = {}
+
+    def rows_of(node: int) -> list[int]:
+        if node not in adjacent:
+            adjacent[node] = index.rows_of(node, codes)
+        return adjacent[node]
+
+    def other(i: int, u: int) -> int:
+        a, b = int(index.src[i]), int(index.dst[i])
+        return b if a == u else a
+
     seen, frontier, used = {start}, [start], set()
     hops = [([start], [], False)]
     for _ in range(depth):
         fresh, truncated = [], False
         for u in frontier:
-            for i in adjacent[u]:
-                v = int(rows[i][1]) if int(rows[i][0]) == u else int(rows[i][0])
+            for i in rows_of(u):
+                v = other(i, u)
                 if v not in seen:
                     if len(seen) >= max_nodes:
                         truncated = True
@@ -172,12 +218,12 @@ def bfs(scene, start: int, depth: int, kinds: set[str], max_nodes: int):
         fresh_set = set(fresh)
         edges = []
         for v in fresh:
-            for i in adjacent[v]:
-                a, b = int(rows[i][0]), int(rows[i][1])
+            for i in rows_of(v):
+                a, b = int(index.src[i]), int(index.dst[i])
                 if i not in used and a in seen and b in seen and (a in fresh_set or
                                                                   b in fresh_set):
                     used.add(i)
-                    edges.append(edge(*rows[i]))
+                    edges.append(index.edge(i))
         if not fresh:
             break
         hops.append((sorted(fresh), edges, truncated))

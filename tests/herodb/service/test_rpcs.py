@@ -168,3 +168,22 @@ def test_health_and_reflection(server):
     names = {s.name for s in reply.list_services_response.service}
     assert {"herodb.v1.HeroDB", "grpc.health.v1.Health"} <= names
     channel.close()
+
+
+def test_subgraph_walks_the_versions_cached_edges(fresh_server):
+    from service_env import client_for
+    with client_for(fresh_server, "write") as c:
+        before = list(c.subgraph("house", 10, depth=1))
+        sid = c.get_scene("house").scene_id
+        assert fresh_server.db.derived.peek(sid, 1, "edge_index") is not None
+        assert 23 in {n.id for n in before[1].nodes}
+        version = c.update_scene("house", [{"op": "remove_object", "object_id": 23}]).version
+        after = list(c.subgraph("house", 10, depth=1))
+        old = list(c.subgraph("house", 10, depth=1, version=1))
+    assert 23 not in {n.id for n in after[1].nodes}
+    assert all(23 not in (e.src, e.dst) for e in after[1].edges)
+    assert fresh_server.db.derived.peek(sid, version, "edge_index") is not None
+    assert [[n.id for n in h.nodes] for h in old] == [
+        [n.id for n in h.nodes] for h in before]
+    assert [[(e.src, e.dst, e.kind) for e in h.edges] for h in old] == [
+        [(e.src, e.dst, e.kind) for e in h.edges] for h in before]
