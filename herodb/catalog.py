@@ -66,7 +66,7 @@ def search_scenes(db, text: str | None = None, vector: Sequence[float] | None = 
     similarity to a text (embedded in the space) or a vector; `scene` names each hit's scene."""
     if not 1 <= int(k) <= 10_000:
         raise InvalidArgument("k must be between 1 and 10000", field="k")
-    spaces = {s["model_id"]: s["dim"] for s in db.vectors.spaces()}
+    spaces = db.vectors.dims()
     if not spaces:
         raise FailedPrecondition("no scene in this database has embeddings")
     if space is None:

@@ -618,7 +618,7 @@ class Database:
     def _dim_of(self, model_id: str) -> int | None:
         if not (self.path / "vectors").exists():
             return None
-        return {s["model_id"]: s["dim"] for s in self.vectors.spaces()}.get(model_id)
+        return self.vectors.dims().get(model_id)
 
     def _finish(self, cur, sid: int, version: int, name: str, new: bool, source: str,
                 meta: tuple[str, str], spaces: list, changes: dict) -> None:

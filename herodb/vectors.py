@@ -245,6 +245,12 @@ class VectorIndex:
                  "rows": self._open(name).count_rows()}
                 for model_id, (dim, name) in sorted(self._models.items())]
 
+    def dims(self) -> dict[str, int]:
+        """model_id -> dim of every embedding space (no row counts: those cost a LanceDB
+        call per space)."""
+        self._refresh_models()
+        return {model_id: dim for model_id, (dim, _) in sorted(self._models.items())}
+
     def _refresh_models(self) -> None:
         """Re-read which model_id each table holds (tables made by other processes too)."""
         for name in self._db.list_tables().tables:

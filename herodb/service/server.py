@@ -157,12 +157,12 @@ def _load_embedders(db: herodb.Database) -> None:
 
     if not (db.path / "vectors").exists():    # no spaces: not even worth importing LanceDB
         return
-    for space in db.vectors.spaces():
+    for model_id in db.vectors.dims():
         try:
-            load_embedder(space["model_id"])
+            load_embedder(model_id)
         except Exception as exc:   # any loader failure must leave the server serving
             log.warning("embedding space %r: its embedder is not available (%s); Search and "
-                        "Ground in it will fail", space["model_id"], exc)
+                        "Ground in it will fail", model_id, exc)
 
 
 def _check(c: ServerConfig) -> None:

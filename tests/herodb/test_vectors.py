@@ -354,3 +354,13 @@ def test_searches_run_safely_while_writes_compact_and_prune(index: VectorIndex) 
     assert not errors, errors
     assert counts and all(50 <= c <= 450 and c % 50 == 0 for c in counts)
     assert index.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=1000).num_rows == 450
+
+
+def test_dims_lists_spaces_without_counting_rows(index: VectorIndex, monkeypatch) -> None:
+    index.add(MODEL, DIM, make_rows(20, version=1)[0])
+    index.add("test:other", 8, make_rows(5, version=1, dim=8)[0])
+    assert index.dims() == {s["model_id"]: s["dim"] for s in index.spaces()} == {
+        MODEL: DIM, "test:other": 8}
+    for table in index._tables.values():
+        monkeypatch.setattr(table, "count_rows", lambda *a, **k: pytest.fail("counted rows"))
+    assert index.dims() == {MODEL: DIM, "test:other": 8}
