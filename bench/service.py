@@ -259,10 +259,11 @@ def served_phase(db_path: Path, tree: Path, work: dict, args) -> dict:
     out = {}
     pool = ClientPool(f"127.0.0.1:{port}", max(args.clients))
     try:
-        with Client(f"127.0.0.1:{port}", timeout=120) as warm:   # load embedders, graphs
-            for scene, calls in work.items():
-                for call, args_list in calls.items():
-                    remote_call(warm, scene)[call](args_list[0])
+        with Client(f"127.0.0.1:{port}", timeout=120) as warm:   # graphs, embeddings: each
+            for scene, calls in work.items():                     # argument once (steady
+                for call, args_list in calls.items():             # state, as embedded)
+                    for a in args_list:
+                        remote_call(warm, scene)[call](a)
         plan = [(scene, call, args_list) for scene, calls in work.items()
                 for call, args_list in calls.items()] + [("-", "Health", [()])]
         for scene, call, args_list in plan:
@@ -557,7 +558,8 @@ def main(argv: list[str] | None = None) -> int:
         for call, args_list in calls.items():
             if args.calls and call not in args.calls:
                 continue
-            embedded[call](args_list[0])                                  # warm
+            for a in args_list:                                  # warm: each argument once
+                embedded[call](a)
             for n in args.clients:
                 local[scene, call, n] = hammer(functools.partial(operator.getitem, embedded,
                                                                  call), args_list, n,

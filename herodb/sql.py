@@ -15,6 +15,7 @@ import functools
 import json
 import re
 import threading
+import weakref
 
 import duckdb
 import pyarrow as pa
@@ -24,7 +25,8 @@ from herodb.errors import (DeadlineExceeded, PermissionDenied, QueryError, Resou
 DEFAULT_MAX_ROWS = 100_000
 DEFAULT_TIMEOUT = 30.0
 DEFAULT_MEMORY = "512MB"          # per query, for sorts, hash tables and other intermediates
-# the per-cursor settings user SQL runs under (allowed to change on a locked configuration)
+# the per-cursor settings user SQL runs under (allowed to change on a locked configuration),
+# in the order of `run_read_only`'s limits
 CURSOR_SETTINGS = ["max_execution_time", "operator_memory_limit"]
 # table functions a query may call; every other one reads files, runs SQL or changes state
 TABLE_FUNCTIONS = {"range", "generate_series", "unnest"}
@@ -36,6 +38,11 @@ _PLAIN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _parser = duckdb.connect(":memory:", config={"enable_external_access": False,
                                             "lock_configuration": True})
 _parser_lock = threading.Lock()
+# (max_execution_time ms, operator_memory_limit) last set on each cursor: a cursor reused for
+# the same limits is not SET again (each SET is a statement of its own, as costly as a small
+# query)
+_applied: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_applied_lock = threading.Lock()
 
 
 def check_read_only(text: str, hidden: frozenset[str] = frozenset()) -> str:
@@ -130,11 +137,18 @@ def run_read_only(cur: duckdb.DuckDBPyConnection, text: str, *, max_rows: int, t
                   trusted: bool = False, hidden: frozenset[str] = frozenset()) -> pa.Table:
     """Run `text` on `cur` read-only under the limits. `trusted` statements (compiled by
     HeroDB itself, e.g. from HQL) skip the function check, never the other walls; `hidden`
-    names tables the statement may not read."""
+    names tables the statement may not read. A limit is SET only where it differs from the
+    one this function last set on `cur` (a reused cursor at the same limits: one statement
+    before the query, BEGIN, instead of three)."""
     statement = text if trusted else check_read_only(text, hidden)
-    cur.execute(f"SET max_execution_time = {max(1, int(timeout * 1000))}; "
-                f"SET operator_memory_limit = '{_memory(memory)}'; "
-                "BEGIN TRANSACTION READ ONLY")
+    limits = (max(1, int(timeout * 1000)), f"'{_memory(memory)}'")
+    with _applied_lock:
+        before = _applied.get(cur, (None, None))
+    cur.execute("".join(f"SET {name} = {value}; " for name, value, old in
+                        zip(CURSOR_SETTINGS, limits, before) if value != old)
+                + "BEGIN TRANSACTION READ ONLY")
+    with _applied_lock:
+        _applied[cur] = limits
     try:
         reader = cur.sql(statement, params=params or None).to_arrow_reader(8192)
         batches, rows = [], 0

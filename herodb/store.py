@@ -103,6 +103,7 @@ class Database:
         self._con = _connect(self.path / DB_FILE, read_only)
         self._con_lock = threading.Lock()
         self._cursors: weakref.WeakSet = weakref.WeakSet()
+        self._local = threading.local()       # per thread: the cursor user SQL runs on
         ensure_schema(self._con, str(self.path / DB_FILE), read_only)
         self._stored_counts = has_version_rows(self._con)
         self._write_lock = _write_lock(self.path)
@@ -282,8 +283,16 @@ class Database:
             hidden: frozenset[str] = frozenset()) -> pa.Table:
         """Run one read-only statement (naming none of the `hidden` tables); see
         `herodb.sql`."""
-        return sqlguard.run_read_only(self.cursor(), text, max_rows=max_rows, timeout=timeout,
-                                      params=params, hidden=hidden)
+        return sqlguard.run_read_only(self._sql_cursor(), text, max_rows=max_rows,
+                                      timeout=timeout, params=params, hidden=hidden)
+
+    def _sql_cursor(self) -> duckdb.DuckDBPyConnection:
+        """This thread's cursor for `sql`, kept between calls so that limits which did not
+        change are not set again (each statement rolls its own transaction back)."""
+        cur = getattr(self._local, "sql", None)
+        if cur is None:
+            cur = self._local.sql = self.cursor()
+        return cur
 
     def query(self, text: str, params: dict[str, Any] | None = None, write: bool = False,
               **options) -> pa.Table | int:

@@ -123,3 +123,40 @@ def test_time_limit_stops_a_long_aggregate_promptly(db):
 def test_table_functions_that_generate_rows_still_work(db):
     assert db.sql("SELECT count(*) AS n FROM range(1000)")["n"][0].as_py() == 1000
     assert db.sql("SELECT sum(x) AS s FROM unnest([1, 2, 3]) t(x)")["s"][0].as_py() == 6
+
+
+class _Recording:
+    """A cursor that records the text of each `execute`."""
+
+    def __init__(self, cur) -> None:
+        self.cur, self.executed = cur, []
+
+    def execute(self, text, *args):
+        self.executed.append(text)
+        return self.cur.execute(text, *args)
+
+    def sql(self, *args, **kwargs):
+        return self.cur.sql(*args, **kwargs)
+
+
+def test_a_kept_cursor_sets_only_the_limits_that_changed(db):
+    from herodb.sql import run_read_only
+    cur = _Recording(db.cursor())
+    for timeout in (30, 30, 5):
+        run_read_only(cur, "SELECT 1 AS x", max_rows=10, timeout=timeout)
+    prologues = cur.executed[::2]
+    assert prologues == ["SET max_execution_time = 30000; SET operator_memory_limit = '512MB'; "
+                         "BEGIN TRANSACTION READ ONLY", "BEGIN TRANSACTION READ ONLY",
+                         "SET max_execution_time = 5000; BEGIN TRANSACTION READ ONLY"]
+    assert cur.executed[1::2] == ["ROLLBACK"] * 3
+
+
+def test_each_call_runs_under_its_own_limits_on_the_kept_cursor(db):
+    def limit() -> str:
+        return db.sql("SELECT current_setting('max_execution_time') AS v")["v"][0].as_py()
+
+    with pytest.raises(DeadlineExceeded):
+        db.sql("SELECT count(*) FROM range(100000000000) a", timeout=0.3)
+    assert str(limit()) == "30000"      # the default again, not the last call's 0.3 s
+    assert db._sql_cursor() is db._sql_cursor()
+    _unchanged(db)
