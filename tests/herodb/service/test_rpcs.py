@@ -115,6 +115,22 @@ def test_plan_path_interactive_static_and_refined(client):
     assert np.allclose(refined.waypoints[0][:2], [0.5, 1.5], atol=0.1)
 
 
+def test_plan_path_served_matches_embedded_field_by_field(client, embedded):
+    from planner.poses import path_poses
+    for start, goal in [((0.5, 1.5, 0.0), (7.5, 1.5, 0.0)), (30, 33), (33, 30)]:
+        served = client.plan_path("house", start, goal)
+        local = embedded.scene("house").plan_path(start, goal)
+        assert served.node_ids == list(local.node_ids) and served.reachable == local.reachable
+        np.testing.assert_array_equal(served.waypoints, np.asarray(local.waypoints))
+        np.testing.assert_array_equal(served.poses, path_poses(np.asarray(local.waypoints)))
+        assert (served.length, served.cost, served.start_snap, served.goal_snap) == (
+            local.length, local.cost, local.start_snap, local.goal_snap)
+        assert [(i.object_id, i.label, i.cost, i.node_id, i.position.tolist())
+                for i in served.interactions] == [
+            (i.object_id, i.label, i.cost, i.node_id, list(i.position))
+            for i in local.interactions]
+
+
 def test_plan_path_options(client):
     forbid = client.plan_path("house", 30, 37, forbidden_categories=["carton"])
     assert not forbid.reachable
@@ -152,3 +168,22 @@ def test_health_and_reflection(server):
     names = {s.name for s in reply.list_services_response.service}
     assert {"herodb.v1.HeroDB", "grpc.health.v1.Health"} <= names
     channel.close()
+
+
+def test_subgraph_walks_the_versions_cached_edges(fresh_server):
+    from service_env import client_for
+    with client_for(fresh_server, "write") as c:
+        before = list(c.subgraph("house", 10, depth=1))
+        sid = c.get_scene("house").scene_id
+        assert fresh_server.db.derived.peek(sid, 1, "edge_index") is not None
+        assert 23 in {n.id for n in before[1].nodes}
+        version = c.update_scene("house", [{"op": "remove_object", "object_id": 23}]).version
+        after = list(c.subgraph("house", 10, depth=1))
+        old = list(c.subgraph("house", 10, depth=1, version=1))
+    assert 23 not in {n.id for n in after[1].nodes}
+    assert all(23 not in (e.src, e.dst) for e in after[1].edges)
+    assert fresh_server.db.derived.peek(sid, version, "edge_index") is not None
+    assert [[n.id for n in h.nodes] for h in old] == [
+        [n.id for n in h.nodes] for h in before]
+    assert [[(e.src, e.dst, e.kind) for e in h.edges] for h in old] == [
+        [(e.src, e.dst, e.kind) for e in h.edges] for h in before]
