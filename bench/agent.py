@@ -2,7 +2,9 @@
 house.
 
 The agent grounds the instruction on the *built* scene, asks for a (refined) path to the
-grounded object, and walks it in 5 cm steps. Each step is checked against the ground truth:
+grounded object that ends with a straight approach to it (`approach=True`: from the last
+waypoint towards the object's centre as far as the robot fits on the floor map), and walks it
+in 5 cm steps. Each step is checked against the ground truth:
 - an obstacle (carton, screen, trolley, ball, or a fixed look-alike) within the agent radius
   blocks it; if the plan said to move that obstacle and it is truly movable, the agent pushes
   it away and walks on; if the obstacle is fixed the push fails;
@@ -107,7 +109,7 @@ def run_episode(scene, house: House, task: Task, *, interactive: bool,
     while True:
         try:
             plan = scene.plan_path(pos, goal, interactive=interactive, refine=True,
-                                   avoid=sorted(avoid))
+                                   approach=True, avoid=sorted(avoid))
         except HeroDBError as exc:
             note = f"planning failed: {exc}"
             break

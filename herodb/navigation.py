@@ -22,10 +22,14 @@ def load_nav_graph(scene: "Scene") -> planner.NavGraph:
     nodes = scene.table("navnodes").to_pydict()
     if not nodes["navnode_id"]:
         raise FailedPrecondition(f"scene {scene.name!r} v{scene.version} has no navigation graph")
-    objects = scene.table("objects").select(["object_id", "label", "interaction_cost"]
-                                            ).to_pydict()
+    objects = scene.table("objects").select(["object_id", "label", "interaction_cost",
+                                             "movability_score"]).to_pydict()
     label_of = dict(zip(objects["object_id"], objects["label"]))
     cost_of = dict(zip(objects["object_id"], objects["interaction_cost"]))
+    # the verifier's P(movable) prices the obstacle's node (planner.costs.expected_cost); a
+    # score outside 0..1 (not a probability) counts as certain
+    p_of = {o: p for o, p in zip(objects["object_id"], objects["movability_score"])
+            if p is not None and 0 <= p <= 1}
     edges = scene.table("edges").to_pydict()
     keep = [i for i, k in enumerate(edges["kind"]) if k in ("nav", "stairs", "interacts")]
     obj = [o if o is not None else -1 for o in nodes["object_id"]]
@@ -41,6 +45,7 @@ def load_nav_graph(scene: "Scene") -> planner.NavGraph:
         object_id=np.asarray(obj, np.int64),
         object_label=np.asarray([label_of.get(o) or "" for o in obj], dtype=object),
         interaction_cost=np.asarray([c if c is not None else np.nan for c in cost], np.float64),
+        movability=np.asarray([p_of.get(o, np.nan) for o in obj], np.float64),
         clearance=np.asarray([c if c is not None else np.nan for c in nodes["clearance"]],
                              np.float64))
 
@@ -81,10 +86,12 @@ def resolve_endpoint(scene: "Scene", value: Any, field: str) -> int | np.ndarray
 
 def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True,
               refine: bool = False, deadline: float | None = None, robot_radius: float = 0.2,
-              refine_time: float = 1.0, avoid: Sequence[int] = (),
+              refine_time: float = 1.0, avoid: Sequence[int] = (), approach: bool = False,
               **options) -> planner.PathResult:
     """Plan on the scene's nav graph; `avoid` names nav nodes to leave out (a robot that found
-    a passage blocked replans with it)."""
+    a passage blocked replans with it); with `approach`, a path to a point (or a text) ends
+    with a straight leg from the last waypoint towards it, as far as the robot fits on the
+    floor map (`planner.approach_goal`)."""
     unknown = set(options) - set(PLAN_OPTIONS)
     if unknown:
         raise InvalidArgument(f"unknown path option(s) {sorted(unknown)}; options: "
@@ -101,7 +108,31 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
         raise DeadlineExceeded("the path search ran past the deadline") from None
     if refine and result.reachable and len(result.waypoints) > 1:
         result = _refine(scene, graph, result, robot_radius, refine_time, deadline)
+    if approach and result.reachable and not isinstance(g, int):
+        result = _approach(scene, graph, result, g, robot_radius)
     return result
+
+
+def _moved_footprints(scene: "Scene", result: planner.PathResult) -> list[np.ndarray]:
+    """The top-down boxes of the objects the path moves (free for the robot once moved)."""
+    moved = {i.object_id for i in result.interactions}
+    if not moved:
+        return []
+    boxes = scene.table("objects").select(["object_id", "bbox_min", "bbox_max"]).to_pylist()
+    return [np.array([[b["bbox_min"][0], b["bbox_min"][1]], [b["bbox_max"][0], b["bbox_min"][1]],
+                      [b["bbox_max"][0], b["bbox_max"][1]], [b["bbox_min"][0], b["bbox_max"][1]]])
+            for b in boxes if b["object_id"] in moved]
+
+
+def _approach(scene: "Scene", graph: planner.NavGraph, result: planner.PathResult,
+              goal: np.ndarray, robot_radius: float) -> planner.PathResult:
+    try:
+        fmap = scene.floor_map(int(graph.floor[graph.index_of(result.node_ids[-1])]))
+    except NotFound:           # no floor map (a connectivity-graph import): the graph path stays
+        return result
+    return planner.approach_goal(result, goal, fmap.occupancy, fmap.resolution, fmap.origin,
+                                 robot_radius=robot_radius,
+                                 free_footprints=_moved_footprints(scene, result))
 
 
 def _refine(scene: "Scene", graph: planner.NavGraph, result: planner.PathResult,
@@ -118,13 +149,7 @@ def _refine(scene: "Scene", graph: planner.NavGraph, result: planner.PathResult,
         result.message = f"{exc}: nothing to refine in, coarse path kept"
         result.refine_failed = True
         return result
-    moved = {i.object_id for i in result.interactions}
-    boxes = scene.table("objects").select(["object_id", "bbox_min", "bbox_max"]).to_pylist()
-    footprints = [np.array([[b["bbox_min"][0], b["bbox_min"][1]], [b["bbox_max"][0],
-                                                                  b["bbox_min"][1]],
-                            [b["bbox_max"][0], b["bbox_max"][1]], [b["bbox_min"][0],
-                                                                  b["bbox_max"][1]]])
-                  for b in boxes if b["object_id"] in moved]
+    footprints = _moved_footprints(scene, result)
     if deadline is not None:
         refine_time = max(0.05, min(refine_time, deadline - time.monotonic()))
     return planner.refine_path(result, fmap.occupancy, fmap.resolution, fmap.origin,

@@ -825,7 +825,7 @@ def _same_nav_graph(old: dict[str, pa.Table], new: dict[str, pa.Table]) -> bool:
                 before, after = pick(before), pick(after)
             if _diff(before.select(after.column_names), after) != ([], []):
                 return False
-    cols = ["object_id", "label", "interaction_cost"]
+    cols = ["object_id", "label", "interaction_cost", "movability_score"]
     return _diff(old["objects"].select(cols), new["objects"].select(cols)) == ([], [])
 
 

@@ -93,6 +93,10 @@ class NavigationConfig:
     vlm_api_key_env: str = "HERODB_VLM_API_KEY"   # environment variable holding the key
     vlm_timeout: float = 60.0
     clip_threshold: float = 0.5       # P(movable) above which CLIP says movable
+    # the plan weighs the verifier's doubt (planner.costs.expected_cost: cost / P(movable)):
+    # a kept candidate with P(movable) >= this becomes an interactive node (object movable,
+    # movability_score = P); 1.0 would keep only certain ones
+    min_movable_probability: float = 0.1
     # efficiency filtering before the verifier: "kshell" (the paper's method: KS-IF rank share
     # >= threshold), "detour" (mean detour saving >= threshold metres) or "none" (every
     # candidate that joins the graph is verified); threshold NaN = the planner's default

@@ -289,7 +289,8 @@ def build_navigation(cloud: FusedCloud, floors: list[FloorInterval], layouts: li
             update = traversability_update(
                 graph, cands, area.navigable, grid.resolution, grid.origin, verifier=verifier,
                 efficiency=None if cfg.efficiency == "none" else cfg.efficiency,
-                threshold=None if np.isnan(cfg.efficiency_threshold) else cfg.efficiency_threshold, join_radius=cfg.join_radius, id_start=next_id)
+                threshold=None if np.isnan(cfg.efficiency_threshold) else cfg.efficiency_threshold, join_radius=cfg.join_radius, id_start=next_id,
+                min_probability=cfg.min_movable_probability)
             graph = update.graph
             next_id += len(cands)
         out.append(FloorNavigation(f, area, graph, chosen, update,

@@ -220,15 +220,15 @@ def _cost(label: str | None) -> float:
 
 
 def _verdicts(navs: list[FloorNavigation]) -> dict[int, tuple[bool, float | None, str]]:
-    """Object index -> (movable, efficiency score, source) for every candidate considered."""
+    """Object index -> (movable: has an interactive node, P(movable) or None where the efficiency
+    filter dropped it, source) for every candidate considered."""
     out = {}
     for nav in navs:
         if nav.update is None:
             continue
         for i, k in enumerate(nav.candidates):
-            score = float(nav.update.scores[i])
-            out[k] = (bool(nav.update.confirmed[i]), None if np.isnan(score) else score,
-                      nav.verifier)
+            p = float(nav.update.probability[i])
+            out[k] = (bool(nav.update.passable[i]), None if np.isnan(p) else p, nav.verifier)
     return out
 
 

@@ -18,6 +18,12 @@ or hurt someone cost more). Per-object overrides (a measured or client-given cos
   screen 4.0    partition/monitor screen: tall, can tip, must be moved carefully (~8 s)
   curtain 1.0   pushed through
   other 5.0     unknown category: only worth it to save a real detour
+
+The verifier's doubt is priced in: an obstacle that is movable with probability p costs c / p
+(`expected_cost`), the cost of the push spread over the attempts that succeed. It is c when the
+verdict is certain, and grows without bound as p falls: an obstacle judged fixed with low
+confidence stays passable, but only a long detour makes the plan try it. A push that fails is
+reported (`Scene.report_interaction`) and takes the obstacle out of the graph.
 """
 from __future__ import annotations
 
@@ -28,6 +34,7 @@ DEFAULT_COSTS: dict[str, float] = {
     "bag": 1.0, "bin": 1.5, "trolley": 3.0, "cart": 3.0, "screen": 4.0, "curtain": 1.0,
 }
 UNKNOWN_COST = 5.0
+MIN_PROBABILITY = 1e-3     # P(movable) floor in expected_cost: keeps the cost finite
 
 # label synonyms and plurals folded onto the table's categories
 _ALIASES = {"cardboard box": "carton", "boxes": "box", "cartons": "carton", "balls": "ball",
@@ -55,3 +62,13 @@ def interaction_cost(label: str, override: float | None = None) -> float:
             raise ValueError(f"interaction cost override must be finite and >= 0, got {override!r}")
         return float(override)
     return DEFAULT_COSTS.get(category(label), UNKNOWN_COST)
+
+
+def expected_cost(cost: float, probability: float) -> float:
+    """Cost of passing an obstacle of interaction cost `cost` that is movable with `probability`
+    (NaN: certain): cost / p, with p floored at MIN_PROBABILITY."""
+    if math.isnan(probability):
+        return cost
+    if not 0 <= probability <= 1:
+        raise ValueError(f"movability must be within 0..1, got {probability!r}")
+    return cost / max(probability, MIN_PROBABILITY)

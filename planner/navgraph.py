@@ -9,6 +9,8 @@ Node arrays (length N, one row per node, ordered as given):
   ids int64 (unique), xyz float64 N x 3, floor int64, kind 'free'|'interactive',
   object_id int64 (-1 none), object_label str ('' none),
   interaction_cost float64 (NaN: use the category default of `planner.costs`),
+  movability float64 (the verifier's P(movable) of an interactive node's obstacle, 0..1; NaN:
+    certain, i.e. 1; the planner divides the interaction cost by it),
   clearance float64 (metres to the nearest obstacle; NaN unknown).
 Edge arrays (length E, each undirected edge once):
   edge_src, edge_dst int64 node ids, edge_length float64 metres, edge_kind 'nav'|'stairs'|'interacts'.
@@ -60,6 +62,7 @@ class NavGraph:
     object_label: np.ndarray
     interaction_cost: np.ndarray
     clearance: np.ndarray
+    movability: np.ndarray
     edge_src: np.ndarray
     edge_dst: np.ndarray
     edge_length: np.ndarray
@@ -71,7 +74,7 @@ class NavGraph:
     def from_arrays(cls, ids: Any, xyz: Any, floor: Any, edges: Any, *, lengths: Any = None,
                     edge_kind: Any = None, kind: Any = None, object_id: Any = None,
                     object_label: Any = None, interaction_cost: Any = None,
-                    clearance: Any = None) -> "NavGraph":
+                    clearance: Any = None, movability: Any = None) -> "NavGraph":
         """Validate and build. `edges` is E x 2 node ids; `lengths` default to the 3D distance
         between the ends. A repeated undirected edge keeps its first occurrence."""
         ids_a = np.asarray(ids, dtype=np.int64).reshape(-1)
@@ -99,6 +102,9 @@ class NavGraph:
         if (edges_a[:, 0] == edges_a[:, 1]).any():
             r = int(np.flatnonzero(edges_a[:, 0] == edges_a[:, 1])[0])
             raise PlannerInputError("edges", f"row {r} is a self loop on node {int(edges_a[r, 0])}")
+        move_a = _vector("movability", movability, n, np.float64, np.nan)
+        if (move_a < 0).any() or (move_a > 1).any():
+            raise PlannerInputError("movability", f"position {int(np.flatnonzero((move_a < 0) | (move_a > 1))[0])} is outside 0..1")
         e = len(edges_a)
         si, di = order[pos[:, 0]], order[pos[:, 1]]
         if lengths is None:
@@ -119,7 +125,7 @@ class NavGraph:
             object_id=_vector("object_id", object_id, n, np.int64, -1),
             object_label=_strings("object_label", object_label, n, "", None),
             interaction_cost=_vector("interaction_cost", interaction_cost, n, np.float64, np.nan),
-            clearance=_vector("clearance", clearance, n, np.float64, np.nan),
+            clearance=_vector("clearance", clearance, n, np.float64, np.nan), movability=move_a,
             edge_src=edges_a[first, 0].copy(), edge_dst=edges_a[first, 1].copy(),
             edge_length=len_a[first], edge_kind=ekind[first])
 
@@ -131,7 +137,8 @@ class NavGraph:
     def _node_columns(self) -> dict[str, np.ndarray]:
         return dict(ids=self.ids, xyz=self.xyz, floor=self.floor, kind=self.kind,
                     object_id=self.object_id, object_label=self.object_label,
-                    interaction_cost=self.interaction_cost, clearance=self.clearance)
+                    interaction_cost=self.interaction_cost, clearance=self.clearance,
+                    movability=self.movability)
 
     def _rebuild(self, nodes: dict[str, np.ndarray], edges: np.ndarray, lengths: np.ndarray,
                  kinds: np.ndarray) -> "NavGraph":
@@ -314,13 +321,14 @@ class NavGraph:
     # ------------------------------------------------------------------ networkx
     def to_networkx(self) -> nx.Graph:
         """nx.Graph keyed by node id; node attributes x, y, z, floor, kind, object_id,
-        object_label, interaction_cost, clearance; edge attributes length (also `weight`), kind."""
+        object_label, interaction_cost, clearance, movability; edge attributes length (also `weight`), kind."""
         g = nx.Graph()
         for i, nid in enumerate(self.ids.tolist()):
             x, y, z = self.xyz[i].tolist()
             g.add_node(nid, x=x, y=y, z=z, floor=int(self.floor[i]), kind=str(self.kind[i]),
                        object_id=int(self.object_id[i]), object_label=str(self.object_label[i]),
-                       interaction_cost=float(self.interaction_cost[i]), clearance=float(self.clearance[i]))
+                       interaction_cost=float(self.interaction_cost[i]), clearance=float(self.clearance[i]),
+                       movability=float(self.movability[i]))
         for s, d, length, kind in zip(self.edge_src.tolist(), self.edge_dst.tolist(),
                                       self.edge_length.tolist(), self.edge_kind.tolist()):
             g.add_edge(s, d, length=length, weight=length, kind=kind)
@@ -349,4 +357,5 @@ class NavGraph:
             lengths=None if any(x is None for x in lengths) else lengths,
             edge_kind=[d.get("kind", "nav") for d in edata], kind=col("kind", "free"),
             object_id=col("object_id", -1), object_label=col("object_label", ""),
-            interaction_cost=col("interaction_cost", np.nan), clearance=col("clearance", np.nan))
+            interaction_cost=col("interaction_cost", np.nan), clearance=col("clearance", np.nan),
+            movability=col("movability", np.nan))

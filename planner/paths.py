@@ -1,9 +1,11 @@
 """Interaction-aware shortest paths on a NavGraph.
 
 Cost model: a path costs the sum of its edge lengths plus, for every interactive node it passes
-(start and goal included), that obstacle's interaction cost times `cost_scale`. The cost of an
-interactive node is, first found: `interaction_costs[object_id]`, the node's own
-`interaction_cost`, the category default of `planner.costs`. `interactive=False` is the paper's
+(start and goal included), that obstacle's expected interaction cost times `cost_scale`: its
+interaction cost, first found: `interaction_costs[object_id]`, the node's own
+`interaction_cost`, the category default of `planner.costs`; divided by the node's `movability`
+(the verifier's P(movable), NaN = 1; `planner.costs.expected_cost`), so an obstacle the verifier
+doubts is tried only when the detour it saves is long. `interactive=False` is the paper's
 static baseline: interactive nodes are removed. `max_interactions=K` searches the layered graph
 (node, obstacles moved so far <= K), so the answer is the cheapest path moving at most K.
 
@@ -29,7 +31,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
-from .costs import category, interaction_cost
+from .costs import category, expected_cost, interaction_cost
 from .errors import PlanDeadline, PlannerInputError
 from .navgraph import NavGraph
 
@@ -83,7 +85,8 @@ def _node_costs(g: NavGraph, cost_scale: float, overrides: dict[int, float]) -> 
         oid = int(g.object_id[i])
         own = g.interaction_cost[i]
         c = overrides.get(oid, None if np.isnan(own) else float(own))
-        costs[i] = cost_scale * interaction_cost(str(g.object_label[i]), c)
+        costs[i] = cost_scale * expected_cost(interaction_cost(str(g.object_label[i]), c),
+                                              float(g.movability[i]))
     return costs
 
 

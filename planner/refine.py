@@ -227,3 +227,30 @@ def _polyline_mask(xy: np.ndarray, shape: tuple[int, int], resolution: float,
         r, c, ok = cells(segment_points(a, b, resolution, origin), resolution, origin, shape)
         mask[r[ok], c[ok]] = True
     return mask
+
+
+def approach_goal(result: PathResult, goal: Any, occupancy: np.ndarray, resolution: float,
+                  origin: tuple[float, float], *, robot_radius: float = 0.2,
+                  free_footprints: Sequence[Any] = ()) -> PathResult:
+    """`result` extended from its last waypoint straight towards the point `goal` (x, y, ...)
+    as far as the robot fits (the cells `blocked_grid` leaves free): a graph path ends at the
+    waypoint nearest the goal, which may lie metres from it (a desk against a wall is seen from
+    the middle of the room); the robot's last leg goes up to the goal or to what stands there."""
+    if not result.reachable or not len(result.waypoints):
+        return result
+    end = np.asarray(result.waypoints[-1], float)
+    target = np.asarray(goal, float).reshape(-1)[:2]
+    blocked = blocked_grid(occupancy, resolution, origin, robot_radius, free_footprints)
+    ck = _Checker(blocked, resolution, origin)
+    n = int(np.ceil(np.linalg.norm(target - end[:2]) / (resolution / 2)))
+    if n == 0:
+        return result
+    pts = end[:2] + np.linspace(0.0, 1.0, n + 1)[:, None] * (target - end[:2])
+    free = ck.free(pts)
+    reach = int(np.argmin(free)) - 1 if not free.all() else n     # last free sample
+    if reach < 1 or not ck.segment_free(pts[0], pts[reach]):
+        return result
+    last = np.array([*pts[reach], end[2]])
+    step = float(np.linalg.norm(last[:2] - end[:2]))
+    return dataclasses.replace(result, waypoints=np.vstack([result.waypoints, last]),
+                               length=result.length + step, cost=result.cost + step)

@@ -14,10 +14,15 @@ For each candidate (alone, as the paper's "temporarily insert it into G_t"):
      (metres). Default threshold 0.5 m.
    None: no efficiency filter (every joined candidate goes to the verifier).
    A candidate that joins no waypoint scores 0 and is never kept.
-3. Semantic filtering: `verifier.is_movable(candidate)` for the kept ones only (counted);
-   without a verifier every kept candidate is confirmed.
-4. Topological update: the confirmed candidates join the graph together, as interactive nodes
-   with 'interacts' edges.
+3. Semantic filtering, for the kept ones only (counted): P(movable) is `verifier.score(candidate)`
+   where the verifier has one, else 1 or 0 by `verifier.is_movable(candidate)`; confirmed (the
+   verdict) = P >= the verifier's `threshold` (0.5 if it has none). Without a verifier every
+   kept candidate is confirmed with P = 1.
+4. Topological update: the passable candidates join the graph together, as interactive nodes
+   with 'interacts' edges and their P(movable) as `movability` (the planner prices a node at
+   interaction cost / P). Passable = confirmed, or with `min_probability`, P >= it: the plan
+   then weighs the verifier's doubt instead of trusting its verdict, and a candidate judged
+   fixed with P = 0.2 is still tried when the detour it saves exceeds five times its cost.
 """
 from __future__ import annotations
 
@@ -79,6 +84,8 @@ class TraversabilityResult:
     verifier_calls: int
     node_ids: np.ndarray            # id the candidate's node has / would have
     joins: list[np.ndarray] = field(default_factory=list)  # waypoint ids each candidate joins
+    probability: np.ndarray | None = None  # P(movable) per candidate (NaN: not verified)
+    passable: np.ndarray | None = None     # bool per candidate: joined the graph
 
 
 def _validate(c: Candidate, i: int) -> None:
@@ -121,15 +128,23 @@ def join_candidate(graph: NavGraph, cand: Candidate, navigable: np.ndarray, reso
     return graph.ids[sorted(i for _, i in chosen.values())]
 
 
+def movable_probability(verifier: MovabilityVerifier, cand: Candidate) -> float:
+    """The verifier's P(movable): its `score` where it has one, else its verdict as 1 or 0."""
+    score = getattr(verifier, "score", None)
+    return float(score(cand)) if callable(score) else float(bool(verifier.is_movable(cand)))
+
+
 def _with_candidates(graph: NavGraph, cands: Sequence[Candidate], ids: Sequence[int],
-                     joins: Sequence[np.ndarray]) -> NavGraph:
+                     joins: Sequence[np.ndarray], movability: Sequence[float] | None = None
+                     ) -> NavGraph:
     if not cands:
         return graph
     extra = NavGraph.from_arrays(
         list(ids), np.array([np.asarray(c.position, float) for c in cands]), [c.floor for c in cands],
         np.zeros((0, 2), np.int64), kind=["interactive"] * len(cands),
         object_id=[c.object_id for c in cands], object_label=[c.label for c in cands],
-        interaction_cost=[np.nan if c.interaction_cost is None else c.interaction_cost for c in cands])
+        interaction_cost=[np.nan if c.interaction_cost is None else c.interaction_cost for c in cands],
+        movability=movability)
     merged = graph.merge(extra)
     edges = [(nid, w) for nid, js in zip(ids, joins) for w in js.tolist()]
     return merged.add_edges(np.asarray(edges, np.int64).reshape(-1, 2), kind="interacts") if edges else merged
@@ -181,12 +196,15 @@ def traversability_update(graph: NavGraph, candidates: Sequence[Candidate], navi
                           resolution: float, origin: tuple[float, float], *,
                           verifier: MovabilityVerifier | None = None, efficiency: str | None = "kshell",
                           threshold: float | None = None, join_radius: float = 1.5,
-                          id_start: int | None = None, pairs: int = 64, seed: int = 0) -> TraversabilityResult:
+                          id_start: int | None = None, pairs: int = 64, seed: int = 0,
+                          min_probability: float | None = None) -> TraversabilityResult:
     """Insert, score, filter, verify and join candidates (module doc)."""
     if efficiency not in (None, "kshell", "detour"):
         raise PlannerInputError("efficiency", f"expected 'kshell', 'detour' or None, got {efficiency!r}")
     if verifier is not None and not isinstance(verifier, MovabilityVerifier):
         raise PlannerInputError("verifier", "must have an is_movable(candidate) -> bool method")
+    if min_probability is not None and not 0 < min_probability <= 1:
+        raise PlannerInputError("min_probability", f"must be in (0, 1] or None, got {min_probability!r}")
     navigable = np.asarray(navigable, bool)
     for i, c in enumerate(candidates):
         _validate(c, i)
@@ -204,12 +222,16 @@ def traversability_update(graph: NavGraph, candidates: Sequence[Candidate], navi
             scores[i] = detour_saving(graph, c, js, pairs=pairs, seed=seed)
     joined = np.array([len(js) > 0 for js in joins], bool)
     kept = joined & (scores >= thr) if efficiency else joined.copy()
-    confirmed = kept.copy()
+    prob = np.where(kept, 1.0, np.nan)
     calls = 0
     if verifier is not None:
         for i in np.flatnonzero(kept):
             calls += 1
-            confirmed[i] = bool(verifier.is_movable(candidates[i]))
-    sel = np.flatnonzero(confirmed)
-    new_graph = _with_candidates(graph, [candidates[i] for i in sel], ids[sel].tolist(), [joins[i] for i in sel])
-    return TraversabilityResult(new_graph, scores, kept, confirmed, calls, ids, joins)
+            prob[i] = movable_probability(verifier, candidates[i])
+    confirmed = kept & (prob >= float(getattr(verifier, "threshold", 0.5)))
+    passable = confirmed if min_probability is None else kept & (prob >= min_probability)
+    sel = np.flatnonzero(passable)
+    new_graph = _with_candidates(graph, [candidates[i] for i in sel], ids[sel].tolist(),
+                                 [joins[i] for i in sel], prob[sel])
+    return TraversabilityResult(new_graph, scores, kept, confirmed, calls, ids, joins, prob,
+                                passable)

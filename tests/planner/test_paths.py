@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from planner import NavGraph, PlanDeadline, PlannerInputError, plan
-from planner.costs import interaction_cost
+from planner.costs import expected_cost, interaction_cost
 
 
-def shortcut_graph(labels=("carton",), costs=(np.nan,)) -> NavGraph:
+def shortcut_graph(labels=("carton",), costs=(np.nan,), movability=None) -> NavGraph:
     """0 (0,0) and 1 (10,0) joined by a 20 m detour 0-2-3-1 via y=5, and by a 10 m line through
     obstacles placed in series on y=0 (ids 100, 101, ... at x = 10 i / (k+1))."""
     k = len(labels)
@@ -24,7 +24,8 @@ def shortcut_graph(labels=("carton",), costs=(np.nan,)) -> NavGraph:
                                 kind=["free"] * 4 + ["interactive"] * k,
                                 object_id=[-1] * 4 + [7 + i for i in range(k)],
                                 object_label=[""] * 4 + list(labels),
-                                interaction_cost=[np.nan] * 4 + list(costs))
+                                interaction_cost=[np.nan] * 4 + list(costs),
+                                movability=None if movability is None else [np.nan] * 4 + list(movability))
 
 
 def test_moving_a_carton_beats_the_detour():
@@ -53,6 +54,27 @@ def test_cost_scale_and_override_still_worth_it():
     own = shortcut_graph(costs=(4.0,))
     assert plan(own, 0, 1).cost == pytest.approx(14.0)                 # node's own cost wins the default
     assert plan(own, 0, 1, interaction_costs={7: 0.0}).cost == pytest.approx(10.0)
+
+
+def test_doubtful_obstacle_costs_its_cost_over_p():
+    # a carton movable with P = 0.25 costs 1.5 / 0.25 = 6 m: still worth it against a 10 m detour
+    r = plan(shortcut_graph(movability=(0.25,)), 0, 1)
+    assert r.node_ids == [0, 100, 1] and r.cost == pytest.approx(16.0)
+    assert r.interactions[0].cost == pytest.approx(6.0)
+    # at P = 0.1 it costs 15 m, more than the detour saves: the plan goes round
+    assert plan(shortcut_graph(movability=(0.1,)), 0, 1).node_ids == [0, 2, 3, 1]
+    # P = 1 or unknown (NaN) is the certain cost
+    assert plan(shortcut_graph(movability=(1.0,)), 0, 1).cost == pytest.approx(11.5)
+    assert plan(shortcut_graph(movability=(np.nan,)), 0, 1).cost == pytest.approx(11.5)
+    with pytest.raises(PlannerInputError, match="movability"):
+        shortcut_graph(movability=(1.5,))
+
+
+def test_expected_cost():
+    assert expected_cost(2.0, 0.5) == 4.0 and expected_cost(2.0, math.nan) == 2.0
+    assert expected_cost(2.0, 0.0) == pytest.approx(2000.0)          # floored, finite
+    with pytest.raises(ValueError, match="0..1"):
+        expected_cost(2.0, -0.1)
 
 
 def test_max_interactions_counts_obstacles_in_series():

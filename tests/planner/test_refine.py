@@ -5,7 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from planner_floors import RES, two_rooms
-from planner import Candidate, plan, refine_path, traversability_update, voronoi_graph
+from planner import (Candidate, NavGraph, approach_goal, plan, refine_path, traversability_update,
+                     voronoi_graph)
 from planner.refine import blocked_grid, path_is_free
 from planner.render import render
 
@@ -96,3 +97,26 @@ def test_refined_paths_are_valid(seed):
     coarse = plan(g, s, t)
     refined = refine_path(coarse, ~m, RES, ORIGIN, robot_radius=0.15, time_limit=0.3)
     check(refined, coarse, ~m, radius=0.15)
+
+
+def test_approach_goes_from_the_last_waypoint_up_to_the_object():
+    """A 5 x 5 m room (0.05 m cells) with a desk at x, y in [4, 5]: a path ending at (1, 1) goes
+    on along the diagonal towards the desk's centre until the robot (r = 0.2) touches it."""
+    occ = np.zeros((100, 100), np.uint8)
+    occ[80:100, 80:100] = 1                                   # the desk, against two walls
+    coarse = plan(NavGraph.from_arrays([0, 1], [[0.5, 0.5, 0], [1.0, 1.0, 0]], [0, 0], [[0, 1]]),
+                  0, 1)
+    r = approach_goal(coarse, (4.5, 4.5, 0.0), occ, RES, (0.0, 0.0), robot_radius=0.2)
+    end = r.waypoints[-1]
+    assert len(r.waypoints) == 3 and end[2] == 0.0
+    assert np.allclose(end[0], end[1]) and 3.75 < end[0] < 4.0            # stops at the desk
+    assert r.length == pytest.approx(coarse.length + np.hypot(end[0] - 1, end[1] - 1))
+    assert path_is_free(r.waypoints[:, :2], blocked_grid(occ, RES, (0, 0), 0.2), RES, (0, 0))
+    # a free goal is reached exactly; a desk moved away frees the way to its centre
+    assert approach_goal(coarse, (3.0, 2.0, 0.0), occ, RES, (0, 0)).waypoints[-1].tolist() == [3.0, 2.0, 0.0]
+    freed = approach_goal(coarse, (4.5, 4.5, 0.0), occ, RES, (0, 0),
+                          free_footprints=[np.array([[4, 4], [5, 4], [5, 5], [4, 5]])])
+    assert freed.waypoints[-1].tolist() == [4.5, 4.5, 0.0]
+    # a wall right in front: nothing to add
+    occ[:, 22:24] = 1
+    assert approach_goal(coarse, (4.5, 4.5, 0.0), occ, RES, (0, 0)).waypoints.shape == (2, 3)

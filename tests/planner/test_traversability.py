@@ -95,6 +95,44 @@ def test_kshell_filter_ranks_the_bridge_above_the_dead_end(scene):
     assert none.confirmed.tolist() == [True, False, False]
 
 
+class ScoreVerifier(LabelVerifier):
+    """A verifier with a probability: P(movable) per label (0 for unknown ones)."""
+
+    threshold = 0.5
+
+    def __init__(self, p: dict[str, float]) -> None:
+        super().__init__(set())
+        self.p = p
+
+    def score(self, candidate: Candidate) -> float:
+        self.seen.append(candidate.object_id)
+        return self.p.get(candidate.label, 0.0)
+
+
+def test_doubtful_candidate_stays_passable_at_its_expected_cost(scene):
+    m, g, cands = scene
+    hard = traversability_update(g, cands, m, RES, (0.0, 0.0), efficiency=None,
+                                 verifier=ScoreVerifier({"carton": 0.2, "box": 0.9}))
+    # the hard verdict (P >= 0.5) drops the door carton: the rooms stay apart
+    assert hard.confirmed.tolist() == [False, False, True]
+    assert hard.passable.tolist() == [False, False, True]
+    assert not plan(hard.graph, (1.0, 1.0, 0.0), (7.5, 1.0, 0.0)).goal_snap < 3.0
+    soft = traversability_update(g, cands, m, RES, (0.0, 0.0), efficiency=None,
+                                 verifier=ScoreVerifier({"carton": 0.2, "box": 0.9}),
+                                 min_probability=0.1)
+    assert soft.verifier_calls == 3 and soft.probability.tolist() == [0.2, 0.0, 0.9]
+    assert soft.confirmed.tolist() == [False, False, True]         # the verdict is unchanged
+    assert soft.passable.tolist() == [True, False, True]           # the wardrobe (P 0) is not
+    inter = soft.graph.kind == "interactive"
+    assert sorted(zip(soft.graph.object_id[inter].tolist(), soft.graph.movability[inter].tolist())
+                  ) == [(7, 0.2), (9, 0.9)]
+    # the blocked door is worth trying: the only way, at 1.5 / 0.2 = 7.5 m
+    moved = plan(soft.graph, (1.0, 1.0, 0.0), (7.5, 1.0, 0.0))
+    assert moved.goal_snap < 0.5 and [(i.object_id, i.cost) for i in moved.interactions] == [(7, 7.5)]
+    with pytest.raises(PlannerInputError, match="min_probability"):
+        traversability_update(g, cands, m, RES, (0.0, 0.0), min_probability=0.0)
+
+
 def test_polygon_footprint():
     tri = Candidate(1, np.array([1.0, 1.0, 0.0]), np.array([[0.5, 0.5], [1.5, 0.5], [1.0, 1.5]]), "chair")
     assert tri.contains(np.array([[1.0, 0.8], [0.6, 1.4], [1.0, 1.49]])).tolist() == [True, False, True]
