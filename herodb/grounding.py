@@ -1,7 +1,9 @@
 """Room-then-object grounding of instructions like "find the bowl on the table in the kitchen".
 
 The instruction is split into a target phrase and a room phrase (the text after the last
-"in the"/"inside the"/"in a"); rooms are ranked by similarity to the room phrase, then objects
+"in the"/"inside the"/"in a"); rooms are ranked by similarity to the room phrase (the better of
+the room's vector and its label's embedding: two rooms labelled "bedroom" match "bedroom"
+alike, however their views differ), then objects
 inside the best rooms by similarity to the target phrase. An object's score is its own
 similarity (cosine mapped to [0, 1]) times its room's weight exp((cos_room - cos_best) / T):
 1 for the best room, falling off with how much worse a room matches, so a near-tie between
@@ -15,6 +17,8 @@ import math
 import re
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from herodb.errors import InvalidArgument
 
@@ -93,6 +97,28 @@ def _objects(scene: "Scene") -> tuple[list[dict], dict[int, dict]]:
     return scene.db.derived.get(scene.scene_id, scene.version, "ground_objects", read)
 
 
+def _rank_rooms(scene: "Scene", phrase: str, space: str | None) -> list[tuple[int, str | None, float]]:
+    """Every room with a vector as (room id, label, score), best first: score = the better of
+    the cosine of the phrase to the room's vector and to its label's embedding."""
+    n = scene.table("rooms").num_rows
+    hits = scene.search(phrase, layer="room", k=max(n, 1), space=space)
+    labelled = _embeds_text(scene, space)
+    query = scene.embed_text(phrase, space) if labelled else None
+    out = []
+    for rid, label, s in zip(hits.column("node_id").to_pylist(), hits.column("label").to_pylist(),
+                             hits.column("score").to_pylist()):
+        score = float(s)
+        if query is not None and label:
+            vec = scene.embed_text(label, space)
+            score = max(score, float(vec @ query / (np.linalg.norm(vec) * np.linalg.norm(query))))
+        out.append((rid, label, score))
+    return sorted(out, key=lambda t: -t[2])
+
+
+def _embeds_text(scene: "Scene", space: str | None) -> bool:
+    return not scene.space(space)["model_id"].startswith("precomputed:")
+
+
 def ground(scene: "Scene", text: str, *, k_rooms: int = 3, k_objects: int = 5,
            space: str | None = None) -> GroundResult:
     if not text or not text.strip():
@@ -102,13 +128,11 @@ def ground(scene: "Scene", text: str, *, k_rooms: int = 3, k_objects: int = 5,
     objects, by_id = _objects(scene)
     room_score: dict[int | None, float] = {}
     if room_phrase:
-        hits = scene.search(room_phrase, layer="room", k=k_rooms, space=space)
-        best = max(hits.column("score").to_pylist(), default=0.0)
-        for rid, label, s in zip(hits.column("node_id").to_pylist(),
-                                 hits.column("label").to_pylist(),
-                                 hits.column("score").to_pylist()):
-            result.rooms.append(RoomHit(rid, label, float(s)))
-            room_score[rid] = math.exp((float(s) - best) / ROOM_TEMPERATURE)
+        ranked_rooms = _rank_rooms(scene, room_phrase, space)[:k_rooms]
+        best = max((s for _, _, s in ranked_rooms), default=0.0)
+        for rid, label, s in ranked_rooms:
+            result.rooms.append(RoomHit(rid, label, s))
+            room_score[rid] = math.exp((s - best) / ROOM_TEMPERATURE)
     structure_ok = asks_for_structure(target)
     candidates = [o["object_id"] for o in objects
                   if (not room_score or o["room_id"] in room_score)
