@@ -12,7 +12,8 @@ in 5 cm steps. Each step is checked against the ground truth:
   reconstruction, so grazing a wall by a few centimetres is not a collision);
 - every push outcome goes to the database through `report_push` (`Scene.report_interaction`
   where the store has it: a failed push marks the object fixed in a new scene version, and the
-  agent replans on that version); when blocked (or a push fails) the agent also replans from
+  agent replans on that version, where the obstacle has no interactive node any more); when
+  blocked by anything else (or a failed push that could not be recorded) the agent replans from
   where it stands with the nav nodes at the blockage avoided, up to `max_replans` times.
 It stops at the end of its path. Success (the paper's rule, `planner.metrics`): stopping within
 1.5 m of the target's centre; `success_footprint` is the looser variant, within 1.5 m of its
@@ -130,7 +131,12 @@ def run_episode(scene, house: House, task: Task, *, interactive: bool,
             break
         failed += sum(not ok for _, ok in stop.outcomes)
         replans += 1
-        avoid |= _nodes_near(planned_on, plan, stop.blocked_at)
+        # blocked by a failed push that the database recorded: the new version has no node for
+        # that obstacle, so nothing needs avoiding (avoiding the nodes near it may cut the way
+        # round it)
+        reported = bool(stop.outcomes) and not stop.outcomes[-1][1] and scene is not planned_on
+        if not reported:
+            avoid |= _nodes_near(planned_on, plan, stop.blocked_at)
         if scene is not planned_on:      # a node the new version dropped needs no avoiding
             avoid &= set(scene.nav_graph().ids.tolist())
         if replans > max_replans:

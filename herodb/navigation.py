@@ -15,7 +15,7 @@ if TYPE_CHECKING:
     from herodb.scene import Scene
 
 PLAN_OPTIONS = ("max_interactions", "forbidden_categories", "cost_scale", "interaction_costs",
-                "heuristic")
+                "heuristic", "goal_radius")
 
 
 def load_nav_graph(scene: "Scene") -> planner.NavGraph:
@@ -91,11 +91,14 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     """Plan on the scene's nav graph; `avoid` names nav nodes to leave out (a robot that found
     a passage blocked replans with it); with `approach`, a path to a point (or a text) ends
     with a straight leg from the last waypoint towards it, as far as the robot fits on the
-    floor map (`planner.approach_goal`)."""
+    floor map (`planner.approach_goal`), and any waypoint within `goal_radius` metres of the
+    goal (1 unless given) will do as the graph path's end: the cheapest to reach."""
     unknown = set(options) - set(PLAN_OPTIONS)
     if unknown:
         raise InvalidArgument(f"unknown path option(s) {sorted(unknown)}; options: "
                               f"{', '.join(PLAN_OPTIONS)}", field="options")
+    if approach:
+        options.setdefault("goal_radius", 1.0)
     graph = scene.nav_graph()
     if len(avoid):
         graph = graph.subgraph(~np.isin(graph.ids, np.asarray(list(avoid), np.int64)))

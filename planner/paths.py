@@ -16,6 +16,9 @@ Dijkstra (`heuristic=False`; the deadline is then checked before and after the c
 Snapping: a point (x, y, z) picks the floor whose median node height is nearest its z, then the
 nearest (in x, y) free waypoint of that floor; the goal snaps to the nearest such waypoint that
 the start can reach (under the same options), so `goal_snap` says how close the agent can get.
+With `goal_radius=r` (metres) any reachable waypoint of the goal's floor within r of a point
+goal will do, and the one with the cheapest path is taken (the nearest reachable one when none
+is that close): a waypoint a little farther from the goal may be much cheaper to reach.
 Snap distances are horizontal. An unreachable goal gives PathResult(reachable=False) with empty
 waypoints, infinite length and cost, and a message.
 """
@@ -225,26 +228,33 @@ def _validate(cost_scale: float, max_interactions: int | None, forbidden: Iterab
 def plan(graph: NavGraph, start: Any, goal: Any, *, interactive: bool = True,
          max_interactions: int | None = None, forbidden_categories: Iterable[str] = (),
          cost_scale: float = 1.0, interaction_costs: dict[int, float] | None = None,
-         heuristic: bool = True, deadline: float | None = None) -> PathResult:
+         heuristic: bool = True, deadline: float | None = None,
+         goal_radius: float | None = None) -> PathResult:
     """Cheapest path from `start` to `goal` (node ids or (x, y, z) points); see the module doc."""
     if not isinstance(graph, NavGraph):
         raise PlannerInputError("graph", f"expected a NavGraph, got {type(graph).__name__}")
     forbidden, overrides = _validate(cost_scale, max_interactions, forbidden_categories, interaction_costs)
+    if goal_radius is not None and not (isinstance(goal_radius, (int, float)) and math.isfinite(goal_radius)
+                                        and goal_radius >= 0):
+        raise PlannerInputError("goal_radius", f"must be None or a finite number >= 0 (metres), got {goal_radius!r}")
     if max_interactions == 0:
         interactive = False
     layers = 1 if max_interactions is None or not interactive else int(max_interactions) + 1
     sg = _search_graph(graph, bool(interactive), layers, forbidden, float(cost_scale), overrides)
     s, start_snap = _resolve(graph, start, "start", sg.allowed)
+    first = s + sg.n if layers > 1 and graph.kind[s] == "interactive" else s
     point_goal = not isinstance(goal, (int, np.integer)) or isinstance(goal, bool)
     reach = (sg.labels == sg.labels[s]) if point_goal and sg.allowed[s] else None
     t, goal_snap = _resolve(graph, goal, "goal", reach)
+    if point_goal and goal_radius and goal_snap < goal_radius and reach is not None and sg.allowed[t]:
+        t, goal_snap = _cheapest_goal(graph, sg, first, t, np.asarray(goal, float).reshape(-1),
+                                      float(goal_radius))
     if deadline is not None and time.monotonic() > deadline:
         raise PlanDeadline("path search passed its deadline before it started")
     unreachable = PathResult(False, math.inf, math.inf, np.zeros((0, 3)), [], [], start_snap, goal_snap)
     if not (sg.allowed[s] and sg.allowed[t]) or sg.labels[s] != sg.labels[t]:
         unreachable.message = "the goal is not connected to the start under these options"
         return unreachable
-    first = s + sg.n if layers > 1 and graph.kind[s] == "interactive" else s
     if heuristic:
         end, prev, expanded = _astar(sg, first, t, deadline)
         chain = [] if end < 0 else _walk(lambda u: prev[u], end)
@@ -258,6 +268,21 @@ def plan(graph: NavGraph, start: Any, goal: Any, *, interactive: bool = True,
         unreachable.expanded = expanded
         return unreachable
     return _result(graph, sg, chain, start_snap, goal_snap, expanded)
+
+
+def _cheapest_goal(g: NavGraph, sg: _Search, first: int, nearest: int, goal: np.ndarray,
+                   within: float) -> tuple[int, float]:
+    """(row, horizontal distance to the goal) of the cheapest-to-reach waypoint of the goal's
+    floor within `within` metres of the goal point (the nearest one if none is reachable)."""
+    cost = csgraph.dijkstra(sg.csr, directed=True, indices=first)
+    cost = cost.reshape(sg.layers, sg.n).min(axis=0)
+    d = np.hypot(g.xyz[:, 0] - goal[0], g.xyz[:, 1] - goal[1])
+    ok = np.isfinite(cost) & (g.floor == g.floor[nearest]) & (g.kind == "free") & (d <= within + 1e-9)
+    if not ok[nearest]:
+        return nearest, float(d[nearest])
+    rows = np.flatnonzero(ok)
+    i = int(rows[np.argmin(cost[rows])])
+    return i, float(d[i])
 
 
 def _walk(prev: Any, end: int) -> list[int]:

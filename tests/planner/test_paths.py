@@ -70,6 +70,21 @@ def test_doubtful_obstacle_costs_its_cost_over_p():
         shortcut_graph(movability=(1.5,))
 
 
+def test_goal_radius_takes_the_cheapest_waypoint_near_enough():
+    """Goal (10, 1): waypoint 1 (10, 0) is 1 m from it, 11.5 m away with the carton moved or
+    20 m around; waypoint 5 (9, 1.5) is 1.1 m from it and 10.1 m away along y = 1."""
+    g = shortcut_graph().merge(NavGraph.from_arrays([4, 5], [[0, 1, 0], [9, 1.5, 0]], [0, 0], [[4, 5]]))
+    g = g.add_edges([[0, 4]])
+    goal = (10.0, 1.0, 0.0)
+    assert plan(g, 0, goal).node_ids == [0, 100, 1]                              # the nearest
+    r = plan(g, 0, goal, goal_radius=1.2)
+    assert r.node_ids == [0, 4, 5] and r.goal_snap == pytest.approx(np.hypot(1, 0.5))
+    assert plan(g, 0, goal, goal_radius=1.1).node_ids == [0, 100, 1]             # 5 is too far
+    assert plan(g, 0, goal, goal_radius=0.5).node_ids == [0, 100, 1]             # none near: nearest
+    with pytest.raises(PlannerInputError, match="goal_radius"):
+        plan(g, 0, goal, goal_radius=-1.0)
+
+
 def test_expected_cost():
     assert expected_cost(2.0, 0.5) == 4.0 and expected_cost(2.0, math.nan) == 2.0
     assert expected_cost(2.0, 0.0) == pytest.approx(2000.0)          # floored, finite
