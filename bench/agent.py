@@ -6,7 +6,7 @@ grounded object that ends with a straight approach to it (`approach=True`: from 
 waypoint towards the object's centre as far as the robot fits on the floor map), and walks it
 in 5 cm steps. Each step is checked against the ground truth:
 - an obstacle (carton, screen, trolley, ball, or a fixed look-alike) within the agent radius
-  blocks it; if the plan said to move that obstacle and it is truly movable, the agent pushes
+  blocks a step that comes closer to it (stepping away is free); if the plan said to move that obstacle and it is truly movable, the agent pushes
   it away and walks on; if the obstacle is fixed the push fails;
 - a wall or piece of furniture blocks it only if the step lands inside it (the built map is a
   reconstruction, so grazing a wall by a few centimetres is not a collision);
@@ -61,10 +61,15 @@ class World:
         self._occupied: dict[frozenset, np.ndarray] = {}
         self.obstacles = [o for o in house.obstacles if o.floor == floor]
 
-    def blocker(self, x: float, y: float) -> Furniture | str | None:
-        """What stops the agent standing at (x, y): an obstacle, 'structure', or None."""
+    def blocker(self, x: float, y: float, frm: np.ndarray | None = None
+                ) -> Furniture | str | None:
+        """What stops the agent stepping to (x, y) (from `frm`): an obstacle within the agent
+        radius that the step comes closer to (an agent touching one may back away), a
+        'structure' cell, or None."""
         for o in self.obstacles:
-            if o.instance_id not in self.moved and box_distance(x, y, o) < AGENT_RADIUS:
+            d = box_distance(x, y, o)
+            if o.instance_id not in self.moved and d < AGENT_RADIUS and (
+                    frm is None or d < box_distance(frm[0], frm[1], o)):
                 return o
         key = frozenset(self.moved)
         if key not in self._occupied:
@@ -118,7 +123,7 @@ def run_episode(scene, house: House, task: Task, *, interactive: bool,
             note = "no path"
             break
         planned = {i.object_id: np.asarray(i.position, float) for i in plan.interactions}
-        points = np.vstack([pos, np.asarray(plan.waypoints, float)])
+        points = np.vstack([pos, _ahead(pos, np.asarray(plan.waypoints, float))])
         stop = _walk(world, points, planned, interactive)
         walked += stop.walked
         trace += stop.trace
@@ -167,7 +172,7 @@ def _walk(world: World, points: np.ndarray, planned: dict[int, np.ndarray], inte
         n = max(1, int(np.ceil(np.linalg.norm(seg[:2]) / STEP)))
         for t in np.linspace(0, 1, n + 1)[1:]:
             p = a + t * seg
-            hit = world.blocker(p[0], p[1])
+            hit = world.blocker(p[0], p[1], pos)
             target = _planned_for(hit, planned) if interactive else None
             if target is not None:
                 outcomes.append((target, hit.movable))
@@ -181,6 +186,15 @@ def _walk(world: World, points: np.ndarray, planned: dict[int, np.ndarray], inte
             pos = p
         trace.append(tuple(pos))
     return _Stop(pos, walked, trace, outcomes)
+
+
+def _ahead(pos: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
+    """The waypoints from the first one farther than the agent radius from `pos` (the node the
+    start snapped to may lie a few centimetres behind the agent, e.g. against the obstacle a
+    push just failed on), the last one always kept."""
+    far = np.linalg.norm(waypoints[:, :2] - pos[:2], axis=1) > AGENT_RADIUS
+    first = int(np.argmax(far)) if far.any() else len(waypoints) - 1
+    return waypoints[first:]
 
 
 def _planned_for(hit, planned: dict[int, np.ndarray]) -> int | None:

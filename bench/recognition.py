@@ -15,6 +15,9 @@ run the planner's traversability update on them under each variant:
     SF (text)            semantic filtering only: every candidate that joins the graph goes to
                           the verifier
     EF + SF              both (the paper's method)
+    EF + SF passable     what the ingest joins as interactive nodes: the kept candidates with
+                          P(movable) >= navigation.min_movable_probability (the planner prices
+                          each at its interaction cost / P)
 
 Truth: a built candidate is truly movable when it matches (top-down box IoU >= 0.25) a ground-
 truth object whose `movable` flag is set; unmatched candidates (wall fragments, clutter) are not.
@@ -61,10 +64,12 @@ from planner.navgraph import NavGraph  # noqa: E402
 from planner.traversability import Candidate, traversability_update  # noqa: E402
 from planner.voronoi import voronoi_graph  # noqa: E402
 
-# name, efficiency measure, semantic filtering
+# name, efficiency measure, semantic filtering (True: the verdict P >= threshold; "passable":
+# what the ingest makes an interactive node, P >= navigation.min_movable_probability)
 VARIANTS = (("random", None, False), ("EF (K-shell)", "kshell", False),
             ("EF (detour)", "detour", False), ("SF (text)", None, True),
-            ("EF (K-shell) + SF", "kshell", True), ("EF (detour) + SF", "detour", True))
+            ("EF (K-shell) + SF", "kshell", True), ("EF (detour) + SF", "detour", True),
+            ("EF (K-shell) + SF passable", "kshell", "passable"))
 RANDOM_DRAWS = 200
 HOUSE_ORDER = (0, 3, 6, 1, 4, 7, 2, 5)      # house_for indices: nb, blocking, mixed, ...
 MATCH_IOU = 0.25
@@ -195,7 +200,7 @@ def verifier() -> TextVerifier:
     return _VERIFIER[0]
 
 
-def run_variant(case: FloorCase, efficiency: str | None, semantic: bool,
+def run_variant(case: FloorCase, efficiency: str | None, semantic: bool | str,
                 rng: np.random.Generator | None = None) -> tuple[np.ndarray, int]:
     """(D x N movable verdicts, verifier calls) of one variant on one floor."""
     n = len(case.candidates)
@@ -205,14 +210,18 @@ def run_variant(case: FloorCase, efficiency: str | None, semantic: bool,
     before = v.calls if v else 0
     out = traversability_update(case.graph, case.candidates, case.navigable, case.resolution,
                                 case.origin, verifier=v, efficiency=efficiency,
-                                join_radius=NavigationConfig().join_radius)
+                                join_radius=NavigationConfig().join_radius,
+                                min_probability=NavigationConfig().min_movable_probability
+                                if semantic == "passable" else None)
     assert out.verifier_calls == (v.calls - before if v else 0)
-    return out.confirmed[None, :], out.verifier_calls
+    return (out.passable if semantic == "passable" else out.confirmed)[None, :], out.verifier_calls
 
 
-def verifier_accuracy(labels: list[str], scores: np.ndarray, truth: np.ndarray) -> dict:
-    """The verifier's own verdicts (score >= its threshold) on every candidate against truth."""
-    pred = np.asarray(scores) >= verifier().threshold
+def verifier_accuracy(labels: list[str], scores: np.ndarray, truth: np.ndarray,
+                      threshold: float | None = None) -> dict:
+    """The verifier's own verdicts (score >= `threshold`, default its own) on every candidate
+    against truth."""
+    pred = np.asarray(scores) >= (verifier().threshold if threshold is None else threshold)
     t = np.asarray(truth, bool)
     tp, fp = int((pred & t).sum()), int((pred & ~t).sum())
     fn, tn = int((~pred & t).sum()), int((~pred & ~t).sum())
@@ -308,23 +317,32 @@ def plot(total: list[dict], out: Path) -> None:
 
 
 def verifier_section(cand_rows: list[dict]) -> list[str]:
-    """Markdown: the verifier's confusion counts per candidate source, then per GT label."""
-    out = ["| Candidates | # Cand. | TP | FP | FN | TN | Accuracy (%) | Precision (%) | "
-           "Recall (%) |", "|---|---|---|---|---|---|---|---|---|"]
+    """Markdown: the verifier's confusion counts per candidate source, as a verdict (P >= its
+    threshold) and as what the planner may try (P >= the ingest's min_movable_probability),
+    then per GT label."""
+    passable = NavigationConfig().min_movable_probability
+    rules = ((f"verdict (P >= {verifier().threshold:g})", verifier().threshold),
+             (f"passable (P >= {passable:g})", passable))
+    out = ["| Candidates | Rule | # Cand. | TP | FP | FN | TN | Accuracy (%) | Precision (%) | "
+           "Recall (%) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for src in sorted({c["candidates_from"] for c in cand_rows}):
         mine = [c for c in cand_rows if c["candidates_from"] == src]
-        a = verifier_accuracy([c["label"] for c in mine], np.array([c["verifier_score"] for c in mine]),
-                              np.array([c["truly_movable"] for c in mine], bool))
-        out.append(f"| {src} | {a['candidates']} | {a['tp']} | {a['fp']} | {a['fn']} | {a['tn']} | "
-                   f"{a['accuracy']:.1f} | {a['precision']:.1f} | {a['recall']:.1f} |")
-    out += ["", "| GT object | # Cand. | Truly movable | Mean P(movable) | Judged movable |",
-            "|---|---|---|---|---|"]
+        for rule, thr in rules:
+            a = verifier_accuracy([c["label"] for c in mine],
+                                  np.array([c["verifier_score"] for c in mine]),
+                                  np.array([c["truly_movable"] for c in mine], bool), thr)
+            out.append(f"| {src} | {rule} | {a['candidates']} | {a['tp']} | {a['fp']} | "
+                       f"{a['fn']} | {a['tn']} | {a['accuracy']:.1f} | {a['precision']:.1f} | "
+                       f"{a['recall']:.1f} |")
+    out += ["", "| GT object | # Cand. | Truly movable | Mean P(movable) | Judged movable | "
+            "Passable |", "|---|---|---|---|---|---|"]
     for gt in sorted({c["gt_label"] for c in cand_rows}):
         mine = [c for c in cand_rows if c["gt_label"] == gt]
         out.append(f"| {gt or '(no GT object)'} | {len(mine)} | "
                    f"{sum(c['truly_movable'] for c in mine)} | "
                    f"{np.mean([c['verifier_score'] for c in mine]):.2f} | "
-                   f"{sum(c['verifier_score'] >= verifier().threshold for c in mine)} |")
+                   f"{sum(c['verifier_score'] >= verifier().threshold for c in mine)} | "
+                   f"{sum(c['verifier_score'] >= passable for c in mine)} |")
     return out
 
 

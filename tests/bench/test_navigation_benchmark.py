@@ -59,6 +59,26 @@ def test_world_blocks_at_obstacles_until_moved(blocking_house):
     assert world.blocker(room.bounds[0] - 0.05, room.center[1]) == "structure"   # in the wall
 
 
+def test_an_agent_touching_an_obstacle_may_back_away(blocking_house):
+    from bench.agent import _ahead
+
+    world = World(blocking_house, 0)
+    ob = blocking_house.movable_obstacles[0]
+    lo, hi, c = np.asarray(ob.bbox_min[:2]), np.asarray(ob.bbox_max[:2]), np.asarray(ob.centroid[:2])
+    # the side of the doorway obstacle that faces a room (not the door jamb): 0.15 m off it
+    sides = [np.array([hi[0] + 0.15, c[1]]), np.array([lo[0] - 0.15, c[1]]),
+             np.array([c[0], hi[1] + 0.15]), np.array([c[0], lo[1] - 0.15])]
+    here, out = next((p, (p - c) / np.linalg.norm(p - c)) for p in sides
+                     if world.blocker(*(p + 0.3 * (p - c) / np.linalg.norm(p - c))) is None)
+    assert world.blocker(*here) is ob                               # standing there: blocked
+    assert world.blocker(*(here - 0.03 * out), frm=here) is ob      # a step closer is blocked
+    assert world.blocker(*(here + 0.03 * out), frm=here) is None    # a step away is not
+    # the waypoint the start snapped to, a few cm behind the agent, is skipped; the last stays
+    wps = np.array([[*(here - 0.05 * out), 0.0], [*(here + out), 0.0], [*(here + 2 * out), 0.0]])
+    assert _ahead(here, wps).tolist() == wps[1:].tolist()
+    assert _ahead(here, wps[:1]).tolist() == wps[:1].tolist()
+
+
 def test_tasks_are_drawn_in_seeded_order_whatever_they_need(blocking_house):
     tasks = make_tasks(blocking_house, 6, seed=0)
     assert len(tasks) == 6 and [t.index for t in tasks] == list(range(6))

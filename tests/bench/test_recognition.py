@@ -77,6 +77,12 @@ def test_variants_on_one_house(cases):
         kept, both = pred[f"EF ({eff})"][0], pred[f"EF ({eff}) + SF"][0]
         assert calls[f"EF ({eff}) + SF"] == kept.sum()
         assert (both == (kept & movable_label)).all()
+    # passable = what EF kept with P(movable) >= min_movable_probability: the verdict's and more
+    kept, passable = pred["EF (K-shell)"][0], pred["EF (K-shell) + SF passable"][0]
+    p = np.array([rec.verifier().score(c) for c in cands])
+    floor = rec.NavigationConfig().min_movable_probability
+    assert (passable == (kept & (p >= floor))).all()
+    assert (pred["EF (K-shell) + SF"][0] <= passable).all()
     # the verifier is a general model: what it confirms of the look-alikes is what it thinks of
     # their labels, nothing looked up
     look = np.array([isinstance(o, Obstacle) and o.role == "lookalike"
@@ -106,6 +112,9 @@ def test_verifier_accuracy_by_hand():
                               np.array([1, 0, 1, 0], bool))
     assert (a["tp"], a["fp"], a["fn"], a["tn"]) == (1, 1, 1, 1)
     assert a["accuracy"] == a["precision"] == a["recall"] == 50.0
+    low = rec.verifier_accuracy(["a", "b", "c", "d"], np.array([0.9, 0.8, 0.1, 0.2]),
+                                np.array([1, 0, 1, 0], bool), threshold=0.1)
+    assert (low["tp"], low["fp"], low["fn"], low["tn"]) == (2, 2, 0, 0)
 
 
 @pytest.fixture(scope="module")
