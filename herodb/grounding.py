@@ -1,9 +1,9 @@
 """Room-then-object grounding of instructions like "find the bowl on the table in the kitchen".
 
 The instruction is split into a target phrase and a room phrase (the text after the last
-"in the"/"inside the"/"in a"); rooms are ranked by similarity to the room phrase (the better of
-the room's vector and its label's embedding: two rooms labelled "bedroom" match "bedroom"
-alike, however their views differ), then objects
+"in the"/"inside the"/"in a"); rooms are ranked by similarity to the room phrase (a room
+labelled with the phrase itself matches fully, and rooms sharing a label match alike: two
+bedrooms are both "the bedroom", however their views differ), then objects
 inside the best rooms by similarity to the target phrase. An object's score is its own
 similarity (cosine mapped to [0, 1]) times its room's weight exp((cos_room - cos_best) / T):
 1 for the best room, falling off with how much worse a room matches, so a near-tie between
@@ -17,8 +17,6 @@ import math
 import re
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
-
-import numpy as np
 
 from herodb.errors import InvalidArgument
 
@@ -98,25 +96,26 @@ def _objects(scene: "Scene") -> tuple[list[dict], dict[int, dict]]:
 
 
 def _rank_rooms(scene: "Scene", phrase: str, space: str | None) -> list[tuple[int, str | None, float]]:
-    """Every room with a vector as (room id, label, score), best first: score = the better of
-    the cosine of the phrase to the room's vector and to its label's embedding."""
-    n = scene.table("rooms").num_rows
-    hits = scene.search(phrase, layer="room", k=max(n, 1), space=space)
-    labelled = _embeds_text(scene, space)
-    query = scene.embed_text(phrase, space) if labelled else None
-    out = []
-    for rid, label, s in zip(hits.column("node_id").to_pylist(), hits.column("label").to_pylist(),
-                             hits.column("score").to_pylist()):
-        score = float(s)
-        if query is not None and label:
-            vec = scene.embed_text(label, space)
-            score = max(score, float(vec @ query / (np.linalg.norm(vec) * np.linalg.norm(query))))
-        out.append((rid, label, score))
+    """Every room with a vector as (room id, label, score), best first. Score: 1 for a room
+    whose label is the phrase itself, else its vector's cosine to the phrase; rooms sharing a
+    label then share the best score among them (two bedrooms are both "the bedroom", however
+    their views differ)."""
+    hits = scene.search(phrase, layer="room", k=max(scene.table("rooms").num_rows, 1), space=space)
+    key = _words(phrase)
+    rooms = [(rid, label, 1.0 if label and _words(label) == key else float(s))
+             for rid, label, s in zip(hits.column("node_id").to_pylist(),
+                                      hits.column("label").to_pylist(),
+                                      hits.column("score").to_pylist())]
+    best: dict[str, float] = {}
+    for _, label, s in rooms:
+        if label:
+            best[_words(label)] = max(best.get(_words(label), s), s)
+    out = [(rid, label, best[_words(label)] if label else s) for rid, label, s in rooms]
     return sorted(out, key=lambda t: -t[2])
 
 
-def _embeds_text(scene: "Scene", space: str | None) -> bool:
-    return not scene.space(space)["model_id"].startswith("precomputed:")
+def _words(text: str) -> str:
+    return " ".join(re.findall(r"[a-z0-9]+", text.lower()))
 
 
 def ground(scene: "Scene", text: str, *, k_rooms: int = 3, k_objects: int = 5,

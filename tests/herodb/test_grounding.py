@@ -7,7 +7,7 @@ import pytest
 import herodb
 from factories import small_house
 from herodb.embed import DEFAULT_TEXT_EMBEDDER, load_embedder
-from herodb.model import EmbeddingSet, Object
+from herodb.model import EmbeddingSet, Object, Room
 
 
 @pytest.fixture(scope="module")
@@ -90,3 +90,30 @@ def test_grounding_reads_each_version_once_and_hands_out_copies(scene):
     moved = db.scene("house", version).ground("find the table in the bedroom").objects[0]
     assert moved.object_id == 24 and moved.centroid == [7.0, 3.0, 0.4]
     assert scene.ground("find the table in the bedroom").objects[0].centroid == [7.0, 2.5, 0.4]
+
+
+def test_rooms_sharing_a_label_match_alike(tmp_path):
+    """Two bedrooms whose views read differently: "the shelf in the bedroom" is the shelf of
+    either bedroom, not the bed of the one whose vector happens to match "bedroom" better; a
+    room labelled with the phrase itself matches fully."""
+    g = small_house()
+    g.rooms.append(Room(12, 2, [[8, 0], [12, 0], [12, 3], [8, 3]], label="bedroom",
+                        caption="a room with a desk, a shelf of folders and a computer"))
+    g.objects.append(Object(26, 12, 2, [11.0, 2.5, 0.9], [10.6, 2.3, 0.0], [11.4, 2.7, 1.8],
+                            "shelf", caption="a shelf", n_points=60))
+    embedder = load_embedder(DEFAULT_TEXT_EMBEDDER)
+    nodes = [(r.id, " ".join(x for x in (r.label, r.caption) if x)) for r in g.rooms]
+    nodes += [(o.id, " ".join(x for x in (o.label, o.caption) if x)) for o in g.objects]
+    g.embeddings = [EmbeddingSet(embedder.model_id, np.array([n for n, _ in nodes]),
+                                 embedder.embed_text([t for _, t in nodes]))]
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", g)
+        scene = db.scene("house")
+        vec = scene.similarity("bedroom", [11, 12])
+        assert vec[11] > vec[12] + 0.05                    # the views differ
+        r = scene.ground("find the shelf in the bedroom")
+        assert {h.room_id for h in r.rooms[:2]} == {11, 12} and r.rooms[0].score == 1.0
+        assert r.rooms[1].score == 1.0 and r.objects[0].object_id == 26
+        # a phrase no label spells out falls back to the rooms' vectors
+        r = scene.ground("find the shelf in the sleeping room")
+        assert r.rooms[0].score < 1.0
