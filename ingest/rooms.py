@@ -249,7 +249,8 @@ ROOM_EVIDENCE: dict[str, tuple[str, float]] = {
     "dining table": ("dining room", 3),
     "desk": ("study", 2), "bookshelf": ("study", 1.5), "shelf": ("study", 1), "books": ("study", 1),
 }
-HALLWAY_MAX_WIDTH = 1.6    # metres; an empty room no wider than this is a hallway
+HALLWAY_MAX_WIDTH = 1.6    # metres; a room no wider than this is a hallway...
+STRONG_EVIDENCE = 3        # ...unless its contents vote this much for a type (a bed, a toilet)
 
 
 def describe_rooms(rooms: list[RoomRegion], layouts: list[FloorLayout],
@@ -260,7 +261,7 @@ def describe_rooms(rooms: list[RoomRegion], layouts: list[FloorLayout],
     With an image-tower embedder and room embeddings, the label is the vocabulary entry whose
     text embedding is nearest (zero-shot). Otherwise, with labelled objects in the rooms
     (`contents[i]` = labels of room i's objects), the caption lists them and the label follows
-    `ROOM_EVIDENCE` (an empty narrow room is a hallway). Otherwise rooms stay unlabelled.
+    `ROOM_EVIDENCE` (a narrow room is a hallway unless its contents say strongly otherwise). Otherwise rooms stay unlabelled.
     """
     if embedder is not None and getattr(embedder, "has_image_tower", False) and rooms and \
             all(r.embedding is not None for r in rooms):
@@ -285,9 +286,10 @@ def room_type(labels: list[str], width: float) -> str | None:
         hit = ROOM_EVIDENCE.get(key) or ROOM_EVIDENCE.get(key.split(" ")[-1])
         if hit:
             votes[hit[0]] += hit[1]
-    if votes:
-        return votes.most_common(1)[0][0]
-    return "hallway" if width <= HALLWAY_MAX_WIDTH else None
+    best = votes.most_common(1)[0] if votes else None
+    if width <= HALLWAY_MAX_WIDTH and (best is None or best[1] < STRONG_EVIDENCE):
+        return "hallway"     # a corridor with a shelf or a plant in it is still a corridor
+    return best[0] if best else None
 
 
 IGNORED_IN_CAPTIONS = {"wall", "floor", "ceiling", "otherstructure", "otherfurniture", "otherprop",

@@ -66,6 +66,9 @@ def test_room_type_and_caption_from_contents():
     assert room_type(["refridgerator", "counter"], width=3.0) == "kitchen"   # NYU40 spelling
     assert room_type(["office chair"], width=3.0) is None
     assert room_type([], width=1.2) == "hallway"
+    assert room_type(["shelf", "plant"], width=1.3) == "hallway"      # weak evidence: a corridor
+    assert room_type(["shelf", "plant"], width=3.0) == "study"
+    assert room_type(["toilet", "sink"], width=1.4) == "bathroom"     # strong: a narrow bathroom
     assert room_type([], width=3.0) is None
     assert caption(["bed", "wardrobe", "desk", "bed", "wall"], "bedroom") == \
         "a bedroom with a bed, a wardrobe and a desk"
