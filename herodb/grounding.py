@@ -1,7 +1,9 @@
 """Room-then-object grounding of instructions like "find the bowl on the table in the kitchen".
 
 The instruction is split into a target phrase and a room phrase (the text after the last
-"in the"/"inside the"/"in a"); rooms are ranked by similarity to the room phrase, then objects
+"in the"/"inside the"/"in a"); rooms are ranked by similarity to the room phrase (a room
+labelled with the phrase itself matches fully, and rooms sharing a label match alike: two
+bedrooms are both "the bedroom", however their views differ), then objects
 inside the best rooms by similarity to the target phrase. An object's score is its own
 similarity (cosine mapped to [0, 1]) times its room's weight exp((cos_room - cos_best) / T):
 1 for the best room, falling off with how much worse a room matches, so a near-tie between
@@ -93,6 +95,29 @@ def _objects(scene: "Scene") -> tuple[list[dict], dict[int, dict]]:
     return scene.db.derived.get(scene.scene_id, scene.version, "ground_objects", read)
 
 
+def _rank_rooms(scene: "Scene", phrase: str, space: str | None) -> list[tuple[int, str | None, float]]:
+    """Every room with a vector as (room id, label, score), best first. Score: 1 for a room
+    whose label is the phrase itself, else its vector's cosine to the phrase; rooms sharing a
+    label then share the best score among them (two bedrooms are both "the bedroom", however
+    their views differ)."""
+    hits = scene.search(phrase, layer="room", k=max(scene.table("rooms").num_rows, 1), space=space)
+    key = _words(phrase)
+    rooms = [(rid, label, 1.0 if label and _words(label) == key else float(s))
+             for rid, label, s in zip(hits.column("node_id").to_pylist(),
+                                      hits.column("label").to_pylist(),
+                                      hits.column("score").to_pylist())]
+    best: dict[str, float] = {}
+    for _, label, s in rooms:
+        if label:
+            best[_words(label)] = max(best.get(_words(label), s), s)
+    out = [(rid, label, best[_words(label)] if label else s) for rid, label, s in rooms]
+    return sorted(out, key=lambda t: -t[2])
+
+
+def _words(text: str) -> str:
+    return " ".join(re.findall(r"[a-z0-9]+", text.lower()))
+
+
 def ground(scene: "Scene", text: str, *, k_rooms: int = 3, k_objects: int = 5,
            space: str | None = None) -> GroundResult:
     if not text or not text.strip():
@@ -102,13 +127,11 @@ def ground(scene: "Scene", text: str, *, k_rooms: int = 3, k_objects: int = 5,
     objects, by_id = _objects(scene)
     room_score: dict[int | None, float] = {}
     if room_phrase:
-        hits = scene.search(room_phrase, layer="room", k=k_rooms, space=space)
-        best = max(hits.column("score").to_pylist(), default=0.0)
-        for rid, label, s in zip(hits.column("node_id").to_pylist(),
-                                 hits.column("label").to_pylist(),
-                                 hits.column("score").to_pylist()):
-            result.rooms.append(RoomHit(rid, label, float(s)))
-            room_score[rid] = math.exp((float(s) - best) / ROOM_TEMPERATURE)
+        ranked_rooms = _rank_rooms(scene, room_phrase, space)[:k_rooms]
+        best = max((s for _, _, s in ranked_rooms), default=0.0)
+        for rid, label, s in ranked_rooms:
+            result.rooms.append(RoomHit(rid, label, s))
+            room_score[rid] = math.exp((s - best) / ROOM_TEMPERATURE)
     structure_ok = asks_for_structure(target)
     candidates = [o["object_id"] for o in objects
                   if (not room_score or o["room_id"] in room_score)
