@@ -238,23 +238,23 @@ def _view(frame: Frame, xyz_t: np.ndarray, cfg: FusionConfig, through: np.ndarra
 class _VoxelAccumulator:
     """fusion.method "points": every `pixel_stride`-th pixel back-projected and averaged per
     voxel (position, colour; label votes), normals from each point's neighbourhood. Running
-    per-voxel sums keyed by voxel index."""
+    per-voxel sums keyed by voxel index; each part's label votes are (row of its voxel, label,
+    count), so merging parts re-indexes them through the one `unique` of the voxel keys."""
 
     _OFFSET = 1 << 20
+    _NAMES = ("semantic", "instance")
 
     def __init__(self, cfg: FusionConfig) -> None:
         self.cfg, self.voxel_size = cfg, cfg.voxel_size
-        self.parts: list[tuple[np.ndarray, np.ndarray]] = []
-        self.votes: dict[str, list[np.ndarray]] = {"semantic": [], "instance": []}
+        # per part: (sorted voxel keys, sums per key, {vote name: (key row, label, count) rows})
+        self.parts: list[tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]] = []
 
     def integrate(self, frame: Frame) -> None:
         xyz, rgb, labels, instances = _backproject(frame, self.cfg)
-        keys = self._keys(xyz)
-        uniq, inv = np.unique(keys, return_inverse=True)
-        self.parts.append((uniq, _group_sums(inv, len(uniq), xyz, rgb)))
-        for name, values in (("semantic", labels), ("instance", instances)):
-            if values is not None:
-                self.votes[name].append(_sum_votes(keys, values.astype(np.int64), np.ones(len(keys), np.int64)))
+        uniq, inv = np.unique(self._keys(xyz), return_inverse=True)
+        votes = {name: _count_votes(inv, values.astype(np.int64))
+                 for name, values in zip(self._NAMES, (labels, instances)) if values is not None}
+        self.parts.append((uniq, _group_sums(inv, len(uniq), xyz, rgb), votes))
         if len(self.parts) >= 16:
             self._merge()
 
@@ -263,28 +263,32 @@ class _VoxelAccumulator:
         return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
 
     def _merge(self) -> None:
-        if len(self.parts) > 1:
-            keys = np.concatenate([p[0] for p in self.parts])
-            sums = np.concatenate([p[1] for p in self.parts])
-            uniq, inv = np.unique(keys, return_inverse=True)
-            self.parts = [(uniq, _group_sums(inv, len(uniq), sums))]
-        for name, votes in self.votes.items():
-            if len(votes) > 1:
-                v = np.concatenate(votes)
-                self.votes[name] = [_sum_votes(v[:, 0], v[:, 1], v[:, 2])]
+        if len(self.parts) <= 1:
+            return
+        keys = np.concatenate([p[0] for p in self.parts])
+        sums = np.concatenate([p[1] for p in self.parts])
+        uniq, inv = np.unique(keys, return_inverse=True)
+        offsets = np.cumsum([0] + [len(p[0]) for p in self.parts])
+        votes = {}
+        for name in self._NAMES:
+            rows = [np.column_stack([inv[o + p[2][name][:, 0]], p[2][name][:, 1:]])
+                    for o, p in zip(offsets, self.parts) if name in p[2]]
+            if rows:
+                v = np.concatenate(rows)
+                votes[name] = _count_votes(v[:, 0], v[:, 1], v[:, 2])
+        self.parts = [(uniq, _group_sums(inv, len(uniq), sums), votes)]
 
     def cloud(self) -> FusedCloud:
         self._merge()
         if not self.parts:
             return FusedCloud(xyz=np.zeros((0, 3)), rgb=np.zeros((0, 3), np.uint8))
-        keys, sums = self.parts[0]
+        keys, sums, votes = self.parts[0]
         count = sums[:, 6:7]
         cloud = FusedCloud(xyz=sums[:, :3] / count,
                            rgb=np.clip(np.round(sums[:, 3:6] / count), 0, 255).astype(np.uint8))
         cloud.normals = estimate_normals(cloud.xyz, self.cfg.normal_radius)
-        for name, votes in self.votes.items():
-            if votes:
-                setattr(cloud, name, _majority(keys, votes[0]))
+        for name, v in votes.items():
+            setattr(cloud, name, _majority(len(keys), v))
         return cloud
 
 
@@ -298,26 +302,39 @@ def _group_sums(inv: np.ndarray, n: int, *values: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def _sum_votes(keys: np.ndarray, labels: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """Rows (voxel key, label, count) with repeated (key, label) pairs summed."""
-    uniq, inv = np.unique(keys, return_inverse=True)
-    lab, lab_inv = np.unique(labels, return_inverse=True)
-    pair = inv.astype(np.int64) * len(lab) + lab_inv
-    pairs, pair_inv = np.unique(pair, return_inverse=True)
-    total = np.bincount(pair_inv, weights=counts).astype(np.int64)
-    return np.column_stack([uniq[pairs // len(lab)], lab[pairs % len(lab)], total])
+def _distinct(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`np.unique(values, return_inverse=True)` of non-negative int64 values; through a
+    bincount (no sort) when their range is small."""
+    top = int(values.max()) if len(values) else 0
+    if len(values) and values.min() >= 0 and top <= 4 * len(values) + 4096:
+        present = np.flatnonzero(np.bincount(values, minlength=top + 1))
+        lookup = np.zeros(top + 1, np.int64)
+        lookup[present] = np.arange(len(present))
+        return present, lookup[values]
+    uniq, inv = np.unique(values, return_inverse=True)
+    return uniq, inv.ravel()
 
 
-def _majority(keys: np.ndarray, votes: np.ndarray) -> np.ndarray:
-    """Per voxel key (sorted), the label with most votes; votes rows are (key, label, count)."""
-    order = np.lexsort((-votes[:, 2], votes[:, 0]))      # by key, most votes first
+def _count_votes(rows: np.ndarray, labels: np.ndarray, counts: np.ndarray | None = None
+                 ) -> np.ndarray:
+    """Rows (row, label, count), sorted by row then label, with repeated (row, label) pairs
+    summed (`counts` per input pair, 1 when not given)."""
+    lab, lab_inv = _distinct(labels)
+    pairs, pair_inv = _distinct(rows.astype(np.int64) * len(lab) + lab_inv)
+    total = np.bincount(pair_inv, weights=counts, minlength=len(pairs)).astype(np.int64)
+    return np.column_stack([pairs // len(lab), lab[pairs % len(lab)], total])
+
+
+def _majority(n: int, votes: np.ndarray) -> np.ndarray:
+    """Per row 0..n-1, the label with most votes (the smallest label on a tie; 0 for rows
+    without votes); votes rows are (row, label, count), sorted by row then label."""
+    out = np.zeros(n, dtype=np.int32)
+    if not len(votes):
+        return out
+    order = np.lexsort((-votes[:, 2], votes[:, 0]))      # by row, most votes first
     votes = votes[order]
     first = np.r_[True, votes[1:, 0] != votes[:-1, 0]]
-    best_keys, best_labels = votes[first, 0], votes[first, 1]
-    out = np.zeros(len(keys), dtype=np.int32)
-    pos = np.clip(np.searchsorted(best_keys, keys), 0, len(best_keys) - 1)
-    hit = best_keys[pos] == keys
-    out[hit] = best_labels[pos[hit]]
+    out[votes[first, 0]] = votes[first, 1]
     return out
 
 
