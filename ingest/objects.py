@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ingest.masks import GraphMaskProvider, MaskProvider
-from ingest.superpoints import SuperpointConfig, Superpoints, compute_superpoints
+from ingest.superpoints import SuperpointConfig, Superpoints, compute_superpoints, unique_rows
 
 if TYPE_CHECKING:
     from ingest.fusion import FusedCloud, View
@@ -239,7 +239,7 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     extent = hi - lo
 
     bev = np.floor(xyz[:, :2] / 0.2).astype(np.int64)     # coarse: flat areas are sampled sparsely
-    bev_id = np.unique(bev, axis=0, return_inverse=True)[1].ravel()
+    bev_id = unique_rows(bev)[1]
     horizontal = planar & (np.abs(normal[:, 2]) > 0.9)
     level = np.zeros(n, dtype=bool)
     for i in np.flatnonzero(horizontal):
@@ -547,8 +547,7 @@ def _lintel(z: np.ndarray, cfg: ObjectConfig) -> np.ndarray:
 
 def _sliver(p: np.ndarray, cfg: ObjectConfig) -> np.ndarray:
     cell = np.floor(p[:, :2] / cfg.sliver_cell).astype(np.int64)
-    _, inv = np.unique(cell, axis=0, return_inverse=True)
-    inv = inv.ravel()
+    inv = unique_rows(cell)[1]
     top = np.full(inv.max() + 1, -np.inf)
     np.maximum.at(top, inv, p[:, 2])
     typical = np.percentile(top, 100 * (1 - cfg.sliver_share))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 import tracemalloc
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -70,16 +71,25 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
     cfg = config or IngestConfig()
     stages = _Stages(progress)
     cloud = stages.run("fusion", lambda: _cloud(source, cfg, stages.progress))
-    floors = stages.run("floors", lambda: detect_floors(cloud, cfg.floors))
-    layouts = stages.run("rooms", lambda: segment_rooms(cloud, floors, cfg.rooms))
-    objects = stages.run("objects", lambda: _objects(cloud, cfg, mask_provider, embedder,
-                                                     stages.progress))
-    rooms = [r for layout in layouts for r in layout.rooms]
-    room_of_object = _room_of_objects(cloud, objects, layouts)
-    views = stages.run("semantics", lambda: _room_semantics(cloud, floors, layouts, rooms, objects,
-                                                           room_of_object, cfg, embedder))
-    if verifier is None:
-        verifier = make_verifier(cfg.navigation, embedder)
+    # without an embedder the verifier loads its own (seconds of imports): on a thread, while
+    # the single-threaded floors, rooms and objects stages run; its errors are raised below.
+    # A given embedder is not shared with a thread.
+    with ThreadPoolExecutor(1, thread_name_prefix="verifier") as loader:
+        loading = loader.submit(make_verifier, cfg.navigation, None) \
+            if verifier is None and embedder is None else None
+        floors = stages.run("floors", lambda: detect_floors(cloud, cfg.floors))
+        layouts = stages.run("rooms", lambda: segment_rooms(cloud, floors, cfg.rooms))
+        objects = stages.run("objects", lambda: _objects(cloud, cfg, mask_provider, embedder,
+                                                         stages.progress))
+        rooms = [r for layout in layouts for r in layout.rooms]
+        room_of_object = _room_of_objects(cloud, objects, layouts)
+        views = stages.run("semantics", lambda: _room_semantics(cloud, floors, layouts, rooms,
+                                                               objects, room_of_object, cfg,
+                                                               embedder))
+        if loading is not None:
+            verifier = loading.result()
+        elif verifier is None:
+            verifier = make_verifier(cfg.navigation, embedder)
     nav = stages.run("navigation", lambda: build_navigation(cloud, floors, layouts, objects,
                                                             cfg.navigation, verifier))
     graph = stages.run("graph", lambda: _graph(source, cloud, floors, layouts, objects,

@@ -112,14 +112,28 @@ def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConf
 
 
 def _voxelise(xyz: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
-    keys = np.floor((xyz - xyz.min(axis=0)) / size).astype(np.int64)
-    vox, inverse = np.unique(keys, axis=0, return_inverse=True)
-    return vox, inverse.ravel()
+    return unique_rows(np.floor((xyz - xyz.min(axis=0)) / size).astype(np.int64))
+
+
+def unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`np.unique(rows, axis=0, return_inverse=True)` of an N x d integer array (the inverse
+    flat): the same lexicographic order through one int64 key per row (C-order index in the
+    rows' bounding box) where that box fits, several times faster than unique over rows."""
+    if len(rows):
+        lo = rows.min(axis=0)
+        span = rows.max(axis=0) - lo + 1
+        if np.prod(span.astype(np.float64)) < 2.0 ** 62:
+            keys, inverse = np.unique(np.ravel_multi_index(tuple((rows - lo).T), span),
+                                      return_inverse=True)
+            return np.stack(np.unravel_index(keys, span), axis=1) + lo, inverse.ravel()
+    uniq, inverse = np.unique(rows, axis=0, return_inverse=True)
+    return uniq, inverse.ravel()
 
 
 def _mean_by(values: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
-    sums = np.zeros((n, values.shape[1]))
-    np.add.at(sums, index, values)
+    # bincount adds in input order, as np.add.at did, at a fraction of its cost
+    sums = np.stack([np.bincount(index, weights=values[:, j], minlength=n)
+                     for j in range(values.shape[1])], axis=1)
     return sums / np.maximum(np.bincount(index, minlength=n), 1)[:, None]
 
 
@@ -153,10 +167,10 @@ def _orient(xyz: np.ndarray, normals: np.ndarray, viewpoints: np.ndarray | None)
 
 
 def _adjacency(nbr: np.ndarray, xyz: np.ndarray, max_dist: float) -> sp.csr_matrix:
-    rows = np.repeat(np.arange(len(nbr)), nbr.shape[1])
-    cols = nbr.ravel()
-    near = np.linalg.norm(xyz[rows] - xyz[cols], axis=1) <= max_dist
-    a = sp.coo_matrix((np.ones(near.sum(), dtype=np.int8), (rows[near], cols[near])),
+    near = np.linalg.norm(xyz[:, None, :] - xyz[nbr], axis=2) <= max_dist    # (V, knn)
+    rows = np.broadcast_to(np.arange(len(nbr))[:, None], nbr.shape)[near]
+    cols = nbr[near]
+    a = sp.coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)),
                       shape=(len(nbr), len(nbr))).tocsr()
     return ((a + a.T) > 0).astype(np.int8).tocsr()
 
@@ -165,8 +179,7 @@ def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, adjacency: sp.c
           cfg: SuperpointConfig) -> np.ndarray:
     """Supervoxel label per voxel."""
     cells = np.floor((xyz - xyz.min(axis=0)) / cfg.seed_resolution).astype(np.int64)
-    _, cell = np.unique(cells, axis=0, return_inverse=True)
-    cell = cell.ravel()
+    cell = unique_rows(cells)[1]
     # seed of each cell: the voxel nearest its cell's centroid
     centroid = _mean_by(xyz, cell, cell.max() + 1)
     d = np.linalg.norm(xyz - centroid[cell], axis=1)
@@ -177,12 +190,12 @@ def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, adjacency: sp.c
     label = np.zeros(len(xyz), dtype=np.int64)
     for _ in range(cfg.vccs_iterations):
         cand = cKDTree(s_xyz).query(xyz, k=k)[1].reshape(len(xyz), k)
-        dist = (cfg.spatial_weight * np.sum((xyz[:, None] - s_xyz[cand]) ** 2, axis=2)
-                / cfg.seed_resolution ** 2
-                + cfg.color_weight * np.sum((rgb[:, None] - s_rgb[cand]) ** 2, axis=2) / 0.1
+        dist = (cfg.spatial_weight * _squared_distance(xyz, s_xyz, cand) / cfg.seed_resolution ** 2
+                + cfg.color_weight * _squared_distance(rgb, s_rgb, cand) / 0.1
                 + cfg.normal_weight * (1 - np.abs(np.einsum("ij,ikj->ik", normals, s_norm[cand]))))
-        label = cand[np.arange(len(xyz)), dist.argmin(axis=1)]
-        used, label = np.unique(label, return_inverse=True)
+        label = np.take_along_axis(cand, dist.argmin(axis=1)[:, None], axis=1)[:, 0]
+        used = np.flatnonzero(np.bincount(label, minlength=len(s_xyz)))   # np.unique, no sort
+        label = np.searchsorted(used, label)
         s_xyz = _mean_by(xyz, label, len(used))
         s_rgb = _mean_by(rgb, label, len(used))
         # sign-align normals to the seed's before averaging (normals are axes here)
@@ -191,6 +204,17 @@ def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, adjacency: sp.c
         s_norm /= np.maximum(np.linalg.norm(s_norm, axis=1, keepdims=True), 1e-12)
         k = min(8, len(used))
     return _split_connected(label, _surface_links(xyz, normals, adjacency, cfg.voxel_size))
+
+
+def _squared_distance(a: np.ndarray, b: np.ndarray, cand: np.ndarray) -> np.ndarray:
+    """(N, k) squared distances of the rows of `a` (N x 3) to the rows `cand` (N x k) of `b`,
+    summed x, y, z in that order (as np.sum over the axis), column by column: no N x k x 3
+    temporaries."""
+    out = np.zeros(cand.shape)
+    for j in range(a.shape[1]):
+        d = a[:, j:j + 1] - b[:, j][cand]
+        out += d * d
+    return out
 
 
 def _surface_links(xyz: np.ndarray, normals: np.ndarray, adjacency: sp.csr_matrix,
