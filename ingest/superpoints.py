@@ -101,8 +101,9 @@ def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConf
         v_view[hit] = _mean_by(viewpoints[seen], voxel_of_point[seen], n_vox)[hit]
     v_norm = _orient(v_xyz, v_norm, v_view)
     adjacency = _adjacency(nbr, v_xyz, 3.0 * config.voxel_size)
-    vccs = _vccs(v_xyz, v_rgb, v_norm, adjacency, config)
-    region = _region_growing(v_xyz, v_norm, curvature, adjacency, config)
+    links = _Links.of(adjacency, v_xyz, v_norm)
+    vccs = _vccs(v_xyz, v_rgb, v_norm, links, config)
+    region = _region_growing(curvature, links, config)
     labels = _majority_merge(vccs, region)
     contacts = _contacts(labels, adjacency)
     return Superpoints(labels=labels[voxel_of_point], count=int(labels.max()) + 1,
@@ -167,7 +168,7 @@ def _orient(xyz: np.ndarray, normals: np.ndarray, viewpoints: np.ndarray | None)
 
 
 def _adjacency(nbr: np.ndarray, xyz: np.ndarray, max_dist: float) -> sp.csr_matrix:
-    near = np.linalg.norm(xyz[:, None, :] - xyz[nbr], axis=2) <= max_dist    # (V, knn)
+    near = np.sqrt(_squared_distance(xyz, xyz, nbr)) <= max_dist    # (V, knn): np.linalg.norm
     rows = np.broadcast_to(np.arange(len(nbr))[:, None], nbr.shape)[near]
     cols = nbr[near]
     a = sp.coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)),
@@ -175,7 +176,7 @@ def _adjacency(nbr: np.ndarray, xyz: np.ndarray, max_dist: float) -> sp.csr_matr
     return ((a + a.T) > 0).astype(np.int8).tocsr()
 
 
-def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, adjacency: sp.csr_matrix,
+def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, links: _Links,
           cfg: SuperpointConfig) -> np.ndarray:
     """Supervoxel label per voxel."""
     cells = np.floor((xyz - xyz.min(axis=0)) / cfg.seed_resolution).astype(np.int64)
@@ -203,7 +204,7 @@ def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, adjacency: sp.c
         s_norm = _mean_by(normals * np.where(sign == 0, 1, sign), label, len(used))
         s_norm /= np.maximum(np.linalg.norm(s_norm, axis=1, keepdims=True), 1e-12)
         k = min(8, len(used))
-    return _split_connected(label, _surface_links(xyz, normals, adjacency, cfg.voxel_size))
+    return _split_connected(label, links, _surface_links(links, cfg.voxel_size))
 
 
 def _squared_distance(a: np.ndarray, b: np.ndarray, cand: np.ndarray) -> np.ndarray:
@@ -217,49 +218,70 @@ def _squared_distance(a: np.ndarray, b: np.ndarray, cand: np.ndarray) -> np.ndar
     return out
 
 
-def _surface_links(xyz: np.ndarray, normals: np.ndarray, adjacency: sp.csr_matrix,
-                   voxel_size: float) -> sp.csr_matrix:
-    """The voxel adjacency links along a surface: touching voxels (26-neighbourhood), or
+@dataclass
+class _Links:
+    """The voxel adjacency's pairs i < j (it is symmetric) and what the stages test on them,
+    computed once: every quantity is the same, up to sign before `abs`, for (j, i)."""
+
+    i: np.ndarray
+    j: np.ndarray
+    dist: np.ndarray          # |x_j - x_i|
+    off_i: np.ndarray         # |n_i . (x_j - x_i)|: x_j's distance to i's tangent plane
+    off_j: np.ndarray         # |n_j . (x_j - x_i)|
+    cos: np.ndarray           # |n_i . n_j|
+
+    @classmethod
+    def of(cls, adjacency: sp.csr_matrix, xyz: np.ndarray, normals: np.ndarray) -> _Links:
+        upper = sp.triu(adjacency, k=1).tocoo()
+        i, j = upper.row.astype(np.int64), upper.col.astype(np.int64)
+        d = xyz[j] - xyz[i]
+        ni, nj = normals[i], normals[j]
+        return cls(i, j, np.linalg.norm(d, axis=1), np.abs(np.einsum("ij,ij->i", ni, d)),
+                   np.abs(np.einsum("ij,ij->i", nj, d)), np.abs(np.einsum("ij,ij->i", ni, nj)))
+
+
+def _surface_links(links: _Links, voxel_size: float) -> np.ndarray:
+    """Which voxel adjacency links run along a surface: touching voxels (26-neighbourhood), or
     farther ones (adjacency reaches 3 voxels, bridging sampling holes) on each other's tangent
     plane; parallel faces a few centimetres apart (a box's side beside a door jamb) stay apart."""
-    a = adjacency.tocoo()
-    d = xyz[a.col] - xyz[a.row]
-    touching = np.linalg.norm(d, axis=1) <= np.sqrt(3) * voxel_size
-    tangent = (np.abs(np.einsum("ij,ij->i", normals[a.row], d)) <= voxel_size) & \
-        (np.abs(np.einsum("ij,ij->i", normals[a.col], d)) <= voxel_size)
-    keep = touching | tangent
-    return sp.coo_matrix((a.data[keep], (a.row[keep], a.col[keep])), shape=adjacency.shape).tocsr()
+    touching = links.dist <= np.sqrt(3) * voxel_size
+    return touching | ((links.off_i <= voxel_size) & (links.off_j <= voxel_size))
 
 
-def _split_connected(label: np.ndarray, adjacency: sp.csr_matrix) -> np.ndarray:
-    a = adjacency.tocoo()
-    same = label[a.row] == label[a.col]
-    g = sp.coo_matrix((np.ones(same.sum()), (a.row[same], a.col[same])), shape=adjacency.shape)
+def _components(n: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Connected component label of each of `n` nodes under the undirected edges (i, j)."""
+    g = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
     return connected_components(g, directed=False)[1]
 
 
-def _region_growing(xyz: np.ndarray, normals: np.ndarray, curvature: np.ndarray,
-                    adjacency: sp.csr_matrix, cfg: SuperpointConfig) -> np.ndarray:
+def _split_connected(label: np.ndarray, links: _Links, keep: np.ndarray) -> np.ndarray:
+    same = keep & (label[links.i] == label[links.j])
+    return _components(len(label), links.i[same], links.j[same])
+
+
+def _region_growing(curvature: np.ndarray, links: _Links, cfg: SuperpointConfig) -> np.ndarray:
     """Region label per voxel, -1 where no region (too small). Order-free formulation of PCL's
     region growing: smooth voxels (curvature below threshold) form regions through agreeing
     neighbours; a rough voxel joins the region of its most agreeing smooth neighbour. Agreeing
     neighbours also lie on one another's tangent plane: adjacency reaches 3 voxels, so two
     parallel faces a few centimetres apart (a box's side and the door jamb beside it) would
-    otherwise grow into one region."""
-    a = adjacency.tocoo()
-    cos = np.abs(np.einsum("ij,ij->i", normals[a.row], normals[a.col]))
-    off = np.abs(np.einsum("ij,ij->i", normals[a.row], xyz[a.col] - xyz[a.row]))
-    agree = (cos >= np.cos(np.radians(cfg.rg_angle_deg))) & (off <= cfg.voxel_size / 2)
+    otherwise grow into one region. Voxel r agrees with its neighbour c when their normals
+    agree and c lies on r's tangent plane (so r -> c and c -> r may differ)."""
+    i, j = links.i, links.j
+    parallel = links.cos >= np.cos(np.radians(cfg.rg_angle_deg))
+    agree_ij = parallel & (links.off_i <= cfg.voxel_size / 2)      # i agrees with j
+    agree_ji = parallel & (links.off_j <= cfg.voxel_size / 2)
     smooth = curvature <= cfg.rg_curvature
-    both = agree & smooth[a.row] & smooth[a.col]
-    g = sp.coo_matrix((np.ones(both.sum()), (a.row[both], a.col[both])), shape=adjacency.shape)
-    region = connected_components(g, directed=False)[1]
+    both = (agree_ij | agree_ji) & smooth[i] & smooth[j]
+    region = _components(len(curvature), i[both], j[both])
     region[~smooth] = -1
-    # rough voxels: take the region of the best-agreeing smooth neighbour
-    attach = agree & ~smooth[a.row] & smooth[a.col]
-    if attach.any():
-        r, c, w = a.row[attach], a.col[attach], cos[attach]
-        best = np.lexsort((-w, r))
+    # rough voxels: take the region of the best-agreeing smooth neighbour (ties: the lowest index)
+    fwd = agree_ij & ~smooth[i] & smooth[j]
+    bwd = agree_ji & ~smooth[j] & smooth[i]
+    if fwd.any() or bwd.any():
+        r, c = np.r_[i[fwd], j[bwd]], np.r_[j[fwd], i[bwd]]
+        w = np.r_[links.cos[fwd], links.cos[bwd]]
+        best = np.lexsort((c, -w, r))
         first = best[np.r_[True, r[best][1:] != r[best][:-1]]]
         region[r[first]] = region[c[first]]
     sizes = np.bincount(region[region >= 0], minlength=region.max() + 1)
