@@ -14,7 +14,8 @@
    object each), then each is compacted to its newest version (`db.compact`, and one through
    `herodb compact` in a fresh process); time per scene and the store's size before and after.
 
-    python bench/fleet.py [--houses 8] [--scenes 1000] [--skip-ray] [--db DIR] [--json OUT]
+    python bench/fleet.py [--houses 8] [--scenes 1000] [--skip-ray] [--skip-scenes] [--db DIR]
+                          [--json OUT]
 
 `--db DIR` keeps the many-scene database in DIR (filled on first use, reused after: compaction
 leaves it with the same scenes and one version of each house copy).
@@ -218,6 +219,7 @@ def main() -> int:
     p.add_argument("--reps", type=int, default=30)
     p.add_argument("--skip-ray", action="store_true")
     p.add_argument("--skip-ingest", action="store_true")
+    p.add_argument("--skip-scenes", action="store_true", help="only the ingest-many part")
     p.add_argument("--versions", type=int, default=2,
                    help="extra versions per house copy before compaction (0: no compaction)")
     p.add_argument("--db", default=None, help="keep the many-scene database here (reused)")
@@ -227,6 +229,10 @@ def main() -> int:
     if not args.skip_ingest:
         result["ingest_many"] = r = ingest_many(args.houses, args.skip_ray)
         print(json.dumps(r, indent=2), flush=True)
+    if args.skip_scenes:
+        if args.json:
+            Path(args.json).write_text(json.dumps(result, indent=2))
+        return 0
     result["many_scenes"] = m = many_scenes(args.scenes, args.reps, args.versions, args.db)
     print(f"\n{m['scenes']} scenes filled in {m['fill_s']} s ({m['fill_per_scene_ms']} ms a "
           f"scene); deleting one took {m['delete_one_scene_s']} s; scenes() / the per-call "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from herodb.model import PointSet
+from ingest.superpoints import unique_rows
 
 
 def owners(floor_of_point: np.ndarray, room_point_idx: list[np.ndarray],
@@ -26,8 +27,7 @@ def point_sets(xyz: np.ndarray, rgb: np.ndarray, owner: np.ndarray, voxel_size: 
         return []
     cells = np.floor(xyz / voxel_size).astype(np.int64)
     keys = np.column_stack([owner, cells])
-    uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    uniq, inverse = unique_rows(keys)
     count = np.bincount(inverse).astype(np.float64)[:, None]
     mean_xyz = np.stack([np.bincount(inverse, xyz[:, k]) for k in range(3)], 1) / count
     mean_rgb = np.stack([np.bincount(inverse, rgb[:, k].astype(np.float64))
