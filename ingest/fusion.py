@@ -95,10 +95,10 @@ def fuse(frames: Iterable[Frame], config: FusionConfig | None = None,
         cloud.views = _views(cloud, kept, cfg)[0]
         return cloud
     cloud.views = _views_without_ghosts(cloud, kept, cfg)
-    for name in ("labels", "instances"):
-        if any(getattr(f, name) is not None for f in kept):
-            setattr(cloud, {"labels": "semantic", "instances": "instance"}[name],
-                    _vote(cloud, kept, name, cfg))
+    names = [name for name in ("labels", "instances") if any(getattr(f, name) is not None
+                                                             for f in kept)]
+    for name, voted in zip(names, _vote(cloud, kept, names, cfg)):
+        setattr(cloud, {"labels": "semantic", "instances": "instance"}[name], voted)
     return cloud
 
 
@@ -402,17 +402,22 @@ def _one_per_voxel(voxel_size: float, xyz: np.ndarray) -> np.ndarray:
     return np.sort(first)
 
 
-def _vote(cloud: FusedCloud, frames: list[Frame], name: str, cfg: FusionConfig) -> np.ndarray:
-    """Per point, the `name` ("labels" or "instances") value of most of the kept frames' pixels
-    (every `pixel_stride`-th) whose depth lands nearest to it (within a voxel); a point with no
-    such pixel takes its nearest voted neighbour's (0 when none is near). Nearest, not same
-    voxel: a voxel where a wall meets the floor holds both surfaces' pixels."""
+def _vote(cloud: FusedCloud, frames: list[Frame], names: list[str], cfg: FusionConfig
+          ) -> list[np.ndarray]:
+    """Per `names` ("labels", "instances") and point, the value of most of the kept frames'
+    pixels (every `pixel_stride`-th) whose depth lands nearest to it (within a voxel); a point
+    with no such pixel takes its nearest voted neighbour's (0 when none is near). Nearest, not
+    same voxel: a voxel where a wall meets the floor holds both surfaces' pixels. One nearest
+    point search per frame serves every name."""
+    if not names:
+        return []
     tree = cKDTree(cloud.xyz)
-    idx, val = [], []
+    idx: dict[str, list[np.ndarray]] = {name: [] for name in names}
+    val: dict[str, list[np.ndarray]] = {name: [] for name in names}
     s = cfg.pixel_stride
     for frame in frames:
-        image = getattr(frame, name)
-        if image is None:
+        images = {name: getattr(frame, name) for name in names if getattr(frame, name) is not None}
+        if not images:
             continue
         depth = np.asarray(frame.depth, dtype=np.float32)[::s, ::s]
         v, u = np.nonzero((depth > cfg.depth_min) & (depth < cfg.depth_max))
@@ -420,12 +425,20 @@ def _vote(cloud: FusedCloud, frames: list[Frame], name: str, cfg: FusionConfig) 
         dist, near = tree.query(pixels_to_world(u, v, d, frame.intrinsics, frame.pose),
                                 distance_upper_bound=cfg.voxel_size)
         hit = np.isfinite(dist)
-        idx.append(near[hit])
-        val.append(np.asarray(image)[v[hit], u[hit]].astype(np.int64))
+        for name, image in images.items():
+            idx[name].append(near[hit])
+            val[name].append(np.asarray(image)[v[hit], u[hit]].astype(np.int64))
+    return [_nearest_majority(cloud, idx[name], val[name], cfg) for name in names]
+
+
+def _nearest_majority(cloud: FusedCloud, idx_parts: list[np.ndarray], val_parts: list[np.ndarray],
+                      cfg: FusionConfig) -> np.ndarray:
+    """Per point, the value voted most for it (pixel point indices `idx_parts`, values
+    `val_parts`), or its nearest voted neighbour's within two voxels, else 0."""
     out = np.zeros(len(cloud), dtype=np.int32)
-    if not idx or not sum(len(i) for i in idx):
+    if not idx_parts or not sum(len(i) for i in idx_parts):
         return out
-    idx, val = np.concatenate(idx), np.concatenate(val)
+    idx, val = np.concatenate(idx_parts), np.concatenate(val_parts)
     labels, lab = np.unique(val, return_inverse=True)
     pairs, count = np.unique(idx * len(labels) + lab, return_counts=True)
     point, label = pairs // len(labels), pairs % len(labels)

@@ -143,8 +143,8 @@ def _normals_curvature(xyz: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np
     neighbourhoods' covariances."""
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
     param = o3d.geometry.KDTreeSearchParamKNN(nbr.shape[1] + 1)
-    pcd.estimate_normals(param)
     pcd.estimate_covariances(param)
+    pcd.estimate_normals(param)       # from those covariances: one neighbour search, same normals
     eig = np.linalg.eigvalsh(np.asarray(pcd.covariances))
     curvature = eig[:, 0] / np.maximum(eig.sum(axis=1), 1e-12)
     return np.asarray(pcd.normals).copy(), curvature
