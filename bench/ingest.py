@@ -7,7 +7,8 @@ the fusion stage, Open3D's own VoxelBlockGrid TSDF integration of the same decod
 same voxel size, full resolution, CPU, then its point-cloud extraction; HeroDB's `fuse` runs on
 the same decoded frames (and, within the pipeline, decodes them itself, one frame ahead).
 Peak memory is tracemalloc's per-stage peak (numpy buffers included), which slows the run
-somewhat; `--no-memory` times without it.
+somewhat; `--no-memory` times without it. CPU seconds (the process's, all threads) are
+reported beside wall seconds: on a shared machine they vary far less than wall time.
 
     python bench/ingest.py [--quick] [--no-memory] [--json OUT]
 """
@@ -30,21 +31,22 @@ from ingest.api import build  # noqa: E402
 from ingest.sources import open_source  # noqa: E402
 
 
-def read_only(spec: str | Path, stride: int) -> tuple[float, int]:
+def read_only(spec: str | Path, stride: int) -> tuple[float, float, int]:
+    """Seconds (wall, CPU of the process) to produce the frames, and their count."""
     src = open_source(spec, stride=stride) if stride > 1 else open_source(spec)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     n = sum(1 for _ in src.frames())
-    return time.perf_counter() - t0, n
+    return time.perf_counter() - t0, time.process_time() - c0, n
 
 
-def open3d_fusion(frames: list, voxel_size: float) -> tuple[float, int]:
+def open3d_fusion(frames: list, voxel_size: float) -> tuple[float, float, int]:
     """The named baseline: Open3D's VoxelBlockGrid integration of every full-resolution frame,
-    then `extract_point_cloud`; seconds and points."""
+    then `extract_point_cloud`; seconds (wall, CPU) and points."""
     import numpy as np
     import open3d as o3d
     import open3d.core as o3c
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     grid = o3d.t.geometry.VoxelBlockGrid(("tsdf", "weight", "color"),
                                          (o3c.float32, o3c.float32, o3c.float32), ((1), (1), (3)),
                                          voxel_size, 8, 1000, o3c.Device("CPU:0"))
@@ -56,7 +58,7 @@ def open3d_fusion(frames: list, voxel_size: float) -> tuple[float, int]:
         blocks = grid.compute_unique_block_coordinates(depth, k, ext, 1.0, 6.0)
         grid.integrate(blocks, depth, color, k, k, ext, 1.0, 6.0)
     n = len(grid.extract_point_cloud(3.0).point.positions)
-    return time.perf_counter() - t0, n
+    return time.perf_counter() - t0, time.process_time() - c0, n
 
 
 def fusion_case(name: str, spec: str | Path, stride: int) -> dict:
@@ -66,31 +68,34 @@ def fusion_case(name: str, spec: str | Path, stride: int) -> dict:
 
     src = open_source(spec, stride=stride) if stride > 1 else open_source(spec)
     frames = list(src.frames())
-    base_s, base_points = open3d_fusion(frames, FusionConfig().voxel_size)
+    base_s, base_cpu, base_points = open3d_fusion(frames, FusionConfig().voxel_size)
     row = {"case": name, "frames": len(frames), "open3d_vbg_s": round(base_s, 2),
-           "open3d_points": base_points}
+           "open3d_vbg_cpu_s": round(base_cpu, 2), "open3d_points": base_points}
     for method in ("points", "tsdf"):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         cloud = fuse(iter(frames), FusionConfig(method=method))
-        sec = time.perf_counter() - t0
-        row[method] = {"fuse_s": round(sec, 2), "points": len(cloud), "views": len(cloud.views),
-                       "ratio_vs_open3d": round(sec / base_s, 2)}
+        sec, cpu = time.perf_counter() - t0, time.process_time() - c0
+        row[method] = {"fuse_s": round(sec, 2), "fuse_cpu_s": round(cpu, 2), "points": len(cloud),
+                       "views": len(cloud.views), "ratio_vs_open3d": round(sec / base_s, 2),
+                       "cpu_ratio_vs_open3d": round(cpu / base_cpu, 2)}
     return row
 
 
 def run_case(name: str, spec: str | Path, stride: int, memory: bool, method: str) -> dict:
-    read_s, n = read_only(spec, stride)
+    read_s, read_cpu, n = read_only(spec, stride)
     src = open_source(spec, stride=stride) if stride > 1 else open_source(spec)
     if memory:
         tracemalloc.start()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     result = build(src, config={"embed": {"embedder": "none"}, "fusion": {"method": method}})
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     if memory:
         tracemalloc.stop()
     c = result.graph.stats["counts"]
-    return {"case": f"{name} (fusion {method})", "frames": n, "read_s": round(read_s, 2), "ingest_s": round(total, 2),
-            "ratio_vs_read": round(total / read_s, 2), "frames_per_s": round(n / total, 2),
+    return {"case": f"{name} (fusion {method})", "frames": n, "read_s": round(read_s, 2),
+            "read_cpu_s": round(read_cpu, 2), "ingest_s": round(total, 2),
+            "ingest_cpu_s": round(cpu, 2), "ratio_vs_read": round(total / read_s, 2),
+            "frames_per_s": round(n / total, 2), "frames_per_cpu_s": round(n / cpu, 2),
             "stages_s": {k: round(v, 2) for k, v in result.timings.items()},
             "stage_peak_mb": {k: round(v / 2 ** 20, 1) for k, v in result.peak_memory.items()},
             "process_peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
@@ -111,11 +116,12 @@ def main() -> int:
               fusion_case("7scenes-redkitchen", seven, 5 if args.quick else 1)]
     for r in fusion:
         print(f"fusion {r['case']}: {r['frames']} decoded frames; baseline Open3D VoxelBlockGrid "
-              f"{r['open3d_vbg_s']} s ({r['open3d_points']} points)")
+              f"{r['open3d_vbg_s']} s, {r['open3d_vbg_cpu_s']} CPU s ({r['open3d_points']} points)")
         for method in ("points", "tsdf"):
             m = r[method]
             print(f"  HeroDB fuse, method {method}: {m['fuse_s']} s ({m['points']} points, "
-                  f"{m['views']} views) = {m['ratio_vs_open3d']}x the baseline")
+                  f"{m['views']} views) = {m['ratio_vs_open3d']}x the baseline; CPU "
+                  f"{m['fuse_cpu_s']} s = {m['cpu_ratio_vs_open3d']}x")
     rows = [run_case(name, spec, stride, not args.no_memory, method)
             for name, spec, stride in (("house-6-rooms", house, 1),
                                        ("7scenes-redkitchen", seven, 5 if args.quick else 1))
@@ -124,7 +130,9 @@ def main() -> int:
         print(f"\n{r['case']}: {r['frames']} frames, {r['points']} points, {r['rooms']} rooms, "
               f"{r['objects']} objects, {r['navnodes']} nav nodes ({r['interactive']} interactive)")
         print(f"  baseline read frames only {r['read_s']} s; ingest {r['ingest_s']} s = "
-              f"{r['ratio_vs_read']}x the read; {r['frames_per_s']} frames/s end to end")
+              f"{r['ratio_vs_read']}x the read; {r['frames_per_s']} frames/s end to end; CPU "
+              f"{r['ingest_cpu_s']} s (all threads; read {r['read_cpu_s']} s), "
+              f"{r['frames_per_cpu_s']} frames per CPU second")
         print(f"  process peak RSS so far {r['process_peak_rss_mb']} MB (Open3D's C++ memory "
               "included; the per-stage peaks below are tracemalloc's)")
         print(f"  {'stage':>10} {'seconds':>8} {'peak MB':>8}")
