@@ -161,10 +161,13 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     kept = np.flatnonzero(sizes >= cfg.min_points)
     remap = np.full(len(sizes) + 1, -1)
     remap[kept] = np.arange(len(kept))
-    labels = remap[point_region]          # -1 stays -1 through remap[-1]
-    labels = detach_structure(cloud.xyz, labels, cfg)
+    before = remap[point_region]          # -1 stays -1 through remap[-1]
+    labels = detach_structure(cloud.xyz, before, cfg)
+    # detaching may drop objects (renumbering the rest): each survivor's region before it
+    region_of = np.zeros(labels.max() + 1, np.int64)
+    region_of[labels[labels >= 0]] = kept[before[labels >= 0]]
     objects = [_object(cloud, np.flatnonzero(labels == k), float(score[r]), cfg)
-               for k, r in enumerate(kept)]
+               for k, r in enumerate(region_of)]
     _attach_views(objects, labels, cloud, cfg)
     if embedder is not None and getattr(embedder, "has_image_tower", False):
         _embed(objects, cloud, embedder)

@@ -255,3 +255,19 @@ def test_structure_an_object_kept_is_cut_off():
     few = detach_structure(xyz, np.where(labels == 0, 0, np.where(labels == 1, -1, 1)),
                            ObjectConfig(min_points=2000))
     assert (few == -1).all()
+
+
+def test_objects_dropped_by_detaching_leave_no_empty_object():
+    """On this small house, cutting off structure leaves one merged object under min_points,
+    so it is dropped: every object built has its points (it used to fail on an empty one)."""
+    from ingest.sources import open_source
+
+    cloud = fuse(open_source("synthetic:seed=1,rooms=3,width=128,height=96,stride=20").frames(),
+                 FusionConfig())
+    cfg = ObjectConfig()
+    result = build_objects(cloud, cfg)
+    assert len(result.objects) == result.labels.max() + 1 >= 10
+    for k, ob in enumerate(result.objects):
+        assert np.array_equal(ob.points_idx, np.flatnonzero(result.labels == k))
+        assert ob.n_points >= cfg.min_points and np.isfinite(ob.centroid).all()
+        assert 0 < ob.score <= 1
