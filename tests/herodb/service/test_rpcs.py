@@ -94,12 +94,21 @@ def test_ground_rooms_then_objects(client, embedded):
     assert g.objects[0].centroid == [2.0, 1.5, 0.4]
 
 
-def test_plan_path_interactive_static_and_refined(client):
+def _carton_price(embedded, cost: float) -> float:
+    """What passing the carton (object 23) costs the planner: `cost` over its stored
+    P(movable) (planner.costs.expected_cost)."""
+    from planner.costs import expected_cost
+    objects = embedded.scene("house").table("objects").to_pylist()
+    return expected_cost(cost, next(o["movability_score"] for o in objects
+                                    if o["object_id"] == 23))
+
+
+def test_plan_path_interactive_static_and_refined(client, embedded):
     p = client.plan_path("house", (0.5, 1.5, 0.0), (7.5, 1.5, 0.0))
     assert p.reachable and p.node_ids[0] == 30 and p.node_ids[-1] == 37
     assert 50 in p.node_ids and [i.object_id for i in p.interactions] == [23]
     assert p.interactions[0].label == "carton"
-    assert p.cost == pytest.approx(p.length + 2.0)
+    assert p.cost == pytest.approx(p.length + _carton_price(embedded, 2.0))
     assert p.waypoints.shape == (len(p.node_ids), 3)
     # without moving the carton the goal point snaps to the last node reachable
     static = client.plan_path("house", (0.5, 1.5, 0.0), (7.5, 1.5, 0.0), interactive=False)
@@ -131,13 +140,13 @@ def test_plan_path_served_matches_embedded_field_by_field(client, embedded):
             for i in local.interactions]
 
 
-def test_plan_path_options(client):
+def test_plan_path_options(client, embedded):
     forbid = client.plan_path("house", 30, 37, forbidden_categories=["carton"])
     assert not forbid.reachable
     capped = client.plan_path("house", 30, 37, max_interactions=0)
     assert not capped.reachable
     cheap = client.plan_path("house", 30, 37, interaction_costs={23: 0.5})
-    assert cheap.cost == pytest.approx(cheap.length + 0.5)
+    assert cheap.cost == pytest.approx(cheap.length + _carton_price(embedded, 0.5))
 
 
 def test_sql_arrow_round_trip(client, embedded):
