@@ -31,7 +31,7 @@ from typing import Any, Callable
 
 import numpy as np
 from scipy import ndimage
-from skimage.draw import disk as _disk
+from skimage import morphology
 from skimage.measure import points_in_poly
 
 from herodb.errors import FailedPrecondition, InvalidArgument, NotFound
@@ -456,9 +456,14 @@ class World:
         occ, nav = fm.occupancy.copy(), fm.navigable.copy()
         if old is not None:
             freed = self._cells(fm, *old)
-            occ[freed] = 0
             zone = ndimage.binary_dilation(freed, robot)
-            clear = (occ == 0) & ~ndimage.binary_dilation(occ == 1, robot)
+            if fm.static is None:     # walls and objects alike: free only what no cell blocks
+                occ[freed] = 0
+                clear = (occ == 0) & ~ndimage.binary_dilation(occ == 1, robot)
+            else:                     # as the ingest: known, off the structure, clear of objects
+                occ[freed & ~fm.static] = 0
+                objects = (occ == 1) & ~fm.static
+                clear = (occ == 0) & ~fm.static & ~ndimage.binary_dilation(objects, robot)
             nav[zone] |= clear[zone]
         lost = np.zeros_like(nav)
         if new is not None:
@@ -477,11 +482,9 @@ class World:
         self._drop_blocked_edges(fm, before)
 
     def _robot(self, fm) -> np.ndarray:
-        """The robot's disc in cells (a structuring element)."""
-        r = max(1, round(self.robot_radius / fm.resolution))
-        robot = np.zeros((2 * r + 1,) * 2, bool)
-        robot[_disk((r, r), r + 0.5, shape=robot.shape)] = True
-        return robot
+        """The robot's disc in cells (a structuring element): the ingest's
+        (`ingest.navigation.navigable_area`), so footprints dilate as a re-ingest would."""
+        return morphology.disk(max(1, round(self.robot_radius / fm.resolution))).astype(bool)
 
     @staticmethod
     def _cells(fm, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
