@@ -909,8 +909,13 @@ def _same_nav_graph(old: dict[str, pa.Table], new: dict[str, pa.Table]) -> bool:
                 before, after = pick(before), pick(after)
             if _diff(before.select(after.column_names), after) != ([], []):
                 return False
-    cols = ["object_id", "label", "interaction_cost", "movability_score"]
-    return _diff(old["objects"].select(cols), new["objects"].select(cols)) == ([], [])
+    cols = ["object_id", "label", "interaction_cost"]
+    if _diff(old["objects"].select(cols), new["objects"].select(cols)) != ([], []):
+        return False
+    # P(movable) prices the interactive nodes: compare it where an object has one
+    def priced(t: pa.Table) -> pa.Table:
+        return t.filter(pc.field("movable")).select(["object_id", "movability_score"])
+    return _diff(priced(old["objects"]), priced(new["objects"])) == ([], [])
 
 
 def _vector_rows(sid: int, version: int, s, vec: np.ndarray, nodes: dict,

@@ -233,6 +233,19 @@ def test_an_update_that_leaves_navigation_alone_keeps_the_nav_graph(db):
     assert not db.scene("house", v3).plan_path(33, 34).reachable
 
 
+def test_a_new_movability_score_reprices_the_interactive_node(db):
+    """The planner prices a node at cost / P(movable): a version whose movable object's score
+    changed must not inherit the old version's nav graph."""
+    graph = db.scene("house").nav_graph()
+    node = int(np.flatnonzero(graph.object_id == 23)[0])
+    v2 = db.update("house", [{"op": "set_movable", "object_id": 23, "movable": True,
+                              "score": 0.25}])
+    fresh = db.scene("house", v2).nav_graph()
+    assert fresh is not graph
+    assert fresh.movability[int(np.flatnonzero(fresh.object_id == 23)[0])] == 0.25
+    assert graph.movability[node] != 0.25
+
+
 def _ingest_like_house():
     """The house with a floor map built as the ingest builds one: the structure's cells
     (`static`) are the walls dilated by the robot radius, occupancy is static or object,
