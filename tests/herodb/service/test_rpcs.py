@@ -99,7 +99,7 @@ def test_plan_path_interactive_static_and_refined(client):
     assert p.reachable and p.node_ids[0] == 30 and p.node_ids[-1] == 37
     assert 50 in p.node_ids and [i.object_id for i in p.interactions] == [23]
     assert p.interactions[0].label == "carton"
-    assert p.cost == pytest.approx(p.length + 2.0)
+    assert p.cost == pytest.approx(p.length + 2.0 / 0.9)   # cost / P(movable) (planner.costs)
     assert p.waypoints.shape == (len(p.node_ids), 3)
     # without moving the carton the goal point snaps to the last node reachable
     static = client.plan_path("house", (0.5, 1.5, 0.0), (7.5, 1.5, 0.0), interactive=False)
@@ -137,7 +137,7 @@ def test_plan_path_options(client):
     capped = client.plan_path("house", 30, 37, max_interactions=0)
     assert not capped.reachable
     cheap = client.plan_path("house", 30, 37, interaction_costs={23: 0.5})
-    assert cheap.cost == pytest.approx(cheap.length + 0.5)
+    assert cheap.cost == pytest.approx(cheap.length + 0.5 / 0.9)
 
 
 def test_sql_arrow_round_trip(client, embedded):
