@@ -211,54 +211,67 @@ def _edges(cur, sid: int, navnodes: list[int], objects: list[int], taken: list[B
 
 
 def _needs(ops: list[Op], objects: pa.Table, structure: Structure, params: dict) -> _Needs:
-    """What the ops read, following moves in op order (as `World` applies them)."""
-    boxes = {int(r["object_id"]): (int(r["floor_id"]), np.asarray(r["bbox_min"], float),
-                                   np.asarray(r["bbox_max"], float),
-                                   np.asarray(r["centroid"], float))
+    """What the ops read, following moves in op order (as `World` applies them). An op that
+    names an object not loaded after an `add_object` of the same batch may name the object
+    that add makes (clients name it by the id it will get): it is followed at the place of
+    every earlier add (a superset of what it can touch)."""
+    boxes = {int(r["object_id"]): [(int(r["floor_id"]), np.asarray(r["bbox_min"], float),
+                                    np.asarray(r["bbox_max"], float),
+                                    np.asarray(r["centroid"], float))]
              for r in objects.to_pylist()}
     floors = [(f.id, f.z_floor, f.z_ceiling) for f in structure.floors]
     room_floor = {r.id: r.floor_id for r in structure.rooms}
+    added: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
     n = _Needs()
     for op in ops:
         a = op.args
-        here = boxes.get(a.get("object_id", -1))
-        box = None if here is None else (here[0], here[1][:2], here[2][:2])
+        oid = a.get("object_id")
+        if oid is not None and oid not in boxes and added:
+            boxes[oid] = list(added)
+        places = boxes.get(oid, []) if oid is not None else []
         if op.kind != "set_label":
             n.nav = True
-        if op.kind == "move_object" and here is not None:
-            f, lo, hi, centroid = here
-            if "centroid" in a:       # as World.move_object: the bbox moves with the centroid
-                shift = np.asarray(a["centroid"]) - centroid
-                lo, hi, centroid = lo + shift, hi + shift, np.asarray(a["centroid"])
-            else:
-                lo, hi = np.asarray(a["bbox_min"]), np.asarray(a["bbox_max"])
-                centroid = (lo + hi) / 2
-            boxes[a["object_id"]] = (f, lo, hi, centroid)
-            n.maps.add(f)
-            n.taken.append((f, lo[:2], hi[:2]))
-            n.joins.append((f, lo[:2], hi[:2]))
-            n.points.add(a["object_id"])
-        elif op.kind == "remove_object" and box is not None:
-            n.maps.add(box[0])
-            n.points.add(a["object_id"])
-        elif op.kind == "set_movable" and a["movable"] and box is not None:
-            n.maps.add(box[0])
-            n.joins.append(box)
+        if op.kind == "move_object" and places:
+            boxes[oid] = [_moved(place, a) for place in places]
+            for f, lo, hi, _ in boxes[oid]:
+                n.maps.add(f)
+                n.taken.append((f, lo[:2], hi[:2]))
+                n.joins.append((f, lo[:2], hi[:2]))
+            n.points.add(oid)
+        elif op.kind == "remove_object" and places:
+            n.maps |= {f for f, *_ in places}
+            n.points.add(oid)
+        elif op.kind == "set_movable" and a["movable"]:
+            for f, lo, hi, _ in places:
+                n.maps.add(f)
+                n.joins.append((f, lo[:2], hi[:2]))
         elif op.kind == "add_object":
             f = a.get("floor_id", room_floor.get(a.get("room_id", -1)))
             if f is None:
                 f = next((i for i, lo_z, hi_z in floors
                           if lo_z - 0.5 <= a["bbox_min"][2] < hi_z), None)
             if f is not None:
-                new = (f, np.asarray(a["bbox_min"][:2]), np.asarray(a["bbox_max"][:2]))
+                lo, hi = np.asarray(a["bbox_min"], float), np.asarray(a["bbox_max"], float)
+                added.append((f, lo, hi, np.asarray(a.get("centroid", (lo + hi) / 2), float)))
                 n.maps.add(f)
-                n.taken.append(new)
-                n.joins.append(new)
+                n.taken.append((f, lo[:2], hi[:2]))
+                n.joins.append((f, lo[:2], hi[:2]))
         elif "centre" in a:
             _disc_needs(n, op, floors, params)
         elif "src" in a:
             n.navnodes |= {a["src"], a["dst"]}
     return n
+
+
+def _moved(place: tuple, a: dict) -> tuple:
+    """An object's (floor, bbox min, bbox max, centroid) after `move_object` with args `a`
+    (as World.move_object: the bbox moves with the centroid, or is given)."""
+    f, lo, hi, centroid = place
+    if "centroid" in a:
+        shift = np.asarray(a["centroid"], float) - centroid
+        return f, lo + shift, hi + shift, np.asarray(a["centroid"], float)
+    lo, hi = np.asarray(a["bbox_min"], float), np.asarray(a["bbox_max"], float)
+    return f, lo, hi, (lo + hi) / 2
 
 
 def _disc_needs(n: _Needs, op: Op, floors: list, params: dict) -> None:

@@ -320,3 +320,36 @@ def test_the_static_layer_travels_through_bundles_and_old_stores_open(tmp_path):
                       ).column(0).to_pylist() == ["4"]
         assert db.update("house", [{"op": "move_object", "object_id": 21,
                                     "centroid": [6.0, 0.8, 0.4]}]) == 2
+
+
+def _next_node_id(scene) -> int:
+    """The id the next node added to this version gets (what a client guesses)."""
+    ids = [0]
+    for table, column in (("buildings", "building_id"), ("floors", "floor_id"),
+                          ("rooms", "room_id"), ("objects", "object_id"),
+                          ("navnodes", "navnode_id"), ("frames", "frame_id")):
+        ids += scene.table(table).column(column).to_pylist()
+    return max(ids) + 1
+
+
+@pytest.mark.parametrize("move", [
+    {"centroid": [2.0, 1.55, 0.25]},
+    {"bbox_min": [1.8, 1.4, 0.0], "bbox_max": [2.2, 1.7, 0.5]},
+])
+def test_an_object_added_and_moved_in_one_batch_cuts_the_edges_at_its_new_place(tmp_path, move):
+    """The object is added far from the long corridor edge 60-61 and moved onto it in the same
+    batch (the client names it by the id it will get): the edge is cut, as on the whole graph."""
+    with herodb.open(tmp_path / "local") as local, herodb.open(tmp_path / "whole") as whole:
+        for db in (local, whole):
+            db.write_scene("house", _world())
+        new = _next_node_id(local.scene("house"))
+        ops = [{"op": "add_object", "label": "crate", "bbox_min": [4.4, 0.15, 0.0],
+                "bbox_max": [4.8, 0.45, 0.5]},
+               {"op": "move_object", "object_id": new, **move},
+               {"op": "set_movable", "object_id": new, "movable": True}]
+        local.update("house", ops)
+        _whole_graph_update(whole, ops)
+        assert frozenset((60, 61)) not in _nav_edges(whole.scene("house"))
+        got, want = _snapshot(local.scene("house")), _snapshot(whole.scene("house"))
+        for key in want:
+            assert got[key] == want[key], f"{key} differ"
