@@ -73,6 +73,7 @@ class _Needs:
     navnodes: set[int] = field(default_factory=set)      # nav nodes named by id
     points: set[int] = field(default_factory=set)        # objects whose points move or go
     nav: bool = False                                    # any op reads nav nodes or edges
+    edges: bool = False          # any op can change edges even where no nav node is loaded
 
 
 def load_structure(cur, scene_id: int, version: int) -> Structure:
@@ -169,6 +170,8 @@ def _load_nav(cur, sid: int, old: dict, named: list[int], needs: _Needs, pad: _P
                             f"list_contains(?, navnode_id) OR {near}",
                             [named, sorted(needs.navnodes), *near_args])
     loaded = old["navnodes"].column("navnode_id").to_pylist()
+    if not loaded and not needs.edges:    # e.g. set_movable(false) of a plain obstacle
+        return
     old["edges"] = _edges(cur, sid, loaded, named, taken)
     nav = old["edges"].filter(pc.not_equal(old["edges"].column("kind"), "contains"))
     ends = sorted({n for c in ("src", "dst") for n in nav.column(c).to_pylist()} - set(loaded))
@@ -231,6 +234,8 @@ def _needs(ops: list[Op], objects: pa.Table, structure: Structure, params: dict)
         places = boxes.get(oid, []) if oid is not None else []
         if op.kind != "set_label":
             n.nav = True
+        if op.kind not in ("set_label", "set_movable") or a.get("movable"):
+            n.edges = True        # a plain set_label / set_movable(false) changes no edge
         if op.kind == "move_object" and places:
             boxes[oid] = [_moved(place, a) for place in places]
             for f, lo, hi, _ in boxes[oid]:
@@ -294,6 +299,7 @@ def _outside(old: dict[str, pa.Table], named: set[int]) -> dict[str, set[int]]:
     refs: set[int] = set()
     if "navnodes" in old:
         refs |= set(old["navnodes"].column("object_id").drop_null().to_pylist())
+    if "edges" in old:
         refs |= set(old["edges"].column("via_object").drop_null().to_pylist())
         adjacent = old["edges"].filter(pc.equal(old["edges"].column("kind"), "adjacent"))
         refs |= {n for c in ("src", "dst") for n in adjacent.column(c).to_pylist()}
