@@ -14,6 +14,9 @@ N extra objects, each with a vector in a precomputed space. Measured in one run:
   new current version, ms;
 - baseline: the same one-object change done by rewriting the whole graph (read the graph,
   edit it, `write_scene`), p50 ms.
+Each update and rewrite is timed by the wall clock and by the CPU time of the whole process
+(every thread: DuckDB's, LanceDB's, the vector worker's), which a shared, loaded machine
+inflates far less than the wall clock.
 """
 from __future__ import annotations
 
@@ -94,24 +97,27 @@ def run(n_objects: int, dim: int, n_updates: int, tmp: Path) -> dict:
         rows0, vrows0 = stored_rows(db), vector_rows(db)
         before, rows1, vrows1 = scene_bytes, rows0, vrows0
 
-        update_s, by_op = [], {}
+        update_s, update_cpu, by_op, cpu_by_op = [], [], {}, {}
         for i in range(n_updates):
             op = one_object_op(i, rng, n_objects)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             db.update("house", [op])
             update_s.append(time.perf_counter() - t0)
+            update_cpu.append(time.process_time() - c0)
             by_op.setdefault(op["op"], []).append(update_s[-1])
+            cpu_by_op.setdefault(op["op"], []).append(update_cpu[-1])
         grown = disk_bytes(db) - before
         rows_added = (stored_rows(db) - rows1) / n_updates
         vrows_added = (vector_rows(db) - vrows1) / n_updates
 
-        baseline_s = []
+        baseline_s, baseline_cpu = [], []
         for i in range(max(3, n_updates // 4)):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             g = db.scene("house").graph()
             next(o for o in g.objects if o.id == 1000 + i).label = f"rewritten {i}"
             db.write_scene("house", g)
             baseline_s.append(time.perf_counter() - t0)
+            baseline_cpu.append(time.process_time() - c0)
 
         t0 = time.perf_counter()
         db.scene("house").report_interaction(23, succeeded=False)
@@ -122,11 +128,15 @@ def run(n_objects: int, dim: int, n_updates: int, tmp: Path) -> dict:
         db.scene("house").report_interaction(23, succeeded=True)
         reopened = db.scene("house").plan_path(33, 34)
     up, base = ms(update_s), ms(baseline_s)
+    up_cpu, base_cpu = ms(update_cpu), ms(baseline_cpu)
     return {
         "objects": n_objects + 4, "dim": dim, "scene_rows": rows0, "scene_vector_rows": vrows0,
         "update": up, "update_by_op": {k: ms(v) for k, v in by_op.items()},
         "baseline_rewrite": base,
         "speedup_p50": base["p50_ms"] / up["p50_ms"],
+        "update_cpu": up_cpu, "update_cpu_by_op": {k: ms(v) for k, v in cpu_by_op.items()},
+        "baseline_rewrite_cpu": base_cpu,
+        "speedup_cpu_p50": base_cpu["p50_ms"] / up_cpu["p50_ms"],
         "scene_bytes": scene_bytes,
         "bytes_per_update": grown / n_updates,
         "bytes_per_update_vs_scene": grown / n_updates / scene_bytes,
