@@ -104,6 +104,7 @@ class Database:
         self._con = _connect(self.path / DB_FILE, read_only)
         self._con_lock = threading.Lock()
         self._cursors: weakref.WeakSet = weakref.WeakSet()
+        self._local = threading.local()       # per thread: the cursor user SQL runs on
         ensure_schema(self._con, str(self.path / DB_FILE), read_only)
         self._stored_counts = has_version_rows(self._con)
         self._write_lock = _write_lock(self.path)
@@ -286,8 +287,16 @@ class Database:
             hidden: frozenset[str] = frozenset()) -> pa.Table:
         """Run one read-only statement (naming none of the `hidden` tables); see
         `herodb.sql`."""
-        return sqlguard.run_read_only(self.cursor(), text, max_rows=max_rows, timeout=timeout,
-                                      params=params, hidden=hidden)
+        return sqlguard.run_read_only(self._sql_cursor(), text, max_rows=max_rows,
+                                      timeout=timeout, params=params, hidden=hidden)
+
+    def _sql_cursor(self) -> duckdb.DuckDBPyConnection:
+        """This thread's cursor for `sql`, kept between calls so that limits which did not
+        change are not set again (each statement rolls its own transaction back)."""
+        cur = getattr(self._local, "sql", None)
+        if cur is None:
+            cur = self._local.sql = self.cursor()
+        return cur
 
     def query(self, text: str, params: dict[str, Any] | None = None, write: bool = False,
               **options) -> pa.Table | int:
@@ -672,7 +681,7 @@ class Database:
     def _dim_of(self, model_id: str) -> int | None:
         if not (self.path / "vectors").exists():
             return None
-        return {s["model_id"]: s["dim"] for s in self.vectors.spaces()}.get(model_id)
+        return self.vectors.dims().get(model_id)
 
     def _finish(self, cur, sid: int, version: int, name: str, new: bool, source: str,
                 meta: tuple[str, str], spaces: list, changes: dict) -> None:
@@ -900,7 +909,7 @@ def _same_nav_graph(old: dict[str, pa.Table], new: dict[str, pa.Table]) -> bool:
                 before, after = pick(before), pick(after)
             if _diff(before.select(after.column_names), after) != ([], []):
                 return False
-    cols = ["object_id", "label", "interaction_cost"]
+    cols = ["object_id", "label", "interaction_cost", "movability_score"]
     return _diff(old["objects"].select(cols), new["objects"].select(cols)) == ([], [])
 
 
