@@ -898,8 +898,8 @@ def _named_nodes(rows: pa.Table, table: str) -> set[int]:
 
 def _same_nav_graph(old: dict[str, pa.Table], new: dict[str, pa.Table]) -> bool:
     """Whether a part's changes leave the nav graph as it was: no nav node or non-`contains`
-    edge changed, and no changed object's label or interaction cost (what the graph reads of
-    objects)."""
+    edge changed, and no label, interaction cost or movability score of an object a nav node
+    names (what the graph reads of objects; any changed object's if no nav node was loaded)."""
     def nav_edges(t: pa.Table) -> pa.Table:
         return t.filter(pc.not_equal(t.column("kind"), "contains"))
     for table, pick in (("navnodes", None), ("edges", nav_edges)):
@@ -910,7 +910,14 @@ def _same_nav_graph(old: dict[str, pa.Table], new: dict[str, pa.Table]) -> bool:
             if _diff(before.select(after.column_names), after) != ([], []):
                 return False
     cols = ["object_id", "label", "interaction_cost", "movability_score"]
-    return _diff(old["objects"].select(cols), new["objects"].select(cols)) == ([], [])
+    before, after = old["objects"].select(cols), new["objects"].select(cols)
+    if "navnodes" in old:    # it holds the interactive nodes of every object an op names
+        refs = pa.array(sorted({o for t in (old["navnodes"], new["navnodes"])
+                                for o in t.column("object_id").drop_null().to_pylist()}),
+                        pa.int64())
+        before, after = (t.filter(pc.is_in(t.column("object_id"), value_set=refs))
+                         for t in (before, after))
+    return _diff(before, after) == ([], [])
 
 
 def _vector_rows(sid: int, version: int, s, vec: np.ndarray, nodes: dict,
