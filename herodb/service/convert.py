@@ -88,7 +88,10 @@ def nodes(scene, where: str, args: list, limit: int | None = None, offset: int =
         "SELECT node_id, layer, label, floor_id, room_id, position FROM store.nodes WHERE "
         f"scene_id = ? AND version = ? AND {where} ORDER BY node_id{page}",
         [scene.scene_id, scene.version, *args]).fetchall()
-    attrs = _attributes(scene, rows)
+    return _node_messages(rows, _attributes(scene, rows))
+
+
+def _node_messages(rows: list, attrs: dict[tuple[str, int], dict]) -> list[pb.Node]:
     out = []
     for node_id, layer, label, floor_id, room_id, position in rows:
         n = pb.Node(id=int(node_id), layer=LAYER_ENUM[layer], label=label or "",
@@ -104,19 +107,53 @@ def nodes(scene, where: str, args: list, limit: int | None = None, offset: int =
     return out
 
 
-def _attributes(scene, rows: list) -> dict[tuple[str, int], dict]:
+def _attributes(scene, rows: list, every: bool = False) -> dict[tuple[str, int], dict]:
+    """Layer rows of the nodes in `rows` (`every`: all rows of those layers) by (layer, id)."""
     by_layer: dict[str, list[int]] = defaultdict(list)
     for row in rows:
         by_layer[row[1]].append(int(row[0]))
     out = {}
     for layer, ids in by_layer.items():
         table, idc = NODE_LAYERS[layer][0], NODE_LAYERS[layer][1]
+        among = "" if every else f" AND {idc} IN ({','.join('?' * len(ids))})"
         data = scene.db.cursor().sql(
             f"SELECT * EXCLUDE (scene_id, version) FROM store.{table} WHERE scene_id = ? AND "
-            f"version = ? AND {idc} IN ({','.join('?' * len(ids))})",
-            params=[scene.scene_id, scene.version, *ids]).to_arrow_table().to_pylist()
+            f"version = ?{among}",
+            params=[scene.scene_id, scene.version, *([] if every else ids)]
+        ).to_arrow_table().to_pylist()
         out.update({(layer, int(r[idc])): r for r in data})
     return out
+
+
+class NodeIndex:
+    """Every node of one committed version as its serialized `pb.Node` (what `nodes` gives),
+    keyed by id: sorted ids, offsets and one bytes buffer, so its memory is the wire size of
+    the version's nodes (built once per version through `Database.derived`)."""
+
+    def __init__(self, scene) -> None:
+        rows = scene.db.cursor().execute(
+            "SELECT node_id, layer, label, floor_id, room_id, position FROM store.nodes "
+            "WHERE scene_id = ? AND version = ? ORDER BY node_id",
+            [scene.scene_id, scene.version]).fetchall()
+        blobs = [n.SerializeToString() for n in
+                 _node_messages(rows, _attributes(scene, rows, every=True))]
+        self.ids = np.array([int(r[0]) for r in rows], np.int64)
+        self.offsets = np.concatenate([[0], np.cumsum([len(b) for b in blobs], dtype=np.int64)])
+        self.data = b"".join(blobs)
+
+    @classmethod
+    def of(cls, scene) -> "NodeIndex":
+        return scene.db.derived.get(scene.scene_id, scene.version, "node_index",
+                                    lambda: cls(scene))
+
+    def nodes(self, ids) -> list[pb.Node]:
+        """The nodes of `ids` that exist, ordered by id (as `nodes(..., "node_id IN ...")`)."""
+        wanted = np.unique(np.asarray(list(ids), np.int64))
+        lo = np.searchsorted(self.ids, wanted, "left").tolist()
+        hi = np.searchsorted(self.ids, wanted, "right").tolist()
+        at = self.offsets
+        return [pb.Node.FromString(self.data[int(at[i]):int(at[i + 1])])
+                for a, b in zip(lo, hi) for i in range(a, b)]
 
 
 def _struct(values: dict) -> struct_pb2.Struct:

@@ -225,7 +225,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     @rpc
     def GetNode(self, request, context):
         scene = self.scene(request.scene)
-        nodes = convert.nodes(scene, "node_id = ?", [int(request.node_id)])
+        nodes = convert.NodeIndex.of(scene).nodes([int(request.node_id)])
         if not nodes:
             raise NotFound(f"scene {scene.name!r} v{scene.version} has no node "
                            f"{request.node_id}")
@@ -274,17 +274,16 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         if request.depth > MAX_DEPTH:
             raise InvalidArgument(f"depth must be at most {MAX_DEPTH}", field="depth")
         start = int(request.node_id)
-        first = convert.nodes(scene, "node_id = ?", [start])   # hop 0, read once
-        if not first:
+        index = convert.NodeIndex.of(scene)
+        if not index.nodes([start]):
             raise NotFound(f"scene {scene.name!r} v{scene.version} has no node {start}")
         hops = convert.bfs(scene, start, int(request.depth), set(request.edge_kinds),
                            int(request.max_nodes or 10_000))
         for hop, (ids, edges, truncated) in enumerate(hops):
             if not context.is_active():
                 return
-            nodes = first if hop == 0 else convert.nodes(
-                scene, f"node_id IN ({','.join('?' * len(ids))})", list(ids))
-            yield pb.SubgraphChunk(hop=hop, nodes=nodes, edges=edges, truncated=truncated)
+            yield pb.SubgraphChunk(hop=hop, nodes=index.nodes(ids), edges=edges,
+                                   truncated=truncated)
 
     # -- search, grounding, paths -----------------------------------------------------------
     @rpc
