@@ -176,21 +176,30 @@ def remote_call(client, scene: str):
             "Query": lambda a: client.query(a[0], a[1])}
 
 
+def call_loop(call, args: list, first: int, step: int, stop_at: float
+              ) -> tuple[list[float], list[str]]:
+    """Calls `call` back to back on args[first], args[first + step], ... (cycling) until
+    perf_counter reaches `stop_at`: the latencies and the errors (counted, they fail the run)."""
+    latencies: list[float] = []
+    errors: list[str] = []
+    i = first
+    while (t0 := time.perf_counter()) < stop_at:
+        try:
+            call(args[i % len(args)])
+        except Exception as exc:  # noqa: BLE001 - counted, reported, fails the run
+            errors.append(f"{type(exc).__name__}: {exc}")
+        latencies.append(time.perf_counter() - t0)
+        i += step
+    return latencies, errors
+
+
 def hammer(make_call, args: list, clients: int, seconds: float) -> Stats:
     """`clients` threads calling back to back for `seconds`."""
     stats, lock = Stats(), threading.Lock()
     stop = time.perf_counter() + seconds
 
     def worker(k: int) -> None:
-        call, i, mine, errs = make_call(), k, [], []
-        while time.perf_counter() < stop:
-            t0 = time.perf_counter()
-            try:
-                call(args[i % len(args)])
-            except Exception as exc:  # noqa: BLE001 - counted, reported, fails the run
-                errs.append(f"{type(exc).__name__}: {exc}")
-            mine.append(time.perf_counter() - t0)
-            i += clients
+        mine, errs = call_loop(make_call(), args, k, clients, stop)
         with lock:
             stats.latencies += mine
             stats.errors += errs
@@ -327,17 +336,10 @@ def _client_process(target: str, pipe) -> None:
             scene, call, args, k, step, start, seconds = job
             fn = health_call(client) if call == "Health" else remote_call(client, scene)[call]
             fn(args[k % len(args)])                     # this channel's first call of it
-            latencies, errors, i = [], [], k
             while time.time() < start:
                 time.sleep(0.001)
-            stop_at, cpu0 = time.perf_counter() + seconds, time.process_time()
-            while (t0 := time.perf_counter()) < stop_at:
-                try:
-                    fn(args[i % len(args)])
-                except Exception as exc:  # noqa: BLE001 - counted, reported, fails the run
-                    errors.append(f"{type(exc).__name__}: {exc}")
-                latencies.append(time.perf_counter() - t0)
-                i += step
+            cpu0 = time.process_time()
+            latencies, errors = call_loop(fn, args, k, step, time.perf_counter() + seconds)
             pipe.send((latencies, errors, time.process_time() - cpu0))
 
 
