@@ -11,6 +11,10 @@ segment may cross a footprint an op takes or a disc it blocks; the far ends of l
 the `contains` and `adjacent` edges of loaded objects; the points of moved or removed objects.
 Rows outside the part cannot change: `herodb.updates.World` looks only at its graph, so diffing
 the part's rows before and after the ops gives the version's changes.
+
+The part is selected in memory from `OpenRows`, the writer's copy of the open rows of the
+tables it selects from (objects, nav nodes, edges, floor maps), so an update reads nothing from
+DuckDB but the points of moved or removed objects (large blobs, not kept).
 """
 from __future__ import annotations
 
@@ -36,10 +40,54 @@ class Structure:
     rooms: list[Room]
 
 
+# the tables `OpenRows` keeps, and the columns that name an open row of each changeable table
+# (edges may repeat: `Database` closes every open row of a key and re-adds the ones kept)
+MIRRORED = ("objects", "navnodes", "edges", "floor_maps")
+ROW_KEYS = {"objects": ("object_id",), "navnodes": ("navnode_id",), "floor_maps": ("floor_id",),
+            "points": ("layer", "node_id"), "edges": ("src", "dst", "kind")}
+
+
+class OpenRows:
+    """The open rows of one scene's `MIRRORED` tables (its current version's, since the writer
+    only keeps them while current == last), read once and then patched with what each update
+    commits. Valid only for `generation`: the store's writer (the directory's only one) drops
+    it at any commit that did not patch it. Patches append chunks and mark dropped rows dead
+    (`live`); the dead are swept out once chunks pile up."""
+
+    def __init__(self, cur, scene_id: int, generation: int) -> None:
+        self.generation = generation
+        self.tables = {t: cur.sql(
+            f"SELECT * EXCLUDE (scene_id, from_version, to_version) FROM store.{t}_rows "
+            "WHERE scene_id = ? AND to_version = ?", params=[scene_id, OPEN]).to_arrow_table()
+            for t in MIRRORED}
+        self.live = {t: np.ones(rows.num_rows, bool) for t, rows in self.tables.items()}
+
+    def select(self, table: str, mask) -> pa.Table:
+        """The live rows where `mask` holds, with `_rid`: their positions here."""
+        rid = np.flatnonzero(np.asarray(mask, bool) & self.live[table])
+        return self.tables[table].take(pa.array(rid, pa.int64())).add_column(
+            0, "_rid", pa.array(rid, pa.int64()))
+
+    def patch(self, table: str, gone: list[int], fresh: pa.Table) -> None:
+        """Drop rows `gone` (`_rid`s), append `fresh` (an update's committed rows)."""
+        t, live = self.tables[table], self.live[table]
+        live[np.asarray(gone, np.int64)] = False
+        if fresh.num_rows:
+            t = pa.concat_tables([t, fresh.select(t.column_names).cast(t.schema)])
+            live = np.concatenate([live, np.ones(fresh.num_rows, bool)])
+        if t.column(0).num_chunks > _MAX_CHUNKS:
+            t, live = t.filter(pa.array(live)).combine_chunks(), np.ones(int(live.sum()), bool)
+        self.tables[table], self.live[table] = t, live
+
+
+_MAX_CHUNKS = 32
+
+
 @dataclass
 class Part:
     graph: SceneGraph                  # the loaded rows as plain data
-    old: dict[str, pa.Table]           # per changeable table: its loaded open rows (`_rid`)
+    old: dict[str, pa.Table]           # per changeable table: its loaded open rows (`_rid`:
+                                       # their place in `OpenRows`; absent for points)
     outside: dict[str, set[int]]       # ids that loaded rows refer to outside the part
     next_id: "NextId"
 
@@ -83,25 +131,29 @@ def load_structure(cur, scene_id: int, version: int) -> Structure:
     return Structure(g.buildings, g.floors, g.rooms)
 
 
-def load_part(cur, scene_id: int, structure: Structure, params: dict, ops: list[Op]) -> Part:
+def load_part(cur, scene_id: int, rows: OpenRows, structure: Structure, params: dict,
+              ops: list[Op]) -> Part:
     """The rows of the scene's open (= current) version that `ops` can read or change."""
     named = sorted({op.args["object_id"] for op in ops if "object_id" in op.args})
-    old = {"objects": _rows(cur, "objects", scene_id, "list_contains(?, object_id)",
-                            [named])}
+    old = {"objects": rows.select("objects", _is_in(rows, "objects", "object_id", named))}
     needs = _needs(ops, old["objects"], structure, params)
     if needs.points:
-        old["points"] = _rows(cur, "points", scene_id,
-                              "layer = 'object' AND list_contains(?, node_id)",
-                              [sorted(needs.points)])
+        old["points"] = cur.sql(
+            "SELECT * EXCLUDE (scene_id, from_version, to_version) FROM store.points_rows "
+            "WHERE scene_id = ? AND to_version = ? AND layer = 'object' AND "
+            "list_contains(?, node_id)",
+            params=[scene_id, OPEN, sorted(needs.points)]).to_arrow_table()
     if needs.maps:
-        old["floor_maps"] = _rows(cur, "floor_maps", scene_id, "list_contains(?, floor_id)",
-                                  [sorted(needs.maps)])
+        old["floor_maps"] = rows.select("floor_maps", _is_in(rows, "floor_maps", "floor_id",
+                                                             needs.maps))
     if needs.nav:
         res = {} if "floor_maps" not in old else dict(zip(
             old["floor_maps"].column("floor_id").to_pylist(),
             old["floor_maps"].column("resolution").to_pylist()))
-        _load_nav(cur, scene_id, old, named, needs, _Pad(params, res))
-    tables = {t: old[t].drop_columns(["_rid"]) if t in old else _NO_ROWS for t in TABLES}
+        _load_nav(rows, old, named, needs, _Pad(params, res))
+    tables = {t: old[t].drop_columns(["_rid"]) if "_rid" in old[t].column_names else old[t]
+              for t in old}
+    tables = {t: tables.get(t, _NO_ROWS) for t in TABLES}
     graph = graph_from_tables(tables, source=None, params=params, stats={})
     graph.buildings, graph.floors, graph.rooms = (list(structure.buildings),
                                                   list(structure.floors), list(structure.rooms))
@@ -125,11 +177,14 @@ def changed_tables(part: Part, tables: dict[str, pa.Table]) -> dict[str, pa.Tabl
     return out
 
 
-def _rows(cur, table: str, sid: int, where: str, params: list) -> pa.Table:
-    return cur.sql(
-        f"SELECT rowid AS _rid, * EXCLUDE (scene_id, from_version, to_version) FROM "
-        f"store.{table}_rows WHERE scene_id = ? AND to_version = ? AND ({where})",
-        params=[sid, OPEN, *params]).to_arrow_table()
+def _is_in(rows: OpenRows, table: str, column: str, values) -> np.ndarray:
+    return _in(rows.tables[table].column(column), values)
+
+
+def _in(column: pa.ChunkedArray, values) -> np.ndarray:
+    """Mask: the column's value is one of `values` (null: no)."""
+    mask = pc.is_in(column, value_set=pa.array(sorted(values), column.type))
+    return pc.fill_null(mask, False).to_numpy(zero_copy_only=False)
 
 
 def _version_rows(cur, table: str, sid: int, version: int) -> pa.Table:
@@ -161,56 +216,64 @@ class _Pad:
         return f, (lo + hi) / 2 - reach, (lo + hi) / 2 + reach
 
 
-def _load_nav(cur, sid: int, old: dict, named: list[int], needs: _Needs, pad: _Pad) -> None:
+def _load_nav(rows: OpenRows, old: dict, named: list[int], needs: _Needs, pad: _Pad) -> None:
     joins = [pad.reach(b) for b in needs.joins]
     taken = [pad.cells(b) for b in needs.taken]
-    near, near_args = _in_boxes("", joins)
-    old["navnodes"] = _rows(cur, "navnodes", sid,
-                            "(kind = 'interactive' AND list_contains(?, object_id)) OR "
-                            f"list_contains(?, navnode_id) OR {near}",
-                            [named, sorted(needs.navnodes), *near_args])
+    n = rows.tables["navnodes"]
+    mask = ((_in(n.column("kind"), ["interactive"]) & _in(n.column("object_id"), named))
+            | _is_in(rows, "navnodes", "navnode_id", needs.navnodes) | _in_boxes(n, joins))
+    old["navnodes"] = rows.select("navnodes", mask)
     loaded = old["navnodes"].column("navnode_id").to_pylist()
     if not loaded and not needs.edges:    # e.g. set_movable(false) of a plain obstacle
         return
-    old["edges"] = _edges(cur, sid, loaded, named, taken)
+    old["edges"] = rows.select("edges", _edges(rows, loaded, named, taken))
     nav = old["edges"].filter(pc.not_equal(old["edges"].column("kind"), "contains"))
-    ends = sorted({n for c in ("src", "dst") for n in nav.column(c).to_pylist()} - set(loaded))
+    ends = sorted({x for c in ("src", "dst") for x in nav.column(c).to_pylist()} - set(loaded))
     if ends:
-        old["navnodes"] = pa.concat_tables([old["navnodes"], _rows(
-            cur, "navnodes", sid, "list_contains(?, navnode_id)", [ends])])
+        old["navnodes"] = pa.concat_tables([old["navnodes"], rows.select(
+            "navnodes", _is_in(rows, "navnodes", "navnode_id", ends))])
 
 
-def _in_boxes(prefix: str, boxes: list[Box]) -> tuple[str, list]:
-    """SQL: a point (x, y) of floor_id lies in one of the boxes."""
-    sql = " OR ".join([f"({prefix}floor_id = ? AND {prefix}x BETWEEN ? AND ? AND "
-                       f"{prefix}y BETWEEN ? AND ?)"] * len(boxes)) or "false"
-    return sql, [v for f, lo, hi in boxes for v in (f, lo[0], hi[0], lo[1], hi[1])]
+def _in_boxes(navnodes: pa.Table, boxes: list[Box]) -> np.ndarray:
+    """Mask: the nav node (x, y on its floor) lies in one of the boxes."""
+    f, x, y = (navnodes.column(c).to_numpy() for c in ("floor_id", "x", "y"))
+    mask = np.zeros(len(x), bool)
+    for floor, lo, hi in boxes:
+        mask |= (f == floor) & (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+    return mask
 
 
-def _edges(cur, sid: int, navnodes: list[int], objects: list[int], taken: list[Box]
-           ) -> pa.Table:
-    """Contains edges into the loaded objects; adjacency touching them; other edges touching
-    a loaded nav node; nav edges whose segment's bounding box meets a taken box."""
-    where = ("CASE WHEN kind = 'contains' THEN list_contains(?, dst) "
-             "WHEN kind = 'adjacent' THEN list_contains(?, src) OR list_contains(?, dst) ELSE "
-             "list_contains(?, src) OR list_contains(?, dst) END")
-    edges = _rows(cur, "edges", sid, where, [objects, objects, objects, navnodes, navnodes])
+def _edges(rows: OpenRows, navnodes: list[int], objects: list[int], taken: list[Box]
+           ) -> np.ndarray:
+    """Mask: contains edges into the loaded objects; adjacency touching them; other edges
+    touching a loaded nav node; nav edges between nav nodes whose segment's bounding box meets
+    a taken box (on the floor of its source)."""
+    e = rows.tables["edges"]
+    kind, src, dst = e.column("kind"), e.column("src"), e.column("dst")
+    contains, adjacent = _in(kind, ["contains"]), _in(kind, ["adjacent"])
+    near_object = _in(src, objects) | _in(dst, objects)
+    near_nav = _in(src, navnodes) | _in(dst, navnodes)
+    mask = ((contains & _in(dst, objects)) | (adjacent & near_object)
+            | (~contains & ~adjacent & near_nav))
     if not taken:
-        return edges
-    crossing = " OR ".join(
-        ["(a.floor_id = ? AND least(a.x, b.x) <= ? AND greatest(a.x, b.x) >= ? AND "
-         "least(a.y, b.y) <= ? AND greatest(a.y, b.y) >= ?)"] * len(taken))
-    args = [v for f, lo, hi in taken for v in (f, hi[0], lo[0], hi[1], lo[1])]
-    more = cur.sql(
-        "WITH n AS (SELECT navnode_id, floor_id, x, y FROM store.navnodes_rows WHERE "
-        "scene_id = ? AND to_version = ?) "
-        "SELECT e.rowid AS _rid, e.* EXCLUDE (scene_id, from_version, to_version) "
-        "FROM store.edges_rows e JOIN n a ON e.src = a.navnode_id "
-        "JOIN n b ON e.dst = b.navnode_id WHERE e.scene_id = ? AND e.to_version = ? AND "
-        f"e.kind != 'contains' AND NOT list_contains(?, e.src) AND "
-        f"NOT list_contains(?, e.dst) AND ({crossing})",
-        params=[sid, OPEN, sid, OPEN, navnodes, navnodes, *args]).to_arrow_table()
-    return pa.concat_tables([edges, more]) if more.num_rows else edges
+        return mask
+    live = np.flatnonzero(rows.live["navnodes"])      # a changed node's old row is dead
+    if not len(live):
+        return mask
+    n = rows.tables["navnodes"].take(pa.array(live, pa.int64()))
+    ids = n.column("navnode_id").to_numpy()
+    order = np.argsort(ids)
+    s, d = src.to_numpy(), dst.to_numpy()
+    a = order[np.minimum(np.searchsorted(ids, s, sorter=order), len(ids) - 1)]
+    b = order[np.minimum(np.searchsorted(ids, d, sorter=order), len(ids) - 1)]
+    both = (ids[a] == s) & (ids[b] == d)
+    f, x, y = (n.column(c).to_numpy() for c in ("floor_id", "x", "y"))
+    crossing = np.zeros(len(s), bool)
+    for floor, lo, hi in taken:
+        crossing |= ((f[a] == floor) & (np.minimum(x[a], x[b]) <= hi[0])
+                     & (np.maximum(x[a], x[b]) >= lo[0]) & (np.minimum(y[a], y[b]) <= hi[1])
+                     & (np.maximum(y[a], y[b]) >= lo[1]))
+    return mask | (~contains & ~near_nav & both & crossing)
 
 
 def _needs(ops: list[Op], objects: pa.Table, structure: Structure, params: dict) -> _Needs:

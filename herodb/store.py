@@ -112,6 +112,9 @@ class Database:
         # scene name -> (generation, its scenes + current scene_versions row): what every
         # update reads first; valid while no commit happened (this process is the only writer)
         self._heads: dict[str, tuple[int, tuple]] = {}
+        # scene id -> its open rows that updates select from (herodb.neighbourhood.OpenRows),
+        # patched by each update's commit, dropped at any other (generation)
+        self._open_rows: dict[int, Any] = {}
         self._key = str(self.path.resolve())
         self._vectors = None
         if (self.path / "vectors").exists() and not read_only:
@@ -383,14 +386,17 @@ class Database:
 
     def _update_part(self, cur, name: str, sid: int, current: int, meta: tuple,
                      parsed: list) -> int:
-        from herodb.neighbourhood import changed_tables, load_part, load_structure
+        from herodb.neighbourhood import OpenRows, changed_tables, load_part, load_structure
         from herodb.updates import apply_ops, reembed
         source, params, stats, spaces, counts = meta
         params, spaces = json.loads(params or "{}"), json.loads(spaces or "[]")
         structure = self.derived.get(sid, current, "structure",
                                      lambda: load_structure(cur, sid, current))
         prefetch = self._prefetch_vectors(sid, spaces, parsed)
-        part = load_part(cur, sid, structure, params, parsed)
+        rows = self._open_rows.pop(sid, None)     # back only once this update committed
+        if rows is None or rows.generation != self.generation:
+            rows = OpenRows(cur, sid, self.generation)
+        part = load_part(cur, sid, rows, structure, params, parsed)
         world = apply_ops(part.graph, params, parsed, part.next_id.take)
         tables = changed_tables(part, validate(world.g, outside=part.outside))
         nodes = node_layers(tables)
@@ -402,9 +408,14 @@ class Database:
             reembed(world)
             embeddings = validate_embeddings(world.g.embeddings, nodes)
         meta = (_dumps(params, "params"), stats or json.dumps({}))
+        patches: list = []
         version = self._commit_part(cur, name, sid, current, tables, nodes, embeddings,
                                     source or "client", meta, [op.kind for op in parsed],
-                                    part.old, old_vectors, spaces, counts)
+                                    part.old, old_vectors, spaces, counts, patches)
+        for table, gone, fresh in patches:
+            rows.patch(table, gone, fresh)
+        rows.generation = self.generation
+        self._open_rows[sid] = rows
         self.derived.put(sid, version, "structure", structure)     # no op changes it
         nav = self.derived.peek(sid, current, "nav_graph")
         if nav is not None and _same_nav_graph(part.old, tables):
@@ -498,12 +509,13 @@ class Database:
                      nodes: dict, embeddings: list, source: str, meta: tuple[str, str],
                      ops: list[str], old: dict[str, pa.Table],
                      old_vectors: dict[str, pa.Table], base_spaces: list[dict],
-                     base_counts: dict[str, int]) -> int:
+                     base_counts: dict[str, int], patches: list) -> int:
         """Commit an update's part (herodb.neighbourhood) as version base + 1 (the caller
         holds the write lock and read `base` as current and last under it). Only the part's
-        loaded rows `old` (with `_rid`) are compared; the vector rows of `old_vectors` are
-        replaced on a worker thread while the DuckDB rows are written, and the commit waits
-        for them (vectors land before the version does)."""
+        loaded rows `old` are compared; what the open rows lose and gain is appended to
+        `patches` as (table, `_rid`s gone, rows added) for the tables with `_rid`. The vector
+        rows of `old_vectors` are replaced on a worker thread while the DuckDB rows are
+        written, and the commit waits for them (vectors land before the version does)."""
         version = base + 1
         vectors = None
         try:
@@ -515,8 +527,8 @@ class Database:
             changed: set[int] = set()
             deltas: dict[str, int] = {}
             for table, data in tables.items():
-                changed |= self._write_rows(cur, table, sid, version, base, data, old[table],
-                                            deltas)
+                changed |= _write_part_rows(cur, table, sid, version, data, old[table], deltas,
+                                            patches)
             counts = {t: n + deltas.get(t, 0) for t, n in base_counts.items()}
             self._record_part_counts(cur, sid, version, counts)
             spaces = base_spaces if vectors is None else vectors.result()
@@ -591,12 +603,9 @@ class Database:
         return int(sid), 1, True, None
 
     def _write_rows(self, cur, table: str, sid: int, version: int, base: int | None,
-                    data: pa.Table, old: pa.Table | None = None,
-                    deltas: dict[str, int] | None = None) -> set[int]:
-        """Close the open rows of `table` that `data` no longer has, insert the rows it adds
-        (comparing with `old`, loaded open rows with `_rid`, if given, else with all open
-        rows); returns the node ids whose rows changed, adds rows added less rows closed to
-        `deltas[table]`."""
+                    data: pa.Table) -> set[int]:
+        """Close the open rows of `table` that `data` (all of the new version's) no longer
+        has, insert the rows it adds; returns the node ids whose rows changed."""
         cols = data.column_names
         changed: set[int] = set()
         if base is None:
@@ -604,13 +613,10 @@ class Database:
                         "to_version = ?", [version, sid, OPEN])
             fresh = list(range(data.num_rows))
         else:
-            if old is None:
-                old = cur.sql(f"SELECT rowid AS _rid, {', '.join(cols)} FROM "
-                              f"store.{table}_rows WHERE scene_id = ? AND to_version = ?",
-                              params=[sid, OPEN]).to_arrow_table()
+            old = cur.sql(f"SELECT rowid AS _rid, {', '.join(cols)} FROM "
+                          f"store.{table}_rows WHERE scene_id = ? AND to_version = ?",
+                          params=[sid, OPEN]).to_arrow_table()
             gone, fresh = _diff(old.select(cols), data)
-            if deltas is not None:
-                deltas[table] = len(fresh) - len(gone)
             if gone:
                 changed |= _named_nodes(old.take(pa.array(gone, pa.int64())), table)
                 rids = ", ".join(str(int(r)) for r in old.column("_rid").take(gone).to_pylist())
@@ -619,11 +625,7 @@ class Database:
         if fresh:
             rows = _take(data, fresh)
             changed |= _named_nodes(rows, table)
-            n = rows.num_rows
-            rows = rows.add_column(0, "scene_id", pa.array(np.full(n, sid), pa.int32()))
-            rows = rows.add_column(1, "from_version", pa.array(np.full(n, version), pa.int32()))
-            rows = rows.add_column(2, "to_version", pa.array(np.full(n, OPEN), pa.int32()))
-            _insert(cur, f"store.{table}_rows", rows)
+            _insert_open(cur, table, sid, version, rows)
         return changed
 
     def _write_vectors(self, sid: int, version: int, base: int | None, embeddings: list,
@@ -809,6 +811,47 @@ _VALUES_MAX_ROWS = 32
 # Replaces an update's vector rows while its DuckDB rows are written (one at a time: writes
 # to a directory are serialised by its write lock anyway).
 _VECTOR_WRITER = futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="herodb-vectors")
+
+
+def _write_part_rows(cur, table: str, sid: int, version: int, data: pa.Table, old: pa.Table,
+                     deltas: dict[str, int], patches: list) -> set[int]:
+    """Close the loaded open rows `old` of `table` that the part's new rows `data` no longer
+    have and insert the rows it adds; returns the node ids whose rows changed, sets rows added
+    less rows closed as `deltas[table]`, appends the change of `old`'s `_rid`s to `patches`.
+    Rows are closed by key (`ROW_KEYS`), every open row of the key: a row the part loads, it
+    loads with every open row of its key, so rows of a gone row's key that stay (a repeated
+    edge) are closed with it and added again."""
+    from herodb.neighbourhood import ROW_KEYS
+    cols = data.column_names
+    gone, fresh = _diff(old.select(cols), data)
+    deltas[table] = len(fresh) - len(gone)
+    changed = _named_nodes(_take(old, gone), table) | _named_nodes(_take(data, fresh), table)
+    key = ROW_KEYS[table]
+    again: list[int] = []
+    if gone:
+        keys = _row_keys(old.select(key))
+        closed = {keys[i] for i in gone}
+        again = [i for i, k in enumerate(keys) if k in closed and i not in set(gone)]
+        marks = ", ".join(["(" + ", ".join("?" * len(key)) + ")"] * len(closed))
+        cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE scene_id = ? AND "
+                    f"to_version = ? AND ({', '.join(key)}) IN ({marks})",
+                    [version, sid, OPEN, *(v for k in sorted(closed) for v in k)])
+    added = pa.concat_tables([_take(data, fresh), _take(old.select(cols), again).cast(
+        data.schema)])
+    if added.num_rows:
+        _insert_open(cur, table, sid, version, added)
+    if "_rid" in old.column_names and (gone or added.num_rows):
+        patches.append((table, _take(old, gone + again).column("_rid").to_pylist(), added))
+    return changed
+
+
+def _insert_open(cur, table: str, sid: int, version: int, rows: pa.Table) -> None:
+    """Insert `rows` of `table` as open rows of scene `sid` from `version` on."""
+    n = rows.num_rows
+    rows = rows.add_column(0, "scene_id", pa.array(np.full(n, sid), pa.int32()))
+    rows = rows.add_column(1, "from_version", pa.array(np.full(n, version), pa.int32()))
+    rows = rows.add_column(2, "to_version", pa.array(np.full(n, OPEN), pa.int32()))
+    _insert(cur, f"store.{table}_rows", rows)
 
 
 def _insert(cur, table: str, rows: pa.Table) -> None:

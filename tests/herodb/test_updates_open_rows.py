@@ -1,0 +1,135 @@
+"""The writer's in-memory copy of a scene's open rows (herodb.neighbourhood.OpenRows), which
+updates select their part from instead of reading DuckDB: after every update it must hold
+exactly the open rows DuckDB holds, and any commit that does not go through it (write_scene,
+another handle, compact, delete_version, a failed update) must make the next update read them
+afresh."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import herodb
+from factories import small_house
+from herodb.errors import HeroDBError, NotFound
+from herodb.neighbourhood import MIRRORED, OpenRows
+
+
+def _live(rows: OpenRows, table: str) -> list[str]:
+    t = rows.tables[table].filter(rows.live[table])
+    return sorted(map(repr, t.to_pylist()))
+
+
+def _assert_mirror_is_the_store(db, sid: int = 1) -> None:
+    rows = db._open_rows[sid]
+    assert rows.generation == db.generation
+    fresh = OpenRows(db.cursor(), sid, db.generation)
+    for table in MIRRORED:
+        assert _live(rows, table) == _live(fresh, table), table
+
+
+def _random_op(rng: np.random.Generator, objects: list[int]) -> dict:
+    oid = int(rng.choice(objects))
+    kind = rng.choice(["set_label", "move_object", "set_movable", "set_movable_true",
+                       "remove_object", "add_object", "block_nav"])
+    if kind == "set_label":
+        return {"op": "set_label", "object_id": oid, "label": f"thing {rng.integers(9)}"}
+    if kind == "move_object":
+        c = rng.uniform([0.4, 0.4, 0.2], [7.6, 2.6, 0.6])
+        return {"op": "move_object", "object_id": oid, "centroid": c.tolist()}
+    if kind in ("set_movable", "set_movable_true"):
+        return {"op": "set_movable", "object_id": oid, "movable": kind == "set_movable_true",
+                "source": "user"}
+    if kind == "remove_object":
+        return {"op": "remove_object", "object_id": oid}
+    if kind == "add_object":
+        lo = rng.uniform([0.4, 0.4, 0.0], [7.4, 2.4, 0.0])
+        return {"op": "add_object", "label": "crate", "bbox_min": lo.tolist(),
+                "bbox_max": (lo + [0.2, 0.2, 0.4]).tolist(), "movable": bool(rng.integers(2))}
+    return {"op": "block_nav", "centre": rng.uniform([0.5, 1.3], [7.5, 1.7]).tolist(),
+            "radius": 0.2}
+
+
+def test_after_random_updates_the_open_rows_equal_what_the_store_reads(tmp_path):
+    rng = np.random.default_rng(7)
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", small_house(n_extra_objects=25, seed=5))
+        committed = 0
+        for _ in range(40):
+            objects = [o["object_id"] for o in db.scene("house").table("objects").to_pylist()]
+            try:
+                db.update("house", [_random_op(rng, objects)])
+                committed += 1
+            except HeroDBError:      # e.g. a disc that blocks nothing, a removed object
+                continue
+            _assert_mirror_is_the_store(db)
+        assert committed >= 25
+        # and a fresh handle reads the same current version as the one that wrote it
+        graph = db.scene("house").graph()
+    with herodb.open(tmp_path / "db") as again:
+        assert again.scene("house").graph().objects == graph.objects
+        assert sorted(map(repr, again.scene("house").graph().edges)) == sorted(
+            map(repr, graph.edges))
+
+
+def _label(db, oid: int) -> str:
+    return next(o["label"] for o in db.scene("house").table("objects").to_pylist()
+                if o["object_id"] == oid)
+
+
+def test_a_write_scene_between_updates_is_seen_by_the_next_update(tmp_path):
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", small_house(n_extra_objects=5))
+        db.update("house", [{"op": "set_movable", "object_id": 101, "movable": False}])
+        g = db.scene("house").graph()
+        next(o for o in g.objects if o.id == 101).label = "written whole"
+        db.write_scene("house", g)
+        db.update("house", [{"op": "set_movable", "object_id": 101, "movable": True}])
+        assert _label(db, 101) == "written whole"
+        _assert_mirror_is_the_store(db)
+
+
+def test_a_commit_by_another_handle_is_seen_by_the_next_update(tmp_path):
+    with herodb.open(tmp_path / "db") as a, herodb.open(tmp_path / "db") as b:
+        a.write_scene("house", small_house(n_extra_objects=5))
+        a.update("house", [{"op": "set_label", "object_id": 100, "label": "by a"}])
+        b.update("house", [{"op": "set_label", "object_id": 101, "label": "by b"}])
+        a.update("house", [{"op": "set_label", "object_id": 102, "label": "by a again"}])
+        assert [_label(a, i) for i in (100, 101, 102)] == ["by a", "by b", "by a again"]
+        _assert_mirror_is_the_store(a)
+
+
+def test_compact_and_delete_version_are_seen_by_the_next_update(tmp_path):
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", small_house(n_extra_objects=5))
+        for i in range(3):
+            db.update("house", [{"op": "set_label", "object_id": 100, "label": f"v{i + 2}"}])
+        db.compact("house", keep=2)
+        db.update("house", [{"op": "set_label", "object_id": 101, "label": "after compact"}])
+        _assert_mirror_is_the_store(db)
+        newest = db.scenes()[0].current_version
+        db.delete_version("house", newest)      # current is now older than the open rows
+        db.update("house", [{"op": "set_label", "object_id": 102, "label": "after delete"}])
+        assert _label(db, 100) == "v4" and _label(db, 102) == "after delete"
+        assert _label(db, 101) != "after compact"
+        db.update("house", [{"op": "set_movable", "object_id": 102, "movable": True}])
+        _assert_mirror_is_the_store(db)
+
+
+def test_a_failed_update_leaves_nothing_stale(tmp_path, monkeypatch):
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", small_house(n_extra_objects=5))
+        label = _label(db, 101)
+        db.update("house", [{"op": "set_label", "object_id": 100, "label": "first"}])
+        with pytest.raises(NotFound):       # refused before anything is written
+            db.update("house", [{"op": "set_label", "object_id": 101, "label": "lost"},
+                                {"op": "set_movable", "object_id": 999, "movable": False}])
+
+        def fail(*args):
+            raise RuntimeError("disk gone")
+        with monkeypatch.context() as m:    # fails inside the transaction, after the rows
+            m.setattr(herodb.store.Database, "_record_part_counts", staticmethod(fail))
+            with pytest.raises(RuntimeError):
+                db.update("house", [{"op": "set_label", "object_id": 101, "label": "lost"}])
+        db.update("house", [{"op": "set_movable", "object_id": 101, "movable": True}])
+        assert _label(db, 101) == label
+        _assert_mirror_is_the_store(db)
