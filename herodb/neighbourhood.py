@@ -62,6 +62,18 @@ class OpenRows:
             for t in MIRRORED}
         self.live = {t: np.ones(rows.num_rows, bool) for t, rows in self.tables.items()}
 
+    def has_vectors(self, model_id: str) -> bool:
+        return vector_key(model_id) in self.tables
+
+    def add_vectors(self, model_id: str, open_rows: pa.Table) -> None:
+        """Keep the scene's open vector rows of one space from now on (the writer's read)."""
+        self.live[vector_key(model_id)] = np.ones(open_rows.num_rows, bool)
+        self.tables[vector_key(model_id)] = open_rows.drop_columns(["to_version"])
+
+    def select_vectors(self, model_id: str, node_ids) -> pa.Table:
+        key = vector_key(model_id)
+        return self.select(key, _in(self.tables[key].column("node_id"), node_ids))
+
     def select(self, table: str, mask) -> pa.Table:
         """The live rows where `mask` holds, with `_rid`: their positions here."""
         rid = np.flatnonzero(np.asarray(mask, bool) & self.live[table])
@@ -81,6 +93,11 @@ class OpenRows:
 
 
 _MAX_CHUNKS = 32
+
+
+def vector_key(model_id: str) -> str:
+    """The `OpenRows` table of one embedding space's open vector rows."""
+    return f"vectors:{model_id}"
 
 
 @dataclass

@@ -392,10 +392,10 @@ class Database:
         params, spaces = json.loads(params or "{}"), json.loads(spaces or "[]")
         structure = self.derived.get(sid, current, "structure",
                                      lambda: load_structure(cur, sid, current))
-        prefetch = self._prefetch_vectors(sid, spaces, parsed)
         rows = self._open_rows.pop(sid, None)     # back only once this update committed
         if rows is None or rows.generation != self.generation:
             rows = OpenRows(cur, sid, self.generation)
+        prefetch = self._prefetch_vectors(sid, spaces, parsed, rows)
         part = load_part(cur, sid, rows, structure, params, parsed)
         world = apply_ops(part.graph, params, parsed, part.next_id.take)
         tables = changed_tables(part, validate(world.g, outside=part.outside))
@@ -404,9 +404,11 @@ class Database:
         embeddings, old_vectors = [], {}
         if moved:
             world.g.embeddings, old_vectors = self._part_embeddings(sid, spaces, moved, nodes,
-                                                                    prefetch)
+                                                                    rows, prefetch)
             reembed(world)
             embeddings = validate_embeddings(world.g.embeddings, nodes)
+        elif prefetch is not None:
+            prefetch.result()          # the worker must not still write into `rows`
         meta = (_dumps(params, "params"), stats or json.dumps({}))
         patches: list = []
         version = self._commit_part(cur, name, sid, current, tables, nodes, embeddings,
@@ -435,34 +437,31 @@ class Database:
         return self._commit(base.name, tables, nodes, embeddings, base.source or "client", meta,
                             ops=[op.kind for op in parsed], base_version=base.version)
 
-    def _prefetch_vectors(self, sid: int, spaces: list[dict], parsed: list):
-        """Start reading the open vector rows of the objects the ops name, on the vector
-        worker while the part loads, where the ops usually change them (a new label, room or
-        removal): (ids, future of {model id: rows}), or None."""
-        ids = sorted({op.args["object_id"] for op in parsed if "object_id" in op.args
-                      and op.kind in ("set_label", "move_object", "remove_object")})
-        if not spaces or not ids:
+    def _prefetch_vectors(self, sid: int, spaces: list[dict], parsed: list, rows):
+        """Start reading the open vector rows of the scene into `rows` (OpenRows), on the
+        vector worker while the part is selected, where the ops usually change the vector
+        rows of the objects they name (a new label, room or removal) and `rows` lacks a
+        space: a future, or None."""
+        missing = [s["model_id"] for s in spaces if not rows.has_vectors(s["model_id"])]
+        if not missing or not any(op.kind in ("set_label", "move_object", "remove_object")
+                                  for op in parsed):
             return None
-        return set(ids), _VECTOR_WRITER.submit(
-            lambda: {s["model_id"]: self.vectors.open_rows(s["model_id"], sid, ids)
-                     for s in spaces})
+        return _VECTOR_WRITER.submit(
+            lambda: [rows.add_vectors(m, self.vectors.open_rows(m, sid)) for m in missing])
 
     def _part_embeddings(self, sid: int, spaces: list[dict], ids: set[int], nodes: dict,
-                         prefetch=None) -> tuple[list, dict[str, pa.Table]]:
+                         rows, prefetch=None) -> tuple[list, dict[str, pa.Table]]:
         """The open vectors of nodes `ids` still in the version, per space, and the open
-        vector rows of `ids`, per model id (from `prefetch` where it read them all: the open
-        rows cannot change while the write lock is held)."""
+        vector rows of `ids` (with `_rid`, their place in `rows`), per model id, selected
+        from `rows` (read into it first where the prefetch did not)."""
         from herodb.model import EmbeddingSet
-        fetched = prefetch[1].result() if prefetch is not None and ids <= prefetch[0] else None
+        if prefetch is not None:
+            prefetch.result()
         out, old = [], {}
         for s in spaces:
-            if fetched is None:
-                t = self.vectors.open_rows(s["model_id"], sid, ids)
-            else:
-                t = fetched[s["model_id"]]
-                t = t.filter(pc.is_in(t.column("node_id"),
-                                      value_set=pa.array(sorted(ids), pa.int64())))
-            old[s["model_id"]] = t
+            if not rows.has_vectors(s["model_id"]):
+                rows.add_vectors(s["model_id"], self.vectors.open_rows(s["model_id"], sid))
+            t = old[s["model_id"]] = rows.select_vectors(s["model_id"], ids)
             keep = [i for i, n in enumerate(t.column("node_id").to_pylist()) if n in nodes]
             t = t.take(pa.array(keep, pa.int64()))
             vec = t.column("vector").combine_chunks().flatten().to_numpy(zero_copy_only=False)
@@ -522,7 +521,7 @@ class Database:
             if old_vectors:
                 vectors = _VECTOR_WRITER.submit(self._write_part_vectors, sid, version,
                                                 embeddings, nodes, tables, old_vectors,
-                                                base_spaces)
+                                                base_spaces, patches)
             cur.execute("BEGIN TRANSACTION")
             changed: set[int] = set()
             deltas: dict[str, int] = {}
@@ -640,7 +639,7 @@ class Database:
             known = self._dim_of(s.model_id)
             if known is not None and base is not None:
                 rows = self._close_replaced(s.model_id, sid, version,
-                                            self.vectors.open_rows(s.model_id, sid), rows)[0]
+                                            self.vectors.open_rows(s.model_id, sid), rows)
             elif known is not None:
                 self.vectors.close(s.model_id, sid, version, None)
             self.vectors.add(s.model_id, int(vec.shape[1]), rows)
@@ -655,30 +654,37 @@ class Database:
 
     def _write_part_vectors(self, sid: int, version: int, embeddings: list, nodes: dict,
                             tables: dict[str, pa.Table], old: dict[str, pa.Table],
-                            base_spaces: list[dict]) -> list[dict]:
+                            base_spaces: list[dict], patches: list) -> list[dict]:
         """`_write_vectors` for a part: `embeddings` holds, in every space of the base
         version, the vectors of the part's nodes whose rows can differ, `old` their open
-        rows; returns the new version's spaces (row counts follow the changes)."""
+        rows (with `_rid`); returns the new version's spaces (row counts follow the changes)
+        and appends what the open vector rows lose and gain to `patches`."""
+        from herodb.neighbourhood import vector_key
         text_of = _node_texts(tables)
         by_model = {s.model_id: (s, vec) for s, vec in embeddings}
         spaces = []
         for space in base_spaces:
             s, vec = by_model[space["model_id"]]
             rows = _vector_rows(sid, version, s, vec, nodes, text_of)
-            rows, delta = self._close_replaced(s.model_id, sid, version, old[s.model_id], rows)
-            self.vectors.add(s.model_id, int(vec.shape[1]), rows)
-            spaces.append({**space, "rows": int(space["rows"]) + delta})
+            gone, fresh = _diff(old[s.model_id].select(_VECTOR_SAME), rows.select(_VECTOR_SAME))
+            if gone:
+                self.vectors.close(s.model_id, sid, version,
+                                   old[s.model_id].column("node_id").take(gone).to_pylist())
+            self.vectors.add(s.model_id, int(vec.shape[1]), _take(rows, fresh))
+            patches.append((vector_key(s.model_id),
+                            _take(old[s.model_id], gone).column("_rid").to_pylist(),
+                            _take(rows, fresh)))
+            spaces.append({**space, "rows": int(space["rows"]) + len(fresh) - len(gone)})
         return spaces
 
     def _close_replaced(self, model_id: str, sid: int, version: int, old: pa.Table,
-                        rows: pa.Table) -> tuple[pa.Table, int]:
-        """Close the open rows `old` that `rows` lacks; the rows `old` lacks, and the change
-        in row count."""
+                        rows: pa.Table) -> pa.Table:
+        """Close the open rows `old` that `rows` lacks; the rows `old` lacks."""
         gone, fresh = _diff(old.select(_VECTOR_SAME), rows.select(_VECTOR_SAME))
         if gone:
             self.vectors.close(model_id, sid, version,
                                old.column("node_id").take(gone).to_pylist())
-        return _take(rows, fresh), len(fresh) - len(gone)
+        return _take(rows, fresh)
 
     def _dim_of(self, model_id: str) -> int | None:
         if not (self.path / "vectors").exists():

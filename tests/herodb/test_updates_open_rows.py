@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import herodb
-from factories import small_house
+from factories import SPACE, small_house
 from herodb.errors import HeroDBError, NotFound
-from herodb.neighbourhood import MIRRORED, OpenRows
+from herodb.neighbourhood import MIRRORED, OpenRows, vector_key
 
 
 def _live(rows: OpenRows, table: str) -> list[str]:
@@ -19,12 +19,18 @@ def _live(rows: OpenRows, table: str) -> list[str]:
     return sorted(map(repr, t.to_pylist()))
 
 
-def _assert_mirror_is_the_store(db, sid: int = 1) -> None:
+def _assert_mirror_is_the_store(db, sid: int = 1, vectors: bool = False) -> None:
+    """The handle's open rows (and open vector rows, which `vectors` says it must hold by
+    now) equal what DuckDB and LanceDB hold."""
     rows = db._open_rows[sid]
     assert rows.generation == db.generation
     fresh = OpenRows(db.cursor(), sid, db.generation)
     for table in MIRRORED:
         assert _live(rows, table) == _live(fresh, table), table
+    assert rows.has_vectors(SPACE) or not vectors
+    if rows.has_vectors(SPACE):
+        fresh.add_vectors(SPACE, db.vectors.open_rows(SPACE, sid))
+        assert _live(rows, vector_key(SPACE)) == _live(fresh, vector_key(SPACE))
 
 
 def _random_op(rng: np.random.Generator, objects: list[int]) -> dict:
@@ -61,7 +67,7 @@ def test_after_random_updates_the_open_rows_equal_what_the_store_reads(tmp_path)
                 committed += 1
             except HeroDBError:      # e.g. a disc that blocks nothing, a removed object
                 continue
-            _assert_mirror_is_the_store(db)
+            _assert_mirror_is_the_store(db, vectors=committed > 10)
         assert committed >= 25
         # and a fresh handle reads the same current version as the one that wrote it
         graph = db.scene("house").graph()
@@ -95,7 +101,9 @@ def test_a_commit_by_another_handle_is_seen_by_the_next_update(tmp_path):
         b.update("house", [{"op": "set_label", "object_id": 101, "label": "by b"}])
         a.update("house", [{"op": "set_label", "object_id": 102, "label": "by a again"}])
         assert [_label(a, i) for i in (100, 101, 102)] == ["by a", "by b", "by a again"]
-        _assert_mirror_is_the_store(a)
+        _assert_mirror_is_the_store(a, vectors=True)
+        hits = a.scene("house").search("by b", space=SPACE, mode="text", layer="object")
+        assert 101 in hits.column("node_id").to_pylist()
 
 
 def test_compact_and_delete_version_are_seen_by_the_next_update(tmp_path):
