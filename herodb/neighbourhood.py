@@ -50,8 +50,9 @@ ROW_KEYS = {"objects": ("object_id",), "navnodes": ("navnode_id",), "floor_maps"
 class OpenRows:
     """The open rows of one scene's `MIRRORED` tables (its current version's, since the writer
     only keeps them while current == last), read once and then patched with what each update
-    commits. Valid only for `generation`: the store's writer (the directory's only one) drops
-    it at any commit that did not patch it. Patches append chunks and mark dropped rows dead
+    commits. Valid only for `generation`, the scene's commit count
+    (`Database.scene_commits`): the store's writer (the directory's only one) drops it at any
+    commit to the scene that did not patch it. Patches append chunks and mark dropped rows dead
     (`live`); the dead are swept out once chunks pile up."""
 
     def __init__(self, cur, scene_id: int, generation: int) -> None:

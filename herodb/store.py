@@ -60,6 +60,7 @@ NODE_COLUMNS = {**{t: (c,) for t, c in NODE_TABLES.items()}, "edges": ("src", "d
 _WRITE_LOCKS: dict[str, threading.RLock] = {}
 _WRITE_LOCKS_GUARD = threading.Lock()
 _GENERATIONS: dict[str, int] = {}     # commits per database directory in this process
+_SCENE_COMMITS: dict[tuple[str, int], int] = {}     # commits per (directory, scene id)
 _SMALL_VECTOR_WRITES: dict[str, int] = {}   # updates that wrote vectors, per directory
 
 
@@ -113,7 +114,7 @@ class Database:
         # update reads first; valid while no commit happened (this process is the only writer)
         self._heads: dict[str, tuple[int, tuple]] = {}
         # scene id -> its open rows that updates select from (herodb.neighbourhood.OpenRows),
-        # patched by each update's commit, dropped at any other (generation)
+        # patched by each update's commit, dropped at any other commit to the scene
         self._open_rows: dict[int, Any] = {}
         self._key = str(self.path.resolve())
         self._vectors = None
@@ -139,6 +140,16 @@ class Database:
     @generation.setter
     def generation(self, value: int) -> None:
         _GENERATIONS[self._key] = value
+
+    def scene_commits(self, scene_id: int) -> int:
+        """Commits to one scene of this directory by any handle of this process (like
+        `generation`, for caches of one scene's current rows)."""
+        return _SCENE_COMMITS.get((self._key, scene_id), 0)
+
+    def _committed(self, scene_id: int) -> None:
+        self.generation += 1
+        key = (self._key, scene_id)
+        _SCENE_COMMITS[key] = _SCENE_COMMITS.get(key, 0) + 1
 
     def cursor(self) -> duckdb.DuckDBPyConnection:
         """A connection of its own (its own transaction), for one reader thread."""
@@ -393,8 +404,8 @@ class Database:
         structure = self.derived.get(sid, current, "structure",
                                      lambda: load_structure(cur, sid, current))
         rows = self._open_rows.pop(sid, None)     # back only once this update committed
-        if rows is None or rows.generation != self.generation:
-            rows = OpenRows(cur, sid, self.generation)
+        if rows is None or rows.generation != self.scene_commits(sid):
+            rows = OpenRows(cur, sid, self.scene_commits(sid))
         prefetch = self._prefetch_vectors(sid, spaces, parsed, rows)
         part = load_part(cur, sid, rows, structure, params, parsed)
         world = apply_ops(part.graph, params, parsed, part.next_id.take)
@@ -416,7 +427,7 @@ class Database:
                                     part.old, old_vectors, spaces, counts, patches)
         for table, gone, fresh in patches:
             rows.patch(table, gone, fresh)
-        rows.generation = self.generation
+        rows.generation = self.scene_commits(sid)
         self._open_rows[sid] = rows
         self.derived.put(sid, version, "structure", structure)     # no op changes it
         nav = self.derived.peek(sid, current, "nav_graph")
@@ -705,7 +716,7 @@ class Database:
                     "(?, ?, 'committed', ?, ?, ?, ?, ?, ?)",
                     [sid, version, now, source, *meta, json.dumps(spaces), json.dumps(changes)])
         cur.execute("COMMIT")
-        self.generation += 1
+        self._committed(sid)
 
     def _abandon(self, cur, sid: int, version: int) -> None:
         try:
@@ -727,7 +738,8 @@ class Database:
             cur.execute("DELETE FROM store.version_rows WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scenes WHERE scene_id = ?", [sid])
             cur.execute("COMMIT")
-            self.generation += 1
+            self._committed(sid)
+            self._open_rows.pop(sid, None)
             self.derived.forget(sid)
             if (self.path / "vectors").exists():
                 self.vectors.delete(sid)
@@ -787,7 +799,7 @@ class Database:
                 "FROM store.scene_versions v WHERE v.scene_id = r.scene_id AND v.version >= "
                 "r.from_version AND v.version < r.to_version)", [sid]).fetchall()[0][0]
         cur.execute("COMMIT")
-        self.generation += 1
+        self._committed(sid)
         for version in drop:
             self.derived.forget(sid, version)
         if (self.path / "vectors").exists():

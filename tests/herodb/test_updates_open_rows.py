@@ -23,8 +23,8 @@ def _assert_mirror_is_the_store(db, sid: int = 1, vectors: bool = False) -> None
     """The handle's open rows (and open vector rows, which `vectors` says it must hold by
     now) equal what DuckDB and LanceDB hold."""
     rows = db._open_rows[sid]
-    assert rows.generation == db.generation
-    fresh = OpenRows(db.cursor(), sid, db.generation)
+    assert rows.generation == db.scene_commits(sid)
+    fresh = OpenRows(db.cursor(), sid, 0)
     for table in MIRRORED:
         assert _live(rows, table) == _live(fresh, table), table
     assert rows.has_vectors(SPACE) or not vectors
@@ -141,3 +141,19 @@ def test_a_failed_update_leaves_nothing_stale(tmp_path, monkeypatch):
         db.update("house", [{"op": "set_movable", "object_id": 101, "movable": True}])
         assert _label(db, 101) == label
         _assert_mirror_is_the_store(db)
+
+
+def test_updates_of_another_scene_keep_a_scenes_open_rows(tmp_path):
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("a", small_house(n_extra_objects=5))
+        db.write_scene("b", small_house(n_extra_objects=5))
+        db.update("a", [{"op": "set_label", "object_id": 100, "label": "a1"}])
+        db.update("b", [{"op": "set_label", "object_id": 100, "label": "b1"}])
+        kept = db._open_rows[1]
+        db.update("b", [{"op": "set_label", "object_id": 101, "label": "b2"}])
+        db.update("a", [{"op": "set_label", "object_id": 101, "label": "a2"}])
+        assert db._open_rows[1] is kept           # b's commits did not touch a's rows
+        _assert_mirror_is_the_store(db, 1, vectors=True)
+        _assert_mirror_is_the_store(db, 2, vectors=True)
+        db.delete_scene("b")
+        assert 2 not in db._open_rows
