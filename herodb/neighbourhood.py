@@ -78,8 +78,12 @@ class OpenRows:
     def select(self, table: str, mask) -> pa.Table:
         """The live rows where `mask` holds, with `_rid`: their positions here."""
         rid = np.flatnonzero(np.asarray(mask, bool) & self.live[table])
-        return self.tables[table].take(pa.array(rid, pa.int64())).add_column(
-            0, "_rid", pa.array(rid, pa.int64()))
+        t = self.tables[table]
+        if len(rid) <= _SLICES_MAX_ROWS:    # `take` would first copy every chunk into one
+            t = pa.concat_tables([t.slice(int(i), 1) for i in rid]) if len(rid) else t.slice(0, 0)
+        else:
+            t = t.take(pa.array(rid, pa.int64()))
+        return t.add_column(0, "_rid", pa.array(rid, pa.int64()))
 
     def patch(self, table: str, gone: list[int], fresh: pa.Table) -> None:
         """Drop rows `gone` (`_rid`s), append `fresh` (an update's committed rows)."""
@@ -94,6 +98,7 @@ class OpenRows:
 
 
 _MAX_CHUNKS = 32
+_SLICES_MAX_ROWS = 64
 
 
 def vector_key(model_id: str) -> str:
