@@ -453,7 +453,8 @@ class Database:
         vector worker while the part is selected, where the ops usually change the vector
         rows of the objects they name (a new label, room or removal) and `rows` lacks a
         space: a future, or None."""
-        missing = [s["model_id"] for s in spaces if not rows.has_vectors(s["model_id"])]
+        missing = [s["model_id"] for s in spaces
+                   if _keeps_vectors(s) and not rows.has_vectors(s["model_id"])]
         if not missing or not any(op.kind in ("set_label", "move_object", "remove_object")
                                   for op in parsed):
             return None
@@ -463,16 +464,20 @@ class Database:
     def _part_embeddings(self, sid: int, spaces: list[dict], ids: set[int], nodes: dict,
                          rows, prefetch=None) -> tuple[list, dict[str, pa.Table]]:
         """The open vectors of nodes `ids` still in the version, per space, and the open
-        vector rows of `ids` (with `_rid`, their place in `rows`), per model id, selected
-        from `rows` (read into it first where the prefetch did not)."""
+        vector rows of `ids`, per model id: selected from `rows` (with `_rid`, their place
+        there; read into it first where the prefetch did not), or read from LanceDB for a
+        space too large to keep."""
         from herodb.model import EmbeddingSet
         if prefetch is not None:
             prefetch.result()
         out, old = [], {}
         for s in spaces:
-            if not rows.has_vectors(s["model_id"]):
-                rows.add_vectors(s["model_id"], self.vectors.open_rows(s["model_id"], sid))
-            t = old[s["model_id"]] = rows.select_vectors(s["model_id"], ids)
+            if not _keeps_vectors(s):
+                t = old[s["model_id"]] = self.vectors.open_rows(s["model_id"], sid, ids)
+            else:
+                if not rows.has_vectors(s["model_id"]):
+                    rows.add_vectors(s["model_id"], self.vectors.open_rows(s["model_id"], sid))
+                t = old[s["model_id"]] = rows.select_vectors(s["model_id"], ids)
             keep = [i for i, n in enumerate(t.column("node_id").to_pylist()) if n in nodes]
             t = t.take(pa.array(keep, pa.int64()))
             vec = t.column("vector").combine_chunks().flatten().to_numpy(zero_copy_only=False)
@@ -682,9 +687,10 @@ class Database:
                 self.vectors.close(s.model_id, sid, version,
                                    old[s.model_id].column("node_id").take(gone).to_pylist())
             self.vectors.add(s.model_id, int(vec.shape[1]), _take(rows, fresh))
-            patches.append((vector_key(s.model_id),
-                            _take(old[s.model_id], gone).column("_rid").to_pylist(),
-                            _take(rows, fresh)))
+            if "_rid" in old[s.model_id].column_names:
+                patches.append((vector_key(s.model_id),
+                                _take(old[s.model_id], gone).column("_rid").to_pylist(),
+                                _take(rows, fresh)))
             spaces.append({**space, "rows": int(space["rows"]) + len(fresh) - len(gone)})
         return spaces
 
@@ -821,6 +827,15 @@ class Database:
     def import_scene(self, path: str | Path, name: str | None = None) -> tuple[str, int]:
         from herodb.bundle import import_bundle
         return import_bundle(self, Path(path), name)
+
+
+# The most vector bytes of one space that an update's OpenRows keeps in memory; the vector rows
+# of larger spaces are read per update (a LanceDB query of the changed nodes).
+_VECTOR_COPY_MAX_BYTES = 256 << 20
+
+
+def _keeps_vectors(space: dict) -> bool:
+    return int(space["rows"]) * int(space["dim"]) * 4 <= _VECTOR_COPY_MAX_BYTES
 
 
 # Few rows go in as one parametrised VALUES statement: registering an Arrow table costs more

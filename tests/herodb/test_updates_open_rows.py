@@ -157,3 +157,17 @@ def test_updates_of_another_scene_keep_a_scenes_open_rows(tmp_path):
         _assert_mirror_is_the_store(db, 2, vectors=True)
         db.delete_scene("b")
         assert 2 not in db._open_rows
+
+
+def test_a_space_too_large_to_keep_is_read_per_update(tmp_path, monkeypatch):
+    monkeypatch.setattr(herodb.store, "_VECTOR_COPY_MAX_BYTES", 0)
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", small_house(n_extra_objects=5))
+        for i, oid in enumerate((100, 101, 100)):
+            db.update("house", [{"op": "set_label", "object_id": oid, "label": f"big {i}"}])
+        assert not db._open_rows[1].has_vectors(SPACE)
+        _assert_mirror_is_the_store(db)
+        hits = db.scene("house").search("big 2", space=SPACE, mode="text", layer="object")
+        assert hits.column("node_id").to_pylist()[0] == 100
+        open_rows = db.vectors.open_rows(SPACE, 1, [100, 101])
+        assert sorted(open_rows.column("label").to_pylist()) == ["big 1", "big 2"]
