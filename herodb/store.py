@@ -458,8 +458,11 @@ class Database:
         if not missing or not any(op.kind in ("set_label", "move_object", "remove_object")
                                   for op in parsed):
             return None
-        return _VECTOR_WRITER.submit(
-            lambda: [rows.add_vectors(m, self.vectors.open_rows(m, sid)) for m in missing])
+
+        def read() -> None:
+            for model_id in missing:
+                rows.add_vectors(model_id, self.vectors.open_rows(model_id, sid))
+        return _VECTOR_WRITER.submit(read)
 
     def _part_embeddings(self, sid: int, spaces: list[dict], ids: set[int], nodes: dict,
                          rows, prefetch=None) -> tuple[list, dict[str, pa.Table]]:
