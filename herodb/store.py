@@ -866,8 +866,8 @@ def _write_part_rows(cur, table: str, sid: int, version: int, data: pa.Table, ol
     again: list[int] = []
     if gone:
         keys = _row_keys(old.select(key))
-        closed = {keys[i] for i in gone}
-        again = [i for i, k in enumerate(keys) if k in closed and i not in set(gone)]
+        closed, dropped = {keys[i] for i in gone}, set(gone)
+        again = [i for i, k in enumerate(keys) if k in closed and i not in dropped]
         marks = ", ".join(["(" + ", ".join("?" * len(key)) + ")"] * len(closed))
         cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE scene_id = ? AND "
                     f"to_version = ? AND ({', '.join(key)}) IN ({marks})",
