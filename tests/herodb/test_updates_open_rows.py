@@ -6,11 +6,14 @@ afresh."""
 from __future__ import annotations
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute  # noqa: F401  (pa.compute)
 import pytest
 
 import herodb
 from factories import SPACE, small_house
 from herodb.errors import HeroDBError, NotFound
+from herodb.model import Edge
 from herodb.neighbourhood import MIRRORED, OpenRows, vector_key
 
 
@@ -171,3 +174,37 @@ def test_a_space_too_large_to_keep_is_read_per_update(tmp_path, monkeypatch):
         assert hits.column("node_id").to_pylist()[0] == 100
         open_rows = db.vectors.open_rows(SPACE, 1, [100, 101])
         assert sorted(open_rows.column("label").to_pylist()) == ["big 1", "big 2"]
+
+
+def test_closing_one_of_two_edges_of_one_key_adds_the_other_again(tmp_path):
+    """Edges may repeat (src, dst, kind); rows are closed by key, so the kept one of two rows
+    of a key is closed with the gone one and inserted again: the version keeps exactly it."""
+    from herodb.store import _write_part_rows
+    g = small_house()
+    first = next(e for e in g.edges if e.kind == "nav")
+    first.length = 1.0
+    g.edges.append(Edge(first.src, first.dst, "nav", 1.5))
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", g)
+        cur = db.cursor()
+        rows = OpenRows(cur, 1, 0)
+        e = rows.tables["edges"]
+        pair = [(r["src"], r["dst"], r["kind"]) == (first.src, first.dst, "nav")
+                for r in e.to_pylist()]
+        old = rows.select("edges", pair)
+        assert old.num_rows == 2
+        kept = old.drop_columns(["_rid"]).filter(
+            pa.compute.greater(old.column("length"), 1.0))
+        deltas, patches = {}, []
+        cur.execute("BEGIN TRANSACTION")
+        changed = _write_part_rows(cur, "edges", 1, 2, kept, old, deltas, patches)
+        open_rows = cur.execute(
+            "SELECT length, from_version FROM store.edges_rows WHERE scene_id = 1 AND "
+            "to_version = 2147483647 AND src = ? AND dst = ? AND kind = 'nav'",
+            [first.src, first.dst]).fetchall()
+        cur.execute("ROLLBACK")
+        assert open_rows == [(1.5, 2)]
+        assert deltas == {"edges": -1} and changed == {first.src, first.dst}
+        (table, gone, added), = patches
+        assert sorted(gone) == sorted(old.column("_rid").to_pylist())
+        assert added.column("length").to_pylist() == [1.5]
