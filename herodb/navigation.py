@@ -67,9 +67,11 @@ def resolve_endpoint(scene: "Scene", value: Any, field: str) -> int | np.ndarray
             raise NotFound(f"{field}: nothing in scene {scene.name!r} matches {value!r}")
         return np.asarray(hits.objects[0].centroid, np.float64)
     if isinstance(value, (int, np.integer)):
-        graph = scene.nav_graph()
-        if (graph.ids == int(value)).any():
+        try:
+            scene.nav_graph().row(int(value))    # a nav node: a dict lookup, cached per graph
             return int(value)
+        except PlannerInputError:
+            pass
         rows = scene.db.cursor().execute(
             "SELECT position FROM store.nodes WHERE scene_id = ? AND version = ? AND node_id = ?",
             [scene.scene_id, scene.version, int(value)]).fetchall()
