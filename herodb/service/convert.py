@@ -313,20 +313,18 @@ def endpoint(e: pb.Endpoint, field: str) -> Any:
 
 
 def path_response(r) -> pb.PlanPathResponse:
-    """Repeated fields filled in place from plain lists (one message built per element, none
+    """Repeated fields filled in place from plain floats (one message built per element, none
     copied: building nested messages and copying them in cost more than the path search)."""
-    from planner.poses import path_poses
+    from planner.poses import pose_rows
 
-    waypoints = np.asarray(r.waypoints, np.float64).reshape(-1, 3)
     resp = pb.PlanPathResponse(
         reachable=bool(r.reachable), length=float(r.length), cost=float(r.cost),
-        node_ids=[int(n) for n in r.node_ids], start_snap=float(r.start_snap),
-        goal_snap=float(r.goal_snap), refined=bool(r.refined),
-        refine_failed=bool(r.refine_failed), message=r.message or "", frame_id=ros.FRAME_ID)
+        node_ids=r.node_ids, start_snap=float(r.start_snap), goal_snap=float(r.goal_snap),
+        refined=bool(r.refined), refine_failed=bool(r.refine_failed), message=r.message or "",
+        frame_id=ros.FRAME_ID)
     add_waypoint, add_pose = resp.waypoints.add, resp.poses.add
-    for x, y, z in waypoints.tolist():
+    for x, y, z, qx, qy, qz, qw in pose_rows(r.waypoints):
         add_waypoint(x=x, y=y, z=z)
-    for x, y, z, qx, qy, qz, qw in path_poses(waypoints).tolist():
         pose = add_pose()
         position, orientation = pose.position, pose.orientation
         position.x, position.y, position.z = x, y, z
