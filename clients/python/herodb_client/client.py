@@ -240,18 +240,21 @@ class Client:
                   robot_radius: float = 0.2, refine_time: float = 1.0, version: int = 0,
                   timeout: float | None = None) -> t.PathResult:
         """start/goal: a node id (int), an (x, y, z) point, or a text to ground."""
-        opts = pb.PlanOptions(forbidden_categories=list(forbidden_categories),
-                              interaction_costs={int(k): float(v) for k, v in
-                                                 (interaction_costs or {}).items()},
-                              no_heuristic=not heuristic)
+        req = pb.PlanPathRequest(
+            scene=self._ref(scene, version), start=_endpoint(start), goal=_endpoint(goal),
+            mode=pb.PATH_MODE_INTERACTIVE if interactive else pb.PATH_MODE_STATIC,
+            refine=refine, robot_radius=robot_radius, refine_time=refine_time)
+        opts = req.options          # filled in place: only what differs from the defaults
+        opts.no_heuristic = not heuristic
+        if forbidden_categories:
+            opts.forbidden_categories.extend(forbidden_categories)
+        if interaction_costs:
+            opts.interaction_costs.update({int(k): float(v) for k, v in
+                                           interaction_costs.items()})
         if max_interactions is not None:
             opts.max_interactions = int(max_interactions)
         if cost_scale is not None:
             opts.cost_scale = float(cost_scale)
-        req = pb.PlanPathRequest(
-            scene=self._ref(scene, version), start=_endpoint(start), goal=_endpoint(goal),
-            mode=pb.PATH_MODE_INTERACTIVE if interactive else pb.PATH_MODE_STATIC,
-            options=opts, refine=refine, robot_radius=robot_radius, refine_time=refine_time)
         return convert.path(self._call("PlanPath", req, timeout))
 
     # -- maps -------------------------------------------------------------------------------
