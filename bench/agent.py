@@ -115,7 +115,7 @@ def run_episode(scene, house: House, task: Task, *, interactive: bool,
     while True:
         try:
             plan = scene.plan_path(pos, goal, interactive=interactive, refine=True,
-                                   approach=True, avoid=sorted(avoid))
+                                   approach=True, connect_ends=True, avoid=sorted(avoid))
         except HeroDBError as exc:
             note = f"planning failed: {exc}"
             break

@@ -2,6 +2,7 @@
 plan, and refine with OMPL on the stored floor map."""
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import TYPE_CHECKING, Any, Sequence
 
@@ -14,6 +15,8 @@ from planner.errors import PlanDeadline, PlannerInputError
 if TYPE_CHECKING:
     from herodb.scene import Scene
 
+ENDS_REACH = 3.0        # metres: how far `connect_ends` looks for nodes in sight of start and goal
+UNKNOWN = 255           # floor-map occupancy of cells the scan never saw
 PLAN_OPTIONS = ("max_interactions", "forbidden_categories", "cost_scale", "interaction_costs",
                 "heuristic", "goal_radius")
 
@@ -87,12 +90,19 @@ def resolve_endpoint(scene: "Scene", value: Any, field: str) -> int | np.ndarray
 def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True,
               refine: bool = False, deadline: float | None = None, robot_radius: float = 0.2,
               refine_time: float = 1.0, avoid: Sequence[int] = (), approach: bool = False,
-              **options) -> planner.PathResult:
+              connect_ends: bool = False, **options) -> planner.PathResult:
     """Plan on the scene's nav graph; `avoid` names nav nodes to leave out (a robot that found
     a passage blocked replans with it); with `approach`, a path to a point (or a text) ends
     with a straight leg from the last waypoint towards it, as far as the robot fits on the
     floor map (`planner.approach_goal`), and any waypoint within `goal_radius` metres of the
-    goal (1 unless given) will do as the graph path's end: the cheapest to reach."""
+    goal (1 unless given) will do as the graph path's end: the cheapest to reach. With
+    `connect_ends`, a start point may begin at any node within ENDS_REACH metres that the
+    robot reaches in a straight line on the floor map, and a goal point may be reached by a
+    straight leg from any node within ENDS_REACH whose leg ends within `goal_radius` of it
+    (interactive nodes included), unknown cells counted free (the robot stands at the start;
+    the scan saw the goal): by default the start snaps to the nearest waypoint, which may lie
+    in a fragment of the graph that leads nowhere, and a goal in a room the scan saw only in
+    part ends at the nearest waypoint, which may be behind a wall."""
     unknown = set(options) - set(PLAN_OPTIONS)
     if unknown:
         raise InvalidArgument(f"unknown path option(s) {sorted(unknown)}; options: "
@@ -103,8 +113,16 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     if len(avoid):
         graph = graph.subgraph(~np.isin(graph.ids, np.asarray(list(avoid), np.int64)))
     s, g = resolve_endpoint(scene, start, "start"), resolve_endpoint(scene, goal, "goal")
+    joined = _join_ends(scene, graph, s, g, robot_radius, options.get("goal_radius") or 1.0) \
+        if connect_ends else None
     try:
-        result = planner.plan(graph, s, g, interactive=interactive, deadline=deadline, **options)
+        result = None
+        if joined is not None:
+            result = _unjoin(planner.plan(joined.graph, joined.start, joined.goal,
+                                          interactive=interactive, deadline=deadline, **options),
+                             joined)
+        if result is None:
+            result = planner.plan(graph, s, g, interactive=interactive, deadline=deadline, **options)
     except PlannerInputError as exc:
         raise InvalidArgument(str(exc)) from None
     except PlanDeadline:
@@ -114,6 +132,84 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     if approach and result.reachable and not isinstance(g, int):
         result = _approach(scene, graph, result, g, robot_radius)
     return result
+
+
+@dataclasses.dataclass
+class _Joined:
+    """The nav graph with a start node and/or a goal node added, and how to undo them."""
+    graph: planner.NavGraph
+    start: Any                       # the start node's id, or the start as given
+    goal: Any
+    start_id: int | None = None
+    goal_id: int | None = None
+    goal_point: np.ndarray | None = None
+    leg_ends: dict[int, np.ndarray] = dataclasses.field(default_factory=dict)  # node -> goal leg end
+
+
+def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
+               robot_radius: float, goal_radius: float) -> _Joined | None:
+    """`graph` with the start point joined to the nodes `planner.start_links` finds and the goal
+    point to those `planner.goal_links` finds (legs ending within `goal_radius`), on the floor
+    map with unknown cells counted free; None when neither joins anything."""
+    if not len(graph):
+        return None
+    boxes = {b["object_id"]: np.array([b["bbox_min"][:2], b["bbox_max"][:2]])
+             for b in scene.table("objects").select(["object_id", "bbox_min", "bbox_max"]).to_pylist()
+             if b["bbox_min"] is not None}
+    out = _Joined(graph, start, goal)
+    new_id = int(graph.ids.max()) + 1
+    for end, point in (("start", start), ("goal", goal)):
+        if isinstance(point, int):
+            continue
+        floor = graph.floor_of_point(point)
+        try:
+            fmap = scene.floor_map(int(floor))
+        except NotFound:
+            continue
+        occupancy = np.where(np.asarray(fmap.occupancy) == UNKNOWN, 0, fmap.occupancy)
+        args = (point, occupancy, fmap.resolution, fmap.origin)
+        if end == "start":
+            rows, legs = planner.start_links(graph, *args, robot_radius=robot_radius,
+                                             reach=ENDS_REACH, footprints=boxes)
+        else:
+            rows, legs, ends = planner.goal_links(graph, *args, robot_radius=robot_radius,
+                                                  reach=ENDS_REACH, within=goal_radius,
+                                                  footprints=boxes)
+        if not len(rows):
+            continue
+        node = planner.NavGraph.from_arrays([new_id], [point], [floor], np.zeros((0, 2), np.int64))
+        ids = graph.ids[rows]
+        out.graph = out.graph.merge(node).add_edges(np.c_[np.full(len(rows), new_id), ids],
+                                                    lengths=legs)
+        setattr(out, end, new_id)
+        setattr(out, f"{end}_id", new_id)
+        if end == "goal":
+            out.goal_point = point
+            out.leg_ends = {int(i): np.array([*e, graph.xyz[r, 2]]) for i, r, e in zip(ids, rows, ends)}
+        new_id += 1
+    return out if out.start_id is not None or out.goal_id is not None else None
+
+
+def _unjoin(result: planner.PathResult, joined: _Joined) -> planner.PathResult | None:
+    """A path on the joined graph as a path on the scene's graph: the start node's straight leg
+    becomes the start snap, the goal node becomes the end of its leg (a last waypoint with no
+    node id, like `planner.approach_goal`'s); None when nothing of the scene's graph is on it (the plain plan
+    answers then)."""
+    ids = list(result.node_ids)
+    real = [i for i in ids if i not in (joined.start_id, joined.goal_id)]
+    if not result.reachable or not real:
+        return None
+    wp, length, cost, snap = result.waypoints, result.length, result.cost, result.start_snap
+    goal_snap = result.goal_snap
+    if ids[0] == joined.start_id:
+        snap = float(np.linalg.norm(wp[1, :2] - wp[0, :2]))
+        wp, ids, length, cost = wp[1:], ids[1:], length - snap, cost - snap
+    if ids[-1] == joined.goal_id:
+        end = joined.leg_ends[ids[-2]]
+        wp, ids = np.vstack([wp[:-1], end]), ids[:-1]      # a waypoint with no node, as an approach leg
+        goal_snap = float(np.linalg.norm(end[:2] - np.asarray(joined.goal_point)[:2]))
+    return dataclasses.replace(result, waypoints=wp, node_ids=ids, length=length, cost=cost,
+                               start_snap=snap, goal_snap=goal_snap)
 
 
 def _moved_footprints(scene: "Scene", result: planner.PathResult) -> list[np.ndarray]:

@@ -254,3 +254,78 @@ def approach_goal(result: PathResult, goal: Any, occupancy: np.ndarray, resoluti
     step = float(np.linalg.norm(last[:2] - end[:2]))
     return dataclasses.replace(result, waypoints=np.vstack([result.waypoints, last]),
                                length=result.length + step, cost=result.cost + step)
+
+
+
+def _own_box(graph: Any, row: int, footprints: dict[int, np.ndarray], robot_radius: float
+             ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lo, hi) of the box around an interactive node's object footprint grown by the robot
+    radius (the robot may cross it once the object is moved); None for other nodes."""
+    if graph.kind[row] != "interactive" or int(graph.object_id[row]) not in footprints:
+        return None
+    pts = footprints[int(graph.object_id[row])]
+    return pts.min(0) - robot_radius, pts.max(0) + robot_radius
+
+
+def _rows_near(graph: Any, point: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    d = np.hypot(graph.xyz[:, 0] - point[0], graph.xyz[:, 1] - point[1])
+    rows = np.flatnonzero((graph.floor == graph.floor_of_point(point)) & (d <= reach))
+    return rows, d
+
+
+def start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution: float,
+                origin: tuple[float, float], *, robot_radius: float = 0.2, reach: float = 3.0,
+                footprints: dict[int, Any] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, distances) of the nodes of `graph` on the start's floor within `reach` metres
+    that the robot at `start` reaches in a straight line: every sample of the segment farther
+    than `robot_radius` from the start (the robot stands there, perhaps against an obstacle)
+    lies in a cell `blocked_grid` leaves free, or, for an interactive node, inside the box
+    around its object's footprint in `footprints` (object id -> K x 2 corner points) grown
+    by the robot radius. The caller chooses what `occupancy` calls occupied (e.g. unknown
+    cells free: a scan gap next to where the robot stands)."""
+    p = np.asarray(start, float).reshape(-1)
+    rows, d = _rows_near(graph, p, reach)
+    ck = _Checker(blocked_grid(occupancy, resolution, origin, robot_radius), resolution, origin)
+    boxes = {int(k): np.asarray(v, float).reshape(-1, 2) for k, v in (footprints or {}).items()}
+    ok = np.zeros(len(rows), bool)
+    for j, i in enumerate(rows.tolist()):
+        pts = segment_points(p[:2], graph.xyz[i, :2], resolution, origin)
+        pts = pts[np.hypot(*(pts - p[:2]).T) > robot_radius]
+        free = ck.free(pts)
+        box = _own_box(graph, i, boxes, robot_radius)
+        if box is not None:
+            free |= np.all((pts >= box[0]) & (pts <= box[1]), axis=1)
+        ok[j] = bool(free.all())
+    return rows[ok], d[rows[ok]]
+
+
+def goal_links(graph: Any, goal: Any, occupancy: np.ndarray, resolution: float,
+               origin: tuple[float, float], *, robot_radius: float = 0.2, reach: float = 3.0,
+               within: float = 1.0, footprints: dict[int, Any] | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, leg lengths, leg ends (M x 2)) of the nodes within `reach` metres of the point
+    `goal` from which a straight leg towards it, as far as the robot fits (cells `blocked_grid`
+    leaves free; an interactive node's own box as in `start_links`), ends within `within`
+    metres of it: the graph path may end at any of them and walk that leg (`approach_goal`
+    from every node at once)."""
+    rows, _ = _rows_near(graph, np.asarray(goal, float).reshape(-1), reach)
+    q = np.asarray(goal, float).reshape(-1)[:2]
+    ck = _Checker(blocked_grid(occupancy, resolution, origin, robot_radius), resolution, origin)
+    boxes = {int(k): np.asarray(v, float).reshape(-1, 2) for k, v in (footprints or {}).items()}
+    keep, legs, ends = [], [], []
+    for i in rows.tolist():
+        a = graph.xyz[i, :2]
+        n = max(1, int(np.ceil(np.linalg.norm(q - a) / (resolution / 2))))
+        pts = a + np.linspace(0.0, 1.0, n + 1)[:, None] * (q - a)
+        free = ck.free(pts)
+        box = _own_box(graph, i, boxes, robot_radius)
+        if box is not None:
+            free |= np.all((pts >= box[0]) & (pts <= box[1]), axis=1)
+        reach_to = n if free.all() else int(np.argmin(free)) - 1
+        end = pts[max(reach_to, 0)]
+        if reach_to >= 0 and np.linalg.norm(end - q) <= within:
+            keep.append(i)
+            legs.append(float(np.linalg.norm(end - a)))
+            ends.append(end)
+    return (np.asarray(keep, np.int64), np.asarray(legs, float),
+            np.asarray(ends, float).reshape(-1, 2))
