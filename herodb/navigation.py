@@ -97,9 +97,10 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     floor map (`planner.approach_goal`), and any waypoint within `goal_radius` metres of the
     goal (1 unless given) will do as the graph path's end: the cheapest to reach. With
     `connect_ends`, a start point may begin at any node within ENDS_REACH metres that the
-    robot reaches in a straight line on the floor map, and a goal point may be reached by a
-    straight leg from any node within ENDS_REACH whose leg ends within `goal_radius` of it
-    (interactive nodes included), unknown cells counted free (the robot stands at the start;
+    robot reaches in a straight line on the floor map, and, when the path would still end
+    farther than `goal_radius` from a goal point, it may be reached by a straight leg from
+    any node within ENDS_REACH whose leg ends within `goal_radius` of it (the nearer end of
+    the two wins); interactive nodes included, unknown cells counted free (the robot stands at the start;
     the scan saw the goal): by default the start snaps to the nearest waypoint, which may lie
     in a fragment of the graph that leads nowhere, and a goal in a room the scan saw only in
     part ends at the nearest waypoint, which may be behind a wall."""
@@ -113,8 +114,33 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     if len(avoid):
         graph = graph.subgraph(~np.isin(graph.ids, np.asarray(list(avoid), np.int64)))
     s, g = resolve_endpoint(scene, start, "start"), resolve_endpoint(scene, goal, "goal")
-    joined = _join_ends(scene, graph, s, g, robot_radius, options.get("goal_radius") or 1.0) \
-        if connect_ends else None
+    radius = options.get("goal_radius") or 1.0
+    ends = ("start", "goal") if connect_ends else ()
+    result = _plan(scene, graph, s, g, ends[:1], interactive, refine, approach, robot_radius,
+                   refine_time, deadline, options)
+    if connect_ends and not isinstance(g, int) and _gap(result, g) > radius:
+        # the path ends far from the goal: try reaching it by a straight leg from a node in sight
+        other = _plan(scene, graph, s, g, ends, interactive, refine, approach, robot_radius,
+                      refine_time, deadline, options)
+        if _gap(other, g) < _gap(result, g):
+            result = other
+    return result
+
+
+def _gap(result: planner.PathResult, goal: np.ndarray) -> float:
+    """How far (2-D) the path ends from the goal point (inf if there is no path)."""
+    if not result.reachable or not len(result.waypoints):
+        return float("inf")
+    return float(np.linalg.norm(np.asarray(result.waypoints[-1])[:2] - np.asarray(goal)[:2]))
+
+
+def _plan(scene: "Scene", graph: planner.NavGraph, s: Any, g: Any, ends: tuple[str, ...],
+          interactive: bool, refine: bool, approach: bool, robot_radius: float,
+          refine_time: float, deadline: float | None, options: dict) -> planner.PathResult:
+    """Plan with the `ends` ("start", "goal") joined to the nodes in sight, then refine and
+    approach (`plan_path`)."""
+    joined = _join_ends(scene, graph, s, g, robot_radius, options.get("goal_radius") or 1.0,
+                        ends) if ends else None
     try:
         result = None
         if joined is not None:
@@ -147,7 +173,7 @@ class _Joined:
 
 
 def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
-               robot_radius: float, goal_radius: float) -> _Joined | None:
+               robot_radius: float, goal_radius: float, ends: tuple[str, ...]) -> _Joined | None:
     """`graph` with the start point joined to the nodes `planner.start_links` finds and the goal
     point to those `planner.goal_links` finds (legs ending within `goal_radius`), on the floor
     map with unknown cells counted free; None when neither joins anything."""
@@ -159,7 +185,7 @@ def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
     out = _Joined(graph, start, goal)
     new_id = int(graph.ids.max()) + 1
     for end, point in (("start", start), ("goal", goal)):
-        if isinstance(point, int):
+        if end not in ends or isinstance(point, int):
             continue
         floor = graph.floor_of_point(point)
         try:

@@ -91,3 +91,31 @@ def test_plan_path_bad_endpoints(scene):
         scene.plan_path(30, 99999)
     with pytest.raises(InvalidArgument, match="unknown path option"):
         scene.plan_path(30, 37, speed=3)
+
+
+def test_plan_path_connect_ends_starts_at_a_node_in_sight(tmp_path):
+    """The small house with the carton drawn in its floor map (as the ingest does). The bedroom's waypoints 34 and 35 left out: from (5.3, 1.5) the default start snaps to
+    the nearest waypoint, 36, whose fragment (36, 37) leads nowhere, so the plan ends there;
+    with connect_ends the start joins the carton's node 50 in sight through the door (1.3 m)
+    and the plan moves the carton into the kitchen, then goes straight on from 33 to the goal
+    (the corridor's waypoints dip to y = 0.5). A goal on the bedroom's side, 1.6 m from its
+    nearest waypoint (33, in the kitchen), is reached by a straight leg from 50 (with a goal
+    radius of 0.5 m: no leg from the kitchen side gets that near, the carton is in the way)."""
+    graph = small_house()
+    graph.floor_maps[0].occupancy[26:34, 72:80] = 1          # the carton, x 3.6-4.0, y 1.3-1.7
+    db = herodb.open(tmp_path / "db")
+    db.write_scene("house", graph)
+    scene = db.scene("house")
+    start = (5.3, 1.5, 0.0)
+    plain = scene.plan_path(start, (0.5, 1.5, 0.0), avoid=[34, 35])
+    assert plain.node_ids == [36] and plain.goal_snap == pytest.approx(6.0)
+    joined = scene.plan_path(start, (0.5, 1.5, 0.0), avoid=[34, 35], connect_ends=True)
+    assert joined.node_ids[:2] == [50, 33]
+    assert joined.waypoints[-1][:2] == pytest.approx([0.5, 1.5])   # straight on from 33    assert joined.start_snap == pytest.approx(1.3)
+    assert [i.object_id for i in joined.interactions] == [23]
+    goal, kw = (4.6, 1.5, 0.0), dict(avoid=[34, 35, 36, 37], goal_radius=0.5)
+    assert scene.plan_path((0.5, 1.5, 0.0), goal, **kw).goal_snap == pytest.approx(1.6)
+    there = scene.plan_path((0.5, 1.5, 0.0), goal, connect_ends=True, **kw)
+    assert there.node_ids[-1] == 50 and there.waypoints[-1][:2] == pytest.approx([4.6, 1.5])
+    assert there.goal_snap == pytest.approx(0.0) and [i.object_id for i in there.interactions] == [23]
+    db.close()

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from planner_floors import RES, two_rooms
-from planner import (Candidate, NavGraph, approach_goal, plan, refine_path, traversability_update,
-                     voronoi_graph)
+from planner import (Candidate, NavGraph, approach_goal, goal_links, plan, refine_path,
+                     start_links, traversability_update, voronoi_graph)
 from planner.refine import blocked_grid, path_is_free
 from planner.render import render
 
@@ -120,3 +120,43 @@ def test_approach_goes_from_the_last_waypoint_up_to_the_object():
     # a wall right in front: nothing to add
     occ[:, 22:24] = 1
     assert approach_goal(coarse, (4.5, 4.5, 0.0), occ, RES, (0, 0)).waypoints.shape == (2, 3)
+
+
+def test_start_links_are_the_nodes_in_sight_within_reach():
+    """A 5 x 5 m room with a wall at x = 2.5 (a gap above y = 4): from (1, 1) the robot sees
+    the node 1 m east, not the one behind the wall, not the one 3.5 m north (beyond reach);
+    an interactive node inside its own (occupied) box is in sight only with that box given;
+    an unknown band (255) blocks unless the caller counts it free."""
+    occ = np.zeros((100, 100), np.uint8)
+    occ[0:80, 50:52] = 1                                   # the wall, x 2.5-2.6, y 0-4
+    occ[45:55, 36:44] = 1                                  # a carton, x 1.8-2.2, y 2.25-2.75
+    g = NavGraph.from_arrays([0, 1, 2, 3], [[2.0, 1.0, 0], [4.0, 1.0, 0], [1.0, 4.5, 0],
+                                            [2.0, 2.5, 0]], [0] * 4, [[0, 3]],
+                             kind=["free", "free", "free", "interactive"], object_id=[-1, -1, -1, 7])
+    box = {7: np.array([[1.8, 2.25], [2.2, 2.75]])}
+    rows, dist = start_links(g, (1.0, 1.0, 0.0), occ, RES, ORIGIN, reach=3.0, footprints=box)
+    assert g.ids[rows].tolist() == [0, 3] and dist == pytest.approx([1.0, np.hypot(1.0, 1.5)])
+    assert g.ids[start_links(g, (1.0, 1.0, 0.0), occ, RES, ORIGIN)[0]].tolist() == [0]
+    assert g.ids[start_links(g, (1.0, 1.0, 0.0), occ, RES, ORIGIN, reach=4.0)[0]].tolist() == [0, 2]
+    band = occ.copy()
+    band[:, 28:32] = 255                                   # unknown, x 1.4-1.6
+    assert not len(start_links(g, (1.0, 1.0, 0.0), band, RES, ORIGIN)[0])
+    free = np.where(band == 255, 0, band)
+    assert g.ids[start_links(g, (1.0, 1.0, 0.0), free, RES, ORIGIN)[0]].tolist() == [0]
+
+
+def test_goal_links_are_the_nodes_whose_straight_leg_gets_near_the_goal():
+    """Same wall: the goal (3, 1) lies right of it. Node 0 (2.2, 1) is nearest but behind the
+    wall: its leg stops at the wall inflated by the robot radius, 0.7 m off (linked for within =
+    1, not for 0.5); node 1
+    (3.5, 4.5), above the wall's end, walks straight down to the goal."""
+    occ = np.zeros((100, 100), np.uint8)
+    occ[0:80, 50:52] = 1
+    g = NavGraph.from_arrays([0, 1], [[2.2, 1.0, 0], [3.5, 4.5, 0]], [0, 0], [[0, 1]])
+    rows, legs, ends = goal_links(g, (3.0, 1.0, 0.0), occ, RES, ORIGIN, reach=4.0, within=0.5,
+                                  robot_radius=0.2)
+    assert g.ids[rows].tolist() == [1]
+    assert ends[0] == pytest.approx([3.0, 1.0]) and legs[0] == pytest.approx(np.hypot(0.5, 3.5))
+    rows, legs, ends = goal_links(g, (3.0, 1.0, 0.0), occ, RES, ORIGIN, reach=4.0, within=1.0)
+    assert g.ids[rows].tolist() == [0, 1] and 0.05 < legs[0] < 0.15     # up to the inflated wall
+    assert not len(goal_links(g, (3.0, 1.0, 0.0), occ, RES, ORIGIN, reach=3.0, within=0.5)[0])
