@@ -234,8 +234,10 @@ def _outline(mask: np.ndarray, grid: BevGrid, tolerance: float) -> list[list[flo
 # --- labels and captions ---------------------------------------------------------------------
 
 # Object category -> (room type, evidence weight). A room is the type its contents vote for
-# most; unambiguous fixtures weigh more than furniture found in several room types. Labels are
-# matched on their last word too ("office chair" -> "chair"); NYU40 spellings included.
+# most; unambiguous fixtures weigh more than furniture found in several room types (chairs
+# stand round dining tables, but also at desks: two of them outvote a shelf, a desk outvotes
+# them, and a dining room whose table was not built is still one). Labels are
+# matched on their last word too ("swivel chair" -> "chair"); NYU40 spellings included.
 ROOM_EVIDENCE: dict[str, tuple[str, float]] = {
     "bed": ("bedroom", 3), "nightstand": ("bedroom", 2), "wardrobe": ("bedroom", 1.5),
     "dresser": ("bedroom", 1.5), "pillow": ("bedroom", 0.5),
@@ -246,8 +248,8 @@ ROOM_EVIDENCE: dict[str, tuple[str, float]] = {
     "sofa": ("living room", 3), "couch": ("living room", 3), "armchair": ("living room", 1.5),
     "tv": ("living room", 1.5), "television": ("living room", 1.5), "tv stand": ("living room", 1.5),
     "coffee table": ("living room", 2),
-    "dining table": ("dining room", 3),
-    "desk": ("study", 2), "bookshelf": ("study", 1.5), "shelf": ("study", 1), "books": ("study", 1),
+    "dining table": ("dining room", 3), "chair": ("dining room", 0.75),
+    "desk": ("study", 2), "office chair": ("study", 1), "bookshelf": ("study", 1.5), "shelf": ("study", 1), "books": ("study", 1),
 }
 HALLWAY_MAX_WIDTH = 1.6    # metres; a room no wider than this is a hallway...
 STRONG_EVIDENCE = 3        # ...unless its contents vote this much for a type (a bed, a toilet)

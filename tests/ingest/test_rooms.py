@@ -64,7 +64,12 @@ def test_room_type_and_caption_from_contents():
     assert room_type(["bed", "wardrobe", "desk"], width=3.0) == "bedroom"
     assert room_type(["sink", "toilet"], width=2.0) == "bathroom"
     assert room_type(["refridgerator", "counter"], width=3.0) == "kitchen"   # NYU40 spelling
-    assert room_type(["office chair"], width=3.0) is None
+    assert room_type(["office chair"], width=3.0) == "study"
+    assert room_type(["chair", "chair", "plant", "shelf", "cabinet"], width=3.0) == "dining room"
+    assert room_type(["desk", "chair", "shelf"], width=3.0) == "study"
+    assert room_type(["bed", "chair", "chair"], width=3.0) == "bedroom"
+    assert room_type(["pillow"], width=3.0) == "bedroom"
+    assert room_type(["stool"], width=3.0) is None
     assert room_type([], width=1.2) == "hallway"
     assert room_type(["shelf", "plant"], width=1.3) == "hallway"      # weak evidence: a corridor
     assert room_type(["shelf", "plant"], width=3.0) == "study"
