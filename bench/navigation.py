@@ -217,6 +217,12 @@ def write_summary(rows: list[dict], infos: list[dict], out: Path, args) -> str:
         lines.append(f"| {kind} | {len(here) // 2} | {_fmt(by_kind[kind]['baseline'])} | "
                      f"{_fmt(by_kind[kind]['herodb'])} | {_footprint(here)} | "
                      f"{_mean([r for r in here if r['method'] == 'herodb'], 'failed_pushes')} |")
+    lines += ["", "PL against what the houses allow, over the tasks both methods solved: the "
+              "ground-truth geodesic with every obstacle moved against the one with them in "
+              "place (an oracle's PL change):", "",
+              "| Category | # Both solved | Baseline PL | HeroDB PL | HeroDB change | "
+              "Ground truth in place | moved | Oracle bound |", "|---|---|---|---|---|---|---|---|"]
+    lines += [pl_bound(rows, cat) for cat in by_cat]
     look = [r for r in hero if int(r["lookalike"])]
     lines += ["", f"Look-alike tasks (moving the fixed look-alikes too would save > 1 m): "
               f"{len(look)}; HeroDB failed pushes per look-alike task {_mean(look, 'failed_pushes')}, "
@@ -234,6 +240,24 @@ def write_summary(rows: list[dict], infos: list[dict], out: Path, args) -> str:
     text = "\n".join(lines) + "\n"
     (out / "summary.md").write_text(text)
     return text
+
+
+def pl_bound(rows: list[dict], category: str) -> str:
+    """One table row: mean PL of both methods over the category's tasks both solved, and the
+    ground-truth geodesics with the obstacles in place and all moved on the same tasks."""
+    by_task: dict[tuple, dict] = {}
+    for r in rows:
+        if r["category"] == category:
+            by_task.setdefault((r["house"], r["task"]), {})[r["method"]] = r
+    both = [t for t in by_task.values() if len(t) == 2 and all(int(r["success"]) for r in t.values())
+            and math.isfinite(float(t["herodb"]["static_length"]))]
+    if not both:
+        return f"| {category} | 0 | - | - | - | - | - | - |"
+    base, hero, static, moved = (float(np.mean([float(t[m][c]) for t in both])) for m, c in (
+        ("baseline", "path_length"), ("herodb", "path_length"), ("herodb", "static_length"),
+        ("herodb", "oracle_length")))
+    return (f"| {category} | {len(both)} | {base:.2f} | {hero:.2f} | {100 * (hero / base - 1):+.1f} % | "
+            f"{static:.2f} | {moved:.2f} | {100 * (moved / static - 1):+.1f} % |")
 
 
 def _footprint(rows: list[dict]) -> str:
@@ -260,6 +284,16 @@ def plot(rows: list[dict], out: Path) -> None:
     fig.tight_layout()
     fig.savefig(out / "navigation.png", dpi=110)
     plt.close(fig)
+
+
+INT_FIELDS = ("house", "task", "success", "failed_pushes", "success_footprint", "lookalike",
+              "pushes", "replans")
+
+
+def read_results(path: Path) -> list[dict]:
+    """The rows of a results.csv, integer columns as ints (as `run_house` made them)."""
+    with path.open(newline="") as f:
+        return [{**r, **{k: int(r[k]) for k in INT_FIELDS}} for r in csv.DictReader(f)]
 
 
 def write_results(rows: list[dict], infos: list[dict], args) -> str:
