@@ -16,6 +16,8 @@ if TYPE_CHECKING:
     from herodb.scene import Scene
 
 ENDS_REACH = 3.0        # metres: how far `connect_ends` looks for nodes in sight of start and goal
+LINK_MARGIN = 0.1       # metres of clearance its straight links keep beyond the robot radius
+                        # (graph edges keep to the middle; a built box may be smaller than the thing)
 UNKNOWN = 255           # floor-map occupancy of cells the scan never saw
 PLAN_OPTIONS = ("max_interactions", "forbidden_categories", "cost_scale", "interaction_costs",
                 "heuristic", "goal_radius")
@@ -194,11 +196,12 @@ def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
             continue
         occupancy = np.where(np.asarray(fmap.occupancy) == UNKNOWN, 0, fmap.occupancy)
         args = (point, occupancy, fmap.resolution, fmap.origin)
+        clear = robot_radius + LINK_MARGIN
         if end == "start":
-            rows, legs = planner.start_links(graph, *args, robot_radius=robot_radius,
+            rows, legs = planner.start_links(graph, *args, robot_radius=clear,
                                              reach=ENDS_REACH, footprints=boxes)
         else:
-            rows, legs, ends = planner.goal_links(graph, *args, robot_radius=robot_radius,
+            rows, legs, ends = planner.goal_links(graph, *args, robot_radius=clear,
                                                   reach=ENDS_REACH, within=goal_radius,
                                                   footprints=boxes)
         if not len(rows):

@@ -277,9 +277,9 @@ def start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution: float
                 origin: tuple[float, float], *, robot_radius: float = 0.2, reach: float = 3.0,
                 footprints: dict[int, Any] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(rows, distances) of the nodes of `graph` on the start's floor within `reach` metres
-    that the robot at `start` reaches in a straight line: every sample of the segment farther
-    than `robot_radius` from the start (the robot stands there, perhaps against an obstacle)
-    lies in a cell `blocked_grid` leaves free, or, for an interactive node, inside the box
+    that the robot at `start` reaches in a straight line: every sample of the segment, the
+    start included (a robot already touching an obstacle links nowhere: its way out is the
+    graph's), lies in a cell `blocked_grid` leaves free, or, for an interactive node, inside the box
     around its object's footprint in `footprints` (object id -> K x 2 corner points) grown
     by the robot radius. The caller chooses what `occupancy` calls occupied (e.g. unknown
     cells free: a scan gap next to where the robot stands)."""
@@ -290,7 +290,6 @@ def start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution: float
     ok = np.zeros(len(rows), bool)
     for j, i in enumerate(rows.tolist()):
         pts = segment_points(p[:2], graph.xyz[i, :2], resolution, origin)
-        pts = pts[np.hypot(*(pts - p[:2]).T) > robot_radius]
         free = ck.free(pts)
         box = _own_box(graph, i, boxes, robot_radius)
         if box is not None:

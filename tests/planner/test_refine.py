@@ -126,7 +126,8 @@ def test_start_links_are_the_nodes_in_sight_within_reach():
     """A 5 x 5 m room with a wall at x = 2.5 (a gap above y = 4): from (1, 1) the robot sees
     the node 1 m east, not the one behind the wall, not the one 3.5 m north (beyond reach);
     an interactive node inside its own (occupied) box is in sight only with that box given;
-    an unknown band (255) blocks unless the caller counts it free."""
+    an unknown band (255) blocks unless the caller counts it free; a start inside the
+    inflated wall joins nothing."""
     occ = np.zeros((100, 100), np.uint8)
     occ[0:80, 50:52] = 1                                   # the wall, x 2.5-2.6, y 0-4
     occ[45:55, 36:44] = 1                                  # a carton, x 1.8-2.2, y 2.25-2.75
@@ -143,6 +144,8 @@ def test_start_links_are_the_nodes_in_sight_within_reach():
     assert not len(start_links(g, (1.0, 1.0, 0.0), band, RES, ORIGIN)[0])
     free = np.where(band == 255, 0, band)
     assert g.ids[start_links(g, (1.0, 1.0, 0.0), free, RES, ORIGIN)[0]].tolist() == [0]
+    # a robot touching the wall (0.15 m < its radius) links nowhere: its way out is the graph's
+    assert not len(start_links(g, (2.35, 1.0, 0.0), occ, RES, ORIGIN))
 
 
 def test_goal_links_are_the_nodes_whose_straight_leg_gets_near_the_goal():
