@@ -145,7 +145,7 @@ def test_start_links_are_the_nodes_in_sight_within_reach():
     free = np.where(band == 255, 0, band)
     assert g.ids[start_links(g, (1.0, 1.0, 0.0), free, RES, ORIGIN)[0]].tolist() == [0]
     # a robot touching the wall (0.15 m < its radius) links nowhere: its way out is the graph's
-    assert not len(start_links(g, (2.35, 1.0, 0.0), occ, RES, ORIGIN))
+    assert not len(start_links(g, (2.35, 1.0, 0.0), occ, RES, ORIGIN)[0])
 
 
 def test_goal_links_are_the_nodes_whose_straight_leg_gets_near_the_goal():
