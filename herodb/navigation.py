@@ -98,11 +98,12 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     with a straight leg from the last waypoint towards it, as far as the robot fits on the
     floor map (`planner.approach_goal`), and any waypoint within `goal_radius` metres of the
     goal (1 unless given) will do as the graph path's end: the cheapest to reach. With
-    `connect_ends`, a start point may begin at any node within ENDS_REACH metres that the
-    robot reaches in a straight line on the floor map, and, when the path would still end
-    farther than `goal_radius` from a goal point, it may be reached by a straight leg from
-    any node within ENDS_REACH whose leg ends within `goal_radius` of it (the nearer end of
-    the two wins); interactive nodes included, unknown cells counted free (the robot stands at the start;
+    `connect_ends`, when that path ends farther than `goal_radius` from a goal point, the
+    start point may begin at any node within ENDS_REACH metres that the robot reaches in a
+    straight line on the floor map, and, if the path still ends that far, the goal may be
+    reached by a straight leg from any node within ENDS_REACH whose leg ends within
+    `goal_radius` of it (the nearest end of the three plans wins); interactive nodes
+    included, unknown cells counted free (the robot stands at the start;
     the scan saw the goal): by default the start snaps to the nearest waypoint, which may lie
     in a fragment of the graph that leads nowhere, and a goal in a room the scan saw only in
     part ends at the nearest waypoint, which may be behind a wall."""
@@ -117,11 +118,12 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
         graph = graph.subgraph(~np.isin(graph.ids, np.asarray(list(avoid), np.int64)))
     s, g = resolve_endpoint(scene, start, "start"), resolve_endpoint(scene, goal, "goal")
     radius = options.get("goal_radius") or 1.0
-    ends = ("start", "goal") if connect_ends else ()
-    result = _plan(scene, graph, s, g, ends[:1], interactive, refine, approach, robot_radius,
+    result = _plan(scene, graph, s, g, (), interactive, refine, approach, robot_radius,
                    refine_time, deadline, options)
-    if connect_ends and not isinstance(g, int) and _gap(result, g) > radius:
-        # the path ends far from the goal: try reaching it by a straight leg from a node in sight
+    for ends in (("start",), ("start", "goal")) if connect_ends and not isinstance(g, int) else ():
+        if _gap(result, g) <= radius:
+            break
+        # the path ends far from the goal: join the start, then the goal too, to nodes in sight
         other = _plan(scene, graph, s, g, ends, interactive, refine, approach, robot_radius,
                       refine_time, deadline, options)
         if _gap(other, g) < _gap(result, g):
