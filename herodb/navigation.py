@@ -103,8 +103,8 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     straight line on the floor map, and, if the path still ends that far, the goal may be
     reached by a straight leg from any node within ENDS_REACH whose leg ends within
     `goal_radius` of it (the nearest end of the three plans wins); interactive nodes
-    included, unknown cells counted free (the robot stands at the start;
-    the scan saw the goal): by default the start snaps to the nearest waypoint, which may lie
+    included, unknown cells counted free (the robot stands at the start; the scan saw the
+    goal): by default the start snaps to the nearest waypoint, which may lie
     in a fragment of the graph that leads nowhere, and a goal in a room the scan saw only in
     part ends at the nearest waypoint, which may be behind a wall."""
     unknown = set(options) - set(PLAN_OPTIONS)
@@ -203,9 +203,9 @@ def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
             rows, legs = planner.start_links(graph, *args, robot_radius=clear,
                                              reach=ENDS_REACH, footprints=boxes)
         else:
-            rows, legs, ends = planner.goal_links(graph, *args, robot_radius=clear,
-                                                  reach=ENDS_REACH, within=goal_radius,
-                                                  footprints=boxes)
+            rows, legs, leg_ends = planner.goal_links(graph, *args, robot_radius=clear,
+                                                      reach=ENDS_REACH, within=goal_radius,
+                                                      footprints=boxes)
         if not len(rows):
             continue
         node = planner.NavGraph.from_arrays([new_id], [point], [floor], np.zeros((0, 2), np.int64))
@@ -216,7 +216,8 @@ def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
         setattr(out, f"{end}_id", new_id)
         if end == "goal":
             out.goal_point = point
-            out.leg_ends = {int(i): np.array([*e, graph.xyz[r, 2]]) for i, r, e in zip(ids, rows, ends)}
+            out.leg_ends = {int(i): np.array([*e, graph.xyz[r, 2]])
+                            for i, r, e in zip(ids, rows, leg_ends)}
         new_id += 1
     return out if out.start_id is not None or out.goal_id is not None else None
 
@@ -224,8 +225,8 @@ def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
 def _unjoin(result: planner.PathResult, joined: _Joined) -> planner.PathResult | None:
     """A path on the joined graph as a path on the scene's graph: the start node's straight leg
     becomes the start snap, the goal node becomes the end of its leg (a last waypoint with no
-    node id, like `planner.approach_goal`'s); None when nothing of the scene's graph is on it (the plain plan
-    answers then)."""
+    node id, like `planner.approach_goal`'s); None when nothing of the scene's graph is on it
+    (the plain plan answers then)."""
     ids = list(result.node_ids)
     real = [i for i in ids if i not in (joined.start_id, joined.goal_id)]
     if not result.reachable or not real:
