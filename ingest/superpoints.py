@@ -90,7 +90,11 @@ def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConf
     nbr = cKDTree(v_xyz).query(v_xyz, k=knn + 1)[1][:, 1:]
     v_norm, curvature = _normals_curvature(v_xyz, nbr)
     if normals is not None:   # trust given normals for direction, keep curvature from PCA
-        given = _mean_by(np.asarray(normals, dtype=np.float64), voxel_of_point, n_vox)
+        # a normal's sign is arbitrary until `_orient`: align the voxel's points with its PCA
+        # normal before averaging, or opposite ones cancel (dense clouds, many points a voxel)
+        given = np.asarray(normals, dtype=np.float64)
+        flip = np.einsum("ij,ij->i", given, v_norm[voxel_of_point]) < 0
+        given = _mean_by(np.where(flip[:, None], -given, given), voxel_of_point, n_vox)
         ok = np.linalg.norm(given, axis=1) > 1e-6
         v_norm[ok] = given[ok] / np.linalg.norm(given[ok], axis=1, keepdims=True)
     v_view = None
