@@ -55,7 +55,7 @@ class ObjectConfig(SuperpointConfig):
     geometric_support: bool = True    # view affinity: max(view, geometric), so faces of one
                                       # object split by weights-free masks still join
     normal_sigma_deg: float = 25.0    # geometric affinity: concave-angle falloff
-    color_sigma: float = 0.4          # geometric affinity: RGB distance falloff (RGB in [0, 1])
+    color_sigma: float = 0.3          # geometric affinity: RGB distance falloff (RGB in [0, 1])
     plane_thickness: float = 0.03     # metres (PCA std) under which a superpoint is planar
     level_coverage: float = 0.25      # horizontal planes at one height covering this share of
                                       # the footprint are floor or ceiling
@@ -65,7 +65,11 @@ class ObjectConfig(SuperpointConfig):
     wall_max_thickness: float = 0.5   # metres between a wall's two faces (door jambs, lintels)
     ceiling_min_height: float = 2.1   # metres over the floor of ceilings and upper storeys
     min_points: int = 100             # smaller segments join a touching object or are dropped
-                                      # (ScanNet benchmark's minimum instance size)
+                                      # (ScanNet benchmark's minimum instance size), unless:
+    compact_min_points: int = 10      # a segment of this many points or more, touching no other
+    compact_min_height: float = 0.1   # object, this many metres tall and not in the plane of the
+                                      # structure it touches (a ball seen by few points in a
+                                      # doorway) is an object too (`compact_segments`)
     sliver_cell: float = 0.1          # metres; top-down cells of an object's height profile
     sliver_rise: float = 0.4          # metres; cells rising this far above the object's typical
     sliver_share: float = 0.1         # top, on at most this share of its cells, are structure
@@ -105,6 +109,8 @@ class ObjectSegment:
     embedding: np.ndarray | None
     views: list[ObjectView]
     score: float = 1.0                # confidence: mean affinity of the merges that formed it
+                                      # x n / (n + min_points): small segments are more often
+                                      # fragments (instance AP ranks by it)
 
 
 @dataclass
@@ -158,16 +164,19 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     t0 = time.perf_counter()
     point_region = region[sps.labels]
     sizes = np.bincount(point_region[point_region >= 0], minlength=max(region.max() + 1, 1))
-    kept = np.flatnonzero(sizes >= cfg.min_points)
+    compact = compact_segments(sps, region, structure, sizes, cfg)
+    kept = np.flatnonzero((sizes >= cfg.min_points) | compact)
     remap = np.full(len(sizes) + 1, -1)
     remap[kept] = np.arange(len(kept))
     before = remap[point_region]          # -1 stays -1 through remap[-1]
-    labels = detach_structure(cloud.xyz, before, cfg)
+    labels = detach_structure(cloud.xyz, before, cfg, keep=compact[kept])
     # detaching may drop objects (renumbering the rest): each survivor's region before it
     region_of = np.zeros(labels.max() + 1, np.int64)
     region_of[labels[labels >= 0]] = kept[before[labels >= 0]]
     objects = [_object(cloud, np.flatnonzero(labels == k), float(score[r]), cfg)
                for k, r in enumerate(region_of)]
+    for ob in objects:    # confidence: merge affinity, discounted for small segments
+        ob.score *= ob.n_points / (ob.n_points + cfg.min_points)
     _attach_views(objects, labels, cloud, cfg)
     if embedder is not None and getattr(embedder, "has_image_tower", False):
         _embed(objects, cloud, embedder)
@@ -519,13 +528,54 @@ def absorb_small(region: np.ndarray, sps: Superpoints, min_points: int) -> np.nd
     return np.where(ok, remap[np.maximum(region, 0)], -1)
 
 
-def detach_structure(xyz: np.ndarray, labels: np.ndarray, cfg: ObjectConfig) -> np.ndarray:
+def compact_segments(sps: Superpoints, region: np.ndarray, structure: np.ndarray,
+                     sizes: np.ndarray, cfg: ObjectConfig) -> np.ndarray:
+    """(regions,) True for segments under `min_points` that are still objects: at least
+    `compact_min_points` points, `compact_min_height` tall, and not lying in the plane of a
+    structural superpoint they touch (normals within 10 degrees, 5 cm apart). `absorb_small`
+    has already joined every small segment touching a large one, so these stand alone: an
+    obstacle seen by a few points, where a leftover piece of wall is in the wall's plane and a
+    piece of floor is flat."""
+    out = np.zeros(len(sizes), dtype=bool)
+    small = np.flatnonzero((sizes >= cfg.compact_min_points) & (sizes < cfg.min_points))
+    if not len(small):
+        return out
+    vox_region = region[sps.voxel_labels]
+    contacts = sps.contacts.tocsr()
+    for r in small:
+        vox = np.flatnonzero(vox_region == r)
+        p = sps.voxel_xyz[vox]
+        if len(p) < 3 or np.ptp(p[:, 2]) < cfg.compact_min_height:
+            continue
+        mean, normal = _plane(p)
+        sp_ids = np.unique(sps.voxel_labels[vox])
+        touching = np.unique(contacts[sp_ids].indices)
+        out[r] = not any(_coplanar(mean, normal, *_plane(sps.voxel_xyz[sps.voxel_labels == t]))
+                         for t in touching[structure[touching]])
+    return out
+
+
+def _plane(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid and unit normal (least-variance axis) of points `p`."""
+    mean = p.mean(axis=0)
+    return mean, np.linalg.eigh(np.cov((p - mean).T))[1][:, 0]
+
+
+def _coplanar(mean_a: np.ndarray, normal_a: np.ndarray, mean_b: np.ndarray,
+              normal_b: np.ndarray) -> bool:
+    return bool(abs(normal_a @ normal_b) > np.cos(np.radians(10))
+                and abs((mean_a - mean_b) @ normal_b) < 0.05)
+
+
+def detach_structure(xyz: np.ndarray, labels: np.ndarray, cfg: ObjectConfig,
+                     keep: np.ndarray | None = None) -> np.ndarray:
     """Cut off what an object kept of the structure it touches (those points become -1):
     - a sliver: the points above its typical top + `sliver_rise` in the few top-down cells
       (<= `sliver_share`) that rise that high (a door jamb merged with a carton);
     - a lintel: everything above an empty height band of `lintel_gap` when that part starts
       `lintel_height` or more above the object's bottom (the lintel over a screen).
-    Objects left under `min_points` points are dropped."""
+    Objects left under `min_points` points are dropped, except those `keep` marks ((objects,)
+    bool: compact small ones) that lost nothing."""
     out = labels.copy()
     for k in range(labels.max() + 1):
         idx = np.flatnonzero(out == k)
@@ -533,7 +583,11 @@ def detach_structure(xyz: np.ndarray, labels: np.ndarray, cfg: ObjectConfig) -> 
             continue
         z = xyz[idx, 2]
         out[idx[_lintel(z, cfg) | _sliver(xyz[idx], cfg)]] = -1
-    kept = np.flatnonzero(np.bincount(out[out >= 0], minlength=labels.max() + 1) >= cfg.min_points)
+    n = labels.max() + 1
+    size = np.bincount(out[out >= 0], minlength=n)
+    whole = keep if keep is not None else np.zeros(n, dtype=bool)
+    whole = whole & (size == np.bincount(labels[labels >= 0], minlength=n))
+    kept = np.flatnonzero((size >= cfg.min_points) | whole)
     remap = np.full(labels.max() + 2, -1)
     remap[kept] = np.arange(len(kept))
     return remap[out]

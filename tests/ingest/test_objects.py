@@ -269,5 +269,61 @@ def test_objects_dropped_by_detaching_leave_no_empty_object():
     assert len(result.objects) == result.labels.max() + 1 >= 10
     for k, ob in enumerate(result.objects):
         assert np.array_equal(ob.points_idx, np.flatnonzero(result.labels == k))
-        assert ob.n_points >= cfg.min_points and np.isfinite(ob.centroid).all()
+        # under min_points only as a compact segment (`compact_segments`), never emptied
+        assert ob.n_points >= cfg.compact_min_points and np.isfinite(ob.centroid).all()
         assert 0 < ob.score <= 1
+
+
+def _grid(lo, hi, step=0.03):
+    axes = [np.arange(a, b + 1e-9, step) if b > a else np.array([a]) for a, b in zip(lo, hi)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def _box_surface(lo, hi):
+    """The five visible faces of an axis-aligned box standing on the floor."""
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    faces = [((x0, y0, z1), (x1, y1, z1)), ((x0, y0, z0), (x0, y1, z1)),
+             ((x1, y0, z0), (x1, y1, z1)), ((x0, y0, z0), (x1, y0, z1)),
+             ((x0, y1, z0), (x1, y1, z1))]
+    return np.unique(np.round(np.concatenate([_grid(a, b) for a, b in faces]), 4), axis=0)
+
+
+def test_room_with_two_boxes_and_a_ball_seen_by_few_points():
+    """Hand-built geometry-only room: a floor and a wall, a box against the wall, a box
+    standing free and a ball of which only a patch of 30-odd points was seen. The ball is an
+    object of its own; the box at the wall holds no wall point; floor and wall are no object."""
+    rng = np.random.default_rng(0)
+    floor = _grid((-2, -2, 0), (2, 2, 0))
+    wall = _grid((-2, 2, 0), (2, 2, 2.5))
+    at_wall = _box_surface((-1.2, 1.4, 0.03), (-0.5, 1.97, 0.8))
+    free = _box_surface((0.4, -1.0, 0.03), (0.9, -0.5, 0.5))
+    # the ball (r = 0.3 at (-0.6, -0.9)): the cap seen from a camera in -y, about 35 points
+    d = rng.normal(size=(4000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    cap = d[d @ np.array([0.0, -1.0, 0.0]) > 0.93]
+    ball = np.unique(np.round((np.array([-0.6, -0.9, 0.3]) + 0.3 * cap) / 0.03) * 0.03, axis=0)
+    parts = [floor, wall, at_wall, free, ball]
+    xyz = np.concatenate(parts) + rng.normal(scale=0.002, size=(sum(map(len, parts)), 3))
+    colours = [(120, 120, 120), (230, 230, 220), (150, 90, 40), (40, 60, 200), (220, 40, 30)]
+    rgb = np.concatenate([np.tile(c, (len(p), 1)) for c, p in zip(colours, parts)]).astype(np.uint8)
+    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+    assert 20 <= len(ball) < 100
+
+    r = build_objects(FusedCloud(xyz=xyz, rgb=rgb))
+    owner = [set(part[r.labels == k]) for k in range(len(r.objects))]
+    print(f"{len(ball)} ball points; objects by part: {owner}")
+    assert {4} in owner                                    # the ball, alone
+    ball_object = owner.index({4})
+    assert (r.labels[part == 4] == ball_object).mean() > 0.8
+    # every object holds one part: the box at the wall took no wall, the boxes are not merged;
+    # most of each box is built (its faces may still be apart: without views, normals facing
+    # away from the room's centre are oriented inwards and its edges look concave)
+    assert all(len(o) == 1 for o in owner)
+    for box in (2, 3):
+        assert (r.labels[part == box] >= 0).mean() > 0.9
+    assert (r.labels[part == 0] == -1).mean() > 0.95 and (r.labels[part == 1] == -1).mean() > 0.95
+    assert 0 < r.objects[ball_object].score < min(r.objects[k].score for k in range(len(owner))
+                                                  if k != ball_object)
+    # without the compact rule the ball is dropped, as before
+    old = build_objects(FusedCloud(xyz=xyz, rgb=rgb), ObjectConfig(compact_min_points=100))
+    assert (old.labels[part == 4] == -1).all()

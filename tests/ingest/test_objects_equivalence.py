@@ -54,7 +54,12 @@ def compute_superpoints_ref(xyz, rgb, config, normals=None, viewpoints=None):
     nbr = cKDTree(v_xyz).query(v_xyz, k=knn + 1)[1][:, 1:]
     v_norm, curvature = _normals_curvature(v_xyz, nbr)
     if normals is not None:
-        given = _mean_by_ref(np.asarray(normals, dtype=np.float64), voxel_of_point, n_vox)
+        # s14 changed what this builds, deliberately: point normals are aligned with the
+        # voxel's PCA normal before the mean (unoriented normals cancelled within a voxel)
+        given = np.asarray(normals, dtype=np.float64)
+        given = np.where((np.einsum("ij,ij->i", given, v_norm[voxel_of_point]) < 0)[:, None],
+                         -given, given)
+        given = _mean_by_ref(given, voxel_of_point, n_vox)
         ok = np.linalg.norm(given, axis=1) > 1e-6
         v_norm[ok] = given[ok] / np.linalg.norm(given[ok], axis=1, keepdims=True)
     v_view = None
