@@ -556,8 +556,11 @@ def compact_segments(sps: Superpoints, region: np.ndarray, structure: np.ndarray
 
 
 def _plane(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Centroid and unit normal (least-variance axis) of points `p`."""
+    """Centroid and unit normal (least-variance axis) of points `p`; no normal (zeros) under
+    three points."""
     mean = p.mean(axis=0)
+    if len(p) < 3:
+        return mean, np.zeros(3)
     return mean, np.linalg.eigh(np.cov((p - mean).T))[1][:, 0]
 
 
