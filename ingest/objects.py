@@ -67,9 +67,9 @@ class ObjectConfig(SuperpointConfig):
     min_points: int = 100             # smaller segments join a touching object or are dropped
                                       # (ScanNet benchmark's minimum instance size), unless:
     compact_min_points: int = 10      # a segment of this many points or more, touching no other
-    compact_min_height: float = 0.1   # object, this many metres tall and not in the plane of the
-                                      # structure it touches (a ball seen by few points in a
-                                      # doorway) is an object too (`compact_segments`)
+    compact_min_height: float = 0.1   # object, this many metres tall and wide and mostly away
+                                      # from structure (a ball seen by few points in a doorway)
+                                      # is an object too (`compact_segments`)
     sliver_cell: float = 0.1          # metres; top-down cells of an object's height profile
     sliver_rise: float = 0.4          # metres; cells rising this far above the object's typical
     sliver_share: float = 0.1         # top, on at most this share of its cells, are structure
@@ -531,43 +531,26 @@ def absorb_small(region: np.ndarray, sps: Superpoints, min_points: int) -> np.nd
 def compact_segments(sps: Superpoints, region: np.ndarray, structure: np.ndarray,
                      sizes: np.ndarray, cfg: ObjectConfig) -> np.ndarray:
     """(regions,) True for segments under `min_points` that are still objects: at least
-    `compact_min_points` points, `compact_min_height` tall, and not lying in the plane of a
-    structural superpoint they touch (normals within 10 degrees, 5 cm apart). `absorb_small`
-    has already joined every small segment touching a large one, so these stand alone: an
-    obstacle seen by a few points, where a leftover piece of wall is in the wall's plane and a
-    piece of floor is flat."""
+    `compact_min_points` points, `compact_min_height` tall and as wide across their second
+    axis (not a sliver), with at most half of their voxels within two voxels of structure.
+    `absorb_small` has already joined every small segment touching a large one, so these stand
+    alone: an obstacle seen by a few points, where the leftovers of walls, jambs and ceilings
+    lie along the structure they came from."""
     out = np.zeros(len(sizes), dtype=bool)
     small = np.flatnonzero((sizes >= cfg.compact_min_points) & (sizes < cfg.min_points))
-    if not len(small):
+    if not len(small) or not structure.any():
         return out
     vox_region = region[sps.voxel_labels]
-    contacts = sps.contacts.tocsr()
+    near_structure = cKDTree(sps.voxel_xyz[structure[sps.voxel_labels]])
     for r in small:
-        vox = np.flatnonzero(vox_region == r)
-        p = sps.voxel_xyz[vox]
+        p = sps.voxel_xyz[vox_region == r]
         if len(p) < 3 or np.ptp(p[:, 2]) < cfg.compact_min_height:
             continue
-        mean, normal = _plane(p)
-        sp_ids = np.unique(sps.voxel_labels[vox])
-        touching = np.unique(contacts[sp_ids].indices)
-        out[r] = not any(_coplanar(mean, normal, *_plane(sps.voxel_xyz[sps.voxel_labels == t]))
-                         for t in touching[structure[touching]])
+        spread = np.sort(np.sqrt(np.maximum(np.linalg.eigvalsh(np.cov(p.T)), 0)))
+        near = near_structure.query(p, distance_upper_bound=2 * cfg.voxel_size)[0] < np.inf
+        # 2 std of the second axis: its width, for points spread evenly across it
+        out[r] = 4 * spread[1] >= cfg.compact_min_height and near.mean() <= 0.5
     return out
-
-
-def _plane(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Centroid and unit normal (least-variance axis) of points `p`; no normal (zeros) under
-    three points."""
-    mean = p.mean(axis=0)
-    if len(p) < 3:
-        return mean, np.zeros(3)
-    return mean, np.linalg.eigh(np.cov((p - mean).T))[1][:, 0]
-
-
-def _coplanar(mean_a: np.ndarray, normal_a: np.ndarray, mean_b: np.ndarray,
-              normal_b: np.ndarray) -> bool:
-    return bool(abs(normal_a @ normal_b) > np.cos(np.radians(10))
-                and abs((mean_a - mean_b) @ normal_b) < 0.05)
 
 
 def detach_structure(xyz: np.ndarray, labels: np.ndarray, cfg: ObjectConfig,
