@@ -532,7 +532,9 @@ def compact_segments(sps: Superpoints, region: np.ndarray, structure: np.ndarray
                      sizes: np.ndarray, cfg: ObjectConfig) -> np.ndarray:
     """(regions,) True for segments under `min_points` that are still objects: at least
     `compact_min_points` points, `compact_min_height` tall and as wide across their second
-    axis (not a sliver), with at most half of their voxels within two voxels of structure.
+    axis (not a sliver), not flat (across their flattest axis a tenth of that width or more: a
+    curved or boxy patch, not a piece of a plane), with at most half of their voxels within two
+    voxels of structure.
     `absorb_small` has already joined every small segment touching a large one, so these stand
     alone: an obstacle seen by a few points, where the leftovers of walls, jambs and ceilings
     lie along the structure they came from."""
@@ -549,7 +551,8 @@ def compact_segments(sps: Superpoints, region: np.ndarray, structure: np.ndarray
         spread = np.sort(np.sqrt(np.maximum(np.linalg.eigvalsh(np.cov(p.T)), 0)))
         near = near_structure.query(p, distance_upper_bound=2 * cfg.voxel_size)[0] < np.inf
         # 2 std of the second axis: its width, for points spread evenly across it
-        out[r] = 4 * spread[1] >= cfg.compact_min_height and near.mean() <= 0.5
+        out[r] = (4 * spread[1] >= cfg.compact_min_height and spread[0] >= 0.1 * spread[1]
+                  and near.mean() <= 0.5)
     return out
 
 
