@@ -327,3 +327,26 @@ def test_room_with_two_boxes_and_a_ball_seen_by_few_points():
     # without the compact rule the ball is dropped, as before
     old = build_objects(FusedCloud(xyz=xyz, rgb=rgb), ObjectConfig(compact_min_points=100))
     assert (old.labels[part == 4] == -1).all()
+
+
+def test_scannet_through_the_pointcloud_source_path(scannet_cloud):
+    """scene0000_00 as the `pointcloud` source builds it (per-point normals estimated, no
+    views): instance mask AP and box AP (bench/scannet_instances.py's protocol). Before the
+    normal alignment and the size-aware confidence: mask AP25 0.42, box AP25 0.22 / AP50 0.06."""
+    from bench.scannet_instances import MIN_POINTS, box_ap, gt_boxes
+    from ingest.fusion import from_point_cloud
+    from ingest.sources.base import PointCloud
+
+    pc = scannet_cloud
+    r = build_objects(from_point_cloud(PointCloud(xyz=pc.xyz, rgb=pc.rgb)))
+    mask = instance_ap(pc.instance, pc.semantic, r.labels + 1,
+                       {k + 1: o.score for k, o in enumerate(r.objects)})
+    scored = [o for o in r.objects if o.n_points >= MIN_POINTS]
+    pred = np.array([np.r_[o.bbox_min, o.bbox_max] for o in scored])
+    scores = np.array([o.score for o in scored])
+    gt = gt_boxes(pc.xyz, pc.instance, pc.semantic)
+    ap25, ap50 = box_ap(gt, pred, scores, 0.25), box_ap(gt, pred, scores, 0.5)
+    print(f"pointcloud path: {len(r.objects)} objects, mask {mask.as_dict()}, "
+          f"box AP25 {ap25:.3f} AP50 {ap50:.3f}")
+    assert mask.ap25 > 0.45 and ap25 > 0.4 and ap50 > 0.15
+    assert all(0 < o.score < 1 for o in r.objects)

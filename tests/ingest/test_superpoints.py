@@ -71,3 +71,17 @@ def test_bad_input():
         compute_superpoints(np.zeros((0, 3)), np.zeros((0, 3), np.uint8), SuperpointConfig())
     with pytest.raises(InvalidArgument, match="rgb"):
         compute_superpoints(np.zeros((10, 3)), np.zeros((9, 3), np.uint8), SuperpointConfig())
+
+
+def test_unoriented_given_normals_do_not_cancel_within_a_voxel():
+    """Two points per voxel on a floor, given normals of opposite signs (as Open3D estimates
+    them, unoriented): the voxel normals are still vertical and the floor stays one region."""
+    floor = _plane(0, 1, 0.0)
+    xyz = np.concatenate([floor, floor + [0.005, 0.005, 0.0]])
+    # slightly tilted both ways: averaged as they come, the pair leaves a horizontal normal
+    normals = np.tile([0.1, 0.0, 1.0], (len(xyz), 1)) / np.hypot(0.1, 1.0)
+    normals[len(floor):, 2] *= -1
+    rgb = np.full(xyz.shape, 128, np.uint8)
+    sps = compute_superpoints(xyz, rgb, SuperpointConfig(), normals=normals)
+    assert (np.abs(sps.voxel_normals[:, 2]) > 0.99).all()
+    assert np.bincount(sps.labels).max() > 0.95 * len(xyz)
