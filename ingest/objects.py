@@ -550,7 +550,7 @@ def compact_segments(sps: Superpoints, region: np.ndarray, structure: np.ndarray
             continue
         spread = np.sort(np.sqrt(np.maximum(np.linalg.eigvalsh(np.cov(p.T)), 0)))
         near = near_structure.query(p, distance_upper_bound=2 * cfg.voxel_size)[0] < np.inf
-        # 2 std of the second axis: its width, for points spread evenly across it
+        # 4 std across the second axis is about its width (an even spread w has std w / 3.5)
         out[r] = (4 * spread[1] >= cfg.compact_min_height and spread[0] >= 0.1 * spread[1]
                   and near.mean() <= 0.5)
     return out
