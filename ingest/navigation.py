@@ -119,13 +119,31 @@ class TextVerifier:
     TEMPERATURE = 0.02
 
     def __init__(self, embedder=None, threshold: float = 0.5) -> None:
-        if embedder is None:
-            from herodb.embed import load_embedder
-            from herodb.embed.registry import DEFAULT_TEXT_EMBEDDER
-            embedder = load_embedder(DEFAULT_TEXT_EMBEDDER)
-        self.embedder, self.threshold, self.calls = embedder, threshold, 0
-        self.prompts = embedder.embed_text(list(self.MOVABLE + self.FIXED))
+        # the model (MiniLM when none is given: seconds of imports) and the prompts' vectors
+        # come at the first text there is to judge (`prepare`), not here: scenes without a
+        # labelled candidate never load it
+        self._embedder, self._prompts = embedder, None
+        self.threshold, self.calls = threshold, 0
         self._scores: dict[str, float] = {}     # text -> P(movable): repeated labels embed once
+
+    def prepare(self) -> None:
+        """Load the embedder (if none was given) and embed the prompts, now."""
+        if self._prompts is None:
+            if self._embedder is None:
+                from herodb.embed import load_embedder
+                from herodb.embed.registry import DEFAULT_TEXT_EMBEDDER
+                self._embedder = load_embedder(DEFAULT_TEXT_EMBEDDER)
+            self._prompts = self._embedder.embed_text(list(self.MOVABLE + self.FIXED))
+
+    @property
+    def embedder(self):
+        self.prepare()
+        return self._embedder
+
+    @property
+    def prompts(self) -> np.ndarray:
+        self.prepare()
+        return self._prompts
 
     @staticmethod
     def text_of(obstacle: Candidate) -> str:

@@ -71,12 +71,15 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
     cfg = config or IngestConfig()
     stages = _Stages(progress)
     cloud = stages.run("fusion", lambda: _cloud(source, cfg, stages.progress))
-    # without an embedder the verifier loads its own (seconds of imports): on a thread, while
-    # the single-threaded floors, rooms and objects stages run; its errors are raised below.
-    # A given embedder is not shared with a thread.
+    if verifier is None:
+        verifier = make_verifier(cfg.navigation, embedder)
+    # a text verifier loads its model at the first label it judges (seconds of imports). Where
+    # the objects can have labels, it loads on a thread while the single-threaded floors,
+    # rooms and objects stages run; its errors are raised below. A given embedder is not
+    # shared with a thread.
+    prefetch = embedder is None and _may_label(cloud, cfg) and hasattr(verifier, "prepare")
     with ThreadPoolExecutor(1, thread_name_prefix="verifier") as loader:
-        loading = loader.submit(make_verifier, cfg.navigation, None) \
-            if verifier is None and embedder is None else None
+        loading = loader.submit(verifier.prepare) if prefetch else None
         floors = stages.run("floors", lambda: detect_floors(cloud, cfg.floors))
         layouts = stages.run("rooms", lambda: segment_rooms(cloud, floors, cfg.rooms))
         objects = stages.run("objects", lambda: _objects(cloud, cfg, mask_provider, embedder,
@@ -87,9 +90,7 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
                                                                objects, room_of_object, cfg,
                                                                embedder))
         if loading is not None:
-            verifier = loading.result()
-        elif verifier is None:
-            verifier = make_verifier(cfg.navigation, embedder)
+            loading.result()
     nav = stages.run("navigation", lambda: build_navigation(cloud, floors, layouts, objects,
                                                             cfg.navigation, verifier))
     graph = stages.run("graph", lambda: _graph(source, cloud, floors, layouts, objects,
@@ -99,6 +100,12 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
     return IngestResult(graph, cloud, floors, layouts, objects, nav, views, room_of_object,
                         stages.timings,
                         stages.peaks)
+
+
+def _may_label(cloud: FusedCloud, cfg: IngestConfig) -> bool:
+    """Whether objects can carry labels without an embedder: source labels, oracle setting."""
+    return bool(cfg.objects.oracle_labels and cloud.semantic is not None
+                and (cloud.semantic > 0).any())
 
 
 def _cloud(source, cfg: IngestConfig, progress: Progress) -> FusedCloud:
