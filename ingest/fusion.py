@@ -267,7 +267,7 @@ class _VoxelAccumulator:
             return
         keys = np.concatenate([p[0] for p in self.parts])
         sums = np.concatenate([p[1] for p in self.parts])
-        uniq, inv = np.unique(keys, return_inverse=True)
+        uniq, inv = _unique_runs(keys)
         offsets = np.cumsum([0] + [len(p[0]) for p in self.parts])
         votes = {}
         for name in self._NAMES:
@@ -275,7 +275,7 @@ class _VoxelAccumulator:
                     for o, p in zip(offsets, self.parts) if name in p[2]]
             if rows:
                 v = np.concatenate(rows)
-                votes[name] = _count_votes(v[:, 0], v[:, 1], v[:, 2])
+                votes[name] = _count_votes(v[:, 0], v[:, 1], v[:, 2], runs=True)
         self.parts = [(uniq, _group_sums(inv, len(uniq), sums), votes)]
 
     def cloud(self) -> FusedCloud:
@@ -302,25 +302,43 @@ def _group_sums(inv: np.ndarray, n: int, *values: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def _distinct(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _unique_runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`np.unique(values, return_inverse=True)` of values that are a few sorted runs one after
+    another (the parts a merge joins): a stable sort (timsort) merges the runs instead of
+    sorting afresh; equal values get the same index either way, so the result is the same."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    first = np.empty(len(values), bool)
+    first[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
+    inverse = np.empty(len(values), np.int64)
+    inverse[order] = np.cumsum(first) - 1
+    return ordered[first], inverse
+
+
+def _distinct(values: np.ndarray, runs: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """`np.unique(values, return_inverse=True)` of non-negative int64 values; through a
-    bincount (no sort) when their range is small."""
+    bincount (no sort) when their range is small, or by merging them when they are sorted
+    runs (`runs`)."""
     top = int(values.max()) if len(values) else 0
     if len(values) and values.min() >= 0 and top <= 4 * len(values) + 4096:
         present = np.flatnonzero(np.bincount(values, minlength=top + 1))
         lookup = np.zeros(top + 1, np.int64)
         lookup[present] = np.arange(len(present))
         return present, lookup[values]
+    if runs:
+        return _unique_runs(values)
     uniq, inv = np.unique(values, return_inverse=True)
     return uniq, inv.ravel()
 
 
-def _count_votes(rows: np.ndarray, labels: np.ndarray, counts: np.ndarray | None = None
-                 ) -> np.ndarray:
+def _count_votes(rows: np.ndarray, labels: np.ndarray, counts: np.ndarray | None = None,
+                 runs: bool = False) -> np.ndarray:
     """Rows (row, label, count), sorted by row then label, with repeated (row, label) pairs
-    summed (`counts` per input pair, 1 when not given)."""
+    summed (`counts` per input pair, 1 when not given). `runs`: the (row, label) pairs are
+    sorted runs (parts' votes, each sorted, re-indexed in order by a merge)."""
     lab, lab_inv = _distinct(labels)
-    pairs, pair_inv = _distinct(rows.astype(np.int64) * len(lab) + lab_inv)
+    pairs, pair_inv = _distinct(rows.astype(np.int64) * len(lab) + lab_inv, runs)
     total = np.bincount(pair_inv, weights=counts, minlength=len(pairs)).astype(np.int64)
     return np.column_stack([pairs // len(lab), lab[pairs % len(lab)], total])
 
@@ -423,7 +441,7 @@ def _vote(cloud: FusedCloud, frames: list[Frame], names: list[str], cfg: FusionC
         v, u = np.nonzero((depth > cfg.depth_min) & (depth < cfg.depth_max))
         d, u, v = depth[v, u], u * s, v * s
         dist, near = tree.query(pixels_to_world(u, v, d, frame.intrinsics, frame.pose),
-                                distance_upper_bound=cfg.voxel_size)
+                                distance_upper_bound=cfg.voxel_size, workers=-1)
         hit = np.isfinite(dist)
         for name, image in images.items():
             idx[name].append(near[hit])

@@ -87,7 +87,8 @@ def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConf
     knn = min(config.knn, n_vox - 1)
     if knn < 3:
         raise InvalidArgument(f"too few voxels ({n_vox}) to segment", field="xyz")
-    nbr = cKDTree(v_xyz).query(v_xyz, k=knn + 1)[1][:, 1:]
+    # workers=-1: the queries split over the cores; each point's answer is the same
+    nbr = cKDTree(v_xyz).query(v_xyz, k=knn + 1, workers=-1)[1][:, 1:]
     v_norm, curvature = _normals_curvature(v_xyz, nbr)
     if normals is not None:   # trust given normals for direction, keep curvature from PCA
         given = _mean_by(np.asarray(normals, dtype=np.float64), voxel_of_point, n_vox)
@@ -190,7 +191,7 @@ def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, links: _Links,
     k = min(8, len(seeds))
     label = np.zeros(len(xyz), dtype=np.int64)
     for _ in range(cfg.vccs_iterations):
-        cand = cKDTree(s_xyz).query(xyz, k=k)[1].reshape(len(xyz), k)
+        cand = cKDTree(s_xyz).query(xyz, k=k, workers=-1)[1].reshape(len(xyz), k)
         dist = (cfg.spatial_weight * _squared_distance(xyz, s_xyz, cand) / cfg.seed_resolution ** 2
                 + cfg.color_weight * _squared_distance(rgb, s_rgb, cand) / 0.1
                 + cfg.normal_weight * (1 - np.abs(np.einsum("ij,ikj->ik", normals, s_norm[cand]))))
