@@ -41,6 +41,7 @@ class IngestResult:
     object_rooms: list[tuple[int, int | None]]   # (floor index, flat room index) per object
     timings: dict[str, float] = field(default_factory=dict)
     peak_memory: dict[str, int] = field(default_factory=dict)   # bytes per stage (tracemalloc)
+    cpu: dict[str, float] = field(default_factory=dict)   # process CPU seconds per stage
 
 
 class _Stages:
@@ -49,15 +50,17 @@ class _Stages:
     def __init__(self, progress: Progress | None) -> None:
         self.progress = progress or (lambda stage, done, total, message: None)
         self.timings: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}      # all threads' (a stage beside the verifier's load pays it)
         self.peaks: dict[str, int] = {}
 
     def run(self, stage: str, fn: Callable[[], Any], message: str = "") -> Any:
         self.progress(stage, 0, 1, message)
         if tracemalloc.is_tracing():
             tracemalloc.reset_peak()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         self.timings[stage] = time.perf_counter() - t0
+        self.cpu[stage] = time.process_time() - c0
         if tracemalloc.is_tracing():
             self.peaks[stage] = tracemalloc.get_traced_memory()[1]
         self.progress(stage, 1, 1, f"{self.timings[stage]:.1f} s")
@@ -98,8 +101,7 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
     graph.stats.update(_stats(graph, cloud, objects, nav, stages.timings, embedder, verifier,
                               source))
     return IngestResult(graph, cloud, floors, layouts, objects, nav, views, room_of_object,
-                        stages.timings,
-                        stages.peaks)
+                        stages.timings, stages.peaks, stages.cpu)
 
 
 def _may_label(cloud: FusedCloud, cfg: IngestConfig) -> bool:
