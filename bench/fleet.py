@@ -2,7 +2,9 @@
 
 1. Ingest-many: N small generated houses built one after another in this process (the
    baseline) and on a local Ray instance with 2 workers, same manifest, same run; the wall-time
-   ratio (goal <= 0.65 on this 2-core machine) and the per-scene commit time on the driver.
+   ratio (goal <= 0.65 on this 2-core machine) and the per-scene commit time on the driver;
+   also the CPU seconds of every process each mode ran (driver, Ray's daemons and workers):
+   the fixed cost Ray adds, which stays readable when the machine is too loaded for wall times.
 2. A database of many scenes (default 1,000: the Matterport3D navigation graphs in
    ../shared/data replicated, and every 10th scene a copy of a generated house with text
    embeddings) against a database of one house: p50 of listing (`db.scenes()` and the one-query
@@ -29,6 +31,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -53,19 +56,62 @@ def ingest_many(n: int, skip_ray: bool) -> dict:
     modes = [("sequential", None)] + ([] if skip_ray else [("ray_local_2_workers", "local")])
     for mode, address in modes:
         with tempfile.TemporaryDirectory(prefix="fleet") as tmp, herodb.open(tmp) as db:
+            with TreeCpu() as before:        # this process so far
+                pass
             t0 = time.perf_counter()
-            outcomes = run_manifest(db, captures, ray_address=address,
-                                    workers=2 if address else None)
-            wall = time.perf_counter() - t0
+            with TreeCpu() as tree:
+                outcomes = run_manifest(db, captures, ray_address=address,
+                                        workers=2 if address else None)
+            wall, cpu = time.perf_counter() - t0, tree.seconds() - before.seconds()
         ok = [o for o in outcomes if o.status == "committed"]
         out[mode] = {"wall_s": round(wall, 1), "committed": len(ok),
                      "build_s_mean": round(statistics.mean(o.build_s for o in ok), 2),
+                     "build_cpu_s_total": round(sum(o.build_cpu_s for o in ok), 1),
+                     "cpu_s_all_processes": round(cpu, 1),
                      "commit_s_p50": round(statistics.median(o.commit_s for o in ok), 3),
                      "commit_s_max": round(max(o.commit_s for o in ok), 3)}
     if "ray_local_2_workers" in out:
         out["wall_ratio_ray_vs_sequential"] = round(
             out["ray_local_2_workers"]["wall_s"] / out["sequential"]["wall_s"], 2)
+        out["cpu_ratio_ray_vs_sequential"] = round(
+            out["ray_local_2_workers"]["cpu_s_all_processes"]
+            / out["sequential"]["cpu_s_all_processes"], 2)
     return out
+
+
+class TreeCpu:
+    """CPU seconds (user + system) of this process and all its descendants (Ray's daemons and
+    workers), polled on a thread: a process that ends counts up to its last poll."""
+
+    def __init__(self, every: float = 0.25) -> None:
+        import psutil
+
+        self._psutil, self.every, self._seen = psutil, every, {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._poll, daemon=True)
+
+    def _poll(self) -> None:
+        me = self._psutil.Process()
+        while True:
+            for proc in [me, *me.children(recursive=True)]:
+                try:
+                    t = proc.cpu_times()
+                    self._seen[(proc.pid, proc.create_time())] = t.user + t.system
+                except self._psutil.Error:
+                    pass
+            if self._stop.wait(self.every):
+                return
+
+    def __enter__(self) -> TreeCpu:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def seconds(self) -> float:
+        return sum(self._seen.values())
 
 
 def _p50(fn, reps: int) -> float:

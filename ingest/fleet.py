@@ -28,6 +28,7 @@ from typing import Any, Callable, Iterator
 
 import pyarrow as pa
 
+from herodb.embed.registry import DEFAULT_TEXT_EMBEDDER
 from herodb.errors import HeroDBError, InvalidArgument
 from ingest.config import IngestConfig, load_config
 
@@ -56,6 +57,7 @@ class Outcome:
     version: int | None = None
     attempts: int = 0
     build_s: float = 0.0            # on the worker
+    build_cpu_s: float = 0.0        # the worker process's CPU seconds (all threads) for it
     commit_s: float = 0.0           # on the driver
     error: str | None = None
 
@@ -184,15 +186,49 @@ def committed_fingerprints(db) -> dict[str, tuple[str | None, int]]:
 _EMBEDDERS: dict[str, Any] = {}     # one loaded embedder per worker process and spec
 
 
-def build_payload(capture: Capture, digest: str) -> dict[str, Any]:
-    """The scene graph of one capture as store-shaped Arrow tables plus embedding tables."""
+class TextEmbedderService:
+    """The text verifier's embedder for every worker of a run (a Ray actor): the model (MiniLM,
+    seconds of imports) loads once, at the first text a worker sends, not once per worker."""
+
+    def __init__(self, spec: str) -> None:
+        self.spec, self._embedder = spec, None
+
+    def embed_text(self, texts: list[str]):
+        if self._embedder is None:
+            from herodb.embed import load_embedder
+            self._embedder = load_embedder(self.spec)
+        return self._embedder.embed_text(texts)
+
+
+class RemoteTextEmbedder:
+    """A worker's handle on the run's `TextEmbedderService` (text only)."""
+
+    has_image_tower = False
+
+    def __init__(self, service, model_id: str) -> None:
+        self.service, self.model_id = service, model_id
+
+    def embed_text(self, texts):
+        import ray
+        return ray.get(self.service.embed_text.remote(list(texts)))
+
+    def embed_images(self, images):
+        from herodb.errors import FailedPrecondition
+        raise FailedPrecondition(f"{self.model_id} embeds text only")
+
+
+def build_payload(capture: Capture, digest: str, text_embedder=None) -> dict[str, Any]:
+    """The scene graph of one capture as store-shaped Arrow tables plus embedding tables.
+    `text_embedder` (a `RemoteTextEmbedder`) serves the text verifier when the capture's
+    pipeline has no embedder of its own."""
     from herodb.validate import validate
     from ingest.api import make_embedder
     from ingest.graph_source import is_graph_source, scene_from_nav_graph
+    from ingest.navigation import make_verifier
     from ingest.pipeline import run_pipeline
     from ingest.sources import open_source
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cfg = capture.config()
     source = open_source(capture.path, format=capture.source_format)
     if is_graph_source(source):
@@ -201,7 +237,10 @@ def build_payload(capture: Capture, digest: str) -> dict[str, Any]:
         spec = cfg.embed.embedder
         if spec not in _EMBEDDERS:
             _EMBEDDERS[spec] = make_embedder(spec)
-        graph = run_pipeline(source, cfg, embedder=_EMBEDDERS[spec]).graph
+        embedder = _EMBEDDERS[spec]
+        verifier = make_verifier(cfg.navigation, text_embedder) \
+            if embedder is None and text_embedder is not None else None
+        graph = run_pipeline(source, cfg, embedder=embedder, verifier=verifier).graph
     graph.stats["fleet"] = {"fingerprint": digest, "source": capture.path,
                             "source_format": capture.source_format,
                             "overrides": capture.overrides}
@@ -213,7 +252,7 @@ def build_payload(capture: Capture, digest: str) -> dict[str, Any]:
                                          pa.array(e.vectors.reshape(-1), pa.float32()), e.dim)})
                            .replace_schema_metadata({"model_id": e.model_id})
                            for e in graph.embeddings],
-            "build_s": time.perf_counter() - t0}
+            "build_s": time.perf_counter() - t0, "build_cpu_s": time.process_time() - c0}
 
 
 def commit_payload(db, scene: str, payload: dict[str, Any]) -> int:
@@ -271,14 +310,14 @@ def _commit(db, capture: Capture, payload: dict, attempts: int) -> Outcome:
         return Outcome(capture.scene, "failed", attempts=attempts, build_s=payload["build_s"],
                        error=f"commit: {type(exc).__name__}: {exc}")
     return Outcome(capture.scene, "committed", version, attempts, payload["build_s"],
-                   time.perf_counter() - t0)
+                   payload["build_cpu_s"], time.perf_counter() - t0)
 
 
-def build_or_error(capture: Capture, digest: str) -> dict[str, Any]:
+def build_or_error(capture: Capture, digest: str, text_embedder=None) -> dict[str, Any]:
     """`build_payload`, or {"error": message, "retry": whether another try may help}: an input
     error (HeroDBError) will fail again, anything else (memory, a flaky disk) may not."""
     try:
-        return build_payload(capture, digest)
+        return build_payload(capture, digest, text_embedder)
     except HeroDBError as exc:
         return {"error": f"{type(exc).__name__}: {exc}", "retry": False}
     except Exception as exc:
@@ -323,13 +362,17 @@ def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]
         cap = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
         # Ray itself runs a task again when its worker process dies (max_retries)
         remote = ray.remote(build_or_error).options(num_cpus=1, max_retries=retries)
+        # one text model for the run, not one per worker process; restarted if its process dies
+        service = ray.remote(TextEmbedderService).options(
+            num_cpus=0, max_restarts=-1, max_task_retries=-1).remote(DEFAULT_TEXT_EMBEDDER)
+        text = RemoteTextEmbedder(service, DEFAULT_TEXT_EMBEDDER)
         queue, inflight = list(todo), {}
         attempts: dict[str, int] = {}
         while queue or inflight:
             while queue and len(inflight) < cap:
                 capture, digest = queue.pop(0)
                 attempts[capture.scene] = attempts.get(capture.scene, 0) + 1
-                inflight[remote.remote(capture, digest)] = (capture, digest)
+                inflight[remote.remote(capture, digest, text)] = (capture, digest)
             [ref], _ = ray.wait(list(inflight), num_returns=1)
             capture, digest = inflight.pop(ref)
             n = attempts[capture.scene]

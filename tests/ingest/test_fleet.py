@@ -132,3 +132,37 @@ def test_cli_exit_code_progress_lines_and_table(tmp_path, shared_data):
     r = subprocess.run(cmd[:-2] + ["--workers", "2"], capture_output=True, text=True, env=env,
                        timeout=300)
     assert r.returncode == 2 and "--workers needs --ray" in r.stderr
+
+
+@pytest.mark.timeout(900)
+def test_ray_workers_verify_through_the_runs_text_model_and_build_the_same_scenes(tmp_path):
+    """On Ray the text verifier's model is one actor for the run: every scene comes out as the
+    in-process run builds it (the same movability verdicts and scores, nav graphs)."""
+    pytest.importorskip("ray")
+    from ingest.fleet import Capture
+
+    house = "synthetic:seed={seed},rooms=3,width=128,height=96,stride=20"   # with candidates
+    captures = [Capture(house.format(seed=s), f"h{s}", overrides=[f"embed.embedder={NO_EMBED}"])
+                for s in (1, 2)]
+    built = {}
+    for mode, address in (("process", None), ("ray", "local")):
+        with herodb.open(tmp_path / mode) as db:
+            outcomes = run_manifest(db, captures, ray_address=address,
+                                    workers=2 if address else None)
+            assert [o.status for o in outcomes] == ["committed"] * 2, outcomes
+            built[mode] = {c.scene: (db.scene(c.scene).stats["verifier_calls"],
+                                     db.scene(c.scene).table("objects").select(
+                                         ["movable", "movability_score"]).to_pylist(),
+                                     len(db.scene(c.scene).table("navnodes")))
+                           for c in captures}
+    assert sum(calls for calls, _, _ in built["process"].values()) > 0
+    for scene, (calls, objects, navnodes) in built["process"].items():
+        r_calls, r_objects, r_navnodes = built["ray"][scene]
+        assert (r_calls, r_navnodes) == (calls, navnodes)
+        assert [o["movable"] for o in r_objects] == [o["movable"] for o in objects]
+        # the same model; only its process (threads) differs
+        assert [o["movability_score"] is None for o in r_objects] == \
+            [o["movability_score"] is None for o in objects]
+        scores = [[o["movability_score"] for o in objs if o["movability_score"] is not None]
+                  for objs in (r_objects, objects)]
+        assert scores[0] == pytest.approx(scores[1], abs=1e-5)
