@@ -194,7 +194,7 @@ def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, links: _Links,
         cand = cKDTree(s_xyz).query(xyz, k=k, workers=-1)[1].reshape(len(xyz), k)
         dist = (cfg.spatial_weight * _squared_distance(xyz, s_xyz, cand) / cfg.seed_resolution ** 2
                 + cfg.color_weight * _squared_distance(rgb, s_rgb, cand) / 0.1
-                + cfg.normal_weight * (1 - np.abs(np.einsum("ij,ikj->ik", normals, s_norm[cand]))))
+                + cfg.normal_weight * (1 - np.abs(_dots(normals, s_norm, cand))))
         label = np.take_along_axis(cand, dist.argmin(axis=1)[:, None], axis=1)[:, 0]
         used = np.flatnonzero(np.bincount(label, minlength=len(s_xyz)))   # np.unique, no sort
         label = np.searchsorted(used, label)
@@ -217,6 +217,15 @@ def _squared_distance(a: np.ndarray, b: np.ndarray, cand: np.ndarray) -> np.ndar
         d = a[:, j:j + 1] - b[:, j][cand]
         out += d * d
     return out
+
+
+def _dots(a: np.ndarray, b: np.ndarray, cand: np.ndarray) -> np.ndarray:
+    """(N, k) dot products of the rows of `a` (N x 3) with the rows `cand` (N x k) of `b`, as
+    `np.einsum("ij,ikj->ik", a, b[cand])` computes them (its order for three terms:
+    (x + z) + y; tests/ingest/test_objects_equivalence.py checks it bit for bit), column by
+    column: no N x k x 3 gather."""
+    x, y, z = (a[:, j:j + 1] * b[:, j][cand] for j in range(3))
+    return (x + z) + y
 
 
 @dataclass

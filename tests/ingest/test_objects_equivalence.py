@@ -259,3 +259,14 @@ def test_region_growing_ties_go_to_the_lowest_index_as_before():
     assert np.array_equal(region, _region_growing_ref(xyz, normals, curvature, adjacency, cfg))
     assert len(set(region[:25])) == 1 and len(set(region[25:50])) == 1 and region[0] != region[25]
     assert (region[50:] == region[0]).all()
+
+
+def test_vccs_dots_are_einsums_bit_for_bit(cloud):
+    """`_dots` (column by column) against the einsum VCCS used, on the cloud's voxel normals
+    and random seeds and candidates."""
+    rng = np.random.default_rng(0)
+    normals = np.asarray(cloud.normals, dtype=np.float64)
+    seeds = normals[rng.integers(0, len(normals), 500)]
+    cand = rng.integers(0, len(seeds), (len(normals), 8))
+    assert np.array_equal(superpoints._dots(normals, seeds, cand),
+                          np.einsum("ij,ikj->ik", normals, seeds[cand]))
