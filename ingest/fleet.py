@@ -351,6 +351,11 @@ def _run_ray(db, todo, ray_address, workers, retries) -> Iterator[Outcome]:
         yield from _ray_loop(ray, db, todo, ray_address, workers, retries)
 
 
+def _verifies_without_embedder(cfg: IngestConfig) -> bool:
+    """Whether the text verifier would load its own model (the pipeline has no embedder)."""
+    return cfg.embed.embedder == "none" and cfg.navigation.verifier in ("auto", "text")
+
+
 def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]:
     started = not ray.is_initialized()
     if started:
@@ -363,9 +368,11 @@ def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]
         # Ray itself runs a task again when its worker process dies (max_retries)
         remote = ray.remote(build_or_error).options(num_cpus=1, max_retries=retries)
         # one text model for the run, not one per worker process; restarted if its process dies
-        service = ray.remote(TextEmbedderService).options(
-            num_cpus=0, max_restarts=-1, max_task_retries=-1).remote(DEFAULT_TEXT_EMBEDDER)
-        text = RemoteTextEmbedder(service, DEFAULT_TEXT_EMBEDDER)
+        text = None
+        if any(_verifies_without_embedder(c.config()) for c, _ in todo):
+            service = ray.remote(TextEmbedderService).options(
+                num_cpus=0, max_restarts=-1, max_task_retries=-1).remote(DEFAULT_TEXT_EMBEDDER)
+            text = RemoteTextEmbedder(service, DEFAULT_TEXT_EMBEDDER)
         queue, inflight = list(todo), {}
         attempts: dict[str, int] = {}
         while queue or inflight:
