@@ -41,6 +41,7 @@ class IngestResult:
     object_rooms: list[tuple[int, int | None]]   # (floor index, flat room index) per object
     timings: dict[str, float] = field(default_factory=dict)
     peak_memory: dict[str, int] = field(default_factory=dict)   # bytes per stage (tracemalloc)
+    cpu: dict[str, float] = field(default_factory=dict)   # process CPU seconds per stage
 
 
 class _Stages:
@@ -49,15 +50,17 @@ class _Stages:
     def __init__(self, progress: Progress | None) -> None:
         self.progress = progress or (lambda stage, done, total, message: None)
         self.timings: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}      # all threads' (a stage beside the verifier's load pays it)
         self.peaks: dict[str, int] = {}
 
     def run(self, stage: str, fn: Callable[[], Any], message: str = "") -> Any:
         self.progress(stage, 0, 1, message)
         if tracemalloc.is_tracing():
             tracemalloc.reset_peak()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         self.timings[stage] = time.perf_counter() - t0
+        self.cpu[stage] = time.process_time() - c0
         if tracemalloc.is_tracing():
             self.peaks[stage] = tracemalloc.get_traced_memory()[1]
         self.progress(stage, 1, 1, f"{self.timings[stage]:.1f} s")
@@ -71,12 +74,15 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
     cfg = config or IngestConfig()
     stages = _Stages(progress)
     cloud = stages.run("fusion", lambda: _cloud(source, cfg, stages.progress))
-    # without an embedder the verifier loads its own (seconds of imports): on a thread, while
-    # the single-threaded floors, rooms and objects stages run; its errors are raised below.
-    # A given embedder is not shared with a thread.
+    if verifier is None:
+        verifier = make_verifier(cfg.navigation, embedder)
+    # a text verifier loads its model at the first label it judges (seconds of imports). Where
+    # the objects can have labels, it loads on a thread while the single-threaded floors,
+    # rooms and objects stages run; its errors are raised below. A given embedder is not
+    # shared with a thread.
+    prefetch = embedder is None and _may_label(cloud, cfg) and hasattr(verifier, "prepare")
     with ThreadPoolExecutor(1, thread_name_prefix="verifier") as loader:
-        loading = loader.submit(make_verifier, cfg.navigation, None) \
-            if verifier is None and embedder is None else None
+        loading = loader.submit(verifier.prepare) if prefetch else None
         floors = stages.run("floors", lambda: detect_floors(cloud, cfg.floors))
         layouts = stages.run("rooms", lambda: segment_rooms(cloud, floors, cfg.rooms))
         objects = stages.run("objects", lambda: _objects(cloud, cfg, mask_provider, embedder,
@@ -87,9 +93,7 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
                                                                objects, room_of_object, cfg,
                                                                embedder))
         if loading is not None:
-            verifier = loading.result()
-        elif verifier is None:
-            verifier = make_verifier(cfg.navigation, embedder)
+            loading.result()
     nav = stages.run("navigation", lambda: build_navigation(cloud, floors, layouts, objects,
                                                             cfg.navigation, verifier))
     graph = stages.run("graph", lambda: _graph(source, cloud, floors, layouts, objects,
@@ -97,8 +101,13 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
     graph.stats.update(_stats(graph, cloud, objects, nav, stages.timings, embedder, verifier,
                               source))
     return IngestResult(graph, cloud, floors, layouts, objects, nav, views, room_of_object,
-                        stages.timings,
-                        stages.peaks)
+                        stages.timings, stages.peaks, stages.cpu)
+
+
+def _may_label(cloud: FusedCloud, cfg: IngestConfig) -> bool:
+    """Whether objects can carry labels without an embedder: source labels, oracle setting."""
+    return bool(cfg.objects.oracle_labels and cloud.semantic is not None
+                and (cloud.semantic > 0).any())
 
 
 def _cloud(source, cfg: IngestConfig, progress: Progress) -> FusedCloud:

@@ -87,7 +87,8 @@ def compute_superpoints(xyz: np.ndarray, rgb: np.ndarray, config: SuperpointConf
     knn = min(config.knn, n_vox - 1)
     if knn < 3:
         raise InvalidArgument(f"too few voxels ({n_vox}) to segment", field="xyz")
-    nbr = cKDTree(v_xyz).query(v_xyz, k=knn + 1)[1][:, 1:]
+    # workers=-1: the queries split over the cores; each point's answer is the same
+    nbr = cKDTree(v_xyz).query(v_xyz, k=knn + 1, workers=-1)[1][:, 1:]
     v_norm, curvature = _normals_curvature(v_xyz, nbr)
     if normals is not None:   # trust given normals for direction, keep curvature from PCA
         # a normal's sign is arbitrary until `_orient`: align the voxel's points with its PCA
@@ -194,10 +195,10 @@ def _vccs(xyz: np.ndarray, rgb: np.ndarray, normals: np.ndarray, links: _Links,
     k = min(8, len(seeds))
     label = np.zeros(len(xyz), dtype=np.int64)
     for _ in range(cfg.vccs_iterations):
-        cand = cKDTree(s_xyz).query(xyz, k=k)[1].reshape(len(xyz), k)
+        cand = cKDTree(s_xyz).query(xyz, k=k, workers=-1)[1].reshape(len(xyz), k)
         dist = (cfg.spatial_weight * _squared_distance(xyz, s_xyz, cand) / cfg.seed_resolution ** 2
                 + cfg.color_weight * _squared_distance(rgb, s_rgb, cand) / 0.1
-                + cfg.normal_weight * (1 - np.abs(np.einsum("ij,ikj->ik", normals, s_norm[cand]))))
+                + cfg.normal_weight * (1 - np.abs(_dots(normals, s_norm, cand))))
         label = np.take_along_axis(cand, dist.argmin(axis=1)[:, None], axis=1)[:, 0]
         used = np.flatnonzero(np.bincount(label, minlength=len(s_xyz)))   # np.unique, no sort
         label = np.searchsorted(used, label)
@@ -220,6 +221,15 @@ def _squared_distance(a: np.ndarray, b: np.ndarray, cand: np.ndarray) -> np.ndar
         d = a[:, j:j + 1] - b[:, j][cand]
         out += d * d
     return out
+
+
+def _dots(a: np.ndarray, b: np.ndarray, cand: np.ndarray) -> np.ndarray:
+    """(N, k) dot products of the rows of `a` (N x 3) with the rows `cand` (N x k) of `b`, as
+    `np.einsum("ij,ikj->ik", a, b[cand])` computes them (its order for three terms:
+    (x + z) + y; tests/ingest/test_objects_equivalence.py checks it bit for bit), column by
+    column: no N x k x 3 gather."""
+    x, y, z = (a[:, j:j + 1] * b[:, j][cand] for j in range(3))
+    return (x + z) + y
 
 
 @dataclass
