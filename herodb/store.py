@@ -411,7 +411,7 @@ class Database:
         world = apply_ops(part.graph, params, parsed, part.next_id.take)
         tables = changed_tables(part, validate(world.g, outside=part.outside))
         nodes = node_layers(tables)
-        moved = _vector_changes(part.old, tables, world.relabelled) if spaces else set()
+        moved = _vector_changes(part.old, tables, world.new_text) if spaces else set()
         embeddings, old_vectors = [], {}
         if moved:
             world.g.embeddings, old_vectors = self._part_embeddings(sid, spaces, moved, nodes,
@@ -1018,13 +1018,13 @@ def _vector_rows(sid: int, version: int, s, vec: np.ndarray, nodes: dict,
     })
 
 
-def _vector_changes(old: dict[str, pa.Table], new: dict[str, pa.Table], relabelled: set[int]
+def _vector_changes(old: dict[str, pa.Table], new: dict[str, pa.Table], new_text: set[int]
                     ) -> set[int]:
     """Nodes of a part whose vector rows can differ: added, removed, relabelled, or with a
     new layer, floor, room, label or text (the rest of a vector row is the vector itself)."""
     before = {i: (*v, _node_texts(old).get(i)) for i, v in node_layers(old).items()}
     after = {i: (*v, _node_texts(new).get(i)) for i, v in node_layers(new).items()}
-    return relabelled | {i for i in before.keys() | after.keys()
+    return new_text | {i for i in before.keys() | after.keys()
                          if before.get(i) != after.get(i)}
 
 

@@ -191,7 +191,7 @@ class World:
                                       graph.objects, graph.navnodes, graph.frames)
                    for x in layer])).__next__
         self.changed: set[int] = set()
-        self.relabelled: set[int] = set()
+        self.new_text: set[int] = set()     # objects relabelled or added: embedded anew
 
     # -- lookups ------------------------------------------------------------------------
     def obj(self, op: Op) -> Object:
@@ -281,6 +281,7 @@ class World:
                    movability_source="user")
         self.g.objects.append(o)
         self.changed.add(o.id)
+        self.new_text.add(o.id)
         self._footprint_change(floor_id, None, (lo, hi))
         if a.get("movable"):
             self.set_movable(Op(op.index, "set_movable", {"object_id": o.id, "movable": True}))
@@ -306,7 +307,7 @@ class World:
         o.label = op.args.get("label", o.label)
         o.caption = op.args.get("caption", o.caption)
         self.changed.add(o.id)
-        self.relabelled.add(o.id)
+        self.new_text.add(o.id)
 
     def block_nav(self, op: Op) -> None:
         if "centre" in op.args:
@@ -606,16 +607,14 @@ def apply_ops(graph: SceneGraph, params: dict, ops: list[Op],
 
 def reembed(world: World) -> None:
     """New texts of relabelled or added objects in every space HeroDB can embed text into;
-    client-supplied (`precomputed:`) spaces keep the vectors they have."""
+    client-supplied (`precomputed:`) spaces keep the vectors they have. Only those objects:
+    an update's embedding sets may hold just the part's nodes, so a node missing from them
+    is not a node without a vector."""
     from herodb.embed import load_embedder
     objects = {o.id: o for o in world.g.objects}
+    todo = sorted(i for i in world.new_text if i in objects)
     for es in world.g.embeddings:
-        if es.model_id.startswith("precomputed:"):
-            continue
-        have = set(es.node_ids.tolist())
-        todo = sorted(i for i in world.relabelled | (world.changed & set(objects))
-                      if i in objects and (i in world.relabelled or i not in have))
-        if not todo:
+        if es.model_id.startswith("precomputed:") or not todo:
             continue
         texts = [" ".join(x for x in (objects[i].label, objects[i].caption) if x) for i in todo]
         vecs = np.asarray(load_embedder(es.model_id).embed_text(texts), np.float32)
