@@ -62,6 +62,7 @@ _WRITE_LOCKS_GUARD = threading.Lock()
 _GENERATIONS: dict[str, int] = {}     # commits per database directory in this process
 _SCENE_COMMITS: dict[tuple[str, int], int] = {}     # commits per (directory, scene id)
 _SMALL_VECTOR_WRITES: dict[str, int] = {}   # updates that wrote vectors, per directory
+OPEN_ROWS_SCENES = 8      # scenes whose open rows a handle keeps: the most recently updated
 
 
 def _write_lock(path: Path) -> threading.RLock:
@@ -428,7 +429,9 @@ class Database:
         for table, gone, fresh in patches:
             rows.patch(table, gone, fresh)
         rows.generation = self.scene_commits(sid)
-        self._open_rows[sid] = rows
+        self._open_rows[sid] = rows                # popped above: now the newest entry
+        while len(self._open_rows) > OPEN_ROWS_SCENES:
+            self._open_rows.pop(next(iter(self._open_rows)))
         self.derived.put(sid, version, "structure", structure)     # no op changes it
         nav = self.derived.peek(sid, current, "nav_graph")
         if nav is not None and _same_nav_graph(part.old, tables):

@@ -208,3 +208,20 @@ def test_closing_one_of_two_edges_of_one_key_adds_the_other_again(tmp_path):
         (table, gone, added), = patches
         assert sorted(gone) == sorted(old.column("_rid").to_pylist())
         assert added.column("length").to_pylist() == [1.5]
+
+
+def test_a_handle_keeps_the_open_rows_of_the_most_recently_updated_scenes_only(
+        tmp_path, monkeypatch):
+    monkeypatch.setattr(herodb.store, "OPEN_ROWS_SCENES", 2)
+    with herodb.open(tmp_path / "db") as db:
+        for name in ("a", "b", "c"):
+            db.write_scene(name, small_house(n_extra_objects=3, seed=1))
+        ids = {name: db.scene(name).scene_id for name in ("a", "b", "c")}
+        for name in ("a", "b", "a", "c"):
+            db.update(name, [{"op": "set_movable", "object_id": 23, "movable": False}])
+        assert list(db._open_rows) == [ids["a"], ids["c"]]     # b, updated longest ago, went
+        db.update("b", [{"op": "set_label", "object_id": 22, "label": "sofa"}])
+        assert list(db._open_rows) == [ids["c"], ids["b"]]
+        assert db.scene("b").table("objects").filter(
+            pa.compute.equal(pa.compute.field("object_id"), 22))["label"].to_pylist() == ["sofa"]
+        _assert_mirror_is_the_store(db, ids["b"])
