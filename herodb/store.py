@@ -660,8 +660,8 @@ class Database:
             rows = _vector_rows(sid, version, s, vec, nodes, text_of)
             known = self._dim_of(s.model_id)
             if known is not None and base is not None:
-                rows = self._close_replaced(s.model_id, sid, version,
-                                            self.vectors.open_rows(s.model_id, sid), rows)
+                rows = _take(rows, self._close_replaced(
+                    s.model_id, sid, version, self.vectors.open_rows(s.model_id, sid), rows)[1])
             elif known is not None:
                 self.vectors.close(s.model_id, sid, version, None)
             self.vectors.add(s.model_id, int(vec.shape[1]), rows)
@@ -688,10 +688,7 @@ class Database:
         for space in base_spaces:
             s, vec = by_model[space["model_id"]]
             rows = _vector_rows(sid, version, s, vec, nodes, text_of)
-            gone, fresh = _diff(old[s.model_id].select(_VECTOR_SAME), rows.select(_VECTOR_SAME))
-            if gone:
-                self.vectors.close(s.model_id, sid, version,
-                                   old[s.model_id].column("node_id").take(gone).to_pylist())
+            gone, fresh = self._close_replaced(s.model_id, sid, version, old[s.model_id], rows)
             self.vectors.add(s.model_id, int(vec.shape[1]), _take(rows, fresh))
             if "_rid" in old[s.model_id].column_names:
                 patches.append((vector_key(s.model_id),
@@ -701,13 +698,14 @@ class Database:
         return spaces
 
     def _close_replaced(self, model_id: str, sid: int, version: int, old: pa.Table,
-                        rows: pa.Table) -> pa.Table:
-        """Close the open rows `old` that `rows` lacks; the rows `old` lacks."""
+                        rows: pa.Table) -> tuple[list[int], list[int]]:
+        """Close the open rows `old` that `rows` lacks; (indices of `old` closed, indices of
+        the rows of `rows` that `old` lacks)."""
         gone, fresh = _diff(old.select(_VECTOR_SAME), rows.select(_VECTOR_SAME))
         if gone:
             self.vectors.close(model_id, sid, version,
                                old.column("node_id").take(gone).to_pylist())
-        return _take(rows, fresh)
+        return gone, fresh
 
     def _dim_of(self, model_id: str) -> int | None:
         if not (self.path / "vectors").exists():

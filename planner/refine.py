@@ -18,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from scipy import ndimage
@@ -242,12 +242,10 @@ def approach_goal(result: PathResult, goal: Any, occupancy: np.ndarray, resoluti
     target = np.asarray(goal, float).reshape(-1)[:2]
     blocked = blocked_grid(occupancy, resolution, origin, robot_radius, free_footprints)
     ck = _Checker(blocked, resolution, origin)
-    n = int(np.ceil(np.linalg.norm(target - end[:2]) / (resolution / 2)))
-    if n == 0:
+    if not np.linalg.norm(target - end[:2]):
         return result
-    pts = end[:2] + np.linspace(0.0, 1.0, n + 1)[:, None] * (target - end[:2])
-    free = ck.free(pts)
-    reach = int(np.argmin(free)) - 1 if not free.all() else n     # last free sample
+    pts = _half_cell_samples(end[:2], target, resolution)
+    reach = _last_free(ck.free(pts))
     if reach < 1 or not ck.segment_free(pts[0], pts[reach]):
         return result
     last = np.array([*pts[reach], end[2]])
@@ -256,15 +254,35 @@ def approach_goal(result: PathResult, goal: Any, occupancy: np.ndarray, resoluti
                                length=result.length + step, cost=result.cost + step)
 
 
+def _half_cell_samples(a: np.ndarray, b: np.ndarray, resolution: float) -> np.ndarray:
+    """Points from `a` to `b` (both included) every half cell or less."""
+    n = max(1, int(np.ceil(np.linalg.norm(b - a) / (resolution / 2))))
+    return a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a)
 
-def _own_box(graph: Any, row: int, footprints: dict[int, np.ndarray], robot_radius: float
-             ) -> tuple[np.ndarray, np.ndarray] | None:
-    """(lo, hi) of the box around an interactive node's object footprint grown by the robot
-    radius (the robot may cross it once the object is moved); None for other nodes."""
-    if graph.kind[row] != "interactive" or int(graph.object_id[row]) not in footprints:
-        return None
-    pts = footprints[int(graph.object_id[row])]
-    return pts.min(0) - robot_radius, pts.max(0) + robot_radius
+
+def _last_free(free: np.ndarray) -> int:
+    """Index of the last sample before the first blocked one (-1: the first is blocked)."""
+    return len(free) - 1 if free.all() else int(np.argmin(free)) - 1
+
+
+def _link_checker(graph: Any, occupancy: np.ndarray, resolution: float,
+                  origin: tuple[float, float], robot_radius: float,
+                  footprints: dict[int, Any] | None) -> Callable[[int, np.ndarray], np.ndarray]:
+    """free(row, points): which points of a straight link to node `row` the robot may stand
+    on: cells `blocked_grid` leaves free, or, for an interactive node, the box around its
+    object's footprint in `footprints` (object id -> K x 2 corner points) grown by the robot
+    radius (the robot may cross it once the object is moved)."""
+    ck = _Checker(blocked_grid(occupancy, resolution, origin, robot_radius), resolution, origin)
+    boxes = {int(k): np.asarray(v, float).reshape(-1, 2) for k, v in (footprints or {}).items()}
+
+    def free(row: int, pts: np.ndarray) -> np.ndarray:
+        ok = ck.free(pts)
+        if graph.kind[row] == "interactive" and int(graph.object_id[row]) in boxes:
+            corners = boxes[int(graph.object_id[row])]
+            lo, hi = corners.min(0) - robot_radius, corners.max(0) + robot_radius
+            ok |= np.all((pts >= lo) & (pts <= hi), axis=1)
+        return ok
+    return free
 
 
 def _rows_near(graph: Any, point: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
@@ -279,22 +297,13 @@ def start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution: float
     """(rows, distances) of the nodes of `graph` on the start's floor within `reach` metres
     that the robot at `start` reaches in a straight line: every sample of the segment, the
     start included (a robot already touching an obstacle links nowhere: its way out is the
-    graph's), lies in a cell `blocked_grid` leaves free, or, for an interactive node, inside the box
-    around its object's footprint in `footprints` (object id -> K x 2 corner points) grown
-    by the robot radius. The caller chooses what `occupancy` calls occupied (e.g. unknown
-    cells free: a scan gap next to where the robot stands)."""
+    graph's), is free by `_link_checker`. The caller chooses what `occupancy` calls occupied
+    (e.g. unknown cells free: a scan gap next to where the robot stands)."""
     p = np.asarray(start, float).reshape(-1)
     rows, d = _rows_near(graph, p, reach)
-    ck = _Checker(blocked_grid(occupancy, resolution, origin, robot_radius), resolution, origin)
-    boxes = {int(k): np.asarray(v, float).reshape(-1, 2) for k, v in (footprints or {}).items()}
-    ok = np.zeros(len(rows), bool)
-    for j, i in enumerate(rows.tolist()):
-        pts = segment_points(p[:2], graph.xyz[i, :2], resolution, origin)
-        free = ck.free(pts)
-        box = _own_box(graph, i, boxes, robot_radius)
-        if box is not None:
-            free |= np.all((pts >= box[0]) & (pts <= box[1]), axis=1)
-        ok[j] = bool(free.all())
+    free = _link_checker(graph, occupancy, resolution, origin, robot_radius, footprints)
+    ok = np.array([bool(free(i, segment_points(p[:2], graph.xyz[i, :2], resolution,
+                                               origin)).all()) for i in rows.tolist()], bool)
     return rows[ok], d[rows[ok]]
 
 
@@ -303,28 +312,21 @@ def goal_links(graph: Any, goal: Any, occupancy: np.ndarray, resolution: float,
                within: float = 1.0, footprints: dict[int, Any] | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(rows, leg lengths, leg ends (M x 2)) of the nodes within `reach` metres of the point
-    `goal` from which a straight leg towards it, as far as the robot fits (cells `blocked_grid`
-    leaves free; an interactive node's own box as in `start_links`), ends within `within`
-    metres of it: the graph path may end at any of them and walk that leg (`approach_goal`
-    from every node at once)."""
-    rows, _ = _rows_near(graph, np.asarray(goal, float).reshape(-1), reach)
-    q = np.asarray(goal, float).reshape(-1)[:2]
-    ck = _Checker(blocked_grid(occupancy, resolution, origin, robot_radius), resolution, origin)
-    boxes = {int(k): np.asarray(v, float).reshape(-1, 2) for k, v in (footprints or {}).items()}
+    `goal` from which a straight leg towards it, as far as the robot fits (`_link_checker`),
+    ends within `within` metres of it: the graph path may end at any of them and walk that leg
+    (`approach_goal` from every node at once)."""
+    q = np.asarray(goal, float).reshape(-1)
+    rows, _ = _rows_near(graph, q, reach)
+    q = q[:2]
+    free = _link_checker(graph, occupancy, resolution, origin, robot_radius, footprints)
     keep, legs, ends = [], [], []
     for i in rows.tolist():
         a = graph.xyz[i, :2]
-        n = max(1, int(np.ceil(np.linalg.norm(q - a) / (resolution / 2))))
-        pts = a + np.linspace(0.0, 1.0, n + 1)[:, None] * (q - a)
-        free = ck.free(pts)
-        box = _own_box(graph, i, boxes, robot_radius)
-        if box is not None:
-            free |= np.all((pts >= box[0]) & (pts <= box[1]), axis=1)
-        reach_to = n if free.all() else int(np.argmin(free)) - 1
-        end = pts[max(reach_to, 0)]
-        if reach_to >= 0 and np.linalg.norm(end - q) <= within:
+        pts = _half_cell_samples(a, q, resolution)
+        last = _last_free(free(i, pts))
+        if last >= 0 and np.linalg.norm(pts[last] - q) <= within:
             keep.append(i)
-            legs.append(float(np.linalg.norm(end - a)))
-            ends.append(end)
+            legs.append(float(np.linalg.norm(pts[last] - a)))
+            ends.append(pts[last])
     return (np.asarray(keep, np.int64), np.asarray(legs, float),
             np.asarray(ends, float).reshape(-1, 2))
