@@ -455,23 +455,32 @@ class World:
         robot = self._robot(fm)
         before = fm.navigable.copy()
         occ, nav = fm.occupancy.copy(), fm.navigable.copy()
-        if old is not None:
-            freed = self._cells(fm, *old)
+        footprints = [None if box is None else self._cells(fm, *box) for box in (old, new)]
+        # Only cells within the robot radius of a footprint change, and whether they are clear
+        # depends on cells within the robot radius of them: the morphology runs on a window
+        # of the footprints grown by twice the radius (plus one cell), not on the raster.
+        win = _window([m for m in footprints if m is not None], robot.shape[0])
+        o, n = occ[win], nav[win]                  # views: writes land in occ and nav
+        lost = np.zeros_like(nav)
+        if not o.size:                             # no footprint covers a cell centre
+            footprints = [None, None]
+        if footprints[0] is not None:
+            freed = footprints[0][win]
             zone = ndimage.binary_dilation(freed, robot)
             if fm.static is None:     # walls and objects alike: free only what no cell blocks
-                occ[freed] = 0
-                clear = (occ == 0) & ~ndimage.binary_dilation(occ == 1, robot)
+                o[freed] = 0
+                clear = (o == 0) & ~ndimage.binary_dilation(o == 1, robot)
             else:                     # as the ingest: known, off the structure, clear of objects
-                occ[freed & ~fm.static] = 0
-                objects = (occ == 1) & ~fm.static
-                clear = (occ == 0) & ~fm.static & ~ndimage.binary_dilation(objects, robot)
-            nav[zone] |= clear[zone]
-        lost = np.zeros_like(nav)
-        if new is not None:
-            taken = self._cells(fm, *new)
-            occ[taken] = 1
-            lost = ndimage.binary_dilation(taken, robot)
-            nav[lost] = False
+                static = fm.static[win]
+                o[freed & ~static] = 0
+                objects = (o == 1) & ~static
+                clear = (o == 0) & ~static & ~ndimage.binary_dilation(objects, robot)
+            n[zone] |= clear[zone]
+        if footprints[1] is not None:
+            taken = footprints[1][win]
+            o[taken] = 1
+            lost[win] = ndimage.binary_dilation(taken, robot)
+            n[lost[win]] = False
         # a blocked disc stays blocked; what it will give back follows the footprints
         for b in blocked_regions(self.params):
             if b["floor_id"] == floor_id:
@@ -498,18 +507,25 @@ class World:
         return rows[:, None] & cols[None, :]
 
     def _drop_blocked_edges(self, fm, before: np.ndarray) -> None:
-        """Nav edges that saw through before the change and are blocked now."""
-        if (before == fm.navigable).all():
+        """Nav edges that saw through before the change and are blocked now (only an edge
+        whose cells' bounding box meets the changed cells' can be: a segment crosses only
+        cells between its ends' cells)."""
+        changed = before != fm.navigable
+        if not changed.any():
             return
+        rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
         nodes = {n.id: n for n in self.g.navnodes if n.floor_id == fm.floor_id}
         keep = []
         for e in self.g.edges:
             if e.kind == "nav" and e.src in nodes and e.dst in nodes:
                 a = np.array([nodes[e.src].x, nodes[e.src].y])
                 b = np.array([nodes[e.dst].x, nodes[e.dst].y])
+                lo = np.floor((np.minimum(a, b) - fm.origin) / fm.resolution) - 1
+                hi = np.floor((np.maximum(a, b) - fm.origin) / fm.resolution) + 1
                 args = (fm.resolution, fm.origin)
-                if line_of_sight(a, b, before, *args) and not line_of_sight(
-                        a, b, fm.navigable, *args):
+                if (lo[0] <= cols[-1] and hi[0] >= cols[0] and lo[1] <= rows[-1]
+                        and hi[1] >= rows[0] and line_of_sight(a, b, before, *args)
+                        and not line_of_sight(a, b, fm.navigable, *args)):
                     self.changed |= {e.src, e.dst}
                     continue
             keep.append(e)
@@ -585,6 +601,18 @@ def segment_meets_disc(a: np.ndarray, b: np.ndarray, centre: np.ndarray, radius:
 
 def _xy(n: NavNode) -> np.ndarray:
     return np.array([n.x, n.y], float)
+
+
+def _window(masks: list[np.ndarray], element: int) -> tuple[slice, slice]:
+    """The raster window holding the cells of `masks` grown by a structuring element's width
+    (`element` cells: twice its radius and one) plus one cell; empty if no mask has a cell."""
+    pad = element + 1
+    rows = np.flatnonzero(np.any([m.any(axis=1) for m in masks], axis=0)) if masks else []
+    cols = np.flatnonzero(np.any([m.any(axis=0) for m in masks], axis=0)) if masks else []
+    if not len(rows):
+        return slice(0, 0), slice(0, 0)
+    return (slice(max(0, rows[0] - pad), rows[-1] + pad + 1),
+            slice(max(0, cols[0] - pad), cols[-1] + pad + 1))
 
 
 def _disc_cells(fm, centre: np.ndarray, radius: float) -> np.ndarray:
