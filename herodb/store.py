@@ -410,7 +410,7 @@ class Database:
         prefetch = self._prefetch_vectors(sid, spaces, parsed, rows)
         part = load_part(cur, sid, rows, structure, params, parsed)
         world = apply_ops(part.graph, params, parsed, part.next_id.take)
-        tables = changed_tables(part, validate(world.g, outside=part.outside))
+        tables = changed_tables(part, validate(world.g, outside=part.outside, only=part.old))
         nodes = node_layers(tables)
         moved = _vector_changes(part.old, tables, world.new_text) if spaces else set()
         embeddings, old_vectors = [], {}

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import unicodedata
-from typing import Any, Iterable
+from typing import Any, Callable, Collection, Iterable
 
 import numpy as np
 import pyarrow as pa
@@ -126,10 +126,12 @@ def _polygon_area_centroid(poly: np.ndarray) -> tuple[float, np.ndarray]:
     return abs(a), c
 
 
-def validate(graph: SceneGraph, outside: dict[str, set[int]] | None = None
-             ) -> dict[str, pa.Table]:
+def validate(graph: SceneGraph, outside: dict[str, set[int]] | None = None,
+             only: Collection[str] | None = None) -> dict[str, pa.Table]:
     """Check the whole graph; return one Arrow table per store table. `outside`: ids per layer
-    that exist beyond `graph` (when it is a part of a version), so references to them pass."""
+    that exist beyond `graph` (when it is a part of a version), so references to them pass.
+    `only`: check and return just these tables (an update's part: the others hold rows of
+    the committed version it edits, which no op changed)."""
     layers = {name: as_rows(name, getattr(graph, name)) for name in LAYER_CLASSES}
     ids: dict[str, set[int]] = {}
     seen: dict[int, tuple[str, int]] = {}
@@ -145,18 +147,18 @@ def validate(graph: SceneGraph, outside: dict[str, set[int]] | None = None
             ids[layer].add(nid)
     for layer, extra in (outside or {}).items():
         ids[layer] |= extra
-    out = {
-        "buildings": _buildings(layers["buildings"]),
-        "floors": _floors(layers["floors"], ids),
-        "rooms": _rooms(layers["rooms"], ids, layers["floors"]),
-        "objects": _objects(layers["objects"], ids),
-        "navnodes": _navnodes(layers["navnodes"], ids),
-        "edges": _edges(layers["edges"], ids, layers),
-        "frames": _frames(layers["frames"], ids),
-        "floor_maps": _floor_maps(layers["floor_maps"], ids),
-        "points": _points(layers["points"], ids),
+    checks: dict[str, Callable[[], pa.Table]] = {
+        "buildings": lambda: _buildings(layers["buildings"]),
+        "floors": lambda: _floors(layers["floors"], ids),
+        "rooms": lambda: _rooms(layers["rooms"], ids, layers["floors"]),
+        "objects": lambda: _objects(layers["objects"], ids),
+        "navnodes": lambda: _navnodes(layers["navnodes"], ids),
+        "edges": lambda: _edges(layers["edges"], ids, layers),
+        "frames": lambda: _frames(layers["frames"], ids),
+        "floor_maps": lambda: _floor_maps(layers["floor_maps"], ids),
+        "points": lambda: _points(layers["points"], ids),
     }
-    return out
+    return {t: check() for t, check in checks.items() if only is None or t in only}
 
 
 def _buildings(rows: list[Building]) -> pa.Table:
