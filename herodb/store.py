@@ -23,7 +23,7 @@ import weakref
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import duckdb
 import numpy as np
@@ -535,15 +535,18 @@ class Database:
         holds the write lock and read `base` as current and last under it). Only the part's
         loaded rows `old` are compared; what the open rows lose and gain is appended to
         `patches` as (table, `_rid`s gone, rows added) for the tables with `_rid`. The vector
-        rows of `old_vectors` are replaced on a worker thread while the DuckDB rows are
-        written, and the commit waits for them (vectors land before the version does)."""
+        rows of `old_vectors` are replaced on a worker thread while every DuckDB statement of
+        the version is run, and the COMMIT waits for them (vectors land before the version
+        does)."""
         version = base + 1
         vectors = None
         try:
+            spaces = base_spaces
             if old_vectors:
-                vectors = _VECTOR_WRITER.submit(self._write_part_vectors, sid, version,
-                                                embeddings, nodes, tables, old_vectors,
-                                                base_spaces, patches)
+                writes, spaces = self._part_vector_writes(sid, version, embeddings, nodes,
+                                                          tables, old_vectors, base_spaces,
+                                                          patches)
+                vectors = _VECTOR_WRITER.submit(self._replace_vectors, sid, version, writes)
             cur.execute("BEGIN TRANSACTION")
             changed: set[int] = set()
             deltas: dict[str, int] = {}
@@ -552,9 +555,9 @@ class Database:
                                             patches)
             counts = {t: n + deltas.get(t, 0) for t, n in base_counts.items()}
             self._record_part_counts(cur, sid, version, counts)
-            spaces = base_spaces if vectors is None else vectors.result()
             self._finish(cur, sid, version, name, False, source, meta, spaces,
-                         {"ops": ops, "nodes": sorted(changed)})
+                         {"ops": ops, "nodes": sorted(changed)},
+                         before_commit=None if vectors is None else vectors.result)
         except BaseException:
             if vectors is not None:
                 futures.wait([vectors])      # abandon only what it finished writing
@@ -661,7 +664,7 @@ class Database:
             known = self._dim_of(s.model_id)
             if known is not None and base is not None:
                 rows = _take(rows, self._close_replaced(
-                    s.model_id, sid, version, self.vectors.open_rows(s.model_id, sid), rows)[1])
+                    s.model_id, sid, version, self.vectors.open_rows(s.model_id, sid), rows))
             elif known is not None:
                 self.vectors.close(s.model_id, sid, version, None)
             self.vectors.add(s.model_id, int(vec.shape[1]), rows)
@@ -674,38 +677,49 @@ class Database:
                     self.vectors.close(space["model_id"], sid, version, None)
         return spaces
 
-    def _write_part_vectors(self, sid: int, version: int, embeddings: list, nodes: dict,
+    def _part_vector_writes(self, sid: int, version: int, embeddings: list, nodes: dict,
                             tables: dict[str, pa.Table], old: dict[str, pa.Table],
-                            base_spaces: list[dict], patches: list) -> list[dict]:
-        """`_write_vectors` for a part: `embeddings` holds, in every space of the base
-        version, the vectors of the part's nodes whose rows can differ, `old` their open
-        rows (with `_rid`); returns the new version's spaces (row counts follow the changes)
-        and appends what the open vector rows lose and gain to `patches`."""
+                            base_spaces: list[dict], patches: list
+                            ) -> tuple[list[tuple[str, int, list[int], pa.Table]], list[dict]]:
+        """What `_write_vectors` writes for a part: `embeddings` holds, in every space of the
+        base version, the vectors of the part's nodes whose rows can differ, `old` their open
+        rows (with `_rid`). Returns (model id, dim, node ids whose open rows close, rows to
+        add) per space and the new version's spaces (row counts follow the changes), and
+        appends what the open vector rows lose and gain to `patches`."""
         from herodb.neighbourhood import vector_key
         text_of = _node_texts(tables)
         by_model = {s.model_id: (s, vec) for s, vec in embeddings}
-        spaces = []
+        writes, spaces = [], []
         for space in base_spaces:
             s, vec = by_model[space["model_id"]]
             rows = _vector_rows(sid, version, s, vec, nodes, text_of)
-            gone, fresh = self._close_replaced(s.model_id, sid, version, old[s.model_id], rows)
-            self.vectors.add(s.model_id, int(vec.shape[1]), _take(rows, fresh))
-            if "_rid" in old[s.model_id].column_names:
-                patches.append((vector_key(s.model_id),
-                                _take(old[s.model_id], gone).column("_rid").to_pylist(),
-                                _take(rows, fresh)))
+            before = old[s.model_id]
+            gone, fresh = _diff(before.select(_VECTOR_SAME), rows.select(_VECTOR_SAME))
+            closed, added = _take(before, gone), _take(rows, fresh)
+            writes.append((s.model_id, int(vec.shape[1]), closed.column("node_id").to_pylist(),
+                           added))
+            if "_rid" in before.column_names:
+                patches.append((vector_key(s.model_id), closed.column("_rid").to_pylist(), added))
             spaces.append({**space, "rows": int(space["rows"]) + len(fresh) - len(gone)})
-        return spaces
+        return writes, spaces
+
+    def _replace_vectors(self, sid: int, version: int,
+                         writes: list[tuple[str, int, list[int], pa.Table]]) -> None:
+        """Close the open rows and add the rows of `_part_vector_writes`' plan."""
+        for model_id, dim, gone, fresh in writes:
+            if gone:
+                self.vectors.close(model_id, sid, version, gone)
+            self.vectors.add(model_id, dim, fresh)
 
     def _close_replaced(self, model_id: str, sid: int, version: int, old: pa.Table,
-                        rows: pa.Table) -> tuple[list[int], list[int]]:
-        """Close the open rows `old` that `rows` lacks; (indices of `old` closed, indices of
-        the rows of `rows` that `old` lacks)."""
+                        rows: pa.Table) -> list[int]:
+        """Close the open rows `old` that `rows` lacks; returns the indices of the rows of
+        `rows` that `old` lacks."""
         gone, fresh = _diff(old.select(_VECTOR_SAME), rows.select(_VECTOR_SAME))
         if gone:
             self.vectors.close(model_id, sid, version,
                                old.column("node_id").take(gone).to_pylist())
-        return gone, fresh
+        return fresh
 
     def _dim_of(self, model_id: str) -> int | None:
         if not (self.path / "vectors").exists():
@@ -713,7 +727,10 @@ class Database:
         return self.vectors.dims().get(model_id)
 
     def _finish(self, cur, sid: int, version: int, name: str, new: bool, source: str,
-                meta: tuple[str, str], spaces: list, changes: dict) -> None:
+                meta: tuple[str, str], spaces: list, changes: dict,
+                before_commit: Callable[[], Any] | None = None) -> None:
+        """Record the version and commit; `before_commit` (waiting for its vector rows to
+        land) runs last before the COMMIT."""
         now = datetime.now(timezone.utc).replace(tzinfo=None)
         if new:
             cur.execute("INSERT INTO store.scenes VALUES (?, ?, ?, ?, ?, ?)",
@@ -725,6 +742,8 @@ class Database:
                     "source, params, stats, embeddings, changes) VALUES "
                     "(?, ?, 'committed', ?, ?, ?, ?, ?, ?)",
                     [sid, version, now, source, *meta, json.dumps(spaces), json.dumps(changes)])
+        if before_commit is not None:
+            before_commit()
         cur.execute("COMMIT")
         self._committed(sid)
 
