@@ -6,9 +6,10 @@ per stage and the server streams it.
 """
 from __future__ import annotations
 
+import threading
 import time
 import tracemalloc
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -81,19 +82,18 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
     # rooms and objects stages run; its errors are raised below. A given embedder is not
     # shared with a thread.
     prefetch = embedder is None and _may_label(cloud, cfg) and hasattr(verifier, "prepare")
-    with ThreadPoolExecutor(1, thread_name_prefix="verifier") as loader:
-        loading = loader.submit(verifier.prepare) if prefetch else None
-        floors = stages.run("floors", lambda: detect_floors(cloud, cfg.floors))
-        layouts = stages.run("rooms", lambda: segment_rooms(cloud, floors, cfg.rooms))
-        objects = stages.run("objects", lambda: _objects(cloud, cfg, mask_provider, embedder,
-                                                         stages.progress))
-        rooms = [r for layout in layouts for r in layout.rooms]
-        room_of_object = _room_of_objects(cloud, objects, layouts)
-        views = stages.run("semantics", lambda: _room_semantics(cloud, floors, layouts, rooms,
-                                                               objects, room_of_object, cfg,
-                                                               embedder))
-        if loading is not None:
-            loading.result()
+    loading = _in_background(verifier.prepare) if prefetch else None
+    floors = stages.run("floors", lambda: detect_floors(cloud, cfg.floors))
+    layouts = stages.run("rooms", lambda: segment_rooms(cloud, floors, cfg.rooms))
+    objects = stages.run("objects", lambda: _objects(cloud, cfg, mask_provider, embedder,
+                                                     stages.progress))
+    rooms = [r for layout in layouts for r in layout.rooms]
+    room_of_object = _room_of_objects(cloud, objects, layouts)
+    views = stages.run("semantics", lambda: _room_semantics(cloud, floors, layouts, rooms,
+                                                           objects, room_of_object, cfg,
+                                                           embedder))
+    if loading is not None:
+        loading.result()
     nav = stages.run("navigation", lambda: build_navigation(cloud, floors, layouts, objects,
                                                             cfg.navigation, verifier))
     graph = stages.run("graph", lambda: _graph(source, cloud, floors, layouts, objects,
@@ -102,6 +102,22 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
                               source))
     return IngestResult(graph, cloud, floors, layouts, objects, nav, views, room_of_object,
                         stages.timings, stages.peaks, stages.cpu)
+
+
+def _in_background(fn: Callable[[], Any]) -> Future:
+    """Run `fn` on a daemon thread. Unlike a pool's worker, it holds up neither a cancelled
+    ingest (which stops at its next progress report) nor the process's exit while a model
+    is still loading."""
+    future: Future = Future()
+
+    def run() -> None:
+        try:
+            future.set_result(fn())
+        except BaseException as exc:  # noqa: BLE001 - handed to whoever waits for the result
+            future.set_exception(exc)
+
+    threading.Thread(target=run, name="verifier-load", daemon=True).start()
+    return future
 
 
 def _may_label(cloud: FusedCloud, cfg: IngestConfig) -> bool:

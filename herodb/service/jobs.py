@@ -333,6 +333,8 @@ class JobQueue:
                         log.warning("abandoning job %s at shutdown", job.status.job_id)
                         job.cancel.set()
             self._thread.join(max(grace, 5.0))
+        if self._thread.is_alive():    # its record stays 'running': the next start says 'lost'
+            self._store = None
 
 
 def _snapshot(s: JobStatus) -> JobStatus:

@@ -108,7 +108,10 @@ def _serve(db: Path, *extra: str) -> tuple[subprocess.Popen, int]:
     return proc, int(line.rsplit(":", 1)[1])
 
 
-def test_sigterm_abandons_the_running_job(tmp_path, token_file):
+@pytest.mark.parametrize("stage", ["fusion", "objects"])
+def test_sigterm_abandons_the_running_job(tmp_path, token_file, stage):
+    """In the objects stage the text verifier's model is still loading on a thread: that load
+    must hold up neither the cancelled job nor the server's exit."""
     fill(tmp_path / "db")
     proc, port = _serve(tmp_path / "db", "--token-file", str(token_file), "--grace", "0.5")
     try:
@@ -116,14 +119,18 @@ def test_sigterm_abandons_the_running_job(tmp_path, token_file):
             job = c.start_ingest("synthetic:seed=2,rooms=4,width=96,height=72,stride=2",
                                  "half", config=CONFIG)
             for event in c.watch_job(job.job_id, timeout=120):
-                if event.progress and event.progress.done >= 2:
+                if event.progress and event.progress.stage == stage and \
+                        (stage != "fusion" or event.progress.done >= 2):
                     break
             proc.send_signal(signal.SIGTERM)
             assert proc.wait(30) == 0
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert "abandoning job" in proc.stderr.read()
+    log = proc.stderr.read()
+    assert "abandoning job" in log
     with herodb.open(tmp_path / "db") as db:
         assert [s.name for s in db.scenes()] == ["house", "words"]
         assert db.sql("SELECT count(*) AS n FROM store.scene_versions")["n"][0].as_py() == 2
+        jobs = db.sql("SELECT state FROM store.jobs")["state"].to_pylist()
+    assert jobs in (["cancelled"], ["running"])   # running: not stopped yet when it exited
