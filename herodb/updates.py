@@ -458,7 +458,7 @@ class World:
         footprints = [None if box is None else self._cells(fm, *box) for box in (old, new)]
         # Only cells within the robot radius of a footprint change, and whether they are clear
         # depends on cells within the robot radius of them: the morphology runs on a window
-        # of the footprints grown by twice the radius (plus one cell), not on the raster.
+        # of the footprints grown by the robot disc's width plus a cell, not on the raster.
         win = _window([m for m in footprints if m is not None], robot.shape[0])
         o, n = occ[win], nav[win]                  # views: writes land in occ and nav
         lost = np.zeros_like(nav)
