@@ -33,6 +33,7 @@ log = logging.getLogger(__name__)
 MAX_DEPTH = 16
 MAX_REFINE_TIME = 10.0           # seconds of OMPL refinement a PlanPath may ask for
 PATH_TIMEOUT = 30.0              # seconds a PlanPath may take without a client deadline
+PATH_RESPONSES = 256             # unrefined PlanPath responses kept per scene version
 # tables read tokens may not query: version sources (server paths), ingest params, jobs
 READER_HIDDEN = frozenset({"scene_versions", "jobs"})
 _LAYER_NAMES = {enum: name for name, enum in convert.LAYER_ENUM.items()}
@@ -99,6 +100,34 @@ def deadline_of(context: grpc.ServicerContext) -> float | None:
     if remaining <= 0:
         raise DeadlineExceeded("the call's deadline passed before the work started")
     return time.monotonic() + remaining
+
+
+class KeptResponses:
+    """The `capacity` most recently used responses of one scene version, by request bytes
+    (kept in the version's derived values, so they go when the version is deleted). A kept
+    message is only ever serialized again, never changed."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self._responses: OrderedDict[bytes, Any] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: bytes) -> Any:
+        with self._lock:
+            response = self._responses.get(key)
+            if response is not None:
+                self._responses.move_to_end(key)
+            return response
+
+    def put(self, key: bytes, response: Any) -> Any:
+        with self._lock:
+            self._responses[key] = response
+            while len(self._responses) > self.capacity:
+                self._responses.popitem(last=False)
+        return response
+
+    def __len__(self) -> int:
+        return len(self._responses)
 
 
 # -- the servicer ---------------------------------------------------------------------------
@@ -307,7 +336,21 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
 
     @rpc
     def PlanPath(self, request, context):
+        """An unrefined path is a function of the request and the committed version, which
+        never changes: a repeated request gets the response built for it the first time.
+        A refined one is planned anew (OMPL samples at random within a time limit)."""
         scene = self.scene(request.scene)
+        if request.refine:
+            return self._plan_path(scene, request, context)
+        kept = self.db.derived.get(scene.scene_id, scene.version, "path_responses",
+                                   lambda: KeptResponses(PATH_RESPONSES))
+        key = request.SerializeToString(deterministic=True)
+        response = kept.get(key)
+        if response is None:
+            response = kept.put(key, self._plan_path(scene, request, context))
+        return response
+
+    def _plan_path(self, scene, request: pb.PlanPathRequest, context) -> pb.PlanPathResponse:
         o = request.options
         options: dict[str, Any] = {"heuristic": not o.no_heuristic}
         if o.HasField("max_interactions"):
