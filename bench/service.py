@@ -9,7 +9,10 @@ Scenes: a procedural house ingested from the synthetic source with the shipped t
 (so Search and Ground embed their text), and one Matterport3D building from
 `../shared/data/mp3d-connectivity` (a navigation graph only: PlanPath and Query). Calls:
 Search (text embedded in the scene's space), Ground ("find the X in the Y"), PlanPath
-(interaction-aware, random node pairs), Query (HQL). Each call runs at each client count
+(interaction-aware, 64 random node pairs, replayed: after the first round the server answers
+them from the responses it keeps per version), PlanPoints (the same between 2,048 random
+points near nodes, each asked once per cycle: never answered from a kept response), Query
+(HQL). Each call runs at each client count
 (`--clients`, default 1 and 4). Prints QPS and p50/p99 latency per call, embedded (the
 baseline) and served, the served/embedded ratios, the latency overhead (served p50 minus
 embedded p50: at 1 client what one robot feels per call), the server's and the clients' CPU
@@ -136,7 +139,9 @@ def workloads(db, scene: str) -> dict[str, list]:
         out["Search"] = [(rng.choice(objects),) for _ in range(64)]
         out["Ground"] = [(f"find the {rng.choice(objects)} in the {rng.choice(rooms)['label']}",)
                          for _ in range(64)]
-    out["PlanPath"] = [tuple(rng.sample(_largest_component(s, nav), 2)) for _ in range(64)]
+    piece = _largest_component(s, nav)
+    out["PlanPath"] = [tuple(rng.sample(piece, 2)) for _ in range(64)]
+    out["PlanPoints"] = _point_pairs(s, piece, rng)
     if rooms:
         out["Query"] = [(f"USE SCENE {scene} MATCH (r:Room)-[:CONTAINS]->(o:Object) WHERE "
                          "r.id = $room RETURN o.id, o.label, o.movable ORDER BY o.id",
@@ -146,6 +151,20 @@ def workloads(db, scene: str) -> dict[str, list]:
                          "a.id = $node RETURN b.id, r.hops ORDER BY b.id",
                          {"node": rng.choice(nav)}) for _ in range(64)]
     return out
+
+
+def _point_pairs(scene, piece: list[int], rng: random.Random, n: int = 2048) -> list[tuple]:
+    """`n` pairs of points within 0.25 m (x, y) of random nodes of `piece`: a robot plans from
+    its own pose, never twice the same, so no kept response can answer (more pairs than a
+    version keeps, PATH_RESPONSES, cycled in order)."""
+    t = scene.table("navnodes").select(["navnode_id", "x", "y", "z"]).to_pydict()
+    at = {i: (x, y, z) for i, x, y, z in zip(t["navnode_id"], t["x"], t["y"], t["z"])}
+
+    def near(node: int) -> tuple[float, float, float]:
+        x, y, z = at[node]
+        return (x + rng.uniform(-0.25, 0.25), y + rng.uniform(-0.25, 0.25), z)
+
+    return [tuple(near(node) for node in rng.sample(piece, 2)) for _ in range(n)]
 
 
 def _largest_component(scene, nav: list[int]) -> list[int]:
@@ -166,6 +185,7 @@ def embedded_call(db, scene_name: str):
     return {"Search": lambda a: scene.search(a[0], k=10),
             "Ground": lambda a: scene.ground(a[0]),
             "PlanPath": lambda a: scene.plan_path(a[0], a[1]),
+            "PlanPoints": lambda a: scene.plan_path(a[0], a[1]),
             "Query": lambda a: db.query(a[0], a[1])}
 
 
@@ -173,6 +193,7 @@ def remote_call(client, scene: str):
     return {"Search": lambda a: client.search(scene, a[0], k=10),
             "Ground": lambda a: client.ground(scene, a[0]),
             "PlanPath": lambda a: client.plan_path(scene, a[0], a[1]),
+            "PlanPoints": lambda a: client.plan_path(scene, a[0], a[1]),
             "Query": lambda a: client.query(a[0], a[1])}
 
 
@@ -528,7 +549,7 @@ def main(argv: list[str] | None = None) -> int:
                    "this tree, and report this tree against it")
     p.add_argument("--rounds", type=int, default=1, help="served rounds per tree")
     p.add_argument("--calls", help="only these calls (a comma list of Search, Ground, "
-                   "PlanPath, Query, Health)")
+                   "PlanPath, PlanPoints, Query, Health)")
     p.add_argument("--soak", type=float, metavar="SECONDS",
                    help="instead: a soak of mixed calls and one streamed ingest")
     p.add_argument("--warmup", type=float, default=10.0, help="soak: seconds of mixed calls "

@@ -254,17 +254,28 @@ class NavGraph:
         if p.shape != (3,) or not np.isfinite(p).all():
             raise PlannerInputError("point", f"expected a finite (x, y, z), got {point!r}")
         f = self.floor_of_point(p) if floor is None else floor
-        ok = (self.floor == f) & np.isin(self.kind.astype(str), kinds)
-        if reachable_only:
-            ok &= self.degree() > 0
+        cand, xy = self._snap_candidates(f, tuple(kinds), reachable_only)
         if among is not None:
-            ok &= among
-        if not ok.any():
+            keep = among[cand]
+            cand, xy = cand[keep], xy[keep]
+        if not len(cand):
             raise PlannerInputError("point", f"no {'/'.join(kinds)} node on floor {f} to snap {p.tolist()} to")
-        cand = np.flatnonzero(ok)
-        d = np.hypot(self.xyz[cand, 0] - p[0], self.xyz[cand, 1] - p[1])
+        d = np.hypot(xy[:, 0] - p[0], xy[:, 1] - p[1])
         i = int(np.argmin(d))
         return int(self.ids[cand[i]]), float(d[i])
+
+    def _snap_candidates(self, floor: int, kinds: tuple[str, ...], reachable_only: bool
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """Rows (ascending) of the nodes `nearest_node` may snap to, and their (x, y): kept per
+        (floor, kinds, reachable_only), as every point snapped on the graph asks again."""
+        key = ("snap", floor, kinds, reachable_only)
+        if key not in self._cache:
+            ok = (self.floor == floor) & np.isin(self.kind.astype(str), kinds)
+            if reachable_only:
+                ok &= self.degree() > 0
+            cand = np.flatnonzero(ok)
+            self._cache[key] = (cand, self.xyz[cand, :2])
+        return self._cache[key]
 
     # ------------------------------------------------------------------ editing
     def add_edges(self, edges: Any, *, lengths: Any = None, kind: str = "nav") -> "NavGraph":

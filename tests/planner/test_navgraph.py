@@ -89,3 +89,18 @@ def test_nearest_node_picks_floor_by_height():
     with pytest.raises(PlannerInputError, match="no free node on floor 1"):
         g.nearest_node((0, 0, 3), reachable_only=True)              # node 3 has no edge
     assert g.nearest_node((0, 0, 3), floor=0)[0] == 0
+
+
+def test_nearest_node_answers_each_restriction_on_its_own():
+    """The candidates kept per (floor, kinds, reachable_only) are not narrowed by `among` or
+    by another call's arguments."""
+    g = square()
+    only_2 = g.ids == 2
+    for _ in range(2):
+        assert g.nearest_node((0.1, 0.1, 0.0), among=only_2)[0] == 2
+        assert g.nearest_node((0.1, 0.1, 0.0))[0] == 0
+        assert g.nearest_node((0.1, 0.1, 0.0), reachable_only=True, among=~only_2)[0] == 0
+        with pytest.raises(PlannerInputError, match="no free node on floor 0"):
+            g.nearest_node((0.1, 0.1, 0.0), among=np.zeros(len(g), bool))
+        with pytest.raises(PlannerInputError, match="no interactive node on floor 0"):
+            g.nearest_node((0.1, 0.1, 0.0), kinds=("interactive",))
