@@ -7,6 +7,7 @@ reflection, bearer-token roles, TLS/mTLS, message size limits and graceful shutd
 """
 from __future__ import annotations
 
+import gc
 import logging
 import signal
 import threading
@@ -92,6 +93,7 @@ class Server:
             raise InvalidArgument(f"cannot bind {address}: {exc}", field="port") from None
         self._grpc.start()
         _load_embedders(self.db)
+        _freeze_heap()
         self._set_health(health_pb2.HealthCheckResponse.SERVING)
         self._stopped = threading.Event()
         log.info("HeroDB serving %s on %s:%d (%s, %s)", config.db, config.host, self.port,
@@ -114,6 +116,7 @@ class Server:
         self.jobs.shutdown(grace)
         done.wait(grace + 1)
         self.db.close()
+        gc.unfreeze()      # collectable again at exit (native extensions warn of leaks)
         log.info("HeroDB server stopped")
 
     def wait(self) -> None:
@@ -163,6 +166,15 @@ def _load_embedders(db: herodb.Database) -> None:
         except Exception as exc:   # any loader failure must leave the server serving
             log.warning("embedding space %r: its embedder is not available (%s); Search and "
                         "Ground in it will fail", model_id, exc)
+
+
+def _freeze_heap() -> None:
+    """Move what start-up built (modules, models: millions of objects) out of the garbage
+    collector's reach: a full collection would walk all of it again, holding the GIL for
+    hundreds of milliseconds while every call waits. Start-up's own garbage is collected
+    first, so nothing unreachable is frozen."""
+    gc.collect()
+    gc.freeze()
 
 
 def _check(c: ServerConfig) -> None:

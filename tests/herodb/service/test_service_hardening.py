@@ -1,8 +1,9 @@
 """Clear statuses instead of internals (page tokens, nested or out-of-range HQL), a server cap
 on PlanPath refinement, bounded refusal logging, and read tokens that see neither server
-paths nor ingest configs."""
+paths nor ingest configs; a started server's heap is frozen out of garbage collections."""
 from __future__ import annotations
 
+import gc
 import logging
 
 import grpc
@@ -118,3 +119,11 @@ def test_non_finite_parameters_are_invalid_arguments(server, value):
             c._stub.Query(req, metadata=c._metadata, timeout=30)
         assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT
         assert "finite" in e.value.details()
+
+
+def test_the_heap_start_up_built_is_frozen(pathed):
+    """gc.freeze after start-up: a full collection walks only what calls allocated since, not
+    the modules and models loaded at start (hundreds of ms holding the GIL)."""
+    assert gc.get_freeze_count() > 0
+    with client_for(pathed) as c:
+        assert [s.name for s in c.list_scenes()] == ["house"]
