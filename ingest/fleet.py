@@ -14,6 +14,7 @@ builds what is new or changed.
 """
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import csv
 import hashlib
@@ -22,6 +23,7 @@ import os
 import sys
 import time
 import traceback
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -60,6 +62,11 @@ class Outcome:
     build_cpu_s: float = 0.0        # the worker process's CPU seconds (all threads) for it
     commit_s: float = 0.0           # on the driver
     error: str | None = None
+    worker: str = ""                # host:pid that built it
+    started_at: float = 0.0         # epoch seconds: the build's start and end on the worker
+    finished_at: float = 0.0
+    import_s: float = 0.0           # of the build: importing the ingest stack (a fresh process)
+    text_wait_s: float = 0.0        # of the build: waiting for the run's text embedder
 
 
 # -- the manifest ---------------------------------------------------------------------------------
@@ -186,31 +193,89 @@ def committed_fingerprints(db) -> dict[str, tuple[str | None, int]]:
 _EMBEDDERS: dict[str, Any] = {}     # one loaded embedder per worker process and spec
 
 
-class TextEmbedderService:
-    """The text verifier's embedder for every worker of a run (a Ray actor): the model (MiniLM,
-    seconds of imports) loads once, at the first text a worker sends, not once per worker."""
+class TextRelay:
+    """A Ray actor (asyncio, no model, no CPU reserved) between the workers' text verifiers and
+    the driver, which holds the run's one text model: the driver starts loading it (MiniLM,
+    seconds of imports) before Ray has even started, and embeds while the workers build."""
+
+    def __init__(self) -> None:
+        self._asks: asyncio.Queue = asyncio.Queue()
+        self._answers: dict[int, asyncio.Future] = {}
+        self._next = 0
+
+    async def embed_text(self, texts: list[str]):
+        key, self._next = self._next, self._next + 1
+        self._answers[key] = asyncio.get_running_loop().create_future()
+        await self._asks.put((key, texts))
+        return await self._answers[key]
+
+    async def asks(self) -> list[tuple[int, list[str]]]:
+        """The texts waiting for the driver (at least one ask; blocks until there is one)."""
+        batch = [await self._asks.get()]
+        while not self._asks.empty():
+            batch.append(self._asks.get_nowait())
+        return batch
+
+    async def answer(self, key: int, vectors) -> None:
+        self._answers.pop(key).set_result(vectors)
+
+
+class _DriverTexts:
+    """The driver's side of `TextRelay`: the model loads on a thread from construction (so
+    beside `ray.init`); `serve` answers the asks that `pending` resolved to."""
 
     def __init__(self, spec: str) -> None:
-        self.spec, self._embedder = spec, None
+        from herodb.embed import load_embedder
 
-    def embed_text(self, texts: list[str]):
-        if self._embedder is None:
-            from herodb.embed import load_embedder
-            self._embedder = load_embedder(self.spec)
-        return self._embedder.embed_text(texts)
+        self.spec, self._threads = spec, None
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="text-model")
+        self._model = self._pool.submit(load_embedder, spec)
+
+    def start(self, ray) -> RemoteTextEmbedder:
+        # restarted if its process dies; a worker's call is then retried on the new one
+        self._relay = ray.remote(TextRelay).options(
+            num_cpus=0, max_restarts=-1, max_task_retries=-1).remote()
+        self.pending = self._relay.asks.remote()
+        return RemoteTextEmbedder(self._relay, self.spec)
+
+    def serve(self, ray) -> None:
+        try:
+            asks = ray.get(self.pending)
+        except ray.exceptions.RayActorError:     # the relay restarted: its asks come again
+            asks = []
+        if asks and self._threads is None:
+            # one text at a time, beside the workers: a second torch thread only spins against
+            # them for the cores (5x the CPU per text on this 2-core machine)
+            import torch
+            self._threads = torch.get_num_threads()
+            torch.set_num_threads(1)
+        for key, texts in asks:
+            self._relay.answer.remote(key, self._model.result().embed_text(texts))
+        self.pending = self._relay.asks.remote()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        if self._threads is not None:
+            import torch
+            torch.set_num_threads(self._threads)
 
 
 class RemoteTextEmbedder:
-    """A worker's handle on the run's `TextEmbedderService` (text only)."""
+    """A worker's handle on the run's `TextRelay` (text only)."""
 
     has_image_tower = False
 
     def __init__(self, service, model_id: str) -> None:
         self.service, self.model_id = service, model_id
+        self.wait_s = 0.0           # seconds this process spent waiting for the service
 
     def embed_text(self, texts):
         import ray
-        return ray.get(self.service.embed_text.remote(list(texts)))
+        t0 = time.perf_counter()
+        try:
+            return ray.get(self.service.embed_text.remote(list(texts)))
+        finally:
+            self.wait_s += time.perf_counter() - t0
 
     def embed_images(self, images):
         from herodb.errors import FailedPrecondition
@@ -221,6 +286,7 @@ def build_payload(capture: Capture, digest: str, text_embedder=None) -> dict[str
     """The scene graph of one capture as store-shaped Arrow tables plus embedding tables.
     `text_embedder` (a `RemoteTextEmbedder`) serves the text verifier when the capture's
     pipeline has no embedder of its own."""
+    t0, c0, started = time.perf_counter(), time.process_time(), time.time()
     from herodb.validate import validate
     from ingest.api import make_embedder
     from ingest.graph_source import is_graph_source, scene_from_nav_graph
@@ -228,7 +294,8 @@ def build_payload(capture: Capture, digest: str, text_embedder=None) -> dict[str
     from ingest.pipeline import run_pipeline
     from ingest.sources import open_source
 
-    t0, c0 = time.perf_counter(), time.process_time()
+    import_s = time.perf_counter() - t0
+    waited = text_embedder.wait_s if text_embedder is not None else 0.0
     cfg = capture.config()
     source = open_source(capture.path, format=capture.source_format)
     if is_graph_source(source):
@@ -252,7 +319,9 @@ def build_payload(capture: Capture, digest: str, text_embedder=None) -> dict[str
                                          pa.array(e.vectors.reshape(-1), pa.float32()), e.dim)})
                            .replace_schema_metadata({"model_id": e.model_id})
                            for e in graph.embeddings],
-            "build_s": time.perf_counter() - t0, "build_cpu_s": time.process_time() - c0}
+            "build_s": time.perf_counter() - t0, "build_cpu_s": time.process_time() - c0,
+            "started_at": started, "finished_at": time.time(), "import_s": import_s,
+            "text_wait_s": (text_embedder.wait_s - waited) if text_embedder is not None else 0.0}
 
 
 def commit_payload(db, scene: str, payload: dict[str, Any]) -> int:
@@ -310,7 +379,10 @@ def _commit(db, capture: Capture, payload: dict, attempts: int) -> Outcome:
         return Outcome(capture.scene, "failed", attempts=attempts, build_s=payload["build_s"],
                        error=f"commit: {type(exc).__name__}: {exc}")
     return Outcome(capture.scene, "committed", version, attempts, payload["build_s"],
-                   payload["build_cpu_s"], time.perf_counter() - t0)
+                   payload["build_cpu_s"], time.perf_counter() - t0,
+                   worker=f"{payload['host']}:{payload['pid']}",
+                   started_at=payload["started_at"], finished_at=payload["finished_at"],
+                   import_s=payload["import_s"], text_wait_s=payload["text_wait_s"])
 
 
 def build_or_error(capture: Capture, digest: str, text_embedder=None) -> dict[str, Any]:
@@ -357,22 +429,20 @@ def _verifies_without_embedder(cfg: IngestConfig) -> bool:
 
 
 def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]:
+    # one text model for the run, in this process, loading while Ray starts
+    texts = _DriverTexts(DEFAULT_TEXT_EMBEDDER) \
+        if any(_verifies_without_embedder(c.config()) for c, _ in todo) else None
     started = not ray.is_initialized()
-    if started:
-        if ray_address == "local":
-            ray.init(num_cpus=workers or 2, include_dashboard=False, log_to_driver=False)
-        else:
-            ray.init(address=ray_address, log_to_driver=False)
     try:
+        if started:
+            if ray_address == "local":
+                ray.init(num_cpus=workers or 2, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(address=ray_address, log_to_driver=False)
         cap = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
         # Ray itself runs a task again when its worker process dies (max_retries)
         remote = ray.remote(build_or_error).options(num_cpus=1, max_retries=retries)
-        # one text model for the run, not one per worker process; restarted if its process dies
-        text = None
-        if any(_verifies_without_embedder(c.config()) for c, _ in todo):
-            service = ray.remote(TextEmbedderService).options(
-                num_cpus=0, max_restarts=-1, max_task_retries=-1).remote(DEFAULT_TEXT_EMBEDDER)
-            text = RemoteTextEmbedder(service, DEFAULT_TEXT_EMBEDDER)
+        text = texts.start(ray) if texts else None
         queue, inflight = list(todo), {}
         attempts: dict[str, int] = {}
         while queue or inflight:
@@ -380,7 +450,10 @@ def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]
                 capture, digest = queue.pop(0)
                 attempts[capture.scene] = attempts.get(capture.scene, 0) + 1
                 inflight[remote.remote(capture, digest, text)] = (capture, digest)
-            [ref], _ = ray.wait(list(inflight), num_returns=1)
+            [ref], _ = ray.wait([*inflight, *([texts.pending] if texts else [])], num_returns=1)
+            if texts and ref == texts.pending:
+                texts.serve(ray)
+                continue
             capture, digest = inflight.pop(ref)
             n = attempts[capture.scene]
             try:
@@ -396,5 +469,7 @@ def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]
             else:
                 yield Outcome(capture.scene, "failed", attempts=n, error=payload["error"])
     finally:
+        if texts:
+            texts.close()
         if started:
             ray.shutdown()
