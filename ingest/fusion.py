@@ -9,6 +9,8 @@ to record which points it sees.
 """
 from __future__ import annotations
 
+from collections import deque
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 import queue
 import threading
@@ -24,6 +26,7 @@ from ingest.config import FusionConfig
 from ingest.sources.base import Frame, PointCloud
 
 _CPU = o3c.Device("CPU:0")
+_THREADS = 2     # frames' parts and views computed side by side (numpy releases the GIL)
 
 
 @dataclass
@@ -74,27 +77,33 @@ def fuse(frames: Iterable[Frame], config: FusionConfig | None = None,
     fuser = fusers[cfg.method](cfg)
     kept: list[Frame] = []
     keep_stride, cameras, n = 1, [], 0
-    for n, frame in enumerate(prefetch(frames), start=1):
-        cameras.append(np.asarray(frame.pose, dtype=np.float64)[:3, 3])
-        if (n - 1) % cfg.frame_stride == 0:
-            fuser.integrate(frame)
-            if (n - 1) % (keep_stride * cfg.frame_stride) == 0:
-                kept.append(frame)
-                if len(kept) > cfg.max_views:   # thin to every other kept frame
-                    kept, keep_stride = kept[::2], keep_stride * 2
-        if progress is not None:
-            progress(n, frame.name)
-    if n == 0:
-        raise InvalidArgument("the source yielded no frames", field="frames")
-    cloud = fuser.cloud()
-    if len(cloud) == 0:
-        raise InvalidArgument(f"no valid depth in {n} frames (depth range "
-                              f"{cfg.depth_min}-{cfg.depth_max} m)", field="depth")
-    cloud.camera_positions = np.asarray(cameras)
-    if cfg.method == "points":
-        cloud.views = _views(cloud, kept, cfg)[0]
-        return cloud
-    cloud.views = _views_without_ghosts(cloud, kept, cfg)
+    with ThreadPoolExecutor(_THREADS, thread_name_prefix="fusion") as pool:
+        parts: deque = deque()        # frames' parts in frame order, a few computed ahead
+        for n, frame in enumerate(prefetch(frames), start=1):
+            cameras.append(np.asarray(frame.pose, dtype=np.float64)[:3, 3])
+            if (n - 1) % cfg.frame_stride == 0:
+                parts.append(pool.submit(fuser.part, frame))
+                if len(parts) > 2 * _THREADS:
+                    fuser.add(parts.popleft().result())
+                if (n - 1) % (keep_stride * cfg.frame_stride) == 0:
+                    kept.append(frame)
+                    if len(kept) > cfg.max_views:   # thin to every other kept frame
+                        kept, keep_stride = kept[::2], keep_stride * 2
+            if progress is not None:
+                progress(n, frame.name)
+        while parts:
+            fuser.add(parts.popleft().result())
+        if n == 0:
+            raise InvalidArgument("the source yielded no frames", field="frames")
+        cloud = fuser.cloud()
+        if len(cloud) == 0:
+            raise InvalidArgument(f"no valid depth in {n} frames (depth range "
+                                  f"{cfg.depth_min}-{cfg.depth_max} m)", field="depth")
+        cloud.camera_positions = np.asarray(cameras)
+        if cfg.method == "points":
+            cloud.views = _views(cloud, kept, cfg, pool)[0]
+            return cloud
+        cloud.views = _views_without_ghosts(cloud, kept, cfg, pool)
     names = [name for name in ("labels", "instances") if any(getattr(f, name) is not None
                                                              for f in kept)]
     for name, voted in zip(names, _vote(cloud, kept, names, cfg)):
@@ -182,20 +191,25 @@ def pixels_to_world(u: np.ndarray, v: np.ndarray, d: np.ndarray, intrinsics: np.
     return (pose[:3, :3] @ cam + pose[:3, 3:4]).T
 
 
-def _views(cloud: FusedCloud, frames: list[Frame], cfg: FusionConfig
+def _views(cloud: FusedCloud, frames: list[Frame], cfg: FusionConfig, pool: Executor
            ) -> tuple[list[View], np.ndarray]:
-    """The frames' views of the cloud, and per point how many of them see through it."""
+    """The frames' views of the cloud (projected on `pool`'s threads), and per point how many
+    of them see through it."""
     xyz_t = np.ascontiguousarray(cloud.xyz.T)     # 3 x N: fast small-matrix products
     through = np.zeros(len(cloud), np.int64)
-    return [_view(f, xyz_t, cfg, through) for f in frames], through
+    views = []
+    for view, seen_through in pool.map(lambda f: _view(f, xyz_t, cfg), frames):
+        views.append(view)
+        through[seen_through] += 1
+    return views, through
 
 
-def _views_without_ghosts(cloud: FusedCloud, frames: list[Frame], cfg: FusionConfig
-                          ) -> list[View]:
+def _views_without_ghosts(cloud: FusedCloud, frames: list[Frame], cfg: FusionConfig,
+                          pool: Executor) -> list[View]:
     """The kept frames' views of the cloud, after dropping the TSDF's ghost surfaces: zero
     crossings the truncation band leaves behind depth edges, in space the views see through
     (more views measure depth beyond such a point than at it)."""
-    views, through = _views(cloud, frames, cfg)
+    views, through = _views(cloud, frames, cfg, pool)
     seen = np.bincount(np.concatenate([v.point_idx for v in views] + [np.zeros(0, np.int64)]),
                        minlength=len(cloud))
     keep = through <= seen
@@ -209,10 +223,10 @@ def _views_without_ghosts(cloud: FusedCloud, frames: list[Frame], cfg: FusionCon
     return views
 
 
-def _view(frame: Frame, xyz_t: np.ndarray, cfg: FusionConfig, through: np.ndarray) -> View:
+def _view(frame: Frame, xyz_t: np.ndarray, cfg: FusionConfig) -> tuple[View, np.ndarray]:
     """Project the fused points (3 x N) into a frame; a point is visible where it lies within
-    the depth tolerance of the frame's measured depth at its pixel. Counts into `through`
-    the points the frame sees through (measured depth beyond them)."""
+    the depth tolerance of the frame's measured depth at its pixel. Also the (distinct) points
+    the frame sees through (measured depth beyond them)."""
     h, w = frame.depth.shape[:2]
     pose = np.asarray(frame.pose, dtype=np.float64)
     cam = pose[:3, :3].T @ (xyz_t - pose[:3, 3:4])     # world -> camera (R^T (x - t))
@@ -229,10 +243,10 @@ def _view(frame: Frame, xyz_t: np.ndarray, cfg: FusionConfig, through: np.ndarra
     d = depth[v, u]
     tol = np.maximum(cfg.depth_tolerance, 0.02 * d)   # depth noise grows with range
     seen = (d > 0) & (np.abs(z[front] - d) < tol)
-    through[front[(d > 0) & (d > z[front] + tol)]] += 1
+    through = front[(d > 0) & (d > z[front] + tol)]
     return View(index=frame.index, pose=pose, intrinsics=k, width=w, height=h,
                 color=frame.color, depth=depth, point_idx=front[seen], pixel=v[seen] * w + u[seen],
-                labels=frame.labels)
+                labels=frame.labels), through
 
 
 class _VoxelAccumulator:
@@ -249,12 +263,17 @@ class _VoxelAccumulator:
         # per part: (sorted voxel keys, sums per key, {vote name: (key row, label, count) rows})
         self.parts: list[tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]] = []
 
-    def integrate(self, frame: Frame) -> None:
+    def part(self, frame: Frame) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """One frame's part (its own voxels, sums and votes); thread-safe: frames' parts are
+        computed side by side and `add`ed in frame order."""
         xyz, rgb, labels, instances = _backproject(frame, self.cfg)
         uniq, inv = np.unique(self._keys(xyz), return_inverse=True)
         votes = {name: _count_votes(inv, values.astype(np.int64))
                  for name, values in zip(self._NAMES, (labels, instances)) if values is not None}
-        self.parts.append((uniq, _group_sums(inv, len(uniq), xyz, rgb), votes))
+        return uniq, _group_sums(inv, len(uniq), xyz, rgb), votes
+
+    def add(self, part: tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]) -> None:
+        self.parts.append(part)
         if len(self.parts) >= 16:
             self._merge()
 
@@ -372,19 +391,28 @@ class _Tsdf:
         self.shift = np.eye(4)
         self.shift[:3, 3] = cfg.voxel_size / 2
 
-    def integrate(self, frame: Frame) -> None:
+    def part(self, frame: Frame) -> tuple | None:
+        """One frame's images and cameras as the grid takes them (None: no valid depth);
+        thread-safe, `add`ed in frame order."""
         s, cfg = self.cfg.pixel_stride, self.cfg
         depth = np.asarray(frame.depth, dtype=np.float32)[::s, ::s]
         depth = np.where(depth > cfg.depth_min, depth, np.float32(0))    # NaN and near: invalid
         if not (depth > 0).any():
-            return
+            return None
         color = np.asarray(frame.color)[::s, ::s].astype(np.float32) / np.float32(255)
         k = np.asarray(frame.intrinsics, dtype=np.float64).copy()
         k[:2] /= s
         k[:2, 2] += 0.5       # Open3D truncates a voxel's projection to a pixel: make it round
-        intrinsic = o3c.Tensor(k)
-        extrinsic = o3c.Tensor(np.linalg.inv(self.shift @ np.asarray(frame.pose, dtype=np.float64)))
-        depth_im = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(depth)))
+        extrinsic = np.linalg.inv(self.shift @ np.asarray(frame.pose, dtype=np.float64))
+        return np.ascontiguousarray(depth), color, k, extrinsic
+
+    def add(self, part: tuple | None) -> None:
+        if part is None:
+            return
+        depth, color, k, extrinsic_np = part
+        cfg = self.cfg
+        intrinsic, extrinsic = o3c.Tensor(k), o3c.Tensor(extrinsic_np)
+        depth_im = o3d.t.geometry.Image(o3c.Tensor(depth))
         color_im = o3d.t.geometry.Image(o3c.Tensor(color))
         trunc = cfg.sdf_trunc / cfg.voxel_size
         blocks = self.grid.compute_unique_block_coordinates(

@@ -87,3 +87,24 @@ def test_tsdf_fusion_one_surface_point_per_voxel_with_voted_labels(tsdf_two_floo
 def test_unknown_fusion_method_is_refused():
     with pytest.raises(InvalidArgument, match="fusion method 'marching'"):
         fuse(iter([]), FusionConfig(method="marching"))
+
+
+@pytest.mark.parametrize("spec", ["7scenes", "synthetic:seed=1,rooms=3,mode=mixed,width=160,height=120,stride=8"])
+def test_points_fusion_on_threads_is_the_one_thread_fusion(spec, shared_data, monkeypatch):
+    """Frames' parts and the views are computed side by side; the cloud and every view are the
+    same, bit for bit, as when one thread computes them in order."""
+    from ingest import fusion
+
+    src = open_source(shared_data / "7scenes-redkitchen", stride=25) if spec == "7scenes" \
+        else open_source(spec)
+    frames = list(src.frames())
+    two = fuse(iter(frames), FusionConfig())
+    monkeypatch.setattr(fusion, "_THREADS", 1)
+    one = fuse(iter(frames), FusionConfig())
+    for name in ("xyz", "rgb", "normals", "semantic", "instance", "camera_positions"):
+        a, b = getattr(one, name), getattr(two, name)
+        assert (a is None and b is None) or np.array_equal(a, b), name
+    assert len(one.views) == len(two.views) > 1
+    for a, b in zip(one.views, two.views):
+        assert a.index == b.index
+        assert np.array_equal(a.point_idx, b.point_idx) and np.array_equal(a.pixel, b.pixel)
