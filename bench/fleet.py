@@ -4,7 +4,9 @@
    baseline) and on a local Ray instance with 2 workers, same manifest, same run; the wall-time
    ratio (goal <= 0.65 on this 2-core machine) and the per-scene commit time on the driver;
    also the CPU seconds of every process each mode ran (driver, Ray's daemons and workers):
-   the fixed cost Ray adds, which stays readable when the machine is too loaded for wall times.
+   the fixed cost Ray adds, which stays readable when the machine is too loaded for wall times;
+   and a timeline per worker process (first build's start, imports, waits for the text model,
+   last build's end).
 2. A database of many scenes (default 1,000: the Matterport3D navigation graphs in
    ../shared/data replicated, and every 10th scene a copy of a generated house with text
    embeddings) against a database of one house: p50 of listing (`db.scenes()` and the one-query
@@ -16,8 +18,8 @@
    object each), then each is compacted to its newest version (`db.compact`, and one through
    `herodb compact` in a fresh process); time per scene and the store's size before and after.
 
-    python bench/fleet.py [--houses 8] [--scenes 1000] [--skip-ray] [--skip-scenes] [--db DIR]
-                          [--json OUT]
+    python bench/fleet.py [--houses 8] [--house SPEC] [--scenes 1000] [--skip-ray]
+                          [--skip-scenes] [--db DIR] [--json OUT]
 
 `--db DIR` keeps the many-scene database in DIR (filled on first use, reused after: compaction
 leaves it with the same scenes and one version of each house copy).
@@ -49,21 +51,22 @@ MP3D = ROOT / ".." / "shared" / "data" / "mp3d-connectivity" / "connectivity"
 HOUSE = "synthetic:seed={seed},rooms=3,width=128,height=96,stride=20"
 
 
-def ingest_many(n: int, skip_ray: bool) -> dict:
-    captures = [Capture(HOUSE.format(seed=s), f"house-{s}", overrides=["embed.embedder=none"])
+def ingest_many(n: int, skip_ray: bool, house: str = HOUSE) -> dict:
+    captures = [Capture(house.format(seed=s), f"house-{s}", overrides=["embed.embedder=none"])
                 for s in range(1, n + 1)]
-    out = {"houses": n, "spec": HOUSE.format(seed="N")}
+    out = {"houses": n, "spec": house.format(seed="N")}
     modes = [("sequential", None)] + ([] if skip_ray else [("ray_local_2_workers", "local")])
     for mode, address in modes:
         with tempfile.TemporaryDirectory(prefix="fleet") as tmp, herodb.open(tmp) as db:
             with TreeCpu() as before:        # this process so far
                 pass
-            t0 = time.perf_counter()
+            t0, epoch = time.perf_counter(), time.time()
             with TreeCpu() as tree:
                 outcomes = run_manifest(db, captures, ray_address=address,
                                         workers=2 if address else None)
             wall, cpu = time.perf_counter() - t0, tree.seconds() - before.seconds()
         ok = [o for o in outcomes if o.status == "committed"]
+        out[f"{mode}_timeline"] = timeline(ok, epoch)
         out[mode] = {"wall_s": round(wall, 1), "committed": len(ok),
                      "build_s_mean": round(statistics.mean(o.build_s for o in ok), 2),
                      "build_cpu_s_total": round(sum(o.build_cpu_s for o in ok), 1),
@@ -77,6 +80,21 @@ def ingest_many(n: int, skip_ray: bool) -> dict:
             out["ray_local_2_workers"]["cpu_s_all_processes"]
             / out["sequential"]["cpu_s_all_processes"], 2)
     return out
+
+
+def timeline(outcomes: list, epoch: float) -> dict:
+    """Where a mode's wall time went, in seconds from its start: per worker process, when its
+    first build started (Ray's start-up and the worker's boot before it), its imports of the
+    ingest stack, its waits for the run's text model, and when its last build ended."""
+    workers: dict[str, list] = {}
+    for o in outcomes:
+        workers.setdefault(o.worker, []).append(o)
+    return {w: {"first_build_start_s": round(min(o.started_at for o in os_) - epoch, 2),
+                "import_s": round(sum(o.import_s for o in os_), 2),
+                "text_wait_s": round(sum(o.text_wait_s for o in os_), 2),
+                "builds": len(os_),
+                "last_build_end_s": round(max(o.finished_at for o in os_) - epoch, 2)}
+            for w, os_ in workers.items()}
 
 
 class TreeCpu:
@@ -261,6 +279,7 @@ def many_scenes(n_scenes: int, reps: int, versions: int, keep: str | None) -> di
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--houses", type=int, default=8)
+    p.add_argument("--house", default=HOUSE, help="the houses' spec, {seed} for each one's seed")
     p.add_argument("--scenes", type=int, default=1000)
     p.add_argument("--reps", type=int, default=30)
     p.add_argument("--skip-ray", action="store_true")
@@ -273,7 +292,7 @@ def main() -> int:
     args = p.parse_args()
     result = {}
     if not args.skip_ingest:
-        result["ingest_many"] = r = ingest_many(args.houses, args.skip_ray)
+        result["ingest_many"] = r = ingest_many(args.houses, args.skip_ray, args.house)
         print(json.dumps(r, indent=2), flush=True)
     if args.skip_scenes:
         if args.json:
