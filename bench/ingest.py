@@ -10,8 +10,9 @@ are reported both without and with the rendering.
 Baselines (same process, same source): reading the frames alone (rendering the house, decoding
 7-Scenes images); the ratio says how much the pipeline costs beyond producing its input. And for
 the fusion stage, Open3D's own VoxelBlockGrid TSDF integration of the same decoded frames at the
-same voxel size, full resolution, CPU, then its point-cloud extraction; HeroDB's `fuse` runs on
-the same decoded frames (and, within the pipeline, decodes them itself, one frame ahead).
+same voxel size, full resolution, CPU, then its point-cloud extraction (Open3D integrates on
+every core); HeroDB's `fuse` runs on the same decoded frames (and, within the pipeline, decodes
+them itself, one frame ahead), computing frames' parts and views on two threads.
 Peak memory is tracemalloc's per-stage peak (numpy buffers included), which slows the run
 somewhat; `--no-memory` times without it. CPU seconds (the process's, all threads) are
 reported beside wall seconds: on a shared machine they vary far less than wall time.
