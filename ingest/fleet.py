@@ -21,9 +21,10 @@ import hashlib
 import json
 import os
 import sys
+import threading
 import time
 import traceback
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -225,11 +226,17 @@ class _DriverTexts:
     beside `ray.init`); `serve` answers the asks that `pending` resolved to."""
 
     def __init__(self, spec: str) -> None:
-        from herodb.embed import load_embedder
-
         self.spec, self._threads = spec, None
-        self._pool = ThreadPoolExecutor(1, thread_name_prefix="text-model")
-        self._model = self._pool.submit(load_embedder, spec)
+        self._model: Future = Future()
+        # a daemon thread: an interrupted run does not wait for the model at exit
+        threading.Thread(target=self._load, name="text-model", daemon=True).start()
+
+    def _load(self) -> None:
+        from herodb.embed import load_embedder
+        try:
+            self._model.set_result(load_embedder(self.spec))
+        except BaseException as exc:  # noqa: BLE001 - raised where the driver embeds
+            self._model.set_exception(exc)
 
     def start(self, ray) -> RemoteTextEmbedder:
         # restarted if its process dies; a worker's call is then retried on the new one
@@ -254,7 +261,6 @@ class _DriverTexts:
         self.pending = self._relay.asks.remote()
 
     def close(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
         if self._threads is not None:
             import torch
             torch.set_num_threads(self._threads)
