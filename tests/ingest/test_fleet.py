@@ -136,8 +136,9 @@ def test_cli_exit_code_progress_lines_and_table(tmp_path, shared_data):
 
 @pytest.mark.timeout(900)
 def test_ray_workers_verify_through_the_runs_text_model_and_build_the_same_scenes(tmp_path):
-    """On Ray the text verifier's model is one actor for the run: every scene comes out as the
-    in-process run builds it (the same movability verdicts and scores, nav graphs)."""
+    """On Ray the text verifier's model is the driver's, one for the run, reached through the
+    relay actor: every scene comes out as the in-process run builds it (the same movability
+    verdicts and scores, nav graphs)."""
     pytest.importorskip("ray")
     from ingest.fleet import Capture
 
@@ -150,6 +151,7 @@ def test_ray_workers_verify_through_the_runs_text_model_and_build_the_same_scene
             outcomes = run_manifest(db, captures, ray_address=address,
                                     workers=2 if address else None)
             assert [o.status for o in outcomes] == ["committed"] * 2, outcomes
+            assert all(o.worker and 0 < o.started_at <= o.finished_at for o in outcomes)
             built[mode] = {c.scene: (db.scene(c.scene).stats["verifier_calls"],
                                      db.scene(c.scene).table("objects").select(
                                          ["movable", "movability_score"]).to_pylist(),
