@@ -15,7 +15,9 @@ every core); HeroDB's `fuse` runs on the same decoded frames (and, within the pi
 them itself, one frame ahead), computing frames' parts and views on two threads.
 Peak memory is tracemalloc's per-stage peak (numpy buffers included), which slows the run
 somewhat; `--no-memory` times without it. CPU seconds (the process's, all threads) are
-reported beside wall seconds: on a shared machine they vary far less than wall time.
+reported beside wall seconds: on a shared machine they vary far less than wall time. For the
+fusion also the calling thread's CPU seconds: on two idle cores, wall time is at least the
+larger of that and half the process's CPU.
 
     python bench/ingest.py [--quick] [--no-memory] [--methods points,tsdf] [--no-fusion]
                            [--json OUT]
@@ -47,14 +49,14 @@ def read_only(spec: str | Path, stride: int) -> tuple[float, float, int]:
     return time.perf_counter() - t0, time.process_time() - c0, n
 
 
-def open3d_fusion(frames: list, voxel_size: float) -> tuple[float, float, int]:
+def open3d_fusion(frames: list, voxel_size: float) -> tuple[float, float, float, int]:
     """The named baseline: Open3D's VoxelBlockGrid integration of every full-resolution frame,
-    then `extract_point_cloud`; seconds (wall, CPU) and points."""
+    then `extract_point_cloud`; seconds (wall, CPU, CPU of the calling thread) and points."""
     import numpy as np
     import open3d as o3d
     import open3d.core as o3c
 
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
     grid = o3d.t.geometry.VoxelBlockGrid(("tsdf", "weight", "color"),
                                          (o3c.float32, o3c.float32, o3c.float32), ((1), (1), (3)),
                                          voxel_size, 8, 1000, o3c.Device("CPU:0"))
@@ -66,7 +68,7 @@ def open3d_fusion(frames: list, voxel_size: float) -> tuple[float, float, int]:
         blocks = grid.compute_unique_block_coordinates(depth, k, ext, 1.0, 6.0)
         grid.integrate(blocks, depth, color, k, k, ext, 1.0, 6.0)
     n = len(grid.extract_point_cloud(3.0).point.positions)
-    return time.perf_counter() - t0, time.process_time() - c0, n
+    return time.perf_counter() - t0, time.process_time() - c0, time.thread_time() - m0, n
 
 
 def fusion_case(name: str, frames: list) -> dict:
@@ -74,16 +76,19 @@ def fusion_case(name: str, frames: list) -> dict:
     from ingest.config import FusionConfig
     from ingest.fusion import fuse
 
-    base_s, base_cpu, base_points = open3d_fusion(frames, FusionConfig().voxel_size)
+    base_s, base_cpu, base_main, base_points = open3d_fusion(frames, FusionConfig().voxel_size)
     row = {"case": name, "frames": len(frames), "open3d_vbg_s": round(base_s, 2),
-           "open3d_vbg_cpu_s": round(base_cpu, 2), "open3d_points": base_points}
+           "open3d_vbg_cpu_s": round(base_cpu, 2), "open3d_vbg_main_thread_cpu_s":
+           round(base_main, 2), "open3d_points": base_points}
     for method in ("points", "tsdf"):
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
         cloud = fuse(iter(frames), FusionConfig(method=method))
-        sec, cpu = time.perf_counter() - t0, time.process_time() - c0
-        row[method] = {"fuse_s": round(sec, 2), "fuse_cpu_s": round(cpu, 2), "points": len(cloud),
+        sec, cpu, main = time.perf_counter() - t0, time.process_time() - c0, time.thread_time() - m0
+        row[method] = {"fuse_s": round(sec, 2), "fuse_cpu_s": round(cpu, 2),
+                       "main_thread_cpu_s": round(main, 2), "points": len(cloud),
                        "views": len(cloud.views), "ratio_vs_open3d": round(sec / base_s, 2),
-                       "cpu_ratio_vs_open3d": round(cpu / base_cpu, 2)}
+                       "cpu_ratio_vs_open3d": round(cpu / base_cpu, 2),
+                       "main_thread_cpu_ratio_vs_open3d": round(main / base_main, 2)}
     return row
 
 
@@ -191,12 +196,14 @@ def main() -> int:
         fusion_case("7scenes-redkitchen", list(_seven(seven, seven_stride).frames()))]
     for r in fusion:
         print(f"fusion {r['case']}: {r['frames']} decoded frames; baseline Open3D VoxelBlockGrid "
-              f"{r['open3d_vbg_s']} s, {r['open3d_vbg_cpu_s']} CPU s ({r['open3d_points']} points)")
+              f"{r['open3d_vbg_s']} s, {r['open3d_vbg_cpu_s']} CPU s, main thread "
+              f"{r['open3d_vbg_main_thread_cpu_s']} CPU s ({r['open3d_points']} points)")
         for method in ("points", "tsdf"):
             m = r[method]
             print(f"  HeroDB fuse, method {method}: {m['fuse_s']} s ({m['points']} points, "
                   f"{m['views']} views) = {m['ratio_vs_open3d']}x the baseline; CPU "
-                  f"{m['fuse_cpu_s']} s = {m['cpu_ratio_vs_open3d']}x")
+                  f"{m['fuse_cpu_s']} s = {m['cpu_ratio_vs_open3d']}x; main thread "
+                  f"{m['main_thread_cpu_s']} CPU s = {m['main_thread_cpu_ratio_vs_open3d']}x")
     rows = [run_case("house-6-rooms", capture, not args.no_memory, m) for m in methods]
     read_s, read_cpu, _ = read_only(seven, seven_stride)
     for m in methods:
