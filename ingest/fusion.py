@@ -67,8 +67,9 @@ def fuse(frames: Iterable[Frame], config: FusionConfig | None = None,
     "tsdf" (Open3D's VoxelBlockGrid; surface zero crossings, TSDF-gradient normals, ghost
     surfaces dropped, labels of the kept frames' pixels voted to the nearest point). Keep up to
     `max_views` evenly spread frames as `View`s with the fused points each one sees. Frames are
-    decoded ahead on a thread.
-    `progress(frames_done, name)` is called after every frame."""
+    decoded ahead on a thread; frames' parts and the views are computed on two more, and the
+    result is the same as on one. `progress(frames_done, name)` is called after every frame
+    read."""
     cfg = config or FusionConfig()
     fusers = {"tsdf": _Tsdf, "points": _VoxelAccumulator}
     if cfg.method not in fusers:
