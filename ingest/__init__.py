@@ -8,6 +8,13 @@ Names are loaded on first use, so `import ingest.sources` stays light.
 from __future__ import annotations
 
 import importlib
+import os
+
+# OpenMP threads (Open3D, scikit-learn, torch) sleep when idle instead of spinning: spinning
+# doubled the CPU of an in-process ingest on a 2-core machine (45 against 25 CPU s for 8 small
+# houses, the same outputs). Read when the OpenMP runtime loads: a process that loaded it
+# before importing ingest keeps its own setting, as does one that sets the variable.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 _EXPORTS = {
     "ingest": "ingest.api", "build": "ingest.api",
