@@ -54,6 +54,8 @@ class ObjectConfig(SuperpointConfig):
                                       # literal 1/m sum(w cos) (see ViewAffinity)
     geometric_support: bool = True    # view affinity: max(view, geometric), so faces of one
                                       # object split by weights-free masks still join
+    min_view_contacts: int = 10       # view affinity: scaled by voxel contacts / this (capped
+                                      # at 1): regions that barely touch are not joined by masks
     normal_sigma_deg: float = 25.0    # geometric affinity: concave-angle falloff
     color_sigma: float = 0.3          # geometric affinity: RGB distance falloff (RGB in [0, 1])
     plane_thickness: float = 0.03     # metres (PCA std) under which a superpoint is planar
@@ -63,6 +65,7 @@ class ObjectConfig(SuperpointConfig):
     wall_min_length: float = 1.0      # metres of horizontal extent for a wall
     wall_top_gap: float = 0.25        # metres; a wall's top is this close to the scan's top nearby
     wall_max_thickness: float = 0.5   # metres between a wall's two faces (door jambs, lintels)
+    wall_max_gap: float = 1.5         # metres of opening between a wall and a wall piece in its plane
     ceiling_min_height: float = 2.1   # metres over the floor of ceilings and upper storeys
     min_points: int = 100             # smaller segments join a touching object or are dropped
                                       # (ScanNet benchmark's minimum instance size), unless:
@@ -285,6 +288,7 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     # and the reveals of openings (door jambs, lintel soffits), which lie between a wall's faces
     rgb = _mean_rows(sps.voxel_rgb, lab, n)
     top_tall = vertical & (extent[:, 2] >= cfg.wall_min_height) & (hi[:, 2] >= reach - cfg.wall_top_gap)
+    tall_enough = vertical & (extent[:, 2] >= cfg.wall_min_height)
     c = sps.contacts.tocoo()
     for _ in range(3):
         i, j = c.row, c.col
@@ -294,11 +298,33 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
         coplanar &= np.abs(np.einsum("ij,ij->i", mean[j] - mean[i], normal[i])) < 0.05
         coplanar &= np.linalg.norm(rgb[j] - rgb[i], axis=1) < 0.1
         joins = np.r_[j[coplanar | top_tall[j]],
-                      np.flatnonzero(_reveals(sps, structure & vertical, mean, normal, cfg))]
+                      np.flatnonzero(_reveals(sps, structure & vertical, mean, normal, cfg)),
+                      np.flatnonzero(_in_wall_plane(structure & tall_enough, ~structure &
+                                                    tall_enough, mean, normal, lo, hi, cfg))]
         if not len(joins):
             break
         structure[joins] = True
     return structure
+
+
+def _in_wall_plane(walls: np.ndarray, candidates: np.ndarray, mean: np.ndarray,
+                   normal: np.ndarray, lo: np.ndarray, hi: np.ndarray, cfg: ObjectConfig
+                   ) -> np.ndarray:
+    """(count,) True for `candidates` lying in the plane of one of the `walls` (normals within
+    10 degrees, 5 cm off it) with at most `wall_max_gap` between their extents along it: the
+    wall piece beside a door, cut off from the rest of its wall by the opening and seen only
+    in part (too short, its top occluded). Furniture stands in front of a wall, not in it."""
+    out = np.zeros(len(mean), dtype=bool)
+    w, c = np.flatnonzero(walls), np.flatnonzero(candidates)
+    if not len(w) or not len(c):
+        return out
+    parallel = np.abs(normal[c] @ normal[w].T) > np.cos(np.radians(10))
+    offset = np.abs(np.einsum("cwk,wk->cw", mean[c][:, None, :] - mean[w][None, :, :], normal[w]))
+    # gap between the two horizontal extents (box to box, in the floor plane)
+    gap = np.maximum(lo[c][:, None, :2] - hi[w][None, :, :2], lo[w][None, :, :2] - hi[c][:, None, :2])
+    gap = np.linalg.norm(np.maximum(gap, 0), axis=2)
+    out[c] = (parallel & (offset < 0.05) & (gap <= cfg.wall_max_gap)).any(axis=1)
+    return out
 
 
 def _reveals(sps: Superpoints, faces: np.ndarray, mean: np.ndarray, normal: np.ndarray,
@@ -388,6 +414,8 @@ class ViewAffinity:
         self._min_vis = cfg.min_visible_points
         self._weighted = cfg.weighted_mean
         self._support = cfg.geometric_support
+        self._contacts = sps.contacts
+        self._min_contacts = cfg.min_view_contacts
         self._views = []   # per view: (masks counts sp x ids, visible sp, in-frustum sp)
         n = sps.count
         views = cloud.views
@@ -426,6 +454,10 @@ class ViewAffinity:
             total_c[e] += w * cos
             m[e] += w if self._weighted else 1
         out = np.where(m > 0, total_c / np.maximum(m, 1e-12), 0.0)
+        # masks alone do not join regions that barely touch in 3-D (a shelf whose corner meets
+        # a sofa's seat: one mask in the image, a handful of voxel contacts in space)
+        touch = np.asarray((member @ self._contacts @ member.T)[i, j]).ravel()
+        out *= np.minimum(touch / max(self._min_contacts, 1), 1.0)
         unseen = m == 0
         if self._support:
             return np.maximum(out, self._fallback(edges, member))

@@ -350,3 +350,56 @@ def test_scannet_through_the_pointcloud_source_path(scannet_cloud):
           f"box AP25 {ap25:.3f} AP50 {ap50:.3f}")
     assert mask.ap25 > 0.45 and ap25 > 0.4 and ap50 > 0.15
     assert all(0 < o.score < 1 for o in r.objects)
+
+
+def test_wall_piece_beside_a_door_is_structure():
+    """A wall with a 0.9 m door: the piece on the far side of the door is 0.85 m long and seen
+    only from 0.6 to 2.1 m (a carton hides its foot, its top was not scanned), so by its own
+    extent it is no wall; it lies in the wall's plane, so it is structure. A wardrobe as tall,
+    0.1 m in front of the wall, keeps what it had."""
+    rng = np.random.default_rng(0)
+    floor = _grid((-2, -2, 0), (2, 0, 0))
+    wall = _grid((-2, 0, 0), (-0.45, 0, 2.5))
+    piece = _grid((0.45, 0, 0.6), (1.3, 0, 2.1))
+    front = _box_surface((-1.6, -0.6, 0.03), (-0.8, -0.1, 1.9))
+    parts = [floor, wall, piece, front]
+    xyz = np.concatenate(parts) + rng.normal(scale=0.002, size=(sum(map(len, parts)), 3))
+    colours = [(120, 120, 120), (230, 230, 220), (230, 230, 220), (150, 90, 40)]
+    rgb = np.concatenate([np.tile(c, (len(p), 1)) for c, p in zip(colours, parts)]).astype(np.uint8)
+    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+    r = build_objects(FusedCloud(xyz=xyz, rgb=rgb))
+    assert (r.labels[part == 2] == -1).mean() > 0.95
+    # without the in-plane rule the piece was an object; the wardrobe is the same either way
+    old = build_objects(FusedCloud(xyz=xyz, rgb=rgb), ObjectConfig(wall_max_gap=-1.0))
+    assert (old.labels[part == 2] >= 0).mean() > 0.5
+    assert (r.labels[part == 3] >= 0).mean() == (old.labels[part == 3] >= 0).mean() > 0.5
+
+
+def test_view_affinity_needs_regions_to_touch(two_boxes):
+    """Masks alone do not join regions that barely touch in 3-D: the view affinity of a pair
+    is scaled by its voxel contacts over `min_view_contacts` (pairs of the order-2 graph that
+    do not touch score 0), and unchanged for pairs touching along a full edge."""
+    import scipy.sparse as sp
+
+    from ingest.objects import GeometricAffinity, ViewAffinity, _seen_from
+    from ingest.superpoints import compute_superpoints
+
+    cfg = ObjectConfig(geometric_support=False)
+    sps = compute_superpoints(two_boxes.xyz, two_boxes.rgb, cfg, normals=two_boxes.normals,
+                              viewpoints=_seen_from(two_boxes))
+    edges = sps.edges(2)
+    member = sp.identity(sps.count, format="csr")
+    geo = GeometricAffinity(sps, cfg)
+    new = ViewAffinity(sps, two_boxes, GraphMaskProvider(), cfg, geo, lambda s, f: None)
+    plain = ViewAffinity(sps, two_boxes, GraphMaskProvider(),
+                         ObjectConfig(geometric_support=False, min_view_contacts=0), geo,
+                         lambda s, f: None)
+    a, b = new(edges, member), plain(edges, member)
+    touch = np.asarray(sps.contacts[edges[:, 0], edges[:, 1]]).ravel()
+    assert (touch == 0).any() and (touch >= cfg.min_view_contacts).any()
+    assert (a[touch == 0] == 0).all()
+    full = touch >= cfg.min_view_contacts
+    np.testing.assert_allclose(a[full], b[full])
+    part = (touch > 0) & ~full
+    assert (b[part] > 0).any()
+    np.testing.assert_allclose(a[part], b[part] * touch[part] / cfg.min_view_contacts)
