@@ -21,10 +21,8 @@ import hashlib
 import json
 import os
 import sys
-import threading
 import time
 import traceback
-from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -33,6 +31,7 @@ import pyarrow as pa
 
 from herodb.embed.registry import DEFAULT_TEXT_EMBEDDER
 from herodb.errors import HeroDBError, InvalidArgument
+from ingest.background import in_background
 from ingest.config import IngestConfig, load_config
 
 COLUMNS = ("path", "scene", "source_format")
@@ -227,16 +226,9 @@ class _DriverTexts:
 
     def __init__(self, spec: str) -> None:
         self.spec, self._threads = spec, None
-        self._model: Future = Future()
-        # a daemon thread: an interrupted run does not wait for the model at exit
-        threading.Thread(target=self._load, name="text-model", daemon=True).start()
-
-    def _load(self) -> None:
-        from herodb.embed import load_embedder
-        try:
-            self._model.set_result(load_embedder(self.spec))
-        except BaseException as exc:  # noqa: BLE001 - raised where the driver embeds
-            self._model.set_exception(exc)
+        # an interrupted run does not wait for the model at exit; a failed load is raised
+        # where the driver embeds
+        self._model = in_background(lambda: _load_embedder(spec), "text-model")
 
     def start(self, ray) -> RemoteTextEmbedder:
         # restarted if its process dies; a worker's call is then retried on the new one
@@ -264,6 +256,11 @@ class _DriverTexts:
         if self._threads is not None:
             import torch
             torch.set_num_threads(self._threads)
+
+
+def _load_embedder(spec: str):
+    from herodb.embed import load_embedder      # on the loading thread: seconds of imports
+    return load_embedder(spec)
 
 
 class RemoteTextEmbedder:

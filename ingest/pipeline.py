@@ -6,10 +6,8 @@ per stage and the server streams it.
 """
 from __future__ import annotations
 
-import threading
 import time
 import tracemalloc
-from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -17,6 +15,7 @@ import numpy as np
 
 from herodb import model as m
 from herodb.errors import FailedPrecondition
+from ingest.background import in_background
 from ingest.config import IngestConfig
 from ingest.floors import FloorInterval, detect_floors
 from ingest.fusion import FusedCloud, fuse, from_point_cloud
@@ -82,7 +81,7 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
     # rooms and objects stages run; its errors are raised below. A given embedder is not
     # shared with a thread.
     prefetch = embedder is None and _may_label(cloud, cfg) and hasattr(verifier, "prepare")
-    loading = _in_background(verifier.prepare) if prefetch else None
+    loading = in_background(verifier.prepare, "verifier-load") if prefetch else None
     floors = stages.run("floors", lambda: detect_floors(cloud, cfg.floors))
     layouts = stages.run("rooms", lambda: segment_rooms(cloud, floors, cfg.rooms))
     objects = stages.run("objects", lambda: _objects(cloud, cfg, mask_provider, embedder,
@@ -102,22 +101,6 @@ def run_pipeline(source, config: IngestConfig | None = None, *, embedder=None,
                               source))
     return IngestResult(graph, cloud, floors, layouts, objects, nav, views, room_of_object,
                         stages.timings, stages.peaks, stages.cpu)
-
-
-def _in_background(fn: Callable[[], Any]) -> Future:
-    """Run `fn` on a daemon thread. Unlike a pool's worker, it holds up neither a cancelled
-    ingest (which stops at its next progress report) nor the process's exit while a model
-    is still loading."""
-    future: Future = Future()
-
-    def run() -> None:
-        try:
-            future.set_result(fn())
-        except BaseException as exc:  # noqa: BLE001 - handed to whoever waits for the result
-            future.set_exception(exc)
-
-    threading.Thread(target=run, name="verifier-load", daemon=True).start()
-    return future
 
 
 def _may_label(cloud: FusedCloud, cfg: IngestConfig) -> bool:
