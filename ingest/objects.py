@@ -112,8 +112,9 @@ class ObjectSegment:
     embedding: np.ndarray | None
     views: list[ObjectView]
     score: float = 1.0                # confidence: mean affinity of the merges that formed it
-                                      # x n / (n + min_points): small segments are more often
-                                      # fragments (instance AP ranks by it)
+                                      # x n / (n + min_points) x `_normal_spread`: small and
+                                      # flat segments are more often fragments (instance AP
+                                      # ranks by it)
 
 
 @dataclass
@@ -179,8 +180,11 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     region_of[labels[labels >= 0]] = kept[before[labels >= 0]]
     objects = [_object(cloud, np.flatnonzero(labels == k), float(score[r]), cfg)
                for k, r in enumerate(region_of)]
-    for ob in objects:    # confidence: merge affinity, discounted for small segments
-        ob.score *= ob.n_points / (ob.n_points + cfg.min_points)
+    normals = cloud.normals if cloud.normals is not None else \
+        sps.voxel_normals[sps.voxel_of_point]
+    for ob in objects:    # confidence: merge affinity, discounted for small and flat segments
+        ob.score *= ob.n_points / (ob.n_points + cfg.min_points) * \
+            _normal_spread(normals[ob.points_idx])
     _attach_views(objects, labels, cloud, cfg)
     if embedder is not None and getattr(embedder, "has_image_tower", False):
         _embed(objects, cloud, embedder)
@@ -201,6 +205,16 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
         "timings_s": timings,
     }
     return ObjectResult(objects=objects, labels=labels, stats=stats)
+
+
+def _normal_spread(normals: np.ndarray) -> float:
+    """sqrt(1.5 (1 - l)), l the largest eigenvalue of the mean n n^T of unit `normals` (sign
+    free): 0 for one plane, 1 for normals spread evenly over all directions. Without views a
+    single face is more often a fragment (a face of a box, a piece of wall or table top) than
+    a whole object, so it is less confident."""
+    n = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    top = np.linalg.eigvalsh(n.T @ n / max(len(n), 1))[-1]
+    return float(np.sqrt(np.clip(1.5 * (1.0 - top), 1e-4, 1.0)))    # > 0: flat ones still rank
 
 
 def _seen_from(cloud: FusedCloud) -> np.ndarray | None:

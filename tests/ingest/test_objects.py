@@ -322,8 +322,10 @@ def test_room_with_two_boxes_and_a_ball_seen_by_few_points():
     for box in (2, 3):
         assert (r.labels[part == box] >= 0).mean() > 0.9
     assert (r.labels[part == 0] == -1).mean() > 0.95 and (r.labels[part == 1] == -1).mean() > 0.95
-    assert 0 < r.objects[ball_object].score < min(r.objects[k].score for k in range(len(owner))
-                                                  if k != ball_object)
+    # its confidence carries the few-point discount (the boxes' faces, each one plane, are
+    # discounted for flatness instead, so they no longer rank above it)
+    ob = r.objects[ball_object]
+    assert 0 < ob.score <= ob.n_points / (ob.n_points + ObjectConfig().min_points)
     # without the compact rule the ball is dropped, as before
     old = build_objects(FusedCloud(xyz=xyz, rgb=rgb), ObjectConfig(compact_min_points=100))
     assert (old.labels[part == 4] == -1).all()
@@ -455,3 +457,15 @@ def test_upper_wall_above_furniture_is_structure():
     assert (r.labels[part == 3] >= 0).mean() > 0.9
     old = build_objects(FusedCloud(xyz=xyz, rgb=rgb), ObjectConfig(ceiling_min_height=3.0))
     assert (old.labels[part == 2] >= 0).mean() > 0.5
+
+
+def test_normal_spread_ranks_single_faces_below_boxes():
+    """The flatness factor of the confidence, hand-checked: one plane (either normal sign) 0
+    (floored at 0.01), two perpendicular faces of equal size sqrt(0.75), a box's three face
+    directions equally seen 1."""
+    from ingest.objects import _normal_spread
+
+    x, y, z = np.eye(3)
+    assert _normal_spread(np.array([z, -z, z])) == pytest.approx(0.01)
+    assert _normal_spread(np.array([x, y] * 5)) == pytest.approx(np.sqrt(0.75))
+    assert _normal_spread(np.array([x, -y, z, -x, y, -z])) == pytest.approx(1.0)
