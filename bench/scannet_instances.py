@@ -9,14 +9,19 @@ protocol (wall and floor excluded, instances under 100 points ignored):
 - mask AP, AP50, AP25 (`ingest.instance_ap`);
 - box AP25 / AP50: axis-aligned 3-D boxes of the predicted objects against the boxes of the
   GT instances, matched by 3-D IoU with the same precision/recall integration.
-Writes DIR/scannet_instances.csv and DIR/scannet_instances.md.
+`--rotations 0,13,27,...` reruns it on the scene turned about the vertical axis and reports
+the mean and standard deviation (the metric moves by several points with the voxel grid).
+Writes DIR/scannet_instances.csv, DIR/scannet_instances.md and DIR/scannet_per_gt.csv (the best
+predicted box of every GT instance, first rotation).
 """
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 sys.path[:0] = [str(Path(__file__).resolve().parents[1])]
 
@@ -39,14 +44,18 @@ def box_iou_3d(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inter / np.maximum(vol(a)[:, None] + vol(b)[None, :] - inter, 1e-12)
 
 
-def gt_boxes(xyz: np.ndarray, instance: np.ndarray, semantic: np.ndarray) -> np.ndarray:
+def gt_boxes(xyz: np.ndarray, instance: np.ndarray, semantic: np.ndarray,
+             with_ids: bool = False) -> Any:
+    """GT boxes (M x 6) of the scored instances; with `with_ids`, (boxes, instance ids)."""
     keep = ~np.isin(semantic, SCANNET_EXCLUDE) & (instance > 0)
-    boxes = []
+    boxes, ids = [], []
     for i in np.unique(instance[keep]):
         p = xyz[keep & (instance == i)]
         if len(p) >= MIN_POINTS:
             boxes.append(np.concatenate([p.min(axis=0), p.max(axis=0)]))
-    return np.array(boxes).reshape(-1, 6)
+            ids.append(i)
+    out = np.array(boxes).reshape(-1, 6)
+    return (out, np.array(ids, dtype=np.int64)) if with_ids else out
 
 
 def box_ap(gt: np.ndarray, pred: np.ndarray, scores: np.ndarray, th: float) -> float:
@@ -54,40 +63,92 @@ def box_ap(gt: np.ndarray, pred: np.ndarray, scores: np.ndarray, th: float) -> f
     return _ap(iou, scores, np.zeros(len(pred)), th)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--data", type=Path, default=DATA)
-    args = ap.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    vert = args.data / "scene0000_00_vert_all.npy"
-    semantic = np.load(args.data / "scene0000_00_sem_label_all.npy").astype(np.int64)
-    instance = np.load(args.data / "scene0000_00_ins_label_all.npy").astype(np.int64)
+def rotated(vert: np.ndarray, degrees: float) -> np.ndarray:
+    """The scene turned by `degrees` about the vertical axis (colours unchanged)."""
+    a = np.radians(degrees)
+    rot = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    out = vert.copy()
+    out[:, :3] = vert[:, :3].astype(np.float64) @ rot.T
+    return out
+
+
+def evaluate(vert_path: Path, semantic: np.ndarray, instance: np.ndarray
+             ) -> tuple[dict, list[dict]]:
+    """Ingest `vert_path` as a `pointcloud` source and score it: (the metrics row, one row
+    per GT instance with its best-matching predicted box)."""
     t0 = time.perf_counter()
-    res = build(vert, format="pointcloud", config={"embed": {"embedder": "none"}})
+    res = build(vert_path, format="pointcloud", config={"embed": {"embedder": "none"}})
     seconds = time.perf_counter() - t0
-    xyz = np.load(vert)[:, :3].astype(np.float64)
+    xyz = np.load(vert_path)[:, :3].astype(np.float64)
     labels = res.objects.labels
     if len(res.cloud.xyz) != len(xyz) or not np.allclose(res.cloud.xyz, xyz, atol=1e-4):
         labels = transfer_labels(res.cloud.xyz, labels + 1, xyz, k=5) - 1
     mask = instance_ap(instance, semantic, labels + 1,
                        {k + 1: o.score for k, o in enumerate(res.objects.objects)})
-    pred = np.array([np.concatenate([o.bbox_min, o.bbox_max]) for o in res.objects.objects
-                     if o.n_points >= MIN_POINTS]).reshape(-1, 6)
-    scores = np.array([o.score for o in res.objects.objects if o.n_points >= MIN_POINTS])
-    gt = gt_boxes(xyz, instance, semantic)
-    row = {"scene": "scene0000_00", "source_format": "pointcloud", "points": len(xyz),
-           "objects": len(res.objects.objects), "gt_instances": len(gt),
+    scored = [o for o in res.objects.objects if o.n_points >= MIN_POINTS]
+    pred = np.array([np.concatenate([o.bbox_min, o.bbox_max]) for o in scored]).reshape(-1, 6)
+    scores = np.array([o.score for o in scored])
+    gt, ids = gt_boxes(xyz, instance, semantic, with_ids=True)
+    row = {"points": len(xyz), "objects": len(res.objects.objects), "gt_instances": len(gt),
            "mask_ap": round(mask.ap, 4), "mask_ap50": round(mask.ap50, 4),
            "mask_ap25": round(mask.ap25, 4), "box_ap25": round(box_ap(gt, pred, scores, 0.25), 4),
            "box_ap50": round(box_ap(gt, pred, scores, 0.5), 4), "ingest_s": round(seconds, 1)}
-    write_csv(args.out / "scannet_instances.csv", [row], tuple(row))
+    iou = box_iou_3d(gt, pred) if len(gt) and len(pred) else np.zeros((len(gt), 1))
+    per_gt = []
+    for g, i in enumerate(ids):
+        j = int(iou[g].argmax())
+        near = scored[j] if len(scored) else None
+        per_gt.append({"instance": int(i), "nyu40": int(np.bincount(semantic[instance == i]).argmax()),
+                       "points": int((instance == i).sum()), "best_box_iou": round(float(iou[g, j]), 3),
+                       "pred_points": near.n_points if near else 0,
+                       "pred_score": round(near.score, 3) if near else 0.0,
+                       "gt_extent": " ".join(f"{v:.2f}" for v in gt[g, 3:] - gt[g, :3]),
+                       "pred_extent": " ".join(f"{v:.2f}" for v in pred[j, 3:] - pred[j, :3])
+                       if near else ""})
+    return row, per_gt
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--data", type=Path, default=DATA)
+    ap.add_argument("--rotations", default="0",
+                    help="comma-separated degrees about the vertical axis; each is one run "
+                         "(the voxel grid meets the scene differently), reported with their "
+                         "mean and standard deviation: the metric's noise")
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    vert_path = args.data / "scene0000_00_vert_all.npy"
+    semantic = np.load(args.data / "scene0000_00_sem_label_all.npy").astype(np.int64)
+    instance = np.load(args.data / "scene0000_00_ins_label_all.npy").astype(np.int64)
+    angles = [float(a) for a in args.rotations.split(",")]
+    rows: list[dict] = []
+    vert = np.load(vert_path)
+    with tempfile.TemporaryDirectory() as tmp:
+        for angle in angles:
+            path = vert_path if angle == 0 else Path(tmp) / f"rotated_{angle:g}.npy"
+            if angle != 0:
+                np.save(path, rotated(vert, angle))
+            row, per_gt = evaluate(path, semantic, instance)
+            rows.append({"scene": "scene0000_00", "source_format": "pointcloud",
+                         "rotation_deg": angle, **row})
+            if angle == angles[0]:
+                write_csv(args.out / "scannet_per_gt.csv", per_gt, tuple(per_gt[0]))
+    metrics = ("mask_ap", "mask_ap50", "mask_ap25", "box_ap25", "box_ap50")
+    table = list(rows)
+    if len(rows) > 1:
+        for name, fn in (("mean", np.mean), ("std", np.std)):
+            table.append({"scene": name, **{m: round(float(fn([r[m] for r in rows])), 4)
+                                            for m in metrics}})
+    write_csv(args.out / "scannet_instances.csv", rows, tuple(rows[0]))
     lines = ["# Class-agnostic instances, ScanNet scene0000_00 (geometry-only point cloud)", "",
              "Source format `pointcloud` (x y z r g b, no labels, no views): geometric "
              "affinities only. Wall and floor excluded, GT instances under 100 points ignored "
              "(ScanNet protocol). Box AP: axis-aligned 3-D boxes, 3-D IoU. Goal: box AP25 >= "
-             "0.5, AP50 >= 0.3.", ""]
-    lines += markdown_table([row], tuple((k, k) for k in row), digits=3)
+             "0.5, AP50 >= 0.3. Rotations about the vertical axis rerun the whole ingest on the "
+             "turned scene; their spread is the metric's noise. Per-GT best boxes (first "
+             "rotation): scannet_per_gt.csv.", ""]
+    lines += markdown_table(table, tuple((k, k) for k in rows[0]), digits=3)
     text = "\n".join(lines) + "\n"
     (args.out / "scannet_instances.md").write_text(text)
     print(text)

@@ -27,3 +27,21 @@ def test_gt_boxes_skip_walls_floors_and_small_instances():
     boxes = gt_boxes(xyz, instance, semantic)
     assert boxes.shape == (1, 6)
     assert boxes[0] == pytest.approx(np.concatenate([xyz[:150].min(0), xyz[:150].max(0)]))
+
+
+def test_rotated_turns_positions_about_z_and_keeps_colours():
+    from bench.scannet_instances import rotated
+
+    vert = np.array([[1.0, 0.0, 0.5, 10, 20, 30], [0.0, 2.0, 1.0, 40, 50, 60]])
+    out = rotated(vert, 90)
+    assert out[:, :3] == pytest.approx(np.array([[0.0, 1.0, 0.5], [-2.0, 0.0, 1.0]]))
+    assert (out[:, 3:] == vert[:, 3:]).all() and (vert[0, :3] == [1.0, 0.0, 0.5]).all()
+
+
+def test_gt_boxes_with_ids_name_the_instances_kept():
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform(0, 1, (400, 3))
+    instance = np.repeat([1, 2, 3, 7], [150, 150, 50, 50])
+    semantic = np.repeat([5, 5, 5, 1], [150, 150, 50, 50])       # 3 too small, 7 a wall
+    boxes, ids = gt_boxes(xyz, instance, semantic, with_ids=True)
+    assert ids.tolist() == [1, 2] and boxes.shape == (2, 6)
