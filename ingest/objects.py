@@ -173,7 +173,6 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     remap = np.full(len(sizes) + 1, -1)
     remap[kept] = np.arange(len(kept))
     before = remap[point_region]          # -1 stays -1 through remap[-1]
-    before = peel_level_strips(cloud.xyz, before, sps, structure, cfg)
     labels = detach_structure(cloud.xyz, before, cfg, keep=compact[kept])
     # detaching may drop objects (renumbering the rest): each survivor's region before it
     region_of = np.zeros(labels.max() + 1, np.int64)
@@ -604,34 +603,6 @@ def compact_segments(sps: Superpoints, region: np.ndarray, structure: np.ndarray
         # 4 std across the second axis is about its width (an even spread w has std w / 3.5)
         out[r] = (4 * spread[1] >= cfg.compact_min_height and spread[0] >= 0.1 * spread[1]
                   and near.mean() <= 0.5)
-    return out
-
-
-def peel_level_strips(xyz: np.ndarray, labels: np.ndarray, sps: Superpoints,
-                      structure: np.ndarray, cfg: ObjectConfig) -> np.ndarray:
-    """Cut off (-1) an object's points that lie on a horizontal structural plane (floor,
-    ceiling; within two voxels of it) where the object has no other point in the same top-down
-    cell (`sliver_cell`): the strip of floor in front of a cabinet or beside a bed, which
-    region growing gave to the object. What stands on the floor keeps its base, whose cells
-    hold the rest of it; objects that would lose half their points (a rug) keep them all."""
-    level = structure[sps.voxel_labels] & (np.abs(sps.voxel_normals[:, 2]) > 0.9)
-    on = np.flatnonzero(labels >= 0)
-    if not level.any() or not len(on):
-        return labels
-    # the plane's height where the point is: the level voxels nearest to it top-down, since the
-    # floor right beside an object was often not recognised as floor itself
-    lv = sps.voxel_xyz[level]
-    dist, near_idx = cKDTree(lv[:, :2]).query(xyz[on, :2], k=8, distance_upper_bound=0.5)
-    dz = np.abs(np.r_[lv[:, 2], np.inf][near_idx] - xyz[on, 2:3])
-    near = ((dz < 2 * cfg.voxel_size) & (dist < np.inf)).any(axis=1)
-    cell = np.floor(xyz[on, :2] / (2 * cfg.voxel_size)).astype(np.int64)
-    key = unique_rows(np.c_[labels[on], cell])[1]
-    body = np.bincount(key, weights=~near, minlength=key.max() + 1) > 0
-    strip = near & ~body[key]
-    n = labels.max() + 1
-    lose = np.bincount(labels[on][strip], minlength=n) < 0.5 * np.bincount(labels[on], minlength=n)
-    out = labels.copy()
-    out[on[strip & lose[labels[on]]]] = -1
     return out
 
 

@@ -407,36 +407,6 @@ def test_view_affinity_needs_regions_to_touch(two_boxes):
     np.testing.assert_allclose(a[part], b[part] * touch[part] / cfg.min_view_contacts)
 
 
-def test_floor_strip_an_object_kept_is_peeled():
-    """A box on a floor whose object also took a strip of the floor in front of it: the strip
-    is cut off, the box keeps its base (the cells of its lowest points hold its faces too). A
-    rug, all of it on the floor, keeps every point: it would lose more than half."""
-    from ingest.objects import peel_level_strips, structural_superpoints
-    from ingest.superpoints import compute_superpoints
-
-    rng = np.random.default_rng(0)
-    floor = _grid((-2, -2, 0), (2, 2, 0))
-    box = _box_surface((-0.5, -0.3, 0.03), (0.3, 0.3, 0.9))
-    rug = _grid((1.0, 1.0, 0.01), (1.6, 1.5, 0.01))
-    xyz = np.concatenate([floor, box, rug]) + rng.normal(scale=0.002, size=(
-        len(floor) + len(box) + len(rug), 3))
-    rgb = np.full((len(xyz), 3), 128, np.uint8)
-    cfg = ObjectConfig()
-    sps = compute_superpoints(xyz, rgb, cfg)
-    structure = structural_superpoints(sps, cfg)
-    labels = np.full(len(xyz), -1)
-    f = xyz[:len(floor)]
-    strip = np.flatnonzero((f[:, 0] > 0.3) & (f[:, 0] < 0.8) & (np.abs(f[:, 1]) < 0.3))
-    labels[strip] = 0
-    labels[len(floor):len(floor) + len(box)] = 0
-    labels[len(floor) + len(box):] = 1
-    out = peel_level_strips(xyz, labels, sps, structure, cfg)
-    away = strip[f[strip, 0] > 0.3 + 2 * cfg.voxel_size]
-    assert len(away) > 100 and (out[away] == -1).all()
-    assert (out[len(floor):len(floor) + len(box)] == 0).all()      # the box, base included
-    assert (out[len(floor) + len(box):] == 1).all()                # the rug, whole
-
-
 def test_upper_wall_above_furniture_is_structure():
     """A wall seen only above a row of cabinets (1.0 m of it, under the 1.5 m a wall needs)
     reaching the scan's top at ceiling height is structure; the cabinets in front keep their
