@@ -1,6 +1,7 @@
 """Store results to herodb.v1 messages (and the few lookups that shape them)."""
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections import defaultdict
@@ -312,9 +313,11 @@ def endpoint(e: pb.Endpoint, field: str) -> Any:
     raise InvalidArgument("give a node id, a point or a text", field=field)
 
 
-def path_response(r) -> pb.PlanPathResponse:
-    """Repeated fields filled in place from plain floats (one message built per element, none
-    copied: building nested messages and copying them in cost more than the path search)."""
+def path_response(r, packed: bool = False) -> pb.PlanPathResponse:
+    """packed: the poses as one flat `pose_values` array (what the request's `packed_poses`
+    asks for). Otherwise repeated fields filled in place from plain floats (one message built
+    per element, none copied: building nested messages and copying them in cost more than the
+    path search)."""
     from planner.poses import pose_rows
 
     resp = pb.PlanPathResponse(
@@ -322,13 +325,17 @@ def path_response(r) -> pb.PlanPathResponse:
         node_ids=r.node_ids, start_snap=float(r.start_snap), goal_snap=float(r.goal_snap),
         refined=bool(r.refined), refine_failed=bool(r.refine_failed), message=r.message or "",
         frame_id=ros.FRAME_ID)
-    add_waypoint, add_pose = resp.waypoints.add, resp.poses.add
-    for x, y, z, qx, qy, qz, qw in pose_rows(r.waypoints):
-        add_waypoint(x=x, y=y, z=z)
-        pose = add_pose()
-        position, orientation = pose.position, pose.orientation
-        position.x, position.y, position.z = x, y, z
-        orientation.x, orientation.y, orientation.z, orientation.w = qx, qy, qz, qw
+    rows = pose_rows(r.waypoints)
+    if packed:
+        resp.pose_values.extend(itertools.chain.from_iterable(rows))
+    else:
+        add_waypoint, add_pose = resp.waypoints.add, resp.poses.add
+        for x, y, z, qx, qy, qz, qw in rows:
+            add_waypoint(x=x, y=y, z=z)
+            pose = add_pose()
+            position, orientation = pose.position, pose.orientation
+            position.x, position.y, position.z = x, y, z
+            orientation.x, orientation.y, orientation.z, orientation.w = qx, qy, qz, qw
     for i in r.interactions:
         resp.interactions.add(object_id=int(i.object_id), label=i.label or "",
                               cost=float(i.cost), node_id=int(i.node_id),

@@ -372,7 +372,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
             interactive=request.mode != pb.PATH_MODE_STATIC, refine=request.refine,
             deadline=deadline, robot_radius=request.robot_radius or 0.2,
             refine_time=refine_time, **options)
-        return convert.path_response(result)
+        return convert.path_response(result, packed=request.packed_poses)
 
     # -- maps -------------------------------------------------------------------------------
     @rpc

@@ -243,7 +243,8 @@ class Client:
         req = pb.PlanPathRequest(
             scene=self._ref(scene, version), start=_endpoint(start), goal=_endpoint(goal),
             mode=pb.PATH_MODE_INTERACTIVE if interactive else pb.PATH_MODE_STATIC,
-            refine=refine, robot_radius=robot_radius, refine_time=refine_time)
+            refine=refine, robot_radius=robot_radius, refine_time=refine_time,
+            packed_poses=True)
         opts = req.options          # filled in place: only what differs from the defaults
         opts.no_heuristic = not heuristic
         if forbidden_categories:

@@ -67,17 +67,22 @@ def ground(m: pb.GroundResponse) -> t.GroundResult:
 
 
 def path(m: pb.PlanPathResponse) -> t.PathResult:
-    waypoints = np.array([(w.x, w.y, w.z) for w in m.waypoints], np.float64).reshape(-1, 3)
-    poses = []
-    for p in m.poses:
-        a, o = p.position, p.orientation
-        poses.append((a.x, a.y, a.z, o.x, o.y, o.z, o.w))
+    """Either form: `pose_values` (asked for with `packed_poses`) or, from a server that
+    predates it, `waypoints` and `poses`."""
+    if m.waypoints or not m.pose_values:
+        poses = np.array([(p.position.x, p.position.y, p.position.z, p.orientation.x,
+                           p.orientation.y, p.orientation.z, p.orientation.w)
+                          for p in m.poses], np.float64).reshape(-1, 7)
+        waypoints = np.array([(w.x, w.y, w.z) for w in m.waypoints],
+                             np.float64).reshape(-1, 3)
+    else:
+        poses = np.fromiter(m.pose_values, np.float64, len(m.pose_values)).reshape(-1, 7)
+        waypoints = poses[:, :3].copy()
     return t.PathResult(
         m.reachable, m.length, m.cost, waypoints, list(m.node_ids),
         [t.Interaction(i.object_id, i.label, i.cost, i.node_id, xyz(i.position))
          for i in m.interactions],
-        m.start_snap, m.goal_snap, m.refined, m.refine_failed, m.message,
-        np.array(poses, np.float64).reshape(-1, 7), m.frame_id)
+        m.start_snap, m.goal_snap, m.refined, m.refine_failed, m.message, poses, m.frame_id)
 
 
 def pose(m: pb.Pose) -> np.ndarray:

@@ -140,6 +140,42 @@ def test_plan_path_served_matches_embedded_field_by_field(client, embedded):
             for i in local.interactions]
 
 
+def test_plan_path_packs_its_poses_only_when_asked(client):
+    """A request without `packed_poses` (older and other-language clients) gets `waypoints`
+    and `poses`; with it, `pose_values` alone; both read back to the same path, as the
+    unpacked form from a server that predates the field does."""
+    from herodb_client import convert as client_convert
+    from herodb_client.client import _endpoint as client_endpoint
+    from herodb_client.pb import herodb_pb2 as pb
+
+    for start, goal in [((0.5, 1.5, 0.0), (7.5, 1.5, 0.0)), (30, 33), (30, 37)]:
+        req = pb.PlanPathRequest(scene=pb.SceneRef(name="house"),
+                                 start=client_endpoint(start), goal=client_endpoint(goal))
+        plain = client._call("PlanPath", req)
+        req.packed_poses = True
+        packed = client._call("PlanPath", req)
+        assert len(plain.waypoints) == len(plain.poses) > 1 and not plain.pose_values
+        assert not packed.waypoints and not packed.poses
+        assert len(packed.pose_values) == 7 * len(plain.poses)
+        a, b = client_convert.path(plain), client_convert.path(packed)
+        np.testing.assert_array_equal(a.waypoints, b.waypoints)
+        np.testing.assert_array_equal(a.poses, b.poses)
+        fields = ("reachable", "length", "cost", "node_ids", "start_snap", "goal_snap",
+                  "refined", "message", "frame_id")
+        assert [getattr(a, f) for f in fields] == [getattr(b, f) for f in fields]
+        assert [(i.object_id, i.cost, i.position.tolist()) for i in a.interactions] == [
+            (i.object_id, i.cost, i.position.tolist()) for i in b.interactions]
+        by_client = client.plan_path("house", start, goal)
+        np.testing.assert_array_equal(by_client.poses, a.poses)
+        np.testing.assert_array_equal(by_client.waypoints, [[w.x, w.y, w.z]
+                                                            for w in plain.waypoints])
+    unreachable = pb.PlanPathRequest(scene=pb.SceneRef(name="house"), packed_poses=True,
+                                     start=client_endpoint(30), goal=client_endpoint(37),
+                                     mode=pb.PATH_MODE_STATIC)
+    none = client_convert.path(client._call("PlanPath", unreachable))
+    assert not none.reachable and none.waypoints.shape == (0, 3) and none.poses.shape == (0, 7)
+
+
 def test_plan_path_options(client, embedded):
     forbid = client.plan_path("house", 30, 37, forbidden_categories=["carton"])
     assert not forbid.reachable

@@ -434,7 +434,7 @@ class PlanOptions(_message.Message):
     def __init__(self, max_interactions: _Optional[int] = ..., forbidden_categories: _Optional[_Iterable[str]] = ..., cost_scale: _Optional[float] = ..., interaction_costs: _Optional[_Mapping[int, float]] = ..., no_heuristic: _Optional[bool] = ...) -> None: ...
 
 class PlanPathRequest(_message.Message):
-    __slots__ = ("scene", "start", "goal", "mode", "options", "refine", "robot_radius", "refine_time")
+    __slots__ = ("scene", "start", "goal", "mode", "options", "refine", "robot_radius", "refine_time", "packed_poses")
     SCENE_FIELD_NUMBER: _ClassVar[int]
     START_FIELD_NUMBER: _ClassVar[int]
     GOAL_FIELD_NUMBER: _ClassVar[int]
@@ -443,6 +443,7 @@ class PlanPathRequest(_message.Message):
     REFINE_FIELD_NUMBER: _ClassVar[int]
     ROBOT_RADIUS_FIELD_NUMBER: _ClassVar[int]
     REFINE_TIME_FIELD_NUMBER: _ClassVar[int]
+    PACKED_POSES_FIELD_NUMBER: _ClassVar[int]
     scene: SceneRef
     start: Endpoint
     goal: Endpoint
@@ -451,7 +452,8 @@ class PlanPathRequest(_message.Message):
     refine: bool
     robot_radius: float
     refine_time: float
-    def __init__(self, scene: _Optional[_Union[SceneRef, _Mapping]] = ..., start: _Optional[_Union[Endpoint, _Mapping]] = ..., goal: _Optional[_Union[Endpoint, _Mapping]] = ..., mode: _Optional[_Union[PathMode, str]] = ..., options: _Optional[_Union[PlanOptions, _Mapping]] = ..., refine: _Optional[bool] = ..., robot_radius: _Optional[float] = ..., refine_time: _Optional[float] = ...) -> None: ...
+    packed_poses: bool
+    def __init__(self, scene: _Optional[_Union[SceneRef, _Mapping]] = ..., start: _Optional[_Union[Endpoint, _Mapping]] = ..., goal: _Optional[_Union[Endpoint, _Mapping]] = ..., mode: _Optional[_Union[PathMode, str]] = ..., options: _Optional[_Union[PlanOptions, _Mapping]] = ..., refine: _Optional[bool] = ..., robot_radius: _Optional[float] = ..., refine_time: _Optional[float] = ..., packed_poses: _Optional[bool] = ...) -> None: ...
 
 class Interaction(_message.Message):
     __slots__ = ("object_id", "label", "cost", "node_id", "position")
@@ -468,7 +470,7 @@ class Interaction(_message.Message):
     def __init__(self, object_id: _Optional[int] = ..., label: _Optional[str] = ..., cost: _Optional[float] = ..., node_id: _Optional[int] = ..., position: _Optional[_Union[Point3, _Mapping]] = ...) -> None: ...
 
 class PlanPathResponse(_message.Message):
-    __slots__ = ("reachable", "length", "cost", "waypoints", "node_ids", "interactions", "start_snap", "goal_snap", "refined", "refine_failed", "message", "poses", "frame_id")
+    __slots__ = ("reachable", "length", "cost", "waypoints", "node_ids", "interactions", "start_snap", "goal_snap", "refined", "refine_failed", "message", "poses", "frame_id", "pose_values")
     REACHABLE_FIELD_NUMBER: _ClassVar[int]
     LENGTH_FIELD_NUMBER: _ClassVar[int]
     COST_FIELD_NUMBER: _ClassVar[int]
@@ -482,6 +484,7 @@ class PlanPathResponse(_message.Message):
     MESSAGE_FIELD_NUMBER: _ClassVar[int]
     POSES_FIELD_NUMBER: _ClassVar[int]
     FRAME_ID_FIELD_NUMBER: _ClassVar[int]
+    POSE_VALUES_FIELD_NUMBER: _ClassVar[int]
     reachable: bool
     length: float
     cost: float
@@ -495,7 +498,8 @@ class PlanPathResponse(_message.Message):
     message: str
     poses: _containers.RepeatedCompositeFieldContainer[Pose]
     frame_id: str
-    def __init__(self, reachable: _Optional[bool] = ..., length: _Optional[float] = ..., cost: _Optional[float] = ..., waypoints: _Optional[_Iterable[_Union[Point3, _Mapping]]] = ..., node_ids: _Optional[_Iterable[int]] = ..., interactions: _Optional[_Iterable[_Union[Interaction, _Mapping]]] = ..., start_snap: _Optional[float] = ..., goal_snap: _Optional[float] = ..., refined: _Optional[bool] = ..., refine_failed: _Optional[bool] = ..., message: _Optional[str] = ..., poses: _Optional[_Iterable[_Union[Pose, _Mapping]]] = ..., frame_id: _Optional[str] = ...) -> None: ...
+    pose_values: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, reachable: _Optional[bool] = ..., length: _Optional[float] = ..., cost: _Optional[float] = ..., waypoints: _Optional[_Iterable[_Union[Point3, _Mapping]]] = ..., node_ids: _Optional[_Iterable[int]] = ..., interactions: _Optional[_Iterable[_Union[Interaction, _Mapping]]] = ..., start_snap: _Optional[float] = ..., goal_snap: _Optional[float] = ..., refined: _Optional[bool] = ..., refine_failed: _Optional[bool] = ..., message: _Optional[str] = ..., poses: _Optional[_Iterable[_Union[Pose, _Mapping]]] = ..., frame_id: _Optional[str] = ..., pose_values: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class QueryRequest(_message.Message):
     __slots__ = ("text", "params", "max_rows")
