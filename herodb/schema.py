@@ -71,6 +71,15 @@ CREATE TABLE IF NOT EXISTS store.version_rows (
     scene_id INTEGER NOT NULL, version INTEGER NOT NULL, table_name VARCHAR NOT NULL,
     rows BIGINT NOT NULL);"""
 
+# Vector rows that small updates closed, with the version that closed them (`to_version`), not
+# yet written into LanceDB's `to_version` (herodb.vectors: reads exclude them; the store folds
+# them in by batches). Added within schema 4 (bundles are unaffected), so stores written before
+# it get it on their first writable open (`ensure_vector_closes`).
+VECTOR_CLOSES_DDL = """
+CREATE TABLE IF NOT EXISTS store.vector_closes (
+    model_id VARCHAR NOT NULL, scene_id INTEGER NOT NULL, layer VARCHAR NOT NULL,
+    node_id BIGINT NOT NULL, from_version INTEGER NOT NULL, to_version INTEGER NOT NULL);"""
+
 _META_DDL = f"""
 CREATE SCHEMA IF NOT EXISTS store;
 CREATE TABLE store.schema_info (key VARCHAR PRIMARY KEY, value VARCHAR NOT NULL);
@@ -85,7 +94,7 @@ INSERT INTO store.schema_info VALUES ('schema_version', '{SCHEMA_VERSION}');
 INSERT INTO store.schema_info VALUES ('vector_ranges', '1');
 """ + _VERSION_ROWS_DDL + """
 INSERT INTO store.schema_info VALUES ('version_rows', '1');
-"""
+""" + VECTOR_CLOSES_DDL
 
 # node id column and label expression per layer, for the `nodes` view.
 NODE_LAYERS = {
@@ -203,6 +212,7 @@ def ensure_schema(con: duckdb.DuckDBPyConnection, path: str, read_only: bool = F
         con.execute("COMMIT")
     if not read_only:
         ensure_version_rows(con)
+        con.execute(VECTOR_CLOSES_DDL)
 
 
 def count_version_rows(current_only: bool) -> str:
@@ -215,6 +225,14 @@ def count_version_rows(current_only: bool) -> str:
         f"FROM store.scene_versions v {scope} LEFT JOIN store.{name}_rows r ON "
         "r.scene_id = v.scene_id AND r.from_version <= v.version AND r.to_version > v.version "
         "WHERE v.status = 'committed' GROUP BY v.scene_id, v.version" for name in TABLES)
+
+
+def has_vector_closes(con: duckdb.DuckDBPyConnection) -> bool:
+    """Whether this store has `store.vector_closes` (a read-only open of an older one has
+    not: it has no deferred closes either)."""
+    return bool(con.execute("SELECT count(*) FROM information_schema.tables WHERE "
+                            "table_schema = 'store' AND table_name = 'vector_closes'"
+                            ).fetchall()[0][0])
 
 
 def has_version_rows(con: duckdb.DuckDBPyConnection) -> bool:

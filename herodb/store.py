@@ -35,7 +35,8 @@ from herodb.dbdir import DB_FILE, locked_error, require_database
 from herodb.derived import DerivedCache
 from herodb.errors import Aborted, InvalidArgument, NotFound, PermissionDenied, ValidationError
 from herodb.model import SceneGraph
-from herodb.schema import OPEN, TABLES, count_version_rows, ensure_schema, has_version_rows
+from herodb.schema import (OPEN, TABLES, count_version_rows, ensure_schema, has_vector_closes,
+                           has_version_rows)
 from herodb.validate import check_scene_name, node_layers, validate, validate_embeddings
 
 log = logging.getLogger(__name__)
@@ -109,6 +110,9 @@ class Database:
         self._local = threading.local()       # per thread: the cursor user SQL runs on
         ensure_schema(self._con, str(self.path / DB_FILE), read_only)
         self._stored_counts = has_version_rows(self._con)
+        self._deferred_closes = has_vector_closes(self._con)
+        # (model_id, scene_id, version) -> (generation, closed rows): see `_closed_vectors`
+        self._closed_cache: dict[tuple, tuple[int, list]] = {}
         self._write_lock = _write_lock(self.path)
         self.derived = DerivedCache()
         # scene name -> (generation, its scenes + current scene_versions row): what every
@@ -128,8 +132,59 @@ class Database:
     def vectors(self):
         if self._vectors is None:
             from herodb.vectors import VectorIndex
-            self._vectors = VectorIndex(self.path / "vectors")
+            vectors = VectorIndex(self.path / "vectors")
+            vectors.closed_rows = self._closed_vectors
+            self._vectors = vectors
         return self._vectors
+
+    def _closed_vectors(self, model_id: str, scene_id: int | None, version: int | None
+                        ) -> list[tuple]:
+        """The deferred closes (`store.vector_closes`) of a space, of one scene or all, at or
+        before `version` (any if None): what vector reads exclude. Kept per commit
+        generation: commits are what add closes (this process is the only writer), and a
+        fold only removes closes it wrote into LanceDB, where excluding them again is
+        harmless."""
+        if not self._deferred_closes:
+            return []
+        key, generation = (model_id, scene_id, version), self.generation
+        cached = self._closed_cache.get(key)
+        if cached is not None and cached[0] == generation:
+            return cached[1]
+        sql, params = ("SELECT scene_id, layer, node_id, from_version, to_version FROM "
+                       "store.vector_closes WHERE model_id = ?", [model_id])
+        if scene_id is not None:
+            sql, params = sql + " AND scene_id = ?", [*params, scene_id]
+        if version is not None:
+            sql, params = sql + " AND to_version <= ?", [*params, version]
+        cur = self.cursor()
+        try:
+            rows = cur.execute(sql, params).fetchall()
+        finally:
+            cur.close()
+        if len(self._closed_cache) > 256:
+            self._closed_cache.clear()
+        self._closed_cache[key] = (generation, rows)
+        return rows
+
+    def _fold_vector_closes(self, sid: int | None = None) -> None:
+        """Write the deferred vector closes (of scene `sid`, or all) into LanceDB, then drop
+        them (the caller holds the write lock). A crash between the two leaves closes that
+        are both deferred and written: reads exclude such rows twice, the next fold writes
+        them again (the same value)."""
+        if not self._deferred_closes or not (self.path / "vectors").exists():
+            return
+        where, params = ("", []) if sid is None else (" WHERE scene_id = ?", [sid])
+        cur = self.cursor()
+        rows = cur.execute("SELECT model_id, scene_id, layer, node_id, from_version, to_version "
+                           "FROM store.vector_closes" + where, params).fetchall()
+        if not rows:
+            return
+        by_model: dict[str, list[tuple]] = {}
+        for model_id, *closed in rows:
+            by_model.setdefault(model_id, []).append(tuple(closed))
+        for model_id, closed in sorted(by_model.items()):
+            self.vectors.fold_closes(model_id, closed)
+        cur.execute("DELETE FROM store.vector_closes" + where, params)
 
     @property
     def generation(self) -> int:
@@ -506,6 +561,8 @@ class Database:
         no longer current, like a stale `expected_version`."""
         cur = self.cursor()
         sid, version, new, base = self._allocate(cur, name)
+        if not new:     # its vector writes close open rows in LanceDB directly
+            self._fold_vector_closes(sid)
         current = None if new else self._current(cur, sid)
         if base_version is not None and base_version != current:
             raise Aborted(f"scene {name!r} is at version {current}, not the read version "
@@ -546,7 +603,7 @@ class Database:
                 writes, spaces = self._part_vector_writes(sid, version, embeddings, nodes,
                                                           tables, old_vectors, base_spaces,
                                                           patches)
-                vectors = _VECTOR_WRITER.submit(self._replace_vectors, sid, version, writes)
+                vectors = _VECTOR_WRITER.submit(self._add_vectors, writes)
             cur.execute("BEGIN TRANSACTION")
             changed: set[int] = set()
             deltas: dict[str, int] = {}
@@ -555,6 +612,8 @@ class Database:
                                             patches)
             counts = {t: n + deltas.get(t, 0) for t, n in base_counts.items()}
             self._record_part_counts(cur, sid, version, counts)
+            if old_vectors:
+                self._defer_vector_closes(cur, sid, version, writes)
             self._finish(cur, sid, version, name, False, source, meta, spaces,
                          {"ops": ops, "nodes": sorted(changed)},
                          before_commit=None if vectors is None else vectors.result)
@@ -569,12 +628,25 @@ class Database:
             self._after_small_vector_write()
         return version
 
+    def _defer_vector_closes(self, cur, sid: int, version: int,
+                             writes: list[tuple[str, int, pa.Table, pa.Table]]) -> None:
+        """Record, in the version's transaction, which open vector rows it closes (LanceDB
+        learns it at the next fold; until then reads exclude them)."""
+        values = [x for model_id, _, closed, _ in writes
+                  for layer, node_id, from_version in zip(*(closed.column(c).to_pylist() for c
+                                                            in ("layer", "node_id", "version")))
+                  for x in (model_id, sid, layer, node_id, from_version, version)]
+        if values:
+            cur.execute("INSERT INTO store.vector_closes VALUES "
+                        + ", ".join(["(?, ?, ?, ?, ?, ?)"] * (len(values) // 6)), values)
+
     def _after_small_vector_write(self) -> None:
-        """Small updates leave a fragment or two per write: compact once enough piled up,
-        checked every 16th such write in this process (counting fragments costs more than
-        the write)."""
+        """Small updates leave a fragment or two per write and defer their closes: every 16th
+        such write in this process (counting fragments costs more than the write) folds the
+        closes in and compacts once enough fragments piled up."""
         n = _SMALL_VECTOR_WRITES[self._key] = _SMALL_VECTOR_WRITES.get(self._key, 0) + 1
         if n % 16 == 0:
+            self._fold_vector_closes()
             self.vectors.optimize(max_fragments=16)
 
     @staticmethod
@@ -680,11 +752,11 @@ class Database:
     def _part_vector_writes(self, sid: int, version: int, embeddings: list, nodes: dict,
                             tables: dict[str, pa.Table], old: dict[str, pa.Table],
                             base_spaces: list[dict], patches: list
-                            ) -> tuple[list[tuple[str, int, list[int], pa.Table]], list[dict]]:
+                            ) -> tuple[list[tuple[str, int, pa.Table, pa.Table]], list[dict]]:
         """What `_write_vectors` writes for a part: `embeddings` holds, in every space of the
         base version, the vectors of the part's nodes whose rows can differ, `old` their open
-        rows (with `_rid`). Returns (model id, dim, node ids whose open rows close, rows to
-        add) per space and the new version's spaces (row counts follow the changes), and
+        rows (with `_rid`). Returns (model id, dim, the open rows that close, rows to add) per
+        space and the new version's spaces (row counts follow the changes), and
         appends what the open vector rows lose and gain to `patches`."""
         from herodb.neighbourhood import vector_key
         text_of = _node_texts(tables)
@@ -696,19 +768,16 @@ class Database:
             before = old[s.model_id]
             gone, fresh = _diff(before.select(_VECTOR_SAME), rows.select(_VECTOR_SAME))
             closed, added = _take(before, gone), _take(rows, fresh)
-            writes.append((s.model_id, int(vec.shape[1]), closed.column("node_id").to_pylist(),
-                           added))
+            writes.append((s.model_id, int(vec.shape[1]), closed, added))
             if "_rid" in before.column_names:
                 patches.append((vector_key(s.model_id), closed.column("_rid").to_pylist(), added))
             spaces.append({**space, "rows": int(space["rows"]) + len(fresh) - len(gone)})
         return writes, spaces
 
-    def _replace_vectors(self, sid: int, version: int,
-                         writes: list[tuple[str, int, list[int], pa.Table]]) -> None:
-        """Close the open rows and add the rows of `_part_vector_writes`' plan."""
-        for model_id, dim, gone, fresh in writes:
-            if gone:
-                self.vectors.close(model_id, sid, version, gone)
+    def _add_vectors(self, writes: list[tuple[str, int, pa.Table, pa.Table]]) -> None:
+        """Add the rows of `_part_vector_writes`' plan (its closes are deferred:
+        `_defer_vector_closes`)."""
+        for model_id, dim, _, fresh in writes:
             self.vectors.add(model_id, dim, fresh)
 
     def _close_replaced(self, model_id: str, sid: int, version: int, old: pa.Table,
@@ -765,6 +834,8 @@ class Database:
                 cur.execute(f"DELETE FROM store.{table}_rows WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.version_rows WHERE scene_id = ?", [sid])
+            if self._deferred_closes:
+                cur.execute("DELETE FROM store.vector_closes WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scenes WHERE scene_id = ?", [sid])
             cur.execute("COMMIT")
             self._committed(sid)
@@ -814,6 +885,7 @@ class Database:
         """Delete versions `drop` (the newest remaining, `newest`, becomes current if the
         current one goes) and every row no remaining version reads; returns rows deleted."""
         self._check_writable()
+        self._fold_vector_closes(sid)     # the vector rows' ranges say what to collect
         cur.execute("BEGIN TRANSACTION")
         cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ? AND version IN "
                     f"({', '.join('?' * len(drop))})", [sid, *drop])

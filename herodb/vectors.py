@@ -9,6 +9,11 @@ close only ever names the uncommitted new version, so no committed version's row
 calls `retain` on open, so rows of crashed writes are purged and rows they closed reopened;
 every query is pinned to one committed (scene_id, version).
 
+A small update does not close the rows it replaces here: it records the closes with its version
+in DuckDB (`store.vector_closes`), and every read of (scene, version v) excludes the rows that
+`closed_rows` (set by the store) says are closed at or before v; the store later writes them
+into `to_version` in a batch (`fold_closes`), which changes no read's result.
+
 Filters are built with `lancedb.expr` (typed column/literal nodes), never by formatting
 caller strings into SQL: ids are checked to be integers and layers to be one of `LAYERS`.
 
@@ -27,7 +32,7 @@ import re
 import threading
 import time
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from contextlib import contextmanager
 from datetime import timedelta
 from pathlib import Path
@@ -67,6 +72,14 @@ _META_DIM = b"herodb.dim"
 _RESULT_COLUMNS = ["node_id", "layer", "floor_id", "room_id", "label"]
 _BTREE_COLUMNS = ("node_id", "floor_id", "room_id", "to_version")
 _BITMAP_COLUMNS = ("scene_id", "version", "layer")
+_FOLD_BATCH = 64        # closes written per LanceDB update by `fold_closes`
+
+# A closed row not yet written into `to_version`: (scene_id, layer, node_id, version it is
+# from, version it is closed at).
+ClosedRow = tuple[int, str, int, int, int]
+# (model_id, scene_id or None for all, version or None for any): the closed rows of a space
+# that `to_version` does not say yet, closed at or before `version`.
+ClosedRows = Callable[[str, int | None, int | None], Sequence[ClosedRow]]
 
 
 def row_schema(dim: int) -> pa.Schema:
@@ -127,11 +140,21 @@ def _query_vector(vector: object) -> np.ndarray:
     return v / norm
 
 
+def _row_is(closed: ClosedRow) -> Expr:
+    """The one row a ClosedRow names (rows are keyed by scene, version, layer, node id)."""
+    sid, layer, node_id, from_version, _ = closed
+    return ((col("scene_id") == lit(int(sid))) & (col("node_id") == lit(int(node_id)))
+            & (col("version") == lit(int(from_version))) & (col("layer") == lit(_as_layer(layer))))
+
+
 def _filter(scene_id: int, version: int, layer: str | None, floor_id: int | None,
-            room_id: int | None, node_ids: Iterable[int] | None) -> Expr:
+            room_id: int | None, node_ids: Iterable[int] | None,
+            closed: Sequence[ClosedRow] = ()) -> Expr:
     version = _as_int(version, "version")
     expr = ((col("scene_id") == lit(_as_int(scene_id, "scene_id")))
             & (col("version") <= lit(version)) & (col("to_version") > lit(version)))
+    if closed:
+        expr = expr & ~_any([_row_is(c) for c in closed])
     if layer is not None:
         expr = expr & (col("layer") == lit(_as_layer(layer)))
     if floor_id is not None:
@@ -235,6 +258,8 @@ class VectorIndex:
         self._large_seen: dict[str, bool | float] = {}  # table -> True, or when found small
         self._lock = threading.Lock()
         self._prune_lock = _prune_lock(self.root)
+        # the store's deferred closes (none for a bare index)
+        self.closed_rows: ClosedRows = lambda model_id, scene_id, version: ()
 
     # ---- spaces -------------------------------------------------------------------------
 
@@ -386,14 +411,34 @@ class VectorIndex:
                   ) -> pa.Table:
         """The open rows of a scene in one space (what the next version starts from), of
         `node_ids` only if given."""
-        expr = ((col("scene_id") == lit(_as_int(scene_id, "scene_id")))
-                & (col("to_version") == lit(OPEN)))
+        sid = _as_int(scene_id, "scene_id")
+        expr = (col("scene_id") == lit(sid)) & (col("to_version") == lit(OPEN))
+        closed = self.closed_rows(model_id, sid, None)
+        if closed:
+            expr = expr & ~_any([_row_is(c) for c in closed])
         if node_ids is not None:
             ids = sorted({_as_int(n, "node_ids") for n in node_ids})
             expr = expr & (col("node_id").isin([lit(n) for n in ids]) if ids else lit(False))
         with self._prune_lock.shared():
             return self._space(model_id).search().where(expr).select(
                 row_schema(1).names).to_arrow()
+
+    def _closed(self, model_id: str, scene_id: object, version: object) -> Sequence[ClosedRow]:
+        return self.closed_rows(model_id, _as_int(scene_id, "scene_id"),
+                                _as_int(version, "version"))
+
+    def fold_closes(self, model_id: str, closed: Sequence[ClosedRow]) -> None:
+        """Write deferred closes into `to_version` (idempotent: each names one row and the
+        version it closes at), a batch of them per LanceDB update."""
+        table = self._space(model_id)
+        for at in range(0, len(closed), _FOLD_BATCH):
+            batch = closed[at:at + _FOLD_BATCH]
+            # Lance's SQL has no CASE: OPEN less (OPEN - closed at) where the row is the one
+            # a close names (each row is at most one), as a balanced sum of 0/1 terms
+            drop = _sql_sum([f"CAST(({_row_is(c).to_sql()}) AS BIGINT) * {OPEN - int(c[4])}"
+                             for c in batch])
+            table.update(where=_any([_row_is(c) for c in batch]).to_sql(),
+                         values_sql={"to_version": f"least(to_version, {OPEN} - {drop})"})
 
     def delete(self, scene_id: int) -> int:
         """Delete every row of a scene and reclaim the disk space; returns rows deleted."""
@@ -527,7 +572,8 @@ class VectorIndex:
                node_ids: Iterable[int] | None = None) -> pa.Table:
         """Nearest rows of one scene version by cosine similarity (`score`, higher is better)."""
         v = _query_vector(vector)
-        where = _filter(scene_id, version, layer, floor_id, room_id, node_ids)
+        where = _filter(scene_id, version, layer, floor_id, room_id, node_ids,
+                        self._closed(model_id, scene_id, version))
         table = self._space(model_id, v.size)
         k = _as_k(k)
         # nprobes and the refine factor only act once an index exists (a flat search is exact).
@@ -545,7 +591,9 @@ class VectorIndex:
         version (which never changes)."""
         table = self._space(model_id)
         with self._prune_lock.shared():
-            n = table.count_rows(_filter(scene_id, version, None, None, None, None).to_sql())
+            n = table.count_rows(_filter(scene_id, version, None, None, None, None,
+                                         self._closed(model_id, scene_id, version)
+                                         ).to_sql())
         if not 0 < n <= EXACT_MAX_ROWS:
             return None
         return VersionMatrix.of(self.rows(model_id, scene_id=scene_id, version=version))
@@ -567,7 +615,8 @@ class VectorIndex:
                     ) -> pa.Table:
         """BM25 full-text search over label + caption (`score` is the BM25 score)."""
         text = self._text(query)
-        where = _filter(scene_id, version, layer, floor_id, room_id, node_ids)
+        where = _filter(scene_id, version, layer, floor_id, room_id, node_ids,
+                        self._closed(model_id, scene_id, version))
         table = self._space(model_id)
         k = _as_k(k)
         if not text:
@@ -589,7 +638,8 @@ class VectorIndex:
                                layer=layer, floor_id=floor_id, room_id=room_id,
                                node_ids=node_ids)
         v = _query_vector(vector)
-        where = _filter(scene_id, version, layer, floor_id, room_id, node_ids)
+        where = _filter(scene_id, version, layer, floor_id, room_id, node_ids,
+                        self._closed(model_id, scene_id, version))
         table = self._space(model_id, v.size)
         k = _as_k(k)
         query = (table.search(query_type="hybrid").vector(v).text(MatchQuery(text, "text"))
@@ -609,7 +659,8 @@ class VectorIndex:
 
     def rows(self, model_id: str, *, scene_id: int, version: int) -> pa.Table:
         """All rows of one scene version in a space (every column), ordered by node_id."""
-        where = _filter(scene_id, version, None, None, None, None)
+        where = _filter(scene_id, version, None, None, None, None,
+                        self._closed(model_id, scene_id, version))
         table = self._space(model_id)
         with self._prune_lock.shared():
             data = table.search().where(where).select(row_schema(1).names).to_arrow()
@@ -638,6 +689,8 @@ class VectorIndex:
         if layer is not None:
             where = where & (col("layer") == lit(_as_layer(layer)))
         table = self._space(model_id, v.size)
+        closed = {c[:4]: c[4] for c in self.closed_rows(model_id, None, None)
+                  if int(c[0]) in versions}
         # With an ANN index, first the nearest candidates filtered afterwards (a prefilter over
         # the whole table costs as much as the ANN search itself); if fewer than k of them are
         # current (many closed rows, a small subset of scenes), prefiltered searches for more.
@@ -652,6 +705,11 @@ class VectorIndex:
             wanted = pa.array([versions.get(int(sid), -1)
                                for sid in hits["scene_id"].to_pylist()], pa.int64())
             current = hits.filter(pc.less_equal(pc.cast(hits["version"], pa.int64()), wanted))
+            if closed:
+                current = current.filter(pa.array([
+                    closed.get((int(s), la, int(n), int(f)), OPEN) > versions[int(s)]
+                    for s, la, n, f in zip(*(current[c].to_pylist() for c in (
+                        "scene_id", "layer", "node_id", "version")))], pa.bool_()))
             if current.num_rows >= k or (prefilter and hits.num_rows < limit):
                 break
             limit, prefilter = (limit * 4 if prefilter else 2 * k), True
@@ -714,6 +772,14 @@ def _any(terms: Sequence[Expr]) -> Expr:
         return terms[0]
     mid = len(terms) // 2
     return _any(terms[:mid]) | _any(terms[mid:])
+
+
+def _sql_sum(terms: Sequence[str]) -> str:
+    """SQL terms added as a balanced tree (the parser's nesting limit, as in `_any`)."""
+    if len(terms) == 1:
+        return f"({terms[0]})"
+    mid = len(terms) // 2
+    return f"({_sql_sum(terms[:mid])} + {_sql_sum(terms[mid:])})"
 
 
 def _runs(values: Sequence[int]) -> list[tuple[int, int]]:
