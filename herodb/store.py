@@ -244,7 +244,9 @@ class Database:
         self.close()
 
     def _repair_vectors(self) -> None:
-        """Upgrade schema-1 vector tables once, then purge what uncommitted writes left."""
+        """Upgrade schema-1 vector tables once, then purge what uncommitted writes left, and
+        fold the closes earlier processes deferred (each folds every 16th vector write, so
+        a store written by many short-lived processes would otherwise pile them up)."""
         cur = self.cursor()
         last = {int(a): int(b) for a, b in cur.execute(
             "SELECT scene_id, last_version FROM store.scenes").fetchall()}
@@ -253,6 +255,7 @@ class Database:
             self.vectors.upgrade(last)
             cur.execute("INSERT INTO store.schema_info VALUES ('vector_ranges', '1')")
         self.vectors.retain(last)
+        self._fold_vector_closes()
 
     # -- reading ----------------------------------------------------------------------------
     def scenes(self) -> list[SceneInfo]:

@@ -3,7 +3,7 @@
 and a fold writes them into LanceDB's `to_version`. Nothing a reader sees may depend on
 whether the closes were folded: every read path is compared before and after a fold, at every
 version, across scenes, after compaction, and after a writer killed between its LanceDB add
-and its DuckDB commit (or in the middle of a fold)."""
+and its DuckDB commit (or in the middle of a fold, which the next open completes)."""
 from __future__ import annotations
 
 import os
@@ -148,20 +148,21 @@ def test_compact_and_delete_fold_first(tmp_path):
 KILLED = textwrap.dedent("""
     import os, sys
     sys.path[:0] = [{repo!r}, {tests!r}]
-    import herodb, herodb.store as st
-    db = herodb.open(sys.argv[1])
+    import herodb, herodb.store as st, herodb.vectors as hv
     if sys.argv[2] == "commit":     # the vector rows are in LanceDB, the version is not
         def finish(self, cur, *a, before_commit=None, **k):
             before_commit()
             os._exit(9)
         st.Database._finish = finish
+        db = herodb.open(sys.argv[1])
         db.update("house", [{{"op": "set_label", "object_id": 21, "label": "lost"}}])
-    else:                           # LanceDB has the fold, DuckDB still has the closes
-        def delete_after_fold(*a, **k):
+    else:                           # LanceDB has the fold (on open), DuckDB still the closes
+        fold = hv.VectorIndex.fold_closes
+        def fold_and_die(self, *a):
+            fold(self, *a)
             os._exit(9)
-        fold = db.vectors.fold_closes
-        db.vectors.fold_closes = lambda *a: (fold(*a), delete_after_fold())
-        db._fold_vector_closes()
+        hv.VectorIndex.fold_closes = fold_and_die
+        herodb.open(sys.argv[1])
 """)
 
 
@@ -172,7 +173,7 @@ def test_a_killed_writer_leaves_every_version_as_it_was(tmp_path, where):
         db.write_scene("house", small_house(30))
         versions = [1] + [db.update("house", _ops(i)) for i in range(6)]
         before = {v: _reads(db, "house", v) for v in versions}
-        pending = _pending(db)
+        assert _pending(db) > 0
     code = KILLED.format(repo=str(REPO), tests=str(REPO / "tests"))
     child = subprocess.run([sys.executable, "-c", code, str(path), where], timeout=120,
                            env={**os.environ, "HF_HUB_OFFLINE": "1"})
@@ -180,13 +181,10 @@ def test_a_killed_writer_leaves_every_version_as_it_was(tmp_path, where):
     with herodb.open(path) as db:
         [info] = db.scenes()
         assert info.current_version == versions[-1]
-        assert _pending(db) == pending             # the lost version's close is not there
+        assert _pending(db) == 0                   # opening folds (again, after a killed fold)
         table = db.vectors._space(SPACE)
-        assert table.count_rows(f"version > {versions[-1]}") == 0
-        for v in versions:
-            assert _reads(db, "house", v) == before[v]
-        db._fold_vector_closes()                   # (again, after a killed fold)
-        db.generation += 1
+        assert table.count_rows(f"version > {versions[-1]}") == 0   # the lost version's rows
+        assert table.count_rows(f"to_version > {versions[-1]} AND to_version < {OPEN}") == 0
         for v in versions:
             assert _reads(db, "house", v) == before[v]
         v = db.update("house", [{"op": "set_label", "object_id": 21, "label": "kept"}])
