@@ -5,7 +5,8 @@
 The scene is the test house (rooms, corridor, a door with a movable carton, floor map) with
 N extra objects, each with a vector in a precomputed space. Measured in one run:
 - `db.update` of one object (set_label / move_object / set_movable in turn): p50/p99 ms, also
-  per op (set_label and a move across rooms rewrite the object's vector row in LanceDB;
+  per op (set_label and a move across rooms add the object's new vector row to LanceDB and
+  record the old row's close in DuckDB, folded into LanceDB every 16th such update;
   set_movable writes DuckDB rows only);
 - bytes the store grows per one-object update (DuckDB checkpointed, LanceDB as left by the
   writes) against the bytes of the whole scene (what each version cost when every version was
