@@ -967,8 +967,9 @@ def _write_part_rows(cur, table: str, sid: int, version: int, data: pa.Table, ol
         cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE scene_id = ? AND "
                     f"to_version = ? AND ({', '.join(key)}) IN ({marks})",
                     [version, sid, OPEN, *(v for k in sorted(closed) for v in k)])
-    added = pa.concat_tables([_take(data, fresh), _take(old.select(cols), again).cast(
-        data.schema)])
+    added = _take(data, fresh)
+    if again:
+        added = pa.concat_tables([added, _take(old.select(cols), again).cast(data.schema)])
     if added.num_rows:
         _insert_open(cur, table, sid, version, added)
     if "_rid" in old.column_names and (gone or added.num_rows):
@@ -978,21 +979,24 @@ def _write_part_rows(cur, table: str, sid: int, version: int, data: pa.Table, ol
 
 def _insert_open(cur, table: str, sid: int, version: int, rows: pa.Table) -> None:
     """Insert `rows` of `table` as open rows of scene `sid` from `version` on."""
+    _insert(cur, f"store.{table}_rows", rows,
+            {"scene_id": sid, "from_version": version, "to_version": OPEN})
+
+
+def _insert(cur, table: str, rows: pa.Table, fixed: dict[str, int] | None = None) -> None:
+    """Insert `rows` into `table`, with the integer columns `fixed` (the same in every row)
+    first."""
+    fixed = fixed or {}
     n = rows.num_rows
-    rows = rows.add_column(0, "scene_id", pa.array(np.full(n, sid), pa.int32()))
-    rows = rows.add_column(1, "from_version", pa.array(np.full(n, version), pa.int32()))
-    rows = rows.add_column(2, "to_version", pa.array(np.full(n, OPEN), pa.int32()))
-    _insert(cur, f"store.{table}_rows", rows)
-
-
-def _insert(cur, table: str, rows: pa.Table) -> None:
-    cols = ", ".join(rows.column_names)
-    if rows.num_rows <= _VALUES_MAX_ROWS:
-        values = [v for row in rows.to_pylist() for v in row.values()]
-        marks = "(" + ", ".join("?" * rows.num_columns) + ")"
-        cur.execute(f"INSERT INTO {table} ({cols}) VALUES "
-                    + ", ".join([marks] * rows.num_rows), values)
+    if n <= _VALUES_MAX_ROWS:
+        cols = ", ".join([*fixed, *rows.column_names])
+        marks = "(" + ", ".join([*(str(int(v)) for v in fixed.values()),
+                                 *"?" * rows.num_columns]) + ")"
+        cur.execute(f"INSERT INTO {table} ({cols}) VALUES " + ", ".join([marks] * n),
+                    [v for row in rows.to_pylist() for v in row.values()])
         return
+    for i, (name, value) in enumerate(fixed.items()):
+        rows = rows.add_column(i, name, pa.array(np.full(n, value), pa.int32()))
     cur.register("_incoming", rows)
     cur.execute(f"INSERT INTO {table} BY NAME SELECT * FROM _incoming")
     cur.unregister("_incoming")
