@@ -207,3 +207,20 @@ def test_a_store_without_the_closes_table_opens_and_gains_it(tmp_path):
         assert _pending(db) == 1
         assert _reads(db, "house", 1) == before
         assert np.isin(21, db.vectors.rows(SPACE, scene_id=1, version=v)["node_id"].to_numpy())
+
+
+def test_a_fold_of_more_closes_than_one_batch(tmp_path, monkeypatch):
+    monkeypatch.setattr(herodb.Database, "_after_small_vector_write", lambda self: None)
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", small_house(10))
+        versions = [1] + [db.update("house", [{"op": "set_label", "object_id": 100 + i % 10,
+                                                "label": f"thing {i}"}]) for i in range(150)]
+        assert _pending(db) == 150              # more than two LanceDB updates' worth
+        before = {v: _reads(db, "house", v) for v in versions[::7] + versions[-1:]}
+        db._fold_vector_closes()
+        db.generation += 1
+        assert _pending(db) == 0
+        for v, reads in before.items():
+            assert _reads(db, "house", v) == reads, v
+        table = db.vectors._space(SPACE)
+        assert table.count_rows(f"to_version = {OPEN}") == 16      # one open row per node
