@@ -7,7 +7,8 @@ Invariants:
   for `[from_version, to_version)` (docs/store.md), and a committed version never changes;
 - vector rows are written (and replaced ones closed at the new version) before that commit and
   are only ever read for committed versions; what a write that never committed left is purged
-  when the store is next opened;
+  when the store is next opened; an update records its closes in that commit instead
+  (`store.vector_closes`, which reads exclude, folded into LanceDB in batches);
 - one writer at a time per database directory in a process (a lock shared by every handle on
   it; DuckDB's file lock keeps other processes out); readers use their own cursors and are
   never blocked.
