@@ -596,9 +596,9 @@ class Database:
         holds the write lock and read `base` as current and last under it). Only the part's
         loaded rows `old` are compared; what the open rows lose and gain is appended to
         `patches` as (table, `_rid`s gone, rows added) for the tables with `_rid`. The vector
-        rows of `old_vectors` are replaced on a worker thread while every DuckDB statement of
-        the version is run, and the COMMIT waits for them (vectors land before the version
-        does)."""
+        rows replacing `old_vectors` are added on a worker thread while every DuckDB statement
+        of the version is run (the closes of `old_vectors` among them, deferred), and the
+        COMMIT waits for them (vectors land before the version does)."""
         version = base + 1
         vectors = None
         try:
@@ -940,7 +940,7 @@ def _keeps_vectors(space: dict) -> bool:
 # Few rows go in as one parametrised VALUES statement: registering an Arrow table costs more
 # than the insert itself.
 _VALUES_MAX_ROWS = 32
-# Replaces an update's vector rows while its DuckDB rows are written (one at a time: writes
+# Adds an update's vector rows while its DuckDB rows are written (one at a time: writes
 # to a directory are serialised by its write lock anyway).
 _VECTOR_WRITER = futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="herodb-vectors")
 
