@@ -140,6 +140,8 @@ LOOPING_UPDATER = textwrap.dedent("""
                             {{"op": "move_object", "object_id": 20,
                               "centroid": [1.0, 2.5 - 0.01 * (v % 10), 0.9]}},
                             {{"op": "set_movable", "object_id": 23, "movable": v % 2 == 0}}])
+        if i == 0:
+            print("COMMITTED", flush=True)
 """)
 
 
@@ -151,7 +153,9 @@ def test_sigkill_during_updates_leaves_old_or_whole_new_versions(tmp_path, seed)
         first = _snapshot(db, 1)
     child = _child(LOOPING_UPDATER, path)
     assert child.stdout.readline().strip() == "OPEN"
-    time.sleep(random.Random(seed).uniform(2.0, 6.0))
+    # the kill lands after the first update committed, however loaded the machine is
+    assert child.stdout.readline().strip() == "COMMITTED"
+    time.sleep(random.Random(seed).uniform(1.0, 4.0))
     child.send_signal(signal.SIGKILL)
     child.wait(timeout=30)
     with herodb.open(path) as db:
