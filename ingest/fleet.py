@@ -14,7 +14,6 @@ builds what is new or changed.
 """
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import csv
 import hashlib
@@ -31,8 +30,8 @@ import pyarrow as pa
 
 from herodb.embed.registry import DEFAULT_TEXT_EMBEDDER
 from herodb.errors import HeroDBError, InvalidArgument
-from ingest.background import in_background
 from ingest.config import IngestConfig, load_config
+from ingest.fleet_texts import DriverTexts
 
 COLUMNS = ("path", "scene", "source_format")
 FINGERPRINT_VERSION = 1
@@ -193,98 +192,6 @@ def committed_fingerprints(db) -> dict[str, tuple[str | None, int]]:
 _EMBEDDERS: dict[str, Any] = {}     # one loaded embedder per worker process and spec
 
 
-class TextRelay:
-    """A Ray actor (asyncio, no model, no CPU reserved) between the workers' text verifiers and
-    the driver, which holds the run's one text model: the driver starts loading it (MiniLM,
-    seconds of imports) before Ray has even started, and embeds while the workers build."""
-
-    def __init__(self) -> None:
-        self._asks: asyncio.Queue = asyncio.Queue()
-        self._answers: dict[int, asyncio.Future] = {}
-        self._next = 0
-
-    async def embed_text(self, texts: list[str]):
-        key, self._next = self._next, self._next + 1
-        self._answers[key] = asyncio.get_running_loop().create_future()
-        await self._asks.put((key, texts))
-        return await self._answers[key]
-
-    async def asks(self) -> list[tuple[int, list[str]]]:
-        """The texts waiting for the driver (at least one ask; blocks until there is one)."""
-        batch = [await self._asks.get()]
-        while not self._asks.empty():
-            batch.append(self._asks.get_nowait())
-        return batch
-
-    async def answer(self, key: int, vectors) -> None:
-        self._answers.pop(key).set_result(vectors)
-
-
-class _DriverTexts:
-    """The driver's side of `TextRelay`: the model loads on a thread from construction (so
-    beside `ray.init`); `serve` answers the asks that `pending` resolved to."""
-
-    def __init__(self, spec: str) -> None:
-        self.spec, self._threads = spec, None
-        # an interrupted run does not wait for the model at exit; a failed load is raised
-        # where the driver embeds
-        self._model = in_background(lambda: _load_embedder(spec), "text-model")
-
-    def start(self, ray) -> RemoteTextEmbedder:
-        # restarted if its process dies; a worker's call is then retried on the new one
-        self._relay = ray.remote(TextRelay).options(
-            num_cpus=0, max_restarts=-1, max_task_retries=-1).remote()
-        self.pending = self._relay.asks.remote()
-        return RemoteTextEmbedder(self._relay, self.spec)
-
-    def serve(self, ray) -> None:
-        try:
-            asks = ray.get(self.pending)
-        except ray.exceptions.RayActorError:     # the relay restarted: its asks come again
-            asks = []
-        if asks and self._threads is None:
-            # one text at a time, beside the workers: a second torch thread only spins against
-            # them for the cores (5x the CPU per text on this 2-core machine)
-            import torch
-            self._threads = torch.get_num_threads()
-            torch.set_num_threads(1)
-        for key, texts in asks:
-            self._relay.answer.remote(key, self._model.result().embed_text(texts))
-        self.pending = self._relay.asks.remote()
-
-    def close(self) -> None:
-        if self._threads is not None:
-            import torch
-            torch.set_num_threads(self._threads)
-
-
-def _load_embedder(spec: str):
-    from herodb.embed import load_embedder      # on the loading thread: seconds of imports
-    return load_embedder(spec)
-
-
-class RemoteTextEmbedder:
-    """A worker's handle on the run's `TextRelay` (text only)."""
-
-    has_image_tower = False
-
-    def __init__(self, service, model_id: str) -> None:
-        self.service, self.model_id = service, model_id
-        self.wait_s = 0.0           # seconds this process spent waiting for the service
-
-    def embed_text(self, texts):
-        import ray
-        t0 = time.perf_counter()
-        try:
-            return ray.get(self.service.embed_text.remote(list(texts)))
-        finally:
-            self.wait_s += time.perf_counter() - t0
-
-    def embed_images(self, images):
-        from herodb.errors import FailedPrecondition
-        raise FailedPrecondition(f"{self.model_id} embeds text only")
-
-
 def build_payload(capture: Capture, digest: str, text_embedder=None) -> dict[str, Any]:
     """The scene graph of one capture as store-shaped Arrow tables plus embedding tables.
     `text_embedder` (a `RemoteTextEmbedder`) serves the text verifier when the capture's
@@ -431,15 +338,23 @@ def _verifies_without_embedder(cfg: IngestConfig) -> bool:
     return cfg.embed.embedder == "none" and cfg.navigation.verifier in ("auto", "text")
 
 
+# The local instance's autoscaler monitor is Ray's v2 one: v1's catches the SIGTERM of
+# `ray.shutdown`, which stops the GCS first, and reports its own end to the stopped GCS until
+# Ray kills it a second later, a second of every run (v2 simply exits). A local instance has
+# nothing to autoscale either way.
+LOCAL_RAY_CONFIG = {"enable_autoscaler_v2": True}
+
+
 def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]:
     # one text model for the run, in this process, loading while Ray starts
-    texts = _DriverTexts(DEFAULT_TEXT_EMBEDDER) \
+    texts = DriverTexts(DEFAULT_TEXT_EMBEDDER) \
         if any(_verifies_without_embedder(c.config()) for c, _ in todo) else None
     started = not ray.is_initialized()
     try:
         if started:
             if ray_address == "local":
-                ray.init(num_cpus=workers or 2, include_dashboard=False, log_to_driver=False)
+                ray.init(num_cpus=workers or 2, include_dashboard=False, log_to_driver=False,
+                         _system_config=LOCAL_RAY_CONFIG)
             else:
                 ray.init(address=ray_address, log_to_driver=False)
         cap = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))

@@ -168,3 +168,29 @@ def test_ray_workers_verify_through_the_runs_text_model_and_build_the_same_scene
         scores = [[o["movability_score"] for o in objs if o["movability_score"] is not None]
                   for objs in (r_objects, objects)]
         assert scores[0] == pytest.approx(scores[1], abs=1e-5)
+
+
+def test_a_workers_text_handle_asks_the_relay_once_per_text(monkeypatch):
+    """A worker process asks the run's text model only for texts it has not had: every build
+    asks for the verifier's prompts again, and houses share labels."""
+    import numpy as np
+
+    import ingest.fleet_texts as fleet_texts
+
+    asked: list[list[str]] = []
+
+    class Handle(fleet_texts.RemoteTextEmbedder):
+        def _ask(self, texts):
+            asked.append(list(texts))
+            return np.array([[len(t), t.count("a")] for t in texts], np.float32).reshape(-1, 2)
+
+    monkeypatch.setattr(fleet_texts, "_TEXT_VECTORS", {})
+    first, second = Handle(None, "m"), Handle(None, "m")
+    np.testing.assert_array_equal(first.embed_text(["a bed", "a sofa", "a bed"]),
+                                  [[5, 1], [6, 2], [5, 1]])
+    np.testing.assert_array_equal(second.embed_text(["a sofa", "a carton"]), [[6, 2], [8, 2]])
+    np.testing.assert_array_equal(second.embed_text(["a bed"]), [[5, 1]])
+    assert asked == [["a bed", "a sofa"], ["a carton"]]
+    assert Handle(None, "other").embed_text(["a bed"]).shape == (1, 2)   # per model
+    assert asked[-1] == ["a bed"]
+    assert first.embed_text([]).shape == (0, 2) and asked[-1] == []
