@@ -12,7 +12,8 @@ Baselines (same process, same source): reading the frames alone (rendering the h
 the fusion stage, Open3D's own VoxelBlockGrid TSDF integration of the same decoded frames at the
 same voxel size, full resolution, CPU, then its point-cloud extraction (Open3D integrates on
 every core); HeroDB's `fuse` runs on the same decoded frames (and, within the pipeline, decodes
-them itself, one frame ahead), computing frames' parts and views on two threads.
+them itself, one frame ahead), computing frames' parts and views on two threads. The comparison alternates the three
+(`--fusion-reps`, default 3) and reports medians and the median of the per-rep ratios.
 Peak memory is tracemalloc's per-stage peak (numpy buffers included), which slows the run
 somewhat; `--no-memory` times without it. CPU seconds (the process's, all threads) are
 reported beside wall seconds: on a shared machine they vary far less than wall time. For the
@@ -71,24 +72,42 @@ def open3d_fusion(frames: list, voxel_size: float) -> tuple[float, float, float,
     return time.perf_counter() - t0, time.process_time() - c0, time.thread_time() - m0, n
 
 
-def fusion_case(name: str, frames: list) -> dict:
-    """HeroDB's fusion (default config) against Open3D's integration, same decoded frames."""
+def fusion_case(name: str, frames: list, reps: int = 3) -> dict:
+    """HeroDB's fusion (default config) against Open3D's integration, same decoded frames,
+    alternated `reps` times (Open3D, points, tsdf, Open3D, ...): medians of each, and the
+    median of the per-rep ratios, so that neither side gets the quieter minutes."""
+    import statistics
+
     from ingest.config import FusionConfig
     from ingest.fusion import fuse
 
-    base_s, base_cpu, base_main, base_points = open3d_fusion(frames, FusionConfig().voxel_size)
-    row = {"case": name, "frames": len(frames), "open3d_vbg_s": round(base_s, 2),
-           "open3d_vbg_cpu_s": round(base_cpu, 2), "open3d_vbg_main_thread_cpu_s":
-           round(base_main, 2), "open3d_points": base_points}
-    for method in ("points", "tsdf"):
+    def timed(method: str):
         t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
         cloud = fuse(iter(frames), FusionConfig(method=method))
-        sec, cpu, main = time.perf_counter() - t0, time.process_time() - c0, time.thread_time() - m0
+        return ((time.perf_counter() - t0, time.process_time() - c0, time.thread_time() - m0),
+                (len(cloud), len(cloud.views)))
+
+    base, ours = [], {"points": [], "tsdf": []}
+    for _ in range(reps):
+        base.append(open3d_fusion(frames, FusionConfig().voxel_size))
+        for method in ours:
+            ours[method].append(timed(method))
+    med = statistics.median
+    base_s, base_cpu, base_main = (med(b[i] for b in base) for i in range(3))
+    row = {"case": name, "frames": len(frames), "reps": reps, "open3d_vbg_s": round(base_s, 2),
+           "open3d_vbg_cpu_s": round(base_cpu, 2), "open3d_vbg_main_thread_cpu_s":
+           round(base_main, 2), "open3d_points": base[-1][3],
+           "open3d_vbg_s_reps": [round(b[0], 2) for b in base]}
+    for method, runs in ours.items():
+        (sec, cpu, main) = (med(t[i] for t, _ in runs) for i in range(3))
+        points, views = runs[-1][1]
         row[method] = {"fuse_s": round(sec, 2), "fuse_cpu_s": round(cpu, 2),
-                       "main_thread_cpu_s": round(main, 2), "points": len(cloud),
-                       "views": len(cloud.views), "ratio_vs_open3d": round(sec / base_s, 2),
-                       "cpu_ratio_vs_open3d": round(cpu / base_cpu, 2),
-                       "main_thread_cpu_ratio_vs_open3d": round(main / base_main, 2)}
+                       "main_thread_cpu_s": round(main, 2), "points": points, "views": views,
+                       "fuse_s_reps": [round(t[0], 2) for t, _ in runs],
+                       "ratio_vs_open3d": round(med(t[0] / b[0] for (t, _), b in zip(runs, base)), 2),
+                       "cpu_ratio_vs_open3d": round(med(t[1] / b[1] for (t, _), b in zip(runs, base)), 2),
+                       "main_thread_cpu_ratio_vs_open3d":
+                           round(med(t[2] / b[2] for (t, _), b in zip(runs, base)), 2)}
     return row
 
 
@@ -183,6 +202,8 @@ def main() -> int:
     p.add_argument("--no-memory", action="store_true", help="no tracemalloc (faster, no peaks)")
     p.add_argument("--methods", default="points,tsdf", help="fusion methods of the whole ingest")
     p.add_argument("--no-fusion", action="store_true", help="skip the fusion-only comparison")
+    p.add_argument("--fusion-reps", type=int, default=3,
+                   help="alternated repetitions of the fusion comparison (medians reported)")
     p.add_argument("--json", default=None, help="also write the rows here")
     args = p.parse_args()
     seven_stride = 5 if args.quick else 1
@@ -192,16 +213,20 @@ def main() -> int:
     methods = args.methods.split(",")
     capture = RenderedCapture(open_source(house))
     fusion = [] if args.no_fusion else [
-        fusion_case("house-6-rooms", list(capture.frames())),
-        fusion_case("7scenes-redkitchen", list(_seven(seven, seven_stride).frames()))]
+        fusion_case("house-6-rooms", list(capture.frames()), args.fusion_reps),
+        fusion_case("7scenes-redkitchen", list(_seven(seven, seven_stride).frames()),
+                    args.fusion_reps)]
     for r in fusion:
-        print(f"fusion {r['case']}: {r['frames']} decoded frames; baseline Open3D VoxelBlockGrid "
-              f"{r['open3d_vbg_s']} s, {r['open3d_vbg_cpu_s']} CPU s, main thread "
+        print(f"fusion {r['case']}: {r['frames']} decoded frames, medians of {r['reps']} "
+              f"alternated reps; baseline Open3D VoxelBlockGrid {r['open3d_vbg_s']} s "
+              f"{r['open3d_vbg_s_reps']}, {r['open3d_vbg_cpu_s']} CPU s, main thread "
               f"{r['open3d_vbg_main_thread_cpu_s']} CPU s ({r['open3d_points']} points)")
         for method in ("points", "tsdf"):
             m = r[method]
-            print(f"  HeroDB fuse, method {method}: {m['fuse_s']} s ({m['points']} points, "
-                  f"{m['views']} views) = {m['ratio_vs_open3d']}x the baseline; CPU "
+            print(f"  HeroDB fuse, method {method}: {m['fuse_s']} s {m['fuse_s_reps']} "
+                  f"({m['points']} points, "
+                  f"{m['views']} views) = {m['ratio_vs_open3d']}x the baseline (median of the "
+                  f"reps' ratios); CPU "
                   f"{m['fuse_cpu_s']} s = {m['cpu_ratio_vs_open3d']}x; main thread "
                   f"{m['main_thread_cpu_s']} CPU s = {m['main_thread_cpu_ratio_vs_open3d']}x")
     rows = [run_case("house-6-rooms", capture, not args.no_memory, m) for m in methods]

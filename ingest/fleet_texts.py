@@ -8,9 +8,6 @@ module to unpickle its class, and `ingest.fleet` pulls the ingest stack's config
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import os
-import threading
 import time
 from typing import Any
 
@@ -52,7 +49,7 @@ class DriverTexts:
         self.spec, self._threads = spec, None
         # an interrupted run does not wait for the model at exit; a failed load is raised
         # where the driver embeds
-        self._model = in_background(lambda: _load_behind(spec), "text-model")
+        self._model = in_background(lambda: _load_embedder(spec), "text-model")
 
     def start(self, ray) -> RemoteTextEmbedder:
         # restarted if its process dies; a worker's call is then retried on the new one
@@ -82,17 +79,7 @@ class DriverTexts:
             torch.set_num_threads(self._threads)
 
 
-# The loading thread's niceness (Linux: per thread, inherited by the threads it starts). The
-# model's load (~6 CPU s of imports and weights) is needed only when a worker's first build
-# reaches its verifier; Ray's start-up (daemons, worker boot, the workers' imports) is what
-# every build waits for, so the load takes the cores those leave idle. A worker that asks
-# before the model is ready idles, and the load then has the cores.
-LOAD_NICENESS = 10
-
-
-def _load_behind(spec: str):
-    with contextlib.suppress(OSError, AttributeError):     # no per-thread priority here
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), LOAD_NICENESS)
+def _load_embedder(spec: str):
     from herodb.embed import load_embedder      # on the loading thread: seconds of imports
     return load_embedder(spec)
 
