@@ -11,11 +11,13 @@ import numpy as np
 import planner
 from herodb.errors import DeadlineExceeded, FailedPrecondition, InvalidArgument, NotFound
 from planner.errors import PlanDeadline, PlannerInputError
+from planner.refine import blocked_grid, path_is_free
 
 if TYPE_CHECKING:
     from herodb.scene import Scene
 
 ENDS_REACH = 3.0        # metres: how far `connect_ends` looks for nodes in sight of start and goal
+START_SNAP = 0.5        # metres a start inside an obstacle's robot-radius margin may step out
 LINK_MARGIN = 0.1       # metres of clearance its straight links keep beyond the robot radius
                         # (graph edges keep to the middle; a built box may be smaller than the thing)
 UNKNOWN = 255           # floor-map occupancy of cells the scan never saw
@@ -108,7 +110,12 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     included, unknown cells counted free (the robot stands at the start; the scan saw the
     goal): by default the start snaps to the nearest waypoint, which may lie
     in a fragment of the graph that leads nowhere, and a goal in a room the scan saw only in
-    part ends at the nearest waypoint, which may be behind a wall."""
+    part ends at the nearest waypoint, which may be behind a wall. With `connect_ends` the
+    start is also joined when the robot cannot reach the node it snapped to in a straight
+    line (or stands inside an obstacle's robot-radius margin): then to the nodes it reaches
+    along the free cells of the floor map within ENDS_REACH metres of path, a start in the
+    margin first stepping to the nearest free cell within START_SNAP metres; the result's
+    message says so, `start_snap` is the distance to its first waypoint."""
     unknown = set(options) - set(PLAN_OPTIONS)
     if unknown:
         raise InvalidArgument(f"unknown path option(s) {sorted(unknown)}; options: "
@@ -122,6 +129,12 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     radius = options.get("goal_radius") or 1.0
     result = _plan(scene, graph, s, g, (), interactive, refine, approach, robot_radius,
                    refine_time, deadline, options)
+    if connect_ends and not isinstance(s, int) and not _start_in_sight(scene, graph, s, result,
+                                                                         robot_radius):
+        other = _plan(scene, graph, s, g, ("start",), interactive, refine, approach,
+                      robot_radius, refine_time, deadline, options)
+        if other.reachable and _gap(other, g) <= max(radius, _gap(result, g)):
+            result = other
     for ends in (("start",), ("start", "goal")) if connect_ends and not isinstance(g, int) else ():
         if _gap(result, g) <= radius:
             break
@@ -131,6 +144,31 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
         if _gap(other, g) < _gap(result, g):
             result = other
     return result
+
+
+def _link_blocked(scene: "Scene", floor: int, robot_radius: float):
+    """(blocked cells for the links of `connect_ends`, resolution, origin) of a floor's map,
+    unknown cells counted free; None without a floor map."""
+    try:
+        fmap = scene.floor_map(int(floor))
+    except NotFound:
+        return None
+    occupancy = np.where(np.asarray(fmap.occupancy) == UNKNOWN, 0, fmap.occupancy)
+    return blocked_grid(occupancy, fmap.resolution, fmap.origin, robot_radius + LINK_MARGIN), \
+        fmap.resolution, fmap.origin
+
+
+def _start_in_sight(scene: "Scene", graph: planner.NavGraph, start: np.ndarray,
+                    result: planner.PathResult, robot_radius: float) -> bool:
+    """Whether the robot at `start` reaches the path's first waypoint in a straight line with
+    the links' clearance (True when there is no path or no floor map to tell)."""
+    if not result.reachable or not len(result.waypoints) or not result.node_ids:
+        return True
+    grid = _link_blocked(scene, int(graph.floor[graph.index_of(result.node_ids[0])]), robot_radius)
+    if grid is None:
+        return True
+    first = np.asarray(result.waypoints[0], float)[:2]
+    return path_is_free(np.array([start[:2], first]), *grid)
 
 
 def _gap(result: planner.PathResult, goal: np.ndarray) -> float:
@@ -176,6 +214,8 @@ class _Joined:
     goal_id: int | None = None
     goal_point: np.ndarray | None = None
     leg_ends: dict[int, np.ndarray] = dataclasses.field(default_factory=dict)  # node -> goal leg end
+    start_legs: dict[int, np.ndarray] = dataclasses.field(default_factory=dict)  # node -> raster leg
+    start_step: float = 0.0          # the step out of an obstacle's margin those legs begin with
 
 
 def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
@@ -204,6 +244,13 @@ def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
         if end == "start":
             rows, legs = planner.start_links(graph, *args, robot_radius=clear,
                                              reach=ENDS_REACH, footprints=boxes)
+            # nodes reached only round an obstacle (or out of its margin): along the free cells
+            more, more_legs, polylines, out.start_step = planner.raster_start_links(
+                graph, *args, robot_radius=clear, reach=ENDS_REACH, snap=START_SNAP)
+            new = ~np.isin(more, rows)
+            out.start_legs = {int(graph.ids[r]): np.column_stack([xy, np.full(len(xy), graph.xyz[r, 2])])
+                              for r, xy, k in zip(more, polylines, new) if k}
+            rows, legs = np.concatenate([rows, more[new]]), np.concatenate([legs, more_legs[new]])
         else:
             rows, legs, leg_ends = planner.goal_links(graph, *args, robot_radius=clear,
                                                       reach=ENDS_REACH, within=goal_radius,
@@ -234,8 +281,12 @@ def _unjoin(result: planner.PathResult, joined: _Joined) -> planner.PathResult |
     if not result.reachable or not real:
         return None
     wp, length, cost, snap = result.waypoints, result.length, result.cost, result.start_snap
-    goal_snap = result.goal_snap
+    goal_snap, message = result.goal_snap, result.message
     if ids[0] == joined.start_id:
+        leg = joined.start_legs.get(ids[1])
+        if leg is not None:         # the raster leg's corners become the first waypoints
+            wp = np.vstack([wp[:1], leg[1:-1], wp[1:]])
+            message = _joined_note(message, ids[1], leg, joined.start_step)
         snap = float(np.linalg.norm(wp[1, :2] - wp[0, :2]))
         wp, ids, length, cost = wp[1:], ids[1:], length - snap, cost - snap
     if ids[-1] == joined.goal_id:
@@ -243,7 +294,14 @@ def _unjoin(result: planner.PathResult, joined: _Joined) -> planner.PathResult |
         wp, ids = np.vstack([wp[:-1], end]), ids[:-1]      # a waypoint with no node, as an approach leg
         goal_snap = float(np.linalg.norm(end[:2] - np.asarray(joined.goal_point)[:2]))
     return dataclasses.replace(result, waypoints=wp, node_ids=ids, length=length, cost=cost,
-                               start_snap=snap, goal_snap=goal_snap)
+                               start_snap=snap, goal_snap=goal_snap, message=message)
+
+
+def _joined_note(message: str, node: int, leg: np.ndarray, step: float) -> str:
+    length = float(np.linalg.norm(np.diff(leg[:, :2], axis=0), axis=1).sum())
+    note = (f"start joined to nav node {node} by a {length:.2f} m path round the obstacles"
+            + (f", first stepping {step:.2f} m out of an obstacle's margin" if step else ""))
+    return f"{message}; {note}" if message else note
 
 
 def _moved_footprints(scene: "Scene", result: planner.PathResult) -> list[np.ndarray]:

@@ -22,6 +22,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 from scipy import ndimage
+from skimage.graph import MCP_Geometric
 from skimage.measure import points_in_poly
 
 from .errors import PlannerInputError
@@ -305,6 +306,84 @@ def start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution: float
     ok = np.array([bool(free(i, segment_points(p[:2], graph.xyz[i, :2], resolution,
                                                origin)).all()) for i in rows.tolist()], bool)
     return rows[ok], d[rows[ok]]
+
+
+def raster_start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution: float,
+                       origin: tuple[float, float], *, robot_radius: float = 0.2,
+                       reach: float = 3.0, snap: float = 0.5
+                       ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], float]:
+    """(rows, lengths, legs, step) of the free nodes of `graph` on the start's floor that the robot
+    at `start` reaches along the free cells of `blocked_grid` within `reach` metres of path
+    (not only in a straight line: a start between a bed and a nightstand must first go round
+    one). A start in blocked cells (against an obstacle, inside its robot-radius margin)
+    first steps straight to the nearest free cell centre within `snap` metres, crossing no
+    occupied cell; with none there it links nowhere. Each leg is the polyline from `start`
+    (its first point) to the node, string-pulled, every segment free but the step out;
+    `lengths` are the legs' lengths, `step` the length of the step out (0: none)."""
+    p = np.asarray(start, float).reshape(-1)
+    occ = np.asarray(occupancy) != 0
+    blocked = blocked_grid(occ, resolution, origin, robot_radius)
+    ck = _Checker(blocked, resolution, origin)
+    exit_ = _free_exit(p[:2], occ, blocked, resolution, origin, snap)
+    if exit_ is None:
+        return np.zeros(0, np.int64), np.zeros(0), [], 0.0
+    step = float(np.linalg.norm(exit_ - p[:2]))
+    # the search window: every cell within `reach` of the exit
+    h, w = blocked.shape
+    (r, c), span = _cell(exit_, resolution, origin), int(np.ceil(reach / resolution)) + 1
+    r0, c0, r1, c1 = max(r - span, 0), max(c - span, 0), min(r + span + 1, h), min(c + span + 1, w)
+    mcp = MCP_Geometric(np.where(blocked[r0:r1, c0:c1], np.inf, 1.0))
+    cost, _ = mcp.find_costs([(r - r0, c - c0)])
+    rows, _ = _rows_near(graph, p, reach + snap)
+    keep, lengths, legs = [], [], []
+    for i in rows[graph.kind[rows] == "free"].tolist():
+        nr, nc = _cell(graph.xyz[i, :2], resolution, origin)
+        if not (r0 <= nr < r1 and c0 <= nc < c1) or cost[nr - r0, nc - c0] * resolution > reach:
+            continue
+        trace = np.array(mcp.traceback((nr - r0, nc - c0)), float) + (r0, c0)
+        xy = np.column_stack([origin[0] + (trace[:, 1] + 0.5) * resolution,
+                              origin[1] + (trace[:, 0] + 0.5) * resolution])
+        xy[0], xy[-1] = exit_, graph.xyz[i, :2]
+        xy = _shortcut(xy, ck)
+        if not path_is_free(xy, blocked, resolution, origin):   # a diagonal step cut a corner
+            continue
+        leg = np.vstack([p[:2], xy]) if step > 0 else xy
+        keep.append(i)
+        lengths.append(_length(leg))
+        legs.append(leg)
+    return np.asarray(keep, np.int64), np.asarray(lengths, float), legs, step
+
+
+def _cell(xy: np.ndarray, resolution: float, origin: tuple[float, float]) -> tuple[int, int]:
+    return (int(np.floor((xy[1] - origin[1]) / resolution)),
+            int(np.floor((xy[0] - origin[0]) / resolution)))
+
+
+def _free_exit(p: np.ndarray, occ: np.ndarray, blocked: np.ndarray, resolution: float,
+               origin: tuple[float, float], snap: float) -> np.ndarray | None:
+    """`p` if its cell is free, else the nearest free cell centre within `snap` metres whose
+    straight step from `p` crosses no occupied cell (None: no such cell)."""
+    r, c = _cell(p, resolution, origin)
+    h, w = blocked.shape
+    if not (0 <= r < h and 0 <= c < w) or occ[r, c]:
+        return None
+    if not blocked[r, c]:
+        return p
+    span = int(np.ceil(snap / resolution)) + 1
+    rr, cc = np.mgrid[max(r - span, 0):min(r + span + 1, h), max(c - span, 0):min(c + span + 1, w)]
+    centres = np.column_stack([origin[0] + (cc.ravel() + 0.5) * resolution,
+                               origin[1] + (rr.ravel() + 0.5) * resolution])
+    d = np.linalg.norm(centres - p, axis=1)
+    for k in np.argsort(d):
+        if d[k] > snap:
+            break
+        if blocked[rr.ravel()[k], cc.ravel()[k]]:
+            continue
+        sr, sc, inside = cells(segment_points(p, centres[k], resolution, origin), resolution,
+                               origin, occ.shape)
+        if inside.all() and not occ[sr, sc].any():
+            return centres[k]
+    return None
 
 
 def goal_links(graph: Any, goal: Any, occupancy: np.ndarray, resolution: float,
