@@ -111,11 +111,39 @@ def test_plan_path_connect_ends_starts_at_a_node_in_sight(tmp_path):
     assert plain.node_ids == [36] and plain.goal_snap == pytest.approx(6.0)
     joined = scene.plan_path(start, (0.5, 1.5, 0.0), avoid=[34, 35], connect_ends=True)
     assert joined.node_ids[:2] == [50, 33]
-    assert joined.waypoints[-1][:2] == pytest.approx([0.5, 1.5])   # straight on from 33    assert joined.start_snap == pytest.approx(1.3)
+    assert joined.waypoints[-1][:2] == pytest.approx([0.5, 1.5])   # straight on from 33
+    assert joined.start_snap == pytest.approx(1.3)
     assert [i.object_id for i in joined.interactions] == [23]
     goal, kw = (4.6, 1.5, 0.0), dict(avoid=[34, 35, 36, 37], goal_radius=0.5)
     assert scene.plan_path((0.5, 1.5, 0.0), goal, **kw).goal_snap == pytest.approx(1.6)
     there = scene.plan_path((0.5, 1.5, 0.0), goal, connect_ends=True, **kw)
     assert there.node_ids[-1] == 50 and there.waypoints[-1][:2] == pytest.approx([4.6, 1.5])
     assert there.goal_snap == pytest.approx(0.0) and [i.object_id for i in there.interactions] == [23]
+    db.close()
+
+
+def test_plan_path_connect_ends_goes_round_what_blocks_the_start(tmp_path):
+    """The small house with its table drawn (x 1.5-2.5, y 1-2). From (2.0, 2.35), above the
+    table, the default start snaps to waypoint 33 (3, 1.5), whose straight line grazes the
+    table's corner, and the plan walks 33-32-31-30. With connect_ends the start joins 30
+    (0.5, 1.5) along the free cells round the table's left end, and the message says so; a
+    start 0.1 m above the table (inside the robot's margin) first steps out of it."""
+    graph = small_house()
+    graph.floor_maps[0].occupancy[20:40, 30:50] = 1
+    db = herodb.open(tmp_path / "db")
+    db.write_scene("house", graph)
+    scene = db.scene("house")
+    goal = (0.5, 1.5, 0.0)
+    assert scene.plan_path((2.0, 2.35, 0.0), goal).node_ids == [33, 32, 31, 30]
+    joined = scene.plan_path((2.0, 2.35, 0.0), goal, connect_ends=True)
+    assert joined.node_ids == [30] and "start joined to nav node 30" in joined.message
+    wp = np.asarray(joined.waypoints)
+    assert len(wp) >= 2 and wp[-1][:2] == pytest.approx([0.5, 1.5])
+    assert joined.start_snap == pytest.approx(np.linalg.norm(wp[0, :2] - [2.0, 2.35]))
+    cells = np.floor(np.vstack([[2.0, 2.35], wp[:, :2]]) / 0.05).astype(int)
+    assert not graph.floor_maps[0].occupancy[cells[:, 1], cells[:, 0]].any()
+    assert joined.length < 2.5             # against 3.7 m for 33-32-31-30 and the snap
+    out = scene.plan_path((2.0, 2.1, 0.0), goal, connect_ends=True)
+    assert out.node_ids == [30] and "first stepping 0.18 m" in out.message
+    assert out.start_snap == pytest.approx(np.hypot(0.025, 0.175))
     db.close()

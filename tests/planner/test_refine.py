@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from planner_floors import RES, two_rooms
-from planner import (Candidate, NavGraph, approach_goal, goal_links, plan, refine_path,
-                     start_links, traversability_update, voronoi_graph)
+from planner import (Candidate, NavGraph, approach_goal, goal_links, plan, raster_start_links,
+                     refine_path, start_links, traversability_update, voronoi_graph)
 from planner.refine import blocked_grid, path_is_free
 from planner.render import render
 
@@ -146,6 +146,38 @@ def test_start_links_are_the_nodes_in_sight_within_reach():
     assert g.ids[start_links(g, (1.0, 1.0, 0.0), free, RES, ORIGIN)[0]].tolist() == [0]
     # a robot touching the wall (0.15 m < its radius) links nowhere: its way out is the graph's
     assert not len(start_links(g, (2.35, 1.0, 0.0), occ, RES, ORIGIN)[0])
+
+
+def test_raster_start_links_go_round_an_obstacle_and_step_out_of_its_margin():
+    """A wall x 2.0-2.1, y 0-2 (inflated by 0.2 m: x 1.8-2.3, y up to 2.2). From (1.5, 1) node 0
+    at (2.6, 1) is behind it: no straight link, but a path round the wall's rounded margin,
+    about 2 x hypot(0.33, 0.98) + 0.6 = 2.7 m; node 1 at (4.5, 1), about 4.1 m round, is
+    beyond a 3.5 m reach; the interactive node 2, in straight sight, is
+    left to `start_links`. A start at
+    (1.85, 0.51), 0.15 m from the wall, first steps to the nearest free cell centre
+    (1.825, 0.525), 0.029 m away; with a 1 cm snap it links nowhere, nor from inside the wall."""
+    occ = np.zeros((100, 100), np.uint8)
+    occ[0:40, 40:42] = 1
+    g = NavGraph.from_arrays([0, 1, 2], [[2.6, 1.0, 0], [4.5, 1.0, 0], [1.5, 2.0, 0]], [0] * 3,
+                             [[0, 1]], kind=["free", "free", "interactive"], object_id=[-1, -1, 9])
+    assert g.ids[start_links(g, (1.5, 1.0, 0.0), occ, RES, ORIGIN, reach=4.0)[0]].tolist() == [2]
+    rows, lengths, legs, step = raster_start_links(g, (1.5, 1.0, 0.0), occ, RES, ORIGIN,
+                                                   robot_radius=0.2, reach=3.5)
+    assert g.ids[rows].tolist() == [0] and step == 0.0
+    assert 2.6 <= lengths[0] <= 2.9
+    assert g.ids[raster_start_links(g, (1.5, 1.0, 0.0), occ, RES, ORIGIN, reach=4.5)[0]].tolist() == [0, 1]
+    leg = legs[0]
+    assert leg[0] == pytest.approx([1.5, 1.0]) and leg[-1] == pytest.approx([2.6, 1.0])
+    assert leg[:, 1].max() > 2.1 and lengths[0] == pytest.approx(
+        np.linalg.norm(np.diff(leg, axis=0), axis=1).sum())
+    assert path_is_free(leg, blocked_grid(occ, RES, ORIGIN, 0.2), RES, ORIGIN)
+    rows, lengths, legs, step = raster_start_links(g, (1.85, 0.51, 0.0), occ, RES, ORIGIN,
+                                                   robot_radius=0.2, reach=3.5)
+    assert g.ids[rows].tolist() == [0] and step == pytest.approx(np.hypot(0.025, 0.015))
+    assert legs[0][1] == pytest.approx([1.825, 0.525])
+    assert path_is_free(legs[0][1:], blocked_grid(occ, RES, ORIGIN, 0.2), RES, ORIGIN)
+    assert not len(raster_start_links(g, (1.85, 0.51, 0.0), occ, RES, ORIGIN, snap=0.01)[0])
+    assert not len(raster_start_links(g, (2.05, 0.5, 0.0), occ, RES, ORIGIN)[0])
 
 
 def test_goal_links_are_the_nodes_whose_straight_leg_gets_near_the_goal():
