@@ -11,7 +11,7 @@ import numpy as np
 import planner
 from herodb.errors import DeadlineExceeded, FailedPrecondition, InvalidArgument, NotFound
 from planner.errors import PlanDeadline, PlannerInputError
-from planner.refine import blocked_grid, path_is_free
+from planner.refine import path_is_free
 
 if TYPE_CHECKING:
     from herodb.scene import Scene
@@ -111,8 +111,8 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     goal): by default the start snaps to the nearest waypoint, which may lie
     in a fragment of the graph that leads nowhere, and a goal in a room the scan saw only in
     part ends at the nearest waypoint, which may be behind a wall. With `connect_ends` the
-    start is also joined when the robot cannot reach the node it snapped to in a straight
-    line (or stands inside an obstacle's robot-radius margin): then to the nodes it reaches
+    start is also joined when the straight line to the node it snapped to crosses something
+    on the floor map (a wall, furniture): then to the nodes it reaches
     along the free cells of the floor map within ENDS_REACH metres of path, a start in the
     margin first stepping to the nearest free cell within START_SNAP metres; the result's
     message says so, `start_snap` is the distance to its first waypoint."""
@@ -129,8 +129,7 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     radius = options.get("goal_radius") or 1.0
     result = _plan(scene, graph, s, g, (), interactive, refine, approach, robot_radius,
                    refine_time, deadline, options)
-    if connect_ends and not isinstance(s, int) and not _start_in_sight(scene, graph, s, result,
-                                                                         robot_radius):
+    if connect_ends and not isinstance(s, int) and not _start_in_sight(scene, graph, s, result):
         other = _plan(scene, graph, s, g, ("start",), interactive, refine, approach,
                       robot_radius, refine_time, deadline, options)
         if other.reachable and _gap(other, g) <= max(radius, _gap(result, g)):
@@ -146,29 +145,22 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     return result
 
 
-def _link_blocked(scene: "Scene", floor: int, robot_radius: float):
-    """(blocked cells for the links of `connect_ends`, resolution, origin) of a floor's map,
-    unknown cells counted free; None without a floor map."""
-    try:
-        fmap = scene.floor_map(int(floor))
-    except NotFound:
-        return None
-    occupancy = np.where(np.asarray(fmap.occupancy) == UNKNOWN, 0, fmap.occupancy)
-    return blocked_grid(occupancy, fmap.resolution, fmap.origin, robot_radius + LINK_MARGIN), \
-        fmap.resolution, fmap.origin
-
-
 def _start_in_sight(scene: "Scene", graph: planner.NavGraph, start: np.ndarray,
-                    result: planner.PathResult, robot_radius: float) -> bool:
-    """Whether the robot at `start` reaches the path's first waypoint in a straight line with
-    the links' clearance (True when there is no path or no floor map to tell)."""
+                    result: planner.PathResult) -> bool:
+    """Whether the straight line from `start` to the path's first waypoint crosses nothing
+    the floor map holds (a wall, furniture; unknown cells free). A line that only grazes
+    an obstacle's margin is left alone: a robot that just pushed against an obstacle stands
+    in its margin, and the node it snapped to is a step away (True when there is no path or
+    no floor map to tell)."""
     if not result.reachable or not len(result.waypoints) or not result.node_ids:
         return True
-    grid = _link_blocked(scene, int(graph.floor[graph.index_of(result.node_ids[0])]), robot_radius)
-    if grid is None:
+    try:
+        fmap = scene.floor_map(int(graph.floor[graph.index_of(result.node_ids[0])]))
+    except NotFound:
         return True
+    occupied = (np.asarray(fmap.occupancy) != 0) & (np.asarray(fmap.occupancy) != UNKNOWN)
     first = np.asarray(result.waypoints[0], float)[:2]
-    return path_is_free(np.array([start[:2], first]), *grid)
+    return path_is_free(np.array([start[:2], first]), occupied, fmap.resolution, fmap.origin)
 
 
 def _gap(result: planner.PathResult, goal: np.ndarray) -> float:

@@ -146,4 +146,7 @@ def test_plan_path_connect_ends_goes_round_what_blocks_the_start(tmp_path):
     out = scene.plan_path((2.0, 2.1, 0.0), goal, connect_ends=True)
     assert out.node_ids == [30] and "first stepping 0.18 m" in out.message
     assert out.start_snap == pytest.approx(np.hypot(0.025, 0.175))
+    # in the table's margin (0.1 m off) but with a clear line to 33: the plain plan stands
+    kept = scene.plan_path((2.6, 1.5, 0.0), goal, connect_ends=True)
+    assert kept.node_ids == [33, 32, 31, 30] and "start joined" not in kept.message
     db.close()
