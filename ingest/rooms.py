@@ -253,7 +253,6 @@ ROOM_EVIDENCE: dict[str, tuple[str, float]] = {
 }
 HALLWAY_MAX_WIDTH = 1.6    # metres; a room no wider than this is a hallway...
 STRONG_EVIDENCE = 3        # ...unless its contents vote this much for a type (a bed, a toilet)
-HUB_OPENINGS = 3           # a room nothing votes for that opens onto this many rooms is a hallway
 
 
 def describe_rooms(rooms: list[RoomRegion], layouts: list[FloorLayout],
@@ -264,10 +263,7 @@ def describe_rooms(rooms: list[RoomRegion], layouts: list[FloorLayout],
     With an image-tower embedder and room embeddings, the label is the vocabulary entry whose
     text embedding is nearest (zero-shot). Otherwise, with labelled objects in the rooms
     (`contents[i]` = labels of room i's objects), the caption lists them and the label follows
-    `ROOM_EVIDENCE` (a narrow room is a hallway unless its contents say strongly otherwise; so
-    is a room that nothing in it votes for and that opens onto `HUB_OPENINGS` rooms or more:
-    a corridor's width is measured at its widest, where doors face each other across it).
-    Otherwise rooms stay unlabelled.
+    `ROOM_EVIDENCE` (a narrow room is a hallway unless its contents say strongly otherwise). Otherwise rooms stay unlabelled.
     """
     if embedder is not None and getattr(embedder, "has_image_tower", False) and rooms and \
             all(r.embedding is not None for r in rooms):
@@ -279,22 +275,13 @@ def describe_rooms(rooms: list[RoomRegion], layouts: list[FloorLayout],
     if not any(contents):
         return "none"
     for room, inside in zip(rooms, contents):
-        layout = layouts[room.floor]
-        width = 2 * float(layout.edf[room.mask].max(initial=0.0))
-        room.label = room_type(inside, width, openings(room, layout))
+        width = 2 * float(layouts[room.floor].edf[room.mask].max(initial=0.0))
+        room.label = room_type(inside, width)
         room.caption = caption(inside, room.label)
     return "contents"
 
 
-def openings(room: RoomRegion, layout: FloorLayout) -> int:
-    """How many other rooms of the floor this room opens onto: rooms whose free cells (off the
-    walls) are 4-adjacent to its own, i.e. through a door or an opening."""
-    free = layout.edf > 0
-    edge = ndimage.binary_dilation(room.mask & free) & free & ~room.mask
-    return len(set(np.unique(layout.labels[edge]).tolist()) - {0})
-
-
-def room_type(labels: list[str], width: float, openings: int = 0) -> str | None:
+def room_type(labels: list[str], width: float) -> str | None:
     votes: Counter[str] = Counter()
     for label in labels:
         key = label.lower().strip()
@@ -304,8 +291,6 @@ def room_type(labels: list[str], width: float, openings: int = 0) -> str | None:
     best = votes.most_common(1)[0] if votes else None
     if width <= HALLWAY_MAX_WIDTH and (best is None or best[1] < STRONG_EVIDENCE):
         return "hallway"     # a corridor with a shelf or a plant in it is still a corridor
-    if best is None and openings >= HUB_OPENINGS:
-        return "hallway"     # nothing to stay for, and doors to several rooms
     return best[0] if best else None
 
 

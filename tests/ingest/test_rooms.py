@@ -1,10 +1,8 @@
 import numpy as np
-from scipy import ndimage
 
 from ingest.floors import detect_floors
 from ingest.fusion import from_point_cloud
-from ingest.rooms import (FloorLayout, RoomRegion, caption, match_rooms, openings, room_type,
-                          segment_rooms)
+from ingest.rooms import caption, match_rooms, room_type, segment_rooms
 
 
 def _ious(layouts, house):
@@ -77,9 +75,6 @@ def test_room_type_and_caption_from_contents():
     assert room_type(["shelf", "plant"], width=3.0) == "study"
     assert room_type(["toilet", "sink"], width=1.4) == "bathroom"     # strong: a narrow bathroom
     assert room_type([], width=3.0) is None
-    assert room_type([], width=3.0, openings=3) == "hallway"         # doors to three rooms
-    assert room_type([], width=3.0, openings=2) is None
-    assert room_type(["shelf"], width=3.0, openings=4) == "study"     # a vote for something else
     assert caption(["bed", "wardrobe", "desk", "bed", "wall"], "bedroom") == \
         "a bedroom with a bed, a wardrobe and a desk"
     assert caption(["armchair"], None) == "a room with an armchair"
@@ -122,32 +117,3 @@ def test_zero_shot_room_labels_with_an_image_tower(two_floor_cloud):
     assert describe_rooms(rooms, layouts, contents, vocab, emb) == "contents"
     assert all(r.label == "bathroom" for r in rooms)
     assert describe_rooms(rooms, layouts, [[] for _ in rooms], vocab, None) == "none"
-
-
-def test_openings_count_the_rooms_a_room_opens_onto():
-    """A 9 x 6 m floor on a 0.1 m grid: rooms 1, 2, 3 in a row (x 0-3, 3-6, 6-9, y 0-3), room 4
-    above room 2 (x 3-6, y 3-6); 0.1 m walls, with doors (1 m gaps) between 1-2, 2-3 and 2-4
-    and none between 1-4 (their walls touch at a corner only). Room 2 opens onto 3 rooms,
-    the others onto one; with the door to room 4 walled up, room 2 opens onto 2."""
-    def layout(door_24: bool) -> FloorLayout:
-        wall = np.zeros((60, 90), bool)
-        wall[[0, -1], :] = wall[:, [0, -1]] = True
-        wall[:30, [30, 60]] = True                   # walls x = 3, 6 below y = 3
-        wall[30, :] = True                           # wall y = 3
-        wall[30:, 30] = True
-        wall[10:20, [30, 60]] = False                # doors 1-2, 2-3
-        if door_24:
-            wall[30, 40:50] = False
-        labels = np.zeros(wall.shape, int)
-        labels[:30, :31], labels[:30, 31:60], labels[:30, 60:] = 1, 2, 3
-        labels[30:, 31:60], labels[30:, :31], labels[30:, 60:] = 4, 4, 4
-        labels[31:, :30] = labels[31:, 61:] = 0      # outside rooms 1-4 above y = 3: no room
-        edf = ndimage.distance_transform_edt(~wall) * 0.1
-        rooms = [RoomRegion(0, labels == k, [], np.zeros(0, int), 0.0, [0, 0, 0])
-                 for k in range(1, 5)]
-        return FloorLayout(0, None, np.zeros(0, int), np.ones(wall.shape, bool), wall, edf,
-                           labels, rooms)
-    lay = layout(True)
-    assert [openings(r, lay) for r in lay.rooms] == [1, 3, 1, 1]
-    lay = layout(False)
-    assert [openings(r, lay) for r in lay.rooms] == [1, 2, 1, 0]
