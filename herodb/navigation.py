@@ -158,9 +158,14 @@ def _start_in_sight(scene: "Scene", graph: planner.NavGraph, start: np.ndarray,
         fmap = scene.floor_map(int(graph.floor[graph.index_of(result.node_ids[0])]))
     except NotFound:
         return True
-    occupied = (np.asarray(fmap.occupancy) != 0) & (np.asarray(fmap.occupancy) != UNKNOWN)
     first = np.asarray(result.waypoints[0], float)[:2]
-    return path_is_free(np.array([start[:2], first]), occupied, fmap.resolution, fmap.origin)
+    return path_is_free(np.array([start[:2], first]), _known_occupancy(fmap) != 0,
+                        fmap.resolution, fmap.origin)
+
+
+def _known_occupancy(fmap) -> np.ndarray:
+    """The floor map's occupancy with the cells the scan never saw counted free."""
+    return np.where(np.asarray(fmap.occupancy) == UNKNOWN, 0, fmap.occupancy)
 
 
 def _gap(result: planner.PathResult, goal: np.ndarray) -> float:
@@ -230,8 +235,7 @@ def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
             fmap = scene.floor_map(int(floor))
         except NotFound:
             continue
-        occupancy = np.where(np.asarray(fmap.occupancy) == UNKNOWN, 0, fmap.occupancy)
-        args = (point, occupancy, fmap.resolution, fmap.origin)
+        args = (point, _known_occupancy(fmap), fmap.resolution, fmap.origin)
         clear = robot_radius + LINK_MARGIN
         if end == "start":
             rows, legs = planner.start_links(graph, *args, robot_radius=clear,

@@ -636,13 +636,13 @@ class Database:
                              writes: list[tuple[str, int, pa.Table, pa.Table]]) -> None:
         """Record, in the version's transaction, which open vector rows it closes (LanceDB
         learns it at the next fold; until then reads exclude them)."""
-        values = [x for model_id, _, closed, _ in writes
-                  for layer, node_id, from_version in zip(*(closed.column(c).to_pylist() for c
-                                                            in ("layer", "node_id", "version")))
-                  for x in (model_id, sid, layer, node_id, from_version, version)]
-        if values:
-            cur.execute("INSERT INTO store.vector_closes VALUES "
-                        + ", ".join(["(?, ?, ?, ?, ?, ?)"] * (len(values) // 6)), values)
+        closes = [pa.table({"model_id": pa.array([model_id] * closed.num_rows, pa.string()),
+                            "layer": closed["layer"], "node_id": closed["node_id"],
+                            "from_version": closed["version"]})
+                  for model_id, _, closed, _ in writes if closed.num_rows]
+        if closes:
+            _insert(cur, "store.vector_closes", pa.concat_tables(closes),
+                    {"scene_id": sid, "to_version": version})
 
     def _after_small_vector_write(self) -> None:
         """Small updates leave a fragment or two per write and defer their closes: every 16th

@@ -147,6 +147,11 @@ def _row_is(closed: ClosedRow) -> Expr:
             & (col("version") == lit(int(from_version))) & (col("layer") == lit(_as_layer(layer))))
 
 
+def _none_of(closed: Sequence[ClosedRow]) -> Expr:
+    """No row that one of `closed` names."""
+    return ~_any([_row_is(c) for c in closed])
+
+
 def _filter(scene_id: int, version: int, layer: str | None, floor_id: int | None,
             room_id: int | None, node_ids: Iterable[int] | None,
             closed: Sequence[ClosedRow] = ()) -> Expr:
@@ -154,7 +159,7 @@ def _filter(scene_id: int, version: int, layer: str | None, floor_id: int | None
     expr = ((col("scene_id") == lit(_as_int(scene_id, "scene_id")))
             & (col("version") <= lit(version)) & (col("to_version") > lit(version)))
     if closed:
-        expr = expr & ~_any([_row_is(c) for c in closed])
+        expr = expr & _none_of(closed)
     if layer is not None:
         expr = expr & (col("layer") == lit(_as_layer(layer)))
     if floor_id is not None:
@@ -415,7 +420,7 @@ class VectorIndex:
         expr = (col("scene_id") == lit(sid)) & (col("to_version") == lit(OPEN))
         closed = self.closed_rows(model_id, sid, None)
         if closed:
-            expr = expr & ~_any([_row_is(c) for c in closed])
+            expr = expr & _none_of(closed)
         if node_ids is not None:
             ids = sorted({_as_int(n, "node_ids") for n in node_ids})
             expr = expr & (col("node_id").isin([lit(n) for n in ids]) if ids else lit(False))

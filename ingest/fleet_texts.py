@@ -98,11 +98,13 @@ class RemoteTextEmbedder:
     def embed_text(self, texts):
         import numpy as np
         texts = list(texts)
+        if not texts:
+            return self._ask([])        # the model's own empty answer (its width)
         known = _TEXT_VECTORS.setdefault(self.model_id, {})
         missing = list(dict.fromkeys(t for t in texts if t not in known))
-        if missing or not texts:
+        if missing:
             known.update(zip(missing, self._ask(missing)))
-        return np.stack([known[t] for t in texts]) if texts else self._ask([])
+        return np.stack([known[t] for t in texts])
 
     def _ask(self, texts: list[str]):
         import numpy as np

@@ -330,14 +330,16 @@ def raster_start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution
     step = float(np.linalg.norm(exit_ - p[:2]))
     # the search window: every cell within `reach` of the exit
     h, w = blocked.shape
-    (r, c), span = _cell(exit_, resolution, origin), int(np.ceil(reach / resolution)) + 1
+    [r], [c], _ = cells(exit_, resolution, origin, blocked.shape)
+    span = int(np.ceil(reach / resolution)) + 1
     r0, c0, r1, c1 = max(r - span, 0), max(c - span, 0), min(r + span + 1, h), min(c + span + 1, w)
     mcp = MCP_Geometric(np.where(blocked[r0:r1, c0:c1], np.inf, 1.0))
     cost, _ = mcp.find_costs([(r - r0, c - c0)])
     rows, _ = _rows_near(graph, p, reach + snap)
+    rows = rows[graph.kind[rows] == "free"]
+    node_r, node_c, _ = cells(graph.xyz[rows, :2], resolution, origin, blocked.shape)
     keep, lengths, legs = [], [], []
-    for i in rows[graph.kind[rows] == "free"].tolist():
-        nr, nc = _cell(graph.xyz[i, :2], resolution, origin)
+    for i, nr, nc in zip(rows.tolist(), node_r.tolist(), node_c.tolist()):
         if not (r0 <= nr < r1 and c0 <= nc < c1) or cost[nr - r0, nc - c0] * resolution > reach:
             continue
         trace = np.array(mcp.traceback((nr - r0, nc - c0)), float) + (r0, c0)
@@ -354,18 +356,13 @@ def raster_start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution
     return np.asarray(keep, np.int64), np.asarray(lengths, float), legs, step
 
 
-def _cell(xy: np.ndarray, resolution: float, origin: tuple[float, float]) -> tuple[int, int]:
-    return (int(np.floor((xy[1] - origin[1]) / resolution)),
-            int(np.floor((xy[0] - origin[0]) / resolution)))
-
-
 def _free_exit(p: np.ndarray, occ: np.ndarray, blocked: np.ndarray, resolution: float,
                origin: tuple[float, float], snap: float) -> np.ndarray | None:
     """`p` if its cell is free, else the nearest free cell centre within `snap` metres whose
     straight step from `p` crosses no occupied cell (None: no such cell)."""
-    r, c = _cell(p, resolution, origin)
+    [r], [c], [inside] = cells(p, resolution, origin, blocked.shape)
     h, w = blocked.shape
-    if not (0 <= r < h and 0 <= c < w) or occ[r, c]:
+    if not inside or occ[r, c]:
         return None
     if not blocked[r, c]:
         return p
