@@ -279,6 +279,15 @@ def _grid(lo, hi, step=0.03):
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
+def _coloured_cloud(parts, colours):
+    """One cloud of `parts` (point arrays), each in its colour, with 2 mm of noise (seed 0);
+    and per point the index of its part."""
+    xyz = np.concatenate(parts) + np.random.default_rng(0).normal(
+        scale=0.002, size=(sum(map(len, parts)), 3))
+    rgb = np.concatenate([np.tile(c, (len(p), 1)) for c, p in zip(colours, parts)]).astype(np.uint8)
+    return FusedCloud(xyz=xyz, rgb=rgb), np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+
+
 def _box_surface(lo, hi):
     """The five visible faces of an axis-aligned box standing on the floor."""
     (x0, y0, z0), (x1, y1, z1) = lo, hi
@@ -359,20 +368,17 @@ def test_wall_piece_beside_a_door_is_structure():
     only from 0.6 to 2.1 m (a carton hides its foot, its top was not scanned), so by its own
     extent it is no wall; it lies in the wall's plane, so it is structure. A wardrobe as tall,
     0.1 m in front of the wall, keeps what it had."""
-    rng = np.random.default_rng(0)
     floor = _grid((-2, -2, 0), (2, 0, 0))
     wall = _grid((-2, 0, 0), (-0.45, 0, 2.5))
     piece = _grid((0.45, 0, 0.6), (1.3, 0, 2.1))
     front = _box_surface((-1.6, -0.6, 0.03), (-0.8, -0.1, 1.9))
     parts = [floor, wall, piece, front]
-    xyz = np.concatenate(parts) + rng.normal(scale=0.002, size=(sum(map(len, parts)), 3))
-    colours = [(120, 120, 120), (230, 230, 220), (230, 230, 220), (150, 90, 40)]
-    rgb = np.concatenate([np.tile(c, (len(p), 1)) for c, p in zip(colours, parts)]).astype(np.uint8)
-    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
-    r = build_objects(FusedCloud(xyz=xyz, rgb=rgb))
+    cloud, part = _coloured_cloud(
+        parts, [(120, 120, 120), (230, 230, 220), (230, 230, 220), (150, 90, 40)])
+    r = build_objects(cloud)
     assert (r.labels[part == 2] == -1).mean() > 0.95
     # without the in-plane rule the piece was an object; the wardrobe is the same either way
-    old = build_objects(FusedCloud(xyz=xyz, rgb=rgb), ObjectConfig(wall_max_gap=-1.0))
+    old = build_objects(cloud, ObjectConfig(wall_max_gap=-1.0))
     assert (old.labels[part == 2] >= 0).mean() > 0.5
     assert (r.labels[part == 3] >= 0).mean() == (old.labels[part == 3] >= 0).mean() > 0.5
 
@@ -412,20 +418,17 @@ def test_upper_wall_above_furniture_is_structure():
     reaching the scan's top at ceiling height is structure; the cabinets in front keep their
     points. Raising `ceiling_min_height` over the scan turns the rule off: the piece is an
     object then."""
-    rng = np.random.default_rng(0)
     floor = _grid((-2, -2, 0), (2, 0, 0))
     side = _grid((-2, -2, 0), (-2, 0, 2.6))                      # a full wall: the scan's top
     upper = _grid((-1.9, 0, 1.6), (1.5, 0, 2.6))                 # seen above the cabinets only
     cabinets = _box_surface((-1.9, -0.6, 0.03), (1.5, -0.03, 1.55))
     parts = [floor, side, upper, cabinets]
-    xyz = np.concatenate(parts) + rng.normal(scale=0.002, size=(sum(map(len, parts)), 3))
-    colours = [(120, 120, 120), (230, 230, 220), (225, 225, 215), (150, 90, 40)]
-    rgb = np.concatenate([np.tile(c, (len(p), 1)) for c, p in zip(colours, parts)]).astype(np.uint8)
-    part = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
-    r = build_objects(FusedCloud(xyz=xyz, rgb=rgb))
+    cloud, part = _coloured_cloud(
+        parts, [(120, 120, 120), (230, 230, 220), (225, 225, 215), (150, 90, 40)])
+    r = build_objects(cloud)
     assert (r.labels[part == 2] == -1).mean() > 0.95
     assert (r.labels[part == 3] >= 0).mean() > 0.9
-    old = build_objects(FusedCloud(xyz=xyz, rgb=rgb), ObjectConfig(ceiling_min_height=3.0))
+    old = build_objects(cloud, ObjectConfig(ceiling_min_height=3.0))
     assert (old.labels[part == 2] >= 0).mean() > 0.5
 
 
