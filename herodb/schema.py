@@ -126,15 +126,25 @@ def _views_ddl(tables=None) -> str:
             "WHERE v.status = 'committed';")
         parts.append(f"CREATE OR REPLACE VIEW main.{name} AS SELECT t.* FROM store.{name} t "
                      f"{current};")
-    unions = [
-        f"SELECT scene_id, version, {idc} AS node_id, '{layer}' AS layer, "
-        f"CAST({label} AS VARCHAR) AS label, CAST({fl} AS BIGINT) AS floor_id, "
-        f"CAST({room} AS BIGINT) AS room_id, CAST({pos} AS DOUBLE[]) AS position FROM store.{tab}"
-        for layer, (tab, idc, label, fl, room, pos) in NODE_LAYERS.items()]
-    parts.append("CREATE OR REPLACE VIEW store.nodes AS " + " UNION ALL ".join(unions) + ";")
-    parts.append(f"CREATE OR REPLACE VIEW main.nodes AS SELECT t.* FROM store.nodes t "
-                 f"{current};")
+    parts.append(_nodes_view_ddl())
     return "\n".join(parts)
+
+
+def _nodes_view_ddl() -> str:
+    """`store.nodes`: the layers' ranged rows in one relation, expanded to versions by one join
+    with scene_versions (a join per layer, through the layer views, took twice as long)."""
+    unions = [
+        f"SELECT scene_id, from_version, to_version, {idc} AS node_id, '{layer}' AS layer, "
+        f"CAST({label} AS VARCHAR) AS label, CAST({fl} AS BIGINT) AS floor_id, "
+        f"CAST({room} AS BIGINT) AS room_id, CAST({pos} AS DOUBLE[]) AS position "
+        f"FROM store.{tab}_rows" for layer, (tab, idc, label, fl, room, pos) in NODE_LAYERS.items()]
+    return ("CREATE OR REPLACE VIEW store.nodes AS SELECT r.scene_id, v.version, r.node_id, "
+            "r.layer, r.label, r.floor_id, r.room_id, r.position FROM (" + " UNION ALL ".join(unions)
+            + ") r JOIN store.scene_versions v ON r.scene_id = v.scene_id AND r.from_version <= "
+            "v.version AND v.version < r.to_version WHERE v.status = 'committed';\n"
+            "CREATE OR REPLACE VIEW main.nodes AS SELECT t.* FROM store.nodes t JOIN store.scenes s "
+            "ON t.scene_id = s.scene_id AND t.version = s.current_version;\n"
+            "INSERT OR REPLACE INTO store.schema_info VALUES ('nodes_view', '2');")
 
 
 def _ddl() -> str:
@@ -213,6 +223,7 @@ def ensure_schema(con: duckdb.DuckDBPyConnection, path: str, read_only: bool = F
     if not read_only:
         ensure_version_rows(con)
         con.execute(VECTOR_CLOSES_DDL)
+        ensure_nodes_view(con)
 
 
 def count_version_rows(current_only: bool) -> str:
@@ -249,4 +260,15 @@ def ensure_version_rows(con: duckdb.DuckDBPyConnection) -> None:
     con.execute(_VERSION_ROWS_DDL)
     con.execute(f"INSERT INTO store.version_rows {count_version_rows(current_only=False)}")
     con.execute("INSERT INTO store.schema_info VALUES ('version_rows', '1')")
+    con.execute("COMMIT")
+
+
+def ensure_nodes_view(con: duckdb.DuckDBPyConnection) -> None:
+    """Give a store written before the one-join `store.nodes` (`nodes_view` 2) that view, once
+    (a view only: the rows it shows are the same; read-only opens keep the older one)."""
+    if con.execute("SELECT count(*) FROM store.schema_info WHERE key = 'nodes_view' AND "
+                   "value = '2'").fetchall()[0][0]:
+        return
+    con.execute("BEGIN TRANSACTION")
+    con.execute(_nodes_view_ddl())
     con.execute("COMMIT")
