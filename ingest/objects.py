@@ -33,7 +33,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
+from scipy.spatial import ConvexHull, Delaunay, cKDTree
 
 from ingest.masks import GraphMaskProvider, MaskProvider
 from ingest.superpoints import SuperpointConfig, Superpoints, compute_superpoints, unique_rows
@@ -78,6 +78,10 @@ class ObjectConfig(SuperpointConfig):
     sliver_share: float = 0.1         # top, on at most this share of its cells, are structure
                                       # it touched (a door jamb beside a carton): cut off
     lintel_gap: float = 0.3           # metres; an empty height band this tall inside an object
+    support_min_area: float = 0.15    # m^2; a horizontal plane this large in an object supports
+    support_max_share: float = 0.6    # things on it: parts wholly above it, resting inside its
+    support_inside: float = 0.5       # footprint (this share of their points), no wider than this
+                                      # share of it and not a vertical plane, become objects
     lintel_height: float = 1.6        # with everything above it this high over the object's
                                       # bottom: the upper part is structure (a lintel over a screen)
     views_per_object: int = 10        # views kept (and encoded) per object (paper)
@@ -163,6 +167,7 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     region, score, merges = progressive_merge(sps.count, edges, affinity, cfg, report)
     region[structure] = -1
     region = absorb_small(region, sps, cfg.min_points)
+    region, score = split_supported(sps, region, score, cfg)
     timings["merging"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -576,6 +581,75 @@ def absorb_small(region: np.ndarray, sps: Superpoints, min_points: int) -> np.nd
     remap = np.arange(n_reg)
     remap[small] = target
     return np.where(ok, remap[np.maximum(region, 0)], -1)
+
+
+def split_supported(sps: Superpoints, region: np.ndarray, score: np.ndarray, cfg: ObjectConfig
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Things standing on a support surface, split off the object that merged them with it (a
+    table with what lies on it, a bed with its pillows). The support: the object's largest
+    planar horizontal superpoint, of `support_min_area` or more. A thing: a connected group of
+    the object's superpoints lying wholly above the support plane, of `min_points` or more, with
+    `support_inside` of its top-down cells over the support's, no longer across either of the
+    support's axes than `support_max_share` of it, and not one vertical plane (a chair's back,
+    a headboard). Returns (region per superpoint, score per region; a thing keeps its object's
+    score)."""
+    xyz, lab, v = sps.voxel_xyz, sps.voxel_labels, cfg.voxel_size
+    mean, normal, thickness, lo, hi = _superpoint_shape(sps)
+    cnt = np.bincount(lab, minlength=sps.count)
+    points = np.bincount(sps.labels, minlength=sps.count)
+    horizontal = (thickness < cfg.plane_thickness) & (np.abs(normal[:, 2]) > 0.9)
+    contacts = sps.contacts.tocsr()
+    cell = np.floor(xyz[:, :2] / (2 * v)).astype(np.int64)
+    region, score = region.copy(), list(score)
+    for r in np.unique(region[region >= 0]):
+        flat = np.flatnonzero((region == r) & horizontal)
+        if not len(flat):
+            continue
+        # supports are levels: horizontal superpoints at one height (a top is many pieces)
+        z = np.array([np.median(xyz[lab == f, 2]) for f in flat])
+        level = np.cumsum(np.r_[0, np.diff(np.sort(z)) > 2 * v])[np.argsort(np.argsort(z))]
+        for best in np.argsort(-np.bincount(level, weights=cnt[flat])):
+            support = np.isin(lab, flat[level == best])
+            if len(unique_rows(cell[support])[0]) * (2 * v) ** 2 < cfg.support_min_area:
+                break
+            z_top = np.median(xyz[support, 2])
+            s_xy = xyz[support, :2]
+            hull = Delaunay(s_xy[ConvexHull(s_xy).vertices])    # its footprint, under what it holds
+            axes = np.linalg.eigh(np.cov(s_xy.T))[1]              # its axes, top-down
+            s_len = np.ptp(s_xy @ axes, axis=0)
+            members = np.flatnonzero(region == r)
+            above = members[(lo[members, 2] >= z_top - 2 * v) & (mean[members, 2] > z_top + 2 * v)]
+            comp = connected_components(contacts[above][:, above], directed=False)[1]
+            for c in range(comp.max() + 1 if len(above) else 0):
+                part = above[comp == c]
+                p_xyz = xyz[np.isin(lab, part)]
+                if points[part].sum() < cfg.min_points or len(p_xyz) < 4:
+                    continue
+                inside = (hull.find_simplex(p_xyz[:, :2]) >= 0).mean()
+                p_len = np.ptp(p_xyz[:, :2] @ axes, axis=0)
+                val, vec = np.linalg.eigh(np.cov(p_xyz.T))
+                wall_like = np.sqrt(max(val[0], 0)) < cfg.plane_thickness and abs(vec[2, 0]) < 0.3
+                if inside >= cfg.support_inside and not wall_like and \
+                        np.all(p_len <= cfg.support_max_share * s_len):
+                    region[part] = len(score)
+                    score.append(score[r])
+    return region, np.asarray(score)
+
+
+def _superpoint_shape(sps: Superpoints) -> tuple[np.ndarray, ...]:
+    """Per superpoint: voxel mean, plane normal (smallest PCA axis), thickness (std along it),
+    and the min and max corners of its voxels."""
+    xyz, lab, n = sps.voxel_xyz, sps.voxel_labels, sps.count
+    cnt = np.bincount(lab, minlength=n).astype(np.float64)
+    mean = _mean_rows(xyz, lab, n)
+    d = xyz - mean[lab]
+    cov = np.zeros((n, 3, 3))
+    np.add.at(cov, lab, d[:, :, None] * d[:, None, :])
+    eigval, eigvec = np.linalg.eigh(cov / np.maximum(cnt, 1)[:, None, None])
+    lo, hi = np.full((n, 3), np.inf), np.full((n, 3), -np.inf)
+    np.minimum.at(lo, lab, xyz)
+    np.maximum.at(hi, lab, xyz)
+    return mean, eigvec[:, :, 0], np.sqrt(np.maximum(eigval[:, 0], 0)), lo, hi
 
 
 def compact_segments(sps: Superpoints, region: np.ndarray, structure: np.ndarray,

@@ -442,3 +442,52 @@ def test_normal_spread_ranks_single_faces_below_boxes():
     assert _normal_spread(np.array([z, -z, z])) == pytest.approx(0.01)
     assert _normal_spread(np.array([x, y] * 5)) == pytest.approx(np.sqrt(0.75))
     assert _normal_spread(np.array([x, -y, z, -x, y, -z])) == pytest.approx(1.0)
+
+
+def _surface(lo, hi, step=0.02):
+    """Points on the faces of the box `lo`..`hi` (a face where lo == hi on an axis: a plane)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    axes = [np.arange(a, b + step / 2, step) if b > a else np.array([a]) for a, b in zip(lo, hi)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    on_face = np.zeros(len(grid), bool)
+    for k in range(3):
+        on_face |= np.isclose(grid[:, k], lo[k]) | np.isclose(grid[:, k], hi[k])
+    return grid[on_face]
+
+
+def _split_on_support(parts):
+    """`split_supported` on the superpoints of `parts` (point arrays) merged as one region:
+    per part, the set of regions its points end up in."""
+    from ingest.objects import split_supported
+    from ingest.superpoints import compute_superpoints
+
+    cfg = ObjectConfig()
+    xyz = np.concatenate(parts)
+    owner = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+    sps = compute_superpoints(xyz, np.full((len(xyz), 3), 128, np.uint8), cfg)
+    region, score = split_supported(sps, np.zeros(sps.count, np.int64), np.array([0.7]), cfg)
+    assert np.all(score == 0.7)                     # a thing keeps its object's confidence
+    return [set(region[sps.labels[owner == k]].tolist()) for k in range(len(parts))]
+
+
+def test_things_on_a_table_are_split_off_it():
+    """A table (1.2 x 0.8 m top at 0.75 m, four legs) merged with a box standing on it: the box
+    becomes its own region, the top and the legs stay together."""
+    top = _surface((0, 0, 0.75), (1.2, 0.8, 0.75))
+    legs = [_surface((x, y, 0), (x + 0.04, y + 0.04, 0.73)) for x in (0, 1.16) for y in (0, 0.76)]
+    box = _surface((0.4, 0.3, 0.76), (0.64, 0.5, 0.96))
+    box = box[box[:, 2] > 0.77]                     # its bottom is hidden on the table
+    top_r, *leg_r, box_r = _split_on_support([top, *legs, box])
+    assert top_r == {0} and all(r == {0} for r in leg_r)
+    assert len(box_r) == 1 and box_r != {0}
+
+
+def test_a_chair_back_and_a_wide_cover_stay_with_their_support():
+    """What rises from a support as one vertical plane (a chair's back) or spans most of it
+    (a mattress on a bed frame) is part of the object, not a thing on it."""
+    seat = _surface((0, 0, 0.45), (0.6, 0.6, 0.45))
+    back = _surface((0, 0.58, 0.47), (0.6, 0.58, 0.95))
+    frame = _surface((0, 0, 0.3), (1.6, 2.0, 0.3))
+    mattress = _surface((0.05, 0.05, 0.32), (1.55, 1.95, 0.5))
+    assert _split_on_support([seat, back]) == [{0}, {0}]
+    assert _split_on_support([frame, mattress]) == [{0}, {0}]
