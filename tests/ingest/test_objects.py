@@ -483,10 +483,11 @@ def test_things_on_a_table_are_split_off_it():
 
 
 def test_a_chair_back_and_a_wide_cover_stay_with_their_support():
-    """What rises from a support as one vertical plane (a chair's back) or spans most of it
-    (a mattress on a bed frame) is part of the object, not a thing on it."""
+    """What rises from a support as one vertical plane (a chair's back, here narrower than the
+    seat) or spans most of it (a mattress on a bed frame) is part of the object, not a thing
+    on it."""
     seat = _surface((0, 0, 0.45), (0.6, 0.6, 0.45))
-    back = _surface((0, 0.58, 0.47), (0.6, 0.58, 0.95))
+    back = _surface((0.15, 0.58, 0.47), (0.45, 0.58, 0.95))
     frame = _surface((0, 0, 0.3), (1.6, 2.0, 0.3))
     mattress = _surface((0.05, 0.05, 0.32), (1.55, 1.95, 0.5))
     assert _split_on_support([seat, back]) == [{0}, {0}]
