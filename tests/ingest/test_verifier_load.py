@@ -52,7 +52,7 @@ def test_an_ingest_without_labels_never_loads_the_text_model(shared_data):
         f"src = open_source({str(shared_data / '7scenes-redkitchen')!r}, stride=25)\n"
         "r = build(src, config={'embed': {'embedder': 'none'}})\n"
         "print(json.dumps({'loaded': is_loaded(DEFAULT_TEXT_EMBEDDER),\n"
-        "                  'imported': 'sentence_transformers' in sys.modules,\n"
+        "                  'imported': 'transformers' in sys.modules,\n"
         "                  'verifier': r.graph.stats['verifier'],\n"
         "                  'objects': r.graph.stats['counts']['objects']}))\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "clients" / "python")])}
