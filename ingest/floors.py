@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
-from sklearn.cluster import DBSCAN
 
 from ingest.config import FloorsConfig
 from ingest.fusion import FusedCloud
@@ -73,14 +72,18 @@ def _maxima(hist: np.ndarray, cfg: FloorsConfig, ratio: float, window: float | N
 
 
 def _slabs(hist: np.ndarray, heights: np.ndarray, cfg: FloorsConfig) -> list[tuple[float, float]]:
-    """(lower, upper) heights of the horizontal slabs: DBSCAN groups the strong maxima; within a
+    """(lower, upper) heights of the horizontal slabs: the strong maxima grouped as DBSCAN with
+    min_samples=1 does (single linkage: a new group wherever the gap to the previous maximum
+    exceeds eps), counted in bins so that a gap of exactly eps is one group, not float noise's
+    choice (and without scikit-learn's import, which costs more than the floors); within a
     group's span the two densest fine-scale maxima are the slab's faces (the ceiling below and
     the floor above, which the +-0.2 m window may have fused into one peak)."""
     idx = np.flatnonzero(_maxima(hist, cfg, cfg.peak_ratio))
     if len(idx) == 0:
         return []
     fine = np.flatnonzero(_maxima(hist, cfg, 0.0, window=2 * cfg.smooth))
-    groups = DBSCAN(eps=cfg.slab_eps, min_samples=1).fit_predict(heights[idx, None])
+    gaps = np.diff(idx, prepend=idx[0]) * cfg.bin_size      # metres to the previous maximum
+    groups = np.cumsum(gaps > cfg.slab_eps + 1e-9)
     slabs = []
     for g in np.unique(groups):
         members = idx[groups == g]

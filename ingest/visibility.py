@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
-from sklearn.cluster import KMeans
 
 from ingest.config import VisibilityConfig
 from ingest.floors import FloorInterval, assign_floors
@@ -78,6 +77,7 @@ def room_embedding(features: np.ndarray, weights: np.ndarray, config: Visibility
     if w.sum() <= 0:          # no view sees its room: fall back to equal weights
         w = np.ones(n)
     k = min(cfg.clusters, int((w > 0).sum()), len(np.unique(features, axis=0)))
+    from sklearn.cluster import KMeans     # here: a build without image embeddings never pays its import
     km = KMeans(n_clusters=k, n_init=4, random_state=cfg.seed).fit(features, sample_weight=w)
     reps = []
     for c in range(k):

@@ -53,3 +53,16 @@ def test_seven_scenes_is_one_floor_below_the_cameras(shared_data):
     # a hand-held camera is carried 1.2-1.8 m above the floor
     height = np.median(cloud.camera_positions[:, 2]) - floors[0].z_floor
     assert 1.2 < height < 1.8
+
+
+def test_maxima_exactly_slab_eps_apart_are_one_slab():
+    """The grouping counts bins: maxima 0.50 m apart (eps) join, 0.51 m apart do not."""
+    from ingest.floors import _slabs
+
+    cfg = FloorsConfig()
+    heights = np.arange(400) * cfg.bin_size + cfg.bin_size / 2
+    for second, slabs in ((150, [(heights[100], heights[150]), (heights[300],) * 2]),
+                          (151, [(heights[100],) * 2, (heights[151],) * 2, (heights[300],) * 2])):
+        hist = np.zeros(400)
+        hist[[100, second, 300]] = [10.0, 8.0, 9.0]
+        assert _slabs(hist, heights, cfg) == slabs
