@@ -360,7 +360,7 @@ def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]
         cap = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
         # Ray itself runs a task again when its worker process dies (max_retries)
         remote = ray.remote(build_or_error).options(num_cpus=1, max_retries=retries)
-        text = texts.start(ray) if texts else None
+        text = texts.handle() if texts else None
         queue, inflight = list(todo), {}
         attempts: dict[str, int] = {}
         while queue or inflight:
@@ -368,6 +368,8 @@ def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]
                 capture, digest = queue.pop(0)
                 attempts[capture.scene] = attempts.get(capture.scene, 0) + 1
                 inflight[remote.remote(capture, digest, text)] = (capture, digest)
+            if texts and texts.pending is None:
+                texts.start(ray)
             [ref], _ = ray.wait([*inflight, *([texts.pending] if texts else [])], num_returns=1)
             if texts and ref == texts.pending:
                 texts.serve(ray)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+import uuid
 from typing import Any
 
 from ingest.background import in_background
@@ -47,16 +48,24 @@ class DriverTexts:
 
     def __init__(self, spec: str) -> None:
         self.spec, self._threads = spec, None
+        self.pending = None             # the relay's next `asks`, once it is started
+        self._name = f"herodb-text-relay-{uuid.uuid4().hex}"
         # an interrupted run does not wait for the model at exit; a failed load is raised
         # where the driver embeds
         self._model = in_background(lambda: _load_embedder(spec), "text-model")
 
-    def start(self, ray) -> RemoteTextEmbedder:
+    def handle(self) -> RemoteTextEmbedder:
+        """The workers' handle, usable before `start`: it finds the relay by name when its
+        verifier first asks (after the worker's imports and fusion, seconds later)."""
+        return RemoteTextEmbedder(self._name, self.spec)
+
+    def start(self, ray) -> None:
+        """Create the relay. Called after the first builds are submitted, so that they take the
+        worker processes Ray prestarted and the relay's own process boots while they run."""
         # restarted if its process dies; a worker's call is then retried on the new one
         self._relay = ray.remote(TextRelay).options(
-            num_cpus=0, max_restarts=-1, max_task_retries=-1).remote()
+            name=self._name, num_cpus=0, max_restarts=-1, max_task_retries=-1).remote()
         self.pending = self._relay.asks.remote()
-        return RemoteTextEmbedder(self._relay, self.spec)
 
     def serve(self, ray) -> None:
         try:
@@ -91,9 +100,9 @@ class RemoteTextEmbedder:
 
     has_image_tower = False
 
-    def __init__(self, service, model_id: str) -> None:
-        self.service, self.model_id = service, model_id
-        self.wait_s = 0.0           # seconds this process spent waiting for the service
+    def __init__(self, relay_name: str, model_id: str) -> None:
+        self.relay_name, self.model_id = relay_name, model_id
+        self.wait_s = 0.0           # seconds this process spent waiting for the relay
 
     def embed_text(self, texts):
         import numpy as np
@@ -111,7 +120,8 @@ class RemoteTextEmbedder:
         import ray
         t0 = time.perf_counter()
         try:
-            return np.asarray(ray.get(self.service.embed_text.remote(texts)), np.float32)
+            return np.asarray(ray.get(_relay(ray, self.relay_name).embed_text.remote(texts)),
+                              np.float32)
         finally:
             self.wait_s += time.perf_counter() - t0
 
@@ -121,3 +131,18 @@ class RemoteTextEmbedder:
 
 
 _TEXT_VECTORS: dict[str, dict[str, Any]] = {}    # model id -> text -> vector, per worker process
+_RELAYS: dict[str, Any] = {}                     # relay name -> actor handle, per worker process
+
+
+def _relay(ray, name: str, wait_s: float = 30.0):
+    """The relay actor called `name`. The driver creates it right after submitting the first
+    builds, long before their verifiers ask; a lookup that comes first anyway waits for it."""
+    deadline = time.monotonic() + wait_s
+    while name not in _RELAYS:
+        try:
+            _RELAYS[name] = ray.get_actor(name)
+        except ValueError:                   # not registered yet
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
+    return _RELAYS[name]
