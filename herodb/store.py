@@ -261,7 +261,9 @@ class Database:
     # -- reading ----------------------------------------------------------------------------
     def scenes(self) -> list[SceneInfo]:
         """Every scene with its committed versions and the row counts of its current version
-        (stored with each version: no counting per call), in one query."""
+        (stored with each version: no counting per call), in one query. A full write stores
+        its counts in `store.version_rows`, an update in its version row's `changes` (one
+        statement fewer per update)."""
         cur = self.cursor()
         counts = ("store.version_rows" if self._stored_counts else
                   f"({count_version_rows(current_only=True)})")
@@ -273,13 +275,18 @@ class Database:
             f"c AS (SELECT scene_id, version, count(*) AS stored, {per_table} FROM {counts} "
             "GROUP BY scene_id, version) "
             f"SELECT s.scene_id, s.name, s.current_version, s.created_at, v.versions, "
-            f"c.stored, {', '.join(f'c.{t}' for t in TABLES)} FROM store.scenes s "
+            f"c.stored, {', '.join(f'c.{t}' for t in TABLES)}, cv.changes FROM store.scenes s "
             "LEFT JOIN v USING (scene_id) LEFT JOIN c ON c.scene_id = s.scene_id AND "
-            "c.version = s.current_version ORDER BY s.name").to_arrow_table().to_pydict()
-        missing = [sid for sid, n in zip(rows["scene_id"], rows["stored"]) if n is None]
+            "c.version = s.current_version LEFT JOIN store.scene_versions cv ON "
+            "cv.scene_id = s.scene_id AND cv.version = s.current_version ORDER BY s.name"
+        ).to_arrow_table().to_pydict()
+        in_changes = {sid: _changes_counts(changes) for sid, n, changes in zip(
+            rows["scene_id"], rows["stored"], rows["changes"]) if n is None}
+        missing = [sid for sid, got in in_changes.items() if got is None]
         counted = self._count_current(cur, missing) if missing else {}
         return [SceneInfo(sid, name, cur_v, tuple(versions or ()), created,
-                          counted[sid] if stored is None else
+                          (counted[sid] if in_changes[sid] is None else in_changes[sid])
+                          if stored is None else
                           {t: int(n or 0) for t, n in zip(TABLES, ns)})
                 for sid, name, cur_v, created, versions, stored, *ns in zip(
                     *(rows[c] for c in ("scene_id", "name", "current_version", "created_at",
@@ -437,21 +444,24 @@ class Database:
     def _head(self, cur, name: str) -> tuple:
         """(scene_id, current_version, last_version, source, params, stats, embeddings,
         rows per table) of scene `name`'s current version, read once per commit generation
-        (the caller holds the write lock)."""
+        (the caller holds the write lock). Rows per table: {} if the version has no stored
+        counts (committed by a HeroDB that kept none)."""
         cached = self._heads.get(name)
         if cached is not None and cached[0] == self.generation:
             return cached[1]
         row = cur.execute(
             "SELECT s.scene_id, s.current_version, s.last_version, v.source, v.params, "
-            "v.stats, v.embeddings FROM store.scenes s JOIN store.scene_versions v ON "
-            "v.scene_id = s.scene_id AND v.version = s.current_version WHERE s.name = ?",
+            "v.stats, v.embeddings, v.changes FROM store.scenes s JOIN store.scene_versions v "
+            "ON v.scene_id = s.scene_id AND v.version = s.current_version WHERE s.name = ?",
             [name]).fetchall()
         if not row:
             raise NotFound(f"no scene named {name!r}")
         sid, current = int(row[0][0]), int(row[0][1])
-        counts = dict(cur.execute("SELECT table_name, rows FROM store.version_rows WHERE "
-                                  "scene_id = ? AND version = ?", [sid, current]).fetchall())
-        head = (sid, current, int(row[0][2]), *row[0][3:], counts)
+        counts = _changes_counts(row[0][7])
+        if counts is None:
+            counts = dict(cur.execute("SELECT table_name, rows FROM store.version_rows WHERE "
+                                      "scene_id = ? AND version = ?", [sid, current]).fetchall())
+        head = (sid, current, int(row[0][2]), *row[0][3:7], counts)
         self._heads[name] = (self.generation, head)
         return head
 
@@ -614,12 +624,14 @@ class Database:
             for table, data in tables.items():
                 changed |= _write_part_rows(cur, table, sid, version, data, old[table], deltas,
                                             patches)
+            # the new version's rows per table: the base's changed by what the part's write
+            # added less what it closed (none if the base has none), kept in its version row
             counts = {t: n + deltas.get(t, 0) for t, n in base_counts.items()}
-            self._record_part_counts(cur, sid, version, counts)
             if old_vectors:
                 self._defer_vector_closes(cur, sid, version, writes)
             self._finish(cur, sid, version, name, False, source, meta, spaces,
-                         {"ops": ops, "nodes": sorted(changed)},
+                         {"ops": ops, "nodes": sorted(changed),
+                          **({"rows": counts} if counts else {})},
                          before_commit=None if vectors is None else vectors.result)
         except BaseException:
             if vectors is not None:
@@ -659,15 +671,6 @@ class Database:
         cur.execute("INSERT INTO store.version_rows VALUES "
                     + ", ".join(["(?, ?, ?, ?)"] * len(tables)),
                     [x for name, t in tables.items() for x in (sid, version, name, t.num_rows)])
-
-    @staticmethod
-    def _record_part_counts(cur, sid: int, version: int, counts: dict[str, int]) -> None:
-        """Store the new version's rows per table: the base version's changed by what the
-        part's write added less what it closed (none if the base version has no counts)."""
-        if counts:
-            cur.execute("INSERT INTO store.version_rows VALUES "
-                        + ", ".join(["(?, ?, ?, ?)"] * len(counts)),
-                        [x for t, n in counts.items() for x in (sid, version, t, n)])
 
     def _check_writable(self) -> None:
         if self.read_only:
@@ -1001,6 +1004,13 @@ def _insert(cur, table: str, rows: pa.Table, fixed: dict[str, int] | None = None
     cur.register("_incoming", rows)
     cur.execute(f"INSERT INTO {table} BY NAME SELECT * FROM _incoming")
     cur.unregister("_incoming")
+
+
+def _changes_counts(changes: str | None) -> dict[str, int] | None:
+    """The rows per table an update stored in its version's `changes` (None if it has
+    none: a full write's are in `store.version_rows`)."""
+    rows = json.loads(changes).get("rows") if changes else None
+    return None if rows is None else {t: int(n) for t, n in rows.items()}
 
 
 def _dumps(value: dict, field: str) -> str:

@@ -1,8 +1,11 @@
-"""`db.scenes()` lists stored per-version row counts (store.version_rows): they equal the rows
-each current version really holds after full writes, updates, deleted and compacted versions,
-deleted scenes; stores written before the counts existed are backfilled on a writable open and
-counted per call when opened read-only."""
+"""`db.scenes()` lists stored per-version row counts (store.version_rows for full writes, the
+version row's changes for updates): they equal the rows each current version really holds
+after full writes, updates, deleted and compacted versions, deleted scenes; stores written
+before the counts existed are backfilled on a writable open and counted per call when opened
+read-only."""
 from __future__ import annotations
+
+import json
 
 import herodb
 from factories import small_house
@@ -50,9 +53,20 @@ def test_listed_counts_follow_writes_updates_deletes_and_compaction(tmp_path):
         assert _listed(db) == _truth(db)
         assert _listed(db)["b"][:2] == (1, (1,))
         assert _listed(db)["a"][1] == (3,)
+        # b:1, d:1: one set of counts each; a:3 is an update: its counts are in its version
+        # row's changes
         assert db.sql("SELECT count(*) AS n FROM store.version_rows")["n"][0].as_py() == \
-            len(TABLES) * 3                      # a:3, b:1, d:1 -> one set of counts each
+            len(TABLES) * 2
         assert _listed(db)["d"][2]["objects"] == len(small_house(7).objects)
+    with herodb.open(tmp_path / "db") as db:     # a new handle reads them from there
+        db.update("a", [{"op": "set_movable", "object_id": 22, "movable": False}])
+        db.update("a", [{"op": "remove_object", "object_id": 22}])
+        assert _listed(db) == _truth(db)
+        assert _listed(db)["a"][2]["objects"] == len(small_house().objects) - 2
+        stored = db.sql("SELECT v.changes FROM store.scene_versions v JOIN store.scenes s ON "
+                        "s.scene_id = v.scene_id AND s.current_version = v.version WHERE "
+                        "s.name = 'a'")["changes"][0].as_py()
+        assert json.loads(stored)["rows"] == _truth(db)["a"][2]     # stored, not counted
 
 
 def test_stores_without_counts_are_backfilled_or_counted(tmp_path):

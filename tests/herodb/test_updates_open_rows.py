@@ -135,10 +135,10 @@ def test_a_failed_update_leaves_nothing_stale(tmp_path, monkeypatch):
             db.update("house", [{"op": "set_label", "object_id": 101, "label": "lost"},
                                 {"op": "set_movable", "object_id": 999, "movable": False}])
 
-        def fail(*args):
+        def fail(*args, **kwargs):
             raise RuntimeError("disk gone")
         with monkeypatch.context() as m:    # fails inside the transaction, after the rows
-            m.setattr(herodb.store.Database, "_record_part_counts", staticmethod(fail))
+            m.setattr(herodb.store.Database, "_finish", fail)
             with pytest.raises(RuntimeError):
                 db.update("house", [{"op": "set_label", "object_id": 101, "label": "lost"}])
         db.update("house", [{"op": "set_movable", "object_id": 101, "movable": True}])
