@@ -8,7 +8,7 @@ Invariants:
 - vector rows are written (and replaced ones closed at the new version) before that commit and
   are only ever read for committed versions; what a write that never committed left is purged
   when the store is next opened; an update records its closes in that commit instead
-  (`store.vector_closes`, which reads exclude, folded into LanceDB in batches);
+  (in its version row, which reads exclude, folded into LanceDB in batches);
 - one writer at a time per database directory in a process (a lock shared by every handle on
   it; DuckDB's file lock keeps other processes out); readers use their own cursors and are
   never blocked.
@@ -140,26 +140,19 @@ class Database:
 
     def _closed_vectors(self, model_id: str, scene_id: int | None, version: int | None
                         ) -> list[tuple]:
-        """The deferred closes (`store.vector_closes`) of a space, of one scene or all, at or
-        before `version` (any if None): what vector reads exclude. Kept per commit
+        """The deferred closes (`_deferred_vector_closes`) of a space, of one scene or all,
+        at or before `version` (any if None): what vector reads exclude. Kept per commit
         generation: commits are what add closes (this process is the only writer), and a
         fold only removes closes it wrote into LanceDB, where excluding them again is
         harmless."""
-        if not self._deferred_closes:
-            return []
         key, generation = (model_id, scene_id, version), self.generation
         cached = self._closed_cache.get(key)
         if cached is not None and cached[0] == generation:
             return cached[1]
-        sql, params = ("SELECT scene_id, layer, node_id, from_version, to_version FROM "
-                       "store.vector_closes WHERE model_id = ?", [model_id])
-        if scene_id is not None:
-            sql, params = sql + " AND scene_id = ?", [*params, scene_id]
-        if version is not None:
-            sql, params = sql + " AND to_version <= ?", [*params, version]
         cur = self.cursor()
         try:
-            rows = cur.execute(sql, params).fetchall()
+            rows = [tuple(r[1:]) for r in self._deferred_vector_closes(cur, scene_id, version)
+                    if r[0] == model_id]
         finally:
             cur.close()
         if len(self._closed_cache) > 256:
@@ -167,17 +160,42 @@ class Database:
         self._closed_cache[key] = (generation, rows)
         return rows
 
+    def _deferred_vector_closes(self, cur, scene_id: int | None = None,
+                                version: int | None = None) -> list[tuple]:
+        """(model_id, scene_id, layer, node_id, from_version, to_version) of the vector rows
+        updates closed (of one scene, at or before `version`, where given) that LanceDB's
+        `to_version` does not say yet: an update lists them in its version row's `changes`
+        ("vector_closes"; those of versions above the scene's fold mark, "vectors_folded" in
+        `store.scenes.meta`, are deferred), stores written before that in
+        `store.vector_closes`."""
+        terms = [(c, v) for c, v in (("scene_id = ?", scene_id), ("version <= ?", version))
+                 if v is not None]
+        where, params = "".join(" AND v." + c for c, _ in terms), [v for _, v in terms]
+        out = [(model_id, int(sid), layer, int(node), int(frm), int(v))
+               for sid, v, closes in cur.execute(
+                   "SELECT v.scene_id, v.version, json_extract_string(v.changes, "
+                   "'$.vector_closes') AS closes FROM store.scene_versions v JOIN store.scenes "
+                   "s ON s.scene_id = v.scene_id WHERE v.version > coalesce(TRY_CAST("
+                   "json_extract_string(s.meta, '$.vectors_folded') AS INTEGER), 0) AND "
+                   "closes IS NOT NULL" + where, params).fetchall()
+               for model_id, layer, node, frm in json.loads(closes)]
+        if self._deferred_closes:
+            where = where.replace("v.version", "v.to_version")
+            out += [tuple(r) for r in cur.execute(
+                "SELECT model_id, scene_id, layer, node_id, from_version, to_version FROM "
+                "store.vector_closes v WHERE true" + where, params).fetchall()]
+        return out
+
     def _fold_vector_closes(self, sid: int | None = None) -> None:
-        """Write the deferred vector closes (of scene `sid`, or all) into LanceDB, then drop
-        them (the caller holds the write lock). A crash between the two leaves closes that
-        are both deferred and written: reads exclude such rows twice, the next fold writes
-        them again (the same value)."""
-        if not self._deferred_closes or not (self.path / "vectors").exists():
+        """Write the deferred vector closes (of scene `sid`, or all) into LanceDB, then mark
+        them folded (the caller holds the write lock): the scenes' fold marks move to their
+        last versions, the rows of `store.vector_closes` go. A crash between the two leaves
+        closes that are both deferred and written: reads exclude such rows twice, the next
+        fold writes them again (the same value)."""
+        if not (self.path / "vectors").exists():
             return
-        where, params = ("", []) if sid is None else (" WHERE scene_id = ?", [sid])
         cur = self.cursor()
-        rows = cur.execute("SELECT model_id, scene_id, layer, node_id, from_version, to_version "
-                           "FROM store.vector_closes" + where, params).fetchall()
+        rows = self._deferred_vector_closes(cur, sid)
         if not rows:
             return
         by_model: dict[str, list[tuple]] = {}
@@ -185,7 +203,15 @@ class Database:
             by_model.setdefault(model_id, []).append(tuple(closed))
         for model_id, closed in sorted(by_model.items()):
             self.vectors.fold_closes(model_id, closed)
-        cur.execute("DELETE FROM store.vector_closes" + where, params)
+        scenes = sorted({r[1] for r in rows})
+        cur.execute("BEGIN TRANSACTION")
+        cur.execute("UPDATE store.scenes SET meta = json_merge_patch(coalesce(meta, '{}'), "
+                    "json_object('vectors_folded', last_version)) WHERE scene_id IN "
+                    f"({', '.join('?' * len(scenes))})", scenes)
+        if self._deferred_closes:
+            cur.execute("DELETE FROM store.vector_closes WHERE scene_id IN "
+                        f"({', '.join('?' * len(scenes))})", scenes)
+        cur.execute("COMMIT")
 
     @property
     def generation(self) -> int:
@@ -627,11 +653,11 @@ class Database:
             # the new version's rows per table: the base's changed by what the part's write
             # added less what it closed (none if the base has none), kept in its version row
             counts = {t: n + deltas.get(t, 0) for t, n in base_counts.items()}
-            if old_vectors:
-                self._defer_vector_closes(cur, sid, version, writes)
+            closes = _vector_closes(writes) if old_vectors else []
             self._finish(cur, sid, version, name, False, source, meta, spaces,
                          {"ops": ops, "nodes": sorted(changed),
-                          **({"rows": counts} if counts else {})},
+                          **({"rows": counts} if counts else {}),
+                          **({"vector_closes": closes} if closes else {})},
                          before_commit=None if vectors is None else vectors.result)
         except BaseException:
             if vectors is not None:
@@ -643,18 +669,6 @@ class Database:
         if old_vectors:
             self._after_small_vector_write()
         return version
-
-    def _defer_vector_closes(self, cur, sid: int, version: int,
-                             writes: list[tuple[str, int, pa.Table, pa.Table]]) -> None:
-        """Record, in the version's transaction, which open vector rows it closes (LanceDB
-        learns it at the next fold; until then reads exclude them)."""
-        closes = [pa.table({"model_id": pa.array([model_id] * closed.num_rows, pa.string()),
-                            "layer": closed["layer"], "node_id": closed["node_id"],
-                            "from_version": closed["version"]})
-                  for model_id, _, closed, _ in writes if closed.num_rows]
-        if closes:
-            _insert(cur, "store.vector_closes", pa.concat_tables(closes),
-                    {"scene_id": sid, "to_version": version})
 
     def _after_small_vector_write(self) -> None:
         """Small updates leave a fragment or two per write and defer their closes: every 16th
@@ -783,7 +797,7 @@ class Database:
 
     def _add_vectors(self, writes: list[tuple[str, int, pa.Table, pa.Table]]) -> None:
         """Add the rows of `_part_vector_writes`' plan (its closes are deferred:
-        `_defer_vector_closes`)."""
+        `_vector_closes`)."""
         for model_id, dim, _, fresh in writes:
             self.vectors.add(model_id, dim, fresh)
 
@@ -1004,6 +1018,15 @@ def _insert(cur, table: str, rows: pa.Table, fixed: dict[str, int] | None = None
     cur.register("_incoming", rows)
     cur.execute(f"INSERT INTO {table} BY NAME SELECT * FROM _incoming")
     cur.unregister("_incoming")
+
+
+def _vector_closes(writes: list[tuple[str, int, pa.Table, pa.Table]]) -> list[list]:
+    """[model_id, layer, node_id, from_version] of each open vector row an update's vector
+    writes close: kept in its version row (LanceDB learns them at the next fold; until then
+    reads exclude them, `Database._deferred_vector_closes`)."""
+    return [[model_id, layer, node, version] for model_id, _, closed, _ in writes
+            for layer, node, version in zip(*(closed.column(c).to_pylist()
+                                              for c in ("layer", "node_id", "version")))]
 
 
 def _changes_counts(changes: str | None) -> dict[str, int] | None:

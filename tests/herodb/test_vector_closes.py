@@ -56,7 +56,8 @@ def _reads(db: herodb.Database, name: str, version: int) -> dict:
 
 
 def _pending(db: herodb.Database) -> int:
-    return db.cursor().execute("SELECT count(*) FROM store.vector_closes").fetchall()[0][0]
+    """Deferred closes: in the version rows of unfolded versions (and the old table)."""
+    return len(db._deferred_vector_closes(db.cursor()))
 
 
 def _labels(db: herodb.Database, name: str, version: int) -> dict[int, str]:
@@ -224,3 +225,30 @@ def test_a_fold_of_more_closes_than_one_batch(tmp_path, monkeypatch):
             assert _reads(db, "house", v) == reads, v
         table = db.vectors._space(SPACE)
         assert table.count_rows(f"to_version = {OPEN}") == 16      # one open row per node
+
+
+def test_closes_an_older_store_kept_in_its_table_are_read_and_folded(tmp_path):
+    """Stores written before closes rode in the version rows kept them in
+    `store.vector_closes`: reads exclude those too, and a fold writes and drops them."""
+    path = tmp_path / "db"
+    with herodb.open(path) as db:
+        db.write_scene("house", small_house(20))
+        versions = [1] + [db.update("house", _ops(i)) for i in range(6)]
+        before = {v: _reads(db, "house", v) for v in versions}
+        closes = _pending(db)
+        rows = db._deferred_vector_closes(db.cursor())
+    con = duckdb.connect(str(path / "herodb.duckdb"))      # as such a store holds them
+    con.execute("UPDATE store.scene_versions SET changes = json_object('ops', "
+                "json_extract(changes, '$.ops'), 'nodes', json_extract(changes, '$.nodes'))")
+    con.executemany("INSERT INTO store.vector_closes VALUES (?, ?, ?, ?, ?, ?)", rows)
+    con.close()
+    with herodb.open(path, read_only=True) as db:
+        assert _pending(db) == closes
+        for v in versions:
+            assert _reads(db, "house", v) == before[v]
+    with herodb.open(path) as db:                             # a writable open folds
+        assert _pending(db) == 0
+        assert db.cursor().execute("SELECT count(*) FROM store.vector_closes"
+                                   ).fetchall()[0][0] == 0
+        for v in versions:
+            assert _reads(db, "house", v) == before[v]
