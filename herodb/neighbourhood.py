@@ -14,7 +14,8 @@ the part's rows before and after the ops gives the version's changes.
 
 The part is selected in memory from `OpenRows`, the writer's copy of the open rows of the
 tables it selects from (objects, nav nodes, edges, floor maps), so an update reads nothing from
-DuckDB but the points of moved or removed objects (large blobs, not kept).
+DuckDB but the points of moved or removed objects (large blobs, not kept: only which objects
+have any, so a move of an object without stored points reads nothing).
 """
 from __future__ import annotations
 
@@ -62,6 +63,16 @@ class OpenRows:
             "WHERE scene_id = ? AND to_version = ?", params=[scene_id, OPEN]).to_arrow_table()
             for t in MIRRORED}
         self.live = {t: np.ones(rows.num_rows, bool) for t, rows in self.tables.items()}
+        self.point_objects = {int(n) for (n,) in cur.execute(
+            "SELECT DISTINCT node_id FROM store.points_rows WHERE scene_id = ? AND "
+            "to_version = ? AND layer = 'object'", [scene_id, OPEN]).fetchall()}
+
+    def patch_points(self, gone: pa.Table, fresh: pa.Table) -> None:
+        """Follow an update's object points: the rows it loaded (`gone`) replaced by the ones
+        it wrote (`fresh`)."""
+        self.point_objects -= set(gone.column("node_id").to_pylist())
+        self.point_objects |= set(fresh.filter(pc.equal(fresh.column("layer"), "object"))
+                                  .column("node_id").to_pylist())
 
     def has_vectors(self, model_id: str) -> bool:
         return vector_key(model_id) in self.tables
@@ -160,7 +171,7 @@ def load_part(cur, scene_id: int, rows: OpenRows, structure: Structure, params: 
     named = sorted({op.args["object_id"] for op in ops if "object_id" in op.args})
     old = {"objects": rows.select("objects", _is_in(rows, "objects", "object_id", named))}
     needs = _needs(ops, old["objects"], structure, params)
-    if needs.points:
+    if needs.points & rows.point_objects:
         old["points"] = cur.sql(
             "SELECT * EXCLUDE (scene_id, from_version, to_version) FROM store.points_rows "
             "WHERE scene_id = ? AND to_version = ? AND layer = 'object' AND "

@@ -523,6 +523,8 @@ class Database:
                                     part.old, old_vectors, spaces, counts, patches)
         for table, gone, fresh in patches:
             rows.patch(table, gone, fresh)
+        if "points" in tables:
+            rows.patch_points(part.old["points"], tables["points"])
         rows.generation = self.scene_commits(sid)
         self._open_rows[sid] = rows                # popped above: now the newest entry
         while len(self._open_rows) > OPEN_ROWS_SCENES:

@@ -13,7 +13,7 @@ import pytest
 import herodb
 from factories import SPACE, small_house
 from herodb.errors import HeroDBError, NotFound
-from herodb.model import Edge
+from herodb.model import Edge, PointSet
 from herodb.neighbourhood import MIRRORED, OpenRows, vector_key
 
 
@@ -30,6 +30,7 @@ def _assert_mirror_is_the_store(db, sid: int = 1, vectors: bool = False) -> None
     fresh = OpenRows(db.cursor(), sid, 0)
     for table in MIRRORED:
         assert _live(rows, table) == _live(fresh, table), table
+    assert rows.point_objects == fresh.point_objects
     assert rows.has_vectors(SPACE) or not vectors
     if rows.has_vectors(SPACE):
         fresh.add_vectors(SPACE, db.vectors.open_rows(SPACE, sid))
@@ -225,3 +226,30 @@ def test_a_handle_keeps_the_open_rows_of_the_most_recently_updated_scenes_only(
         assert db.scene("b").table("objects").filter(
             pa.compute.equal(pa.compute.field("object_id"), 22))["label"].to_pylist() == ["sofa"]
         _assert_mirror_is_the_store(db, ids["b"])
+
+
+def test_moves_and_removals_follow_the_objects_stored_points(tmp_path):
+    """Only the points of objects that have some are read: they travel with a move and go
+    with a removal, and the writer's list of objects with points follows."""
+    g = small_house(n_extra_objects=6)
+    rng = np.random.default_rng(3)
+    g.points = [PointSet(oid, rng.uniform(0, 1, (20, 3)).astype(np.float32),
+                         rng.integers(0, 255, (20, 3)).astype(np.uint8)) for oid in (101, 103)]
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", g)
+        before = {p.node_id: p.xyz.copy() for p in db.scene("house").graph().points}
+        centroid = next(o.centroid for o in g.objects if o.id == 101)
+        db.update("house", [{"op": "move_object", "object_id": 101,
+                             "centroid": [centroid[0] + 0.5, centroid[1], centroid[2]]}])
+        db.update("house", [{"op": "move_object", "object_id": 102,
+                             "centroid": [1.0, 1.0, 0.3]}])      # has no points
+        _assert_mirror_is_the_store(db)
+        assert db._open_rows[1].point_objects == {101, 103}
+        moved = {p.node_id: p.xyz for p in db.scene("house").graph().points}
+        assert np.allclose(moved[101], before[101] + np.float32([0.5, 0, 0]))
+        assert np.array_equal(moved[103], before[103])
+        db.update("house", [{"op": "remove_object", "object_id": 103}])
+        _assert_mirror_is_the_store(db)
+        assert db._open_rows[1].point_objects == {101}
+        assert [p.node_id for p in db.scene("house").graph().points] == [101]
+        assert [p.node_id for p in db.scene("house", 1).graph().points] == [101, 103]
