@@ -17,7 +17,8 @@ N extra objects, each with a vector in a precomputed space. Measured in one run:
   edit it, `write_scene`), p50 ms.
 Each update and rewrite is timed by the wall clock and by the CPU time of the whole process
 (every thread: DuckDB's, LanceDB's, the vector worker's), which a shared, loaded machine
-inflates far less than the wall clock.
+inflates far less than the wall clock; updates also by the CPU time of the calling thread
+alone (its Python and the DuckDB statements it runs, not the LanceDB add on the worker).
 """
 from __future__ import annotations
 
@@ -98,15 +99,16 @@ def run(n_objects: int, dim: int, n_updates: int, tmp: Path) -> dict:
         rows0, vrows0 = stored_rows(db), vector_rows(db)
         before, rows1, vrows1 = scene_bytes, rows0, vrows0
 
-        update_s, update_cpu, by_op, cpu_by_op = [], [], {}, {}
+        update_s, update_cpu, by_op, cpu_by_op, thread_by_op = [], [], {}, {}, {}
         for i in range(n_updates):
             op = one_object_op(i, rng, n_objects)
-            t0, c0 = time.perf_counter(), time.process_time()
+            t0, c0, th0 = time.perf_counter(), time.process_time(), time.thread_time()
             db.update("house", [op])
             update_s.append(time.perf_counter() - t0)
             update_cpu.append(time.process_time() - c0)
             by_op.setdefault(op["op"], []).append(update_s[-1])
             cpu_by_op.setdefault(op["op"], []).append(update_cpu[-1])
+            thread_by_op.setdefault(op["op"], []).append(time.thread_time() - th0)
         grown = disk_bytes(db) - before
         rows_added = (stored_rows(db) - rows1) / n_updates
         vrows_added = (vector_rows(db) - vrows1) / n_updates
@@ -136,6 +138,7 @@ def run(n_objects: int, dim: int, n_updates: int, tmp: Path) -> dict:
         "baseline_rewrite": base,
         "speedup_p50": base["p50_ms"] / up["p50_ms"],
         "update_cpu": up_cpu, "update_cpu_by_op": {k: ms(v) for k, v in cpu_by_op.items()},
+        "update_thread_cpu_by_op": {k: ms(v) for k, v in thread_by_op.items()},
         "baseline_rewrite_cpu": base_cpu,
         "speedup_cpu_p50": base_cpu["p50_ms"] / up_cpu["p50_ms"],
         "scene_bytes": scene_bytes,
