@@ -74,7 +74,9 @@ CREATE TABLE IF NOT EXISTS store.version_rows (
 # Vector rows that small updates closed, with the version that closed them (`to_version`), not
 # yet written into LanceDB's `to_version` (herodb.vectors: reads exclude them; the store folds
 # them in by batches). Added within schema 4 (bundles are unaffected), so stores written before
-# it get it on their first writable open (`ensure_vector_closes`).
+# it get it on their first writable open (`ensure_vector_closes`). Updates now list their
+# closes in their version row's `changes` (docs/store.md): the table holds those of stores
+# written before, read and folded alike.
 VECTOR_CLOSES_DDL = """
 CREATE TABLE IF NOT EXISTS store.vector_closes (
     model_id VARCHAR NOT NULL, scene_id INTEGER NOT NULL, layer VARCHAR NOT NULL,

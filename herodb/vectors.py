@@ -10,7 +10,7 @@ calls `retain` on open, so rows of crashed writes are purged and rows they close
 every query is pinned to one committed (scene_id, version).
 
 A small update does not close the rows it replaces here: it records the closes with its version
-in DuckDB (`store.vector_closes`), and every read of (scene, version v) excludes the rows that
+in DuckDB (in its version row), and every read of (scene, version v) excludes the rows that
 `closed_rows` (set by the store) says are closed at or before v; the store later writes them
 into `to_version` in a batch (`fold_closes`), which changes no read's result.
 
