@@ -110,12 +110,15 @@ def run_episode(scene, house: House, task: Task, *, interactive: bool,
         return _finish(task, pos, walked, trace, note="nothing grounded", scene=scene)
     best = grounded.objects[0]
     goal = np.asarray(best.centroid, float)
+    # OMPL's draws repeat per episode (both methods alike), whichever process runs it
+    refine_seed = task.house_seed * 1000 + task.index
     avoid: set[int] = set()
     note = ""
     while True:
         try:
             plan = scene.plan_path(pos, goal, interactive=interactive, refine=True,
-                                   approach=True, connect_ends=True, avoid=sorted(avoid))
+                                   approach=True, connect_ends=True, avoid=sorted(avoid),
+                                   refine_seed=refine_seed)
         except HeroDBError as exc:
             note = f"planning failed: {exc}"
             break

@@ -96,7 +96,8 @@ def resolve_endpoint(scene: "Scene", value: Any, field: str) -> int | np.ndarray
 def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True,
               refine: bool = False, deadline: float | None = None, robot_radius: float = 0.2,
               refine_time: float = 1.0, avoid: Sequence[int] = (), approach: bool = False,
-              connect_ends: bool = False, **options) -> planner.PathResult:
+              connect_ends: bool = False, refine_seed: int | None = None,
+              **options) -> planner.PathResult:
     """Plan on the scene's nav graph; `avoid` names nav nodes to leave out (a robot that found
     a passage blocked replans with it); with `approach`, a path to a point (or a text) ends
     with a straight leg from the last waypoint towards it, as far as the robot fits on the
@@ -115,7 +116,12 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     on the floor map (a wall, furniture): then to the nodes it reaches
     along the free cells of the floor map within ENDS_REACH metres of path, a start in the
     margin first stepping to the nearest free cell within START_SNAP metres; the result's
-    message says so, `start_snap` is the distance to its first waypoint."""
+    message says so, `start_snap` is the distance to its first waypoint. `refine_seed` (an
+    int >= 0) makes the OMPL refinement repeatable: the same scene version, query and seed give
+    the same path (`planner.refine_path`)."""
+    if refine_seed is not None and not (isinstance(refine_seed, (int, np.integer))
+                                        and not isinstance(refine_seed, bool) and refine_seed >= 0):
+        raise InvalidArgument(f"must be an int >= 0, got {refine_seed!r}", field="refine_seed")
     unknown = set(options) - set(PLAN_OPTIONS)
     if unknown:
         raise InvalidArgument(f"unknown path option(s) {sorted(unknown)}; options: "
@@ -128,10 +134,10 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
     s, g = resolve_endpoint(scene, start, "start"), resolve_endpoint(scene, goal, "goal")
     radius = options.get("goal_radius") or 1.0
     result = _plan(scene, graph, s, g, (), interactive, refine, approach, robot_radius,
-                   refine_time, deadline, options)
+                   (refine_time, refine_seed), deadline, options)
     if connect_ends and not isinstance(s, int) and not _start_in_sight(scene, graph, s, result):
         other = _plan(scene, graph, s, g, ("start",), interactive, refine, approach,
-                      robot_radius, refine_time, deadline, options)
+                      robot_radius, (refine_time, refine_seed), deadline, options)
         if other.reachable and _gap(other, g) <= max(radius, _gap(result, g)):
             result = other
     for ends in (("start",), ("start", "goal")) if connect_ends and not isinstance(g, int) else ():
@@ -139,7 +145,7 @@ def plan_path(scene: "Scene", start: Any, goal: Any, *, interactive: bool = True
             break
         # the path ends far from the goal: join the start, then the goal too, to nodes in sight
         other = _plan(scene, graph, s, g, ends, interactive, refine, approach, robot_radius,
-                      refine_time, deadline, options)
+                      (refine_time, refine_seed), deadline, options)
         if _gap(other, g) < _gap(result, g):
             result = other
     return result
@@ -177,9 +183,10 @@ def _gap(result: planner.PathResult, goal: np.ndarray) -> float:
 
 def _plan(scene: "Scene", graph: planner.NavGraph, s: Any, g: Any, ends: tuple[str, ...],
           interactive: bool, refine: bool, approach: bool, robot_radius: float,
-          refine_time: float, deadline: float | None, options: dict) -> planner.PathResult:
-    """Plan with the `ends` ("start", "goal") joined to the nodes in sight, then refine and
-    approach (`plan_path`)."""
+          refining: tuple[float, int | None], deadline: float | None,
+          options: dict) -> planner.PathResult:
+    """Plan with the `ends` ("start", "goal") joined to the nodes in sight, then refine
+    (`refining`: time limit, seed) and approach (`plan_path`)."""
     joined = _join_ends(scene, graph, s, g, robot_radius, options.get("goal_radius") or 1.0,
                         ends) if ends else None
     try:
@@ -195,7 +202,7 @@ def _plan(scene: "Scene", graph: planner.NavGraph, s: Any, g: Any, ends: tuple[s
     except PlanDeadline:
         raise DeadlineExceeded("the path search ran past the deadline") from None
     if refine and result.reachable and len(result.waypoints) > 1:
-        result = _refine(scene, graph, result, robot_radius, refine_time, deadline)
+        result = _refine(scene, graph, result, robot_radius, *refining, deadline)
     if approach and result.reachable and not isinstance(g, int):
         result = _approach(scene, graph, result, g, robot_radius)
     return result
@@ -323,8 +330,8 @@ def _approach(scene: "Scene", graph: planner.NavGraph, result: planner.PathResul
 
 
 def _refine(scene: "Scene", graph: planner.NavGraph, result: planner.PathResult,
-            robot_radius: float, refine_time: float, deadline: float | None
-            ) -> planner.PathResult:
+            robot_radius: float, refine_time: float, seed: int | None,
+            deadline: float | None) -> planner.PathResult:
     floors = set(graph.floor[graph.index_of(result.node_ids)].tolist())
     if len(floors) != 1:
         result.message = "refinement is per floor; this path crosses floors, coarse path kept"
@@ -341,4 +348,4 @@ def _refine(scene: "Scene", graph: planner.NavGraph, result: planner.PathResult,
         refine_time = max(0.05, min(refine_time, deadline - time.monotonic()))
     return planner.refine_path(result, fmap.occupancy, fmap.resolution, fmap.origin,
                                robot_radius=robot_radius, free_footprints=footprints,
-                               time_limit=refine_time)
+                               time_limit=refine_time, seed=seed)

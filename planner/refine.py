@@ -12,13 +12,16 @@ crosses is free)
 and it is at most `tolerance` (relative) + 0.05 m longer than the coarse path; otherwise, or
 when a waypoint itself is blocked, or the time runs out, the coarse result comes back with
 `refine_failed=True` and a message. The whole call is bounded by `time_limit` seconds.
+OMPL samples at random: pass `seed` for a repeatable result (`refine_path`).
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import threading
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 from scipy import ndimage
@@ -30,6 +33,7 @@ from .paths import PathResult
 from .raster import cells, segment_points
 
 ABS_TOLERANCE = 0.05    # metres a refined path may exceed the coarse one, on top of `tolerance`
+_OMPL_LOCK = threading.Lock()
 
 
 def _footprint_polygon(fp: Any) -> np.ndarray:
@@ -109,8 +113,13 @@ def _failed(result: PathResult, why: str) -> PathResult:
 def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
                 origin: tuple[float, float], *, robot_radius: float = 0.2,
                 free_footprints: Sequence[Any] = (), time_limit: float = 1.0,
-                corridor: float = 1.5, tolerance: float = 0.02) -> PathResult:
-    """Smooth collision-free version of `result` (module doc); never raises on planning failure."""
+                corridor: float = 1.5, tolerance: float = 0.02, seed: int | None = None) -> PathResult:
+    """Smooth collision-free version of `result` (module doc); never raises on planning failure.
+    With `seed` (an int >= 0) OMPL's random numbers restart from it for this call, so the same
+    inputs and seed give the same path (unless `time_limit` cuts RRTConnect or the simplifier
+    short); without one they differ from call to call."""
+    if seed is not None and not (isinstance(seed, (int, np.integer)) and seed >= 0):
+        raise PlannerInputError("seed", f"must be an int >= 0 or None, got {seed!r}")
     for name, value, least in (("resolution", resolution, 0.0), ("time_limit", time_limit, 0.0),
                                ("robot_radius", robot_radius, None), ("corridor", corridor, 0.0)):
         if not (np.isfinite(value) and (value > least if least is not None else value >= 0)):
@@ -129,42 +138,42 @@ def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
         return _failed(result, f"waypoint {int(bad[0])} lies in an occupied or inflated cell")
     ck.corridor = ndimage.distance_transform_edt(~_polyline_mask(xy, blocked.shape, resolution, origin)) \
         * resolution <= corridor
-    from ompl import base as ob, geometric as og, util as ou
-    ou.setLogLevel(ou.LOG_WARN)
-    space = ob.RealVectorStateSpace(2)
-    bounds = ob.RealVectorBounds(2)
-    lo, hi = xy.min(0) - corridor, xy.max(0) + corridor
-    for k in range(2):
-        bounds.setLow(k, float(lo[k]))
-        bounds.setHigh(k, float(hi[k]))
-    space.setBounds(bounds)
-    si = ob.SpaceInformation(space)
-    si.setStateValidityChecker(_fast_validity(~blocked & ck.corridor, resolution, origin))
-    si.setStateValidityCheckingResolution(max(0.1 * resolution / space.getMaximumExtent(), 1e-5))
-    si.setup()
+    from ompl import base as ob, geometric as og
+    with _ompl_random(seed):
+        space = ob.RealVectorStateSpace(2)
+        bounds = ob.RealVectorBounds(2)
+        lo, hi = xy.min(0) - corridor, xy.max(0) + corridor
+        for k in range(2):
+            bounds.setLow(k, float(lo[k]))
+            bounds.setHigh(k, float(hi[k]))
+        space.setBounds(bounds)
+        si = ob.SpaceInformation(space)
+        si.setStateValidityChecker(_fast_validity(~blocked & ck.corridor, resolution, origin))
+        si.setStateValidityCheckingResolution(max(0.1 * resolution / space.getMaximumExtent(), 1e-5))
+        si.setup()
 
-    def state(p: np.ndarray) -> Any:
-        s = space.allocState()
-        s[0], s[1] = float(p[0]), float(p[1])
-        return s
+        def state(p: np.ndarray) -> Any:
+            s = space.allocState()
+            s[0], s[1] = float(p[0]), float(p[1])
+            return s
 
-    pts: list[np.ndarray] = [xy[0]]
-    for a, b in zip(xy[:-1], xy[1:]):
-        if not ck.segment_free(a, b):
-            left = stop - time.monotonic()
-            if left <= 0:
-                return _failed(result, "time limit reached")
-            piece = _rrt(si, state(a), state(b), left / 2)
-            if piece is None:
-                return _failed(result, f"RRTConnect found no way from {a.tolist()} to {b.tolist()}")
-            pts.extend(piece[1:-1])
-        pts.append(b)
-    path = og.PathGeometric(si)
-    for p in pts:
-        path.append(state(p))
-    left = stop - time.monotonic()
-    if left > 0:
-        og.PathSimplifier(si).simplify(path, left)
+        pts: list[np.ndarray] = [xy[0]]
+        for a, b in zip(xy[:-1], xy[1:]):
+            if not ck.segment_free(a, b):
+                left = stop - time.monotonic()
+                if left <= 0:
+                    return _failed(result, "time limit reached")
+                piece = _rrt(si, state(a), state(b), left / 2)
+                if piece is None:
+                    return _failed(result, f"RRTConnect found no way from {a.tolist()} to {b.tolist()}")
+                pts.extend(piece[1:-1])
+            pts.append(b)
+        path = og.PathGeometric(si)
+        for p in pts:
+            path.append(state(p))
+        left = stop - time.monotonic()
+        if left > 0:
+            og.PathSimplifier(si).simplify(path, left)
     out = np.array([[path.getState(i)[0], path.getState(i)[1]] for i in range(path.getStateCount())])
     out[0], out[-1] = xy[0], xy[-1]
     coarse_len = _length(xy)
@@ -181,6 +190,21 @@ def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
     length = _length(waypoints)
     return dataclasses.replace(result, waypoints=waypoints, length=length,
                                cost=result.cost - result.length + length, refined=True, refine_failed=False)
+
+
+@contextlib.contextmanager
+def _ompl_random(seed: int | None) -> Iterator[None]:
+    """Hold OMPL's process-wide random state for one refinement. OMPL seeds every random
+    generator it creates (samplers, the simplifier's) from one global seed generator, so
+    restarting that generator right before the call makes the call's draws repeat; the lock
+    keeps another thread's refinement from drawing seeds in between."""
+    from ompl import util as ou
+    with _OMPL_LOCK:
+        if seed is not None:
+            ou.setLogLevel(ou.LOG_NONE)     # OMPL logs an error on reseeding after the first use
+            ou.RNG.setSeed(int(seed) % 0xFFFFFFFF + 1)      # 0 is not a seed to OMPL
+        ou.setLogLevel(ou.LOG_WARN)
+        yield
 
 
 def _fast_validity(free: np.ndarray, resolution: float, origin: tuple[float, float]) -> Any:

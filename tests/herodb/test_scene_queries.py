@@ -82,6 +82,10 @@ def test_plan_path_refined_stays_free(scene):
     xy = np.asarray(r.waypoints)[:, :2]
     cells = np.floor(xy / 0.05).astype(int)
     assert not occ[cells[:, 1], cells[:, 0]].any()
+    seeded = [scene.plan_path(30, 37, refine=True, refine_seed=3).waypoints for _ in range(2)]
+    assert np.array_equal(*seeded)
+    with pytest.raises(InvalidArgument, match="refine_seed"):
+        scene.plan_path(30, 37, refine=True, refine_seed=-2)
 
 
 def test_plan_path_bad_endpoints(scene):

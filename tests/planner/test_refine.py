@@ -99,6 +99,31 @@ def test_refined_paths_are_valid(seed):
     check(refined, coarse, ~m, radius=0.15)
 
 
+def test_a_seed_makes_the_refinement_repeat():
+    # a room with boxes: OMPL's simplifier shortcuts the coarse path at random
+    rng = np.random.default_rng(1)
+    m = np.zeros((80, 80), bool)
+    m[2:78, 2:78] = True
+    for _ in range(rng.integers(1, 5)):
+        r, c = rng.integers(8, 60, 2)
+        h, w = rng.integers(4, 14, 2)
+        m[r:r + h, c:c + w] = False
+    g = voronoi_graph(m, RES, ORIGIN)
+    s, t = (int(x) for x in rng.choice(g.components()[0], 2, replace=False))
+    coarse = plan(g, s, t)
+    runs = []
+    for seed in (5, None, 5, None, 5, 6):
+        out = refine_path(coarse, ~m, RES, ORIGIN, robot_radius=0.15, time_limit=1.0, seed=seed)
+        check(out, coarse, ~m, radius=0.15)
+        runs.append(out.waypoints)
+    assert np.array_equal(runs[0], runs[2]) and np.array_equal(runs[0], runs[4])
+    assert not np.array_equal(runs[0], runs[5])       # the seed chooses the draws
+    from planner import PlannerInputError
+    for bad in (-1, 1.5):
+        with pytest.raises(PlannerInputError, match="seed"):
+            refine_path(coarse, ~m, RES, ORIGIN, seed=bad)
+
+
 def test_approach_goes_from_the_last_waypoint_up_to_the_object():
     """A 5 x 5 m room (0.05 m cells) with a desk at x, y in [4, 5]: a path ending at (1, 1) goes
     on along the diagonal towards the desk's centre until the robot (r = 0.2) touches it."""
