@@ -247,9 +247,11 @@ def _join_ends(scene: "Scene", graph: planner.NavGraph, start: Any, goal: Any,
         if end == "start":
             rows, legs = planner.start_links(graph, *args, robot_radius=clear,
                                              reach=ENDS_REACH, footprints=boxes)
-            # nodes reached only round an obstacle (or out of its margin): along the free cells
+            # nodes reached only round an obstacle (or out of its margin): along the free cells,
+            # an obstacle's node also across the obstacle's own box
             more, more_legs, polylines, out.start_step = planner.raster_start_links(
-                graph, *args, robot_radius=clear, reach=ENDS_REACH, snap=START_SNAP)
+                graph, *args, robot_radius=clear, reach=ENDS_REACH, snap=START_SNAP,
+                footprints=boxes)
             new = ~np.isin(more, rows)
             out.start_legs = {int(graph.ids[r]): np.column_stack([xy, np.full(len(xy), graph.xyz[r, 2])])
                               for r, xy, k in zip(more, polylines, new) if k}

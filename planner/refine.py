@@ -34,6 +34,7 @@ from .raster import cells, segment_points
 
 ABS_TOLERANCE = 0.05    # metres a refined path may exceed the coarse one, on top of `tolerance`
 _OMPL_LOCK = threading.Lock()
+GRID_DETOUR = math.sqrt(2)   # a 4-connected grid geodesic is at most this times the straight line
 
 
 def _footprint_polygon(fp: Any) -> np.ndarray:
@@ -334,50 +335,87 @@ def start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution: float
 
 def raster_start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution: float,
                        origin: tuple[float, float], *, robot_radius: float = 0.2,
-                       reach: float = 3.0, snap: float = 0.5
+                       reach: float = 3.0, snap: float = 0.5,
+                       footprints: dict[int, Any] | None = None
                        ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], float]:
-    """(rows, lengths, legs, step) of the free nodes of `graph` on the start's floor that the robot
+    """(rows, lengths, legs, step) of the nodes of `graph` on the start's floor that the robot
     at `start` reaches along the free cells of `blocked_grid` within `reach` metres of path
     (not only in a straight line: a start between a bed and a nightstand must first go round
-    one). A start in blocked cells (against an obstacle, inside its robot-radius margin)
-    first steps straight to the nearest free cell centre within `snap` metres, crossing no
-    occupied cell; with none there it links nowhere. Each leg is the polyline from `start`
-    (its first point) to the node, string-pulled, every segment free but the step out;
-    `lengths` are the legs' lengths, `step` the length of the step out (0: none)."""
+    one). Free nodes are reached over free cells; an interactive node whose object is in
+    `footprints` (object id -> corner points) also over the box round that footprint grown by
+    the robot radius, as `start_links` allows, on the leg to that node only (an obstacle in a
+    door, reached from the room beside it). A start in blocked cells (against an obstacle,
+    inside its robot-radius margin) first steps straight to the nearest free cell centre
+    within `snap` metres, crossing no occupied cell; with none there it links nowhere. Each
+    leg is the polyline from `start` (its first point) to the node, string-pulled, every
+    segment free but the step out; `lengths` are the legs' lengths, `step` the length of the
+    step out (0: none)."""
     p = np.asarray(start, float).reshape(-1)
     occ = np.asarray(occupancy) != 0
     blocked = blocked_grid(occ, resolution, origin, robot_radius)
-    ck = _Checker(blocked, resolution, origin)
     exit_ = _free_exit(p[:2], occ, blocked, resolution, origin, snap)
     if exit_ is None:
         return np.zeros(0, np.int64), np.zeros(0), [], 0.0
     step = float(np.linalg.norm(exit_ - p[:2]))
+    rows, _ = _rows_near(graph, p, reach + snap)
+    groups = [(blocked, rows[graph.kind[rows] == "free"])]
+    for oid, corners in (footprints or {}).items():
+        mine = rows[(graph.kind[rows] == "interactive") & (graph.object_id[rows] == int(oid))]
+        if len(mine):
+            groups.append((blocked & ~_box_mask(corners, robot_radius, blocked.shape, resolution,
+                                                origin), mine))
+    keep, lengths, legs = [], [], []
+    for grid, group in groups:
+        for i, xy in _raster_legs(graph, group, exit_, grid, resolution, origin, reach):
+            leg = np.vstack([p[:2], xy]) if step > 0 else xy
+            keep.append(i)
+            lengths.append(_length(leg))
+            legs.append(leg)
+    return np.asarray(keep, np.int64), np.asarray(lengths, float), legs, step
+
+
+def _box_mask(corners: Any, margin: float, shape: tuple[int, int], resolution: float,
+              origin: tuple[float, float]) -> np.ndarray:
+    """Cells whose centre lies in the axis-aligned box round `corners` grown by `margin`."""
+    pts = np.asarray(corners, float).reshape(-1, 2)
+    lo, hi = pts.min(0) - margin, pts.max(0) + margin
+    xs = origin[0] + (np.arange(shape[1]) + 0.5) * resolution
+    ys = origin[1] + (np.arange(shape[0]) + 0.5) * resolution
+    return ((ys >= lo[1]) & (ys <= hi[1]))[:, None] & ((xs >= lo[0]) & (xs <= hi[0]))[None, :]
+
+
+def _raster_legs(graph: Any, rows: np.ndarray, exit_: np.ndarray, blocked: np.ndarray,
+                 resolution: float, origin: tuple[float, float], reach: float
+                 ) -> list[tuple[int, np.ndarray]]:
+    """(row, string-pulled polyline from `exit_`) for each node of `rows` that a path over the
+    free cells of `blocked` reaches within `reach` metres of `exit_` (the string-pulled
+    polyline's length, not the grid geodesic's, which is up to GRID_DETOUR times longer)."""
+    if not len(rows):
+        return []
+    ck = _Checker(blocked, resolution, origin)
     # the search window: every cell within `reach` of the exit
     h, w = blocked.shape
     [r], [c], _ = cells(exit_, resolution, origin, blocked.shape)
     span = int(np.ceil(reach / resolution)) + 1
     r0, c0, r1, c1 = max(r - span, 0), max(c - span, 0), min(r + span + 1, h), min(c + span + 1, w)
-    mcp = MCP_Geometric(np.where(blocked[r0:r1, c0:c1], np.inf, 1.0))
+    # 4-connected: consecutive cells share a side, so string pulling keeps every segment free
+    # (a diagonal step may cut the corner of a blocked cell)
+    mcp = MCP_Geometric(np.where(blocked[r0:r1, c0:c1], np.inf, 1.0), fully_connected=False)
     cost, _ = mcp.find_costs([(r - r0, c - c0)])
-    rows, _ = _rows_near(graph, p, reach + snap)
-    rows = rows[graph.kind[rows] == "free"]
     node_r, node_c, _ = cells(graph.xyz[rows, :2], resolution, origin, blocked.shape)
-    keep, lengths, legs = [], [], []
+    out = []
     for i, nr, nc in zip(rows.tolist(), node_r.tolist(), node_c.tolist()):
-        if not (r0 <= nr < r1 and c0 <= nc < c1) or cost[nr - r0, nc - c0] * resolution > reach:
+        if not (r0 <= nr < r1 and c0 <= nc < c1) or \
+                cost[nr - r0, nc - c0] * resolution > reach * GRID_DETOUR:
             continue
         trace = np.array(mcp.traceback((nr - r0, nc - c0)), float) + (r0, c0)
         xy = np.column_stack([origin[0] + (trace[:, 1] + 0.5) * resolution,
                               origin[1] + (trace[:, 0] + 0.5) * resolution])
         xy[0], xy[-1] = exit_, graph.xyz[i, :2]
         xy = _shortcut(xy, ck)
-        if not path_is_free(xy, blocked, resolution, origin):   # a diagonal step cut a corner
-            continue
-        leg = np.vstack([p[:2], xy]) if step > 0 else xy
-        keep.append(i)
-        lengths.append(_length(leg))
-        legs.append(leg)
-    return np.asarray(keep, np.int64), np.asarray(lengths, float), legs, step
+        if _length(xy) <= reach:        # the string-pulled leg counts, not the grid's
+            out.append((i, xy))
+    return out
 
 
 def _free_exit(p: np.ndarray, occ: np.ndarray, blocked: np.ndarray, resolution: float,

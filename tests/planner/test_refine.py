@@ -205,6 +205,38 @@ def test_raster_start_links_go_round_an_obstacle_and_step_out_of_its_margin():
     assert not len(raster_start_links(g, (2.05, 0.5, 0.0), occ, RES, ORIGIN)[0])
 
 
+def test_raster_start_links_reach_an_obstacle_in_a_door_across_its_own_box_only():
+    """A wall x 2.0-2.1 with a door y 2.0-2.8 that an obstacle (object 9, its box x 1.95-2.15)
+    fills; its interactive node 2 at (2.05, 2.4), the free node 0 at (3, 2.4) behind it. A post
+    x 1.6-1.8, y 2.9-3.1 stands on the straight line from the start (1.5, 3.5) to node 2, so
+    no straight link. Round the post's left (its margin ends at x 1.4, y 2.7) and across the
+    obstacle's box grown by 0.2 m (x 1.75-2.35, y 1.8-3.0) the leg is about
+    hypot(0.1, 0.8) + hypot(0.65, 0.3) = 1.5 m; without the footprint there is none, and
+    node 0 is not reached through the box: it is freed for the leg to its own node only."""
+    occ = np.zeros((100, 100), np.uint8)
+    occ[:, 40:42] = 1                                  # the wall and, in its door, the obstacle
+    occ[58:62, 32:36] = 1                              # the post
+    box = {9: np.array([[1.95, 2.0], [2.15, 2.8]])}
+    g = NavGraph.from_arrays([0, 2], [[3.0, 2.4, 0], [2.05, 2.4, 0]], [0] * 2, [[0, 2]],
+                             kind=["free", "interactive"], object_id=[-1, 9])
+    start = (1.5, 3.5, 0.0)
+    assert not len(start_links(g, start, occ, RES, ORIGIN, footprints=box)[0])
+    assert not len(raster_start_links(g, start, occ, RES, ORIGIN)[0])
+    rows, lengths, legs, step = raster_start_links(g, start, occ, RES, ORIGIN, footprints=box)
+    assert g.ids[rows].tolist() == [2] and step == 0.0
+    assert 1.4 <= lengths[0] <= 1.7
+    leg = legs[0]
+    assert leg[0] == pytest.approx([1.5, 3.5]) and leg[-1] == pytest.approx([2.05, 2.4])
+    assert leg[:, 0].min() < 1.45                      # round the post's left
+    blocked = blocked_grid(occ, RES, ORIGIN, 0.2)
+    assert not path_is_free(leg, blocked, RES, ORIGIN)  # it crosses the obstacle's margin...
+    grown = (np.arange(100)[None, :] * RES + RES / 2 >= 1.75) & (np.arange(100)[None, :] * RES + RES / 2 <= 2.35) \
+        & (np.arange(100)[:, None] * RES + RES / 2 >= 1.8) & (np.arange(100)[:, None] * RES + RES / 2 <= 3.0)
+    assert path_is_free(leg, blocked & ~grown, RES, ORIGIN)   # ...and nothing else
+    # a reach shorter than the string-pulled leg drops it
+    assert not len(raster_start_links(g, start, occ, RES, ORIGIN, footprints=box, reach=1.3)[0])
+
+
 def test_goal_links_are_the_nodes_whose_straight_leg_gets_near_the_goal():
     """Same wall: the goal (3, 1) lies right of it. Node 0 (2.2, 1) is nearest but behind the
     wall: its leg stops at the wall inflated by the robot radius, 0.7 m off (linked for within =
