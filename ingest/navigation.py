@@ -33,6 +33,9 @@ from planner.traversability import Candidate, TraversabilityResult, traversabili
 from planner.voronoi import skeleton, voronoi_graph
 
 
+CEILING_BAND = 0.2      # metres below the ceiling whose points are ceiling, not wall
+
+
 @dataclass
 class FloorArea:
     """BEV rasters of one floor (on the room stage's grid)."""
@@ -68,8 +71,22 @@ def navigable_area(cloud: FusedCloud, floor: FloorInterval, layout: FloorLayout,
     objects = np.zeros(grid.shape, bool)
     for mask in cells.values():
         objects |= mask
-    # floor the scan missed but that free floor or walls enclose all round is floor too
-    known = ndimage.binary_fill_holes(seen | support | walls) & ~walls
+    # floor the scan missed but that free floor, walls or objects enclose all round is floor
+    # too; a wall encloses also where it was seen only above the robot's height (furniture in
+    # front of it hid its foot); walls and objects grow by a cell, so that gaps of a cell or
+    # two between sparse points close (a door is far wider). No floor, unless floor was seen
+    # there: the cells next to a wall, and those in an object's box (the inside of a wardrobe
+    # seen only from the front)
+    upper = grid.rasterize(xyz[(h >= cfg.obstacle_max) & (h < floor.z_ceiling - floor.z_floor
+                                                            - CEILING_BAND) & (owner < 0), :2])
+    floor_seen = seen | support
+    structure = ndimage.binary_dilation(walls | upper, disk(1))
+    inside = ndimage.binary_fill_holes(floor_seen | structure | ndimage.binary_dilation(objects, disk(1)))
+    boxes = np.zeros(grid.shape, bool)
+    for mask in cells.values():
+        rows, cols = np.nonzero(mask)
+        boxes[rows.min():rows.max() + 1, cols.min():cols.max() + 1] = True
+    known = inside & ~walls & ~((structure | boxes) & ~floor_seen)
     navigable = known & ~static & ~ndimage.binary_dilation(objects, robot) if cells else known & ~static
     # under an object the floor is unseen: free there if it were moved (holes closed by the object)
     open_area = (known | ndimage.binary_dilation(objects, robot)) & ~static

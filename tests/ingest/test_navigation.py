@@ -8,6 +8,7 @@ import networkx as nx
 import numpy as np
 import pytest
 from PIL import Image
+from scipy import ndimage
 
 from herodb.errors import FailedPrecondition, InvalidArgument
 from ingest.config import NavigationConfig
@@ -123,13 +124,25 @@ def test_nav_graph_is_connected_and_lies_in_navigable_space(house_result):
     nx_graph.add_nodes_from(n.id for n in g.navnodes)
     nx_graph.add_edges_from((e.src, e.dst) for e in g.edges if e.kind in ("nav", "interacts", "stairs"))
     assert len(g.navnodes) > 20
-    assert nx.number_connected_components(nx_graph) == 1
     (fm,) = g.floor_maps
     for n in g.navnodes:
         if n.kind == "free":
             r = int((n.y - fm.origin[1]) / fm.resolution)
             c = int((n.x - fm.origin[0]) / fm.resolution)
             assert fm.navigable[r, c]
+    # the graph splits only where the navigable space does: a pocket of floor the robot cannot
+    # leave (between the bed, the wardrobe and the walls) has its own fragment
+    region, _ = ndimage.label(fm.navigable)
+    by_id = {n.id: n for n in g.navnodes}
+
+    def regions(component):
+        return {region[int((by_id[i].y - fm.origin[1]) / fm.resolution),
+                       int((by_id[i].x - fm.origin[0]) / fm.resolution)]
+                for i in component if by_id[i].kind == "free"}
+    main, *rest = sorted(nx.connected_components(nx_graph), key=len, reverse=True)
+    assert len(main) > 0.9 * len(g.navnodes)
+    for fragment in rest:
+        assert not regions(fragment) & regions(main)
 
 
 def test_stairs_join_the_floors_where_the_scan_climbed(two_floor_cloud):
@@ -184,3 +197,55 @@ def test_clip_verifier_compares_the_crop_with_movable_and_fixed_prompts():
     assert not v.is_movable(_candidate("x", crop=False))
     with pytest.raises(FailedPrecondition, match="image tower"):
         make_verifier(NavigationConfig(verifier="clip"), embedder=None)
+
+
+def _room_cloud(hidden_foot: bool) -> tuple[np.ndarray, np.ndarray]:
+    """A 4 x 4 m room (walls at x, y = 0 and 4, 0.2-2.2 m high every 5 cm; its east wall x = 4
+    sampled every 10 cm along y, so its raster has one-cell gaps), floor seen only at
+    x < 2, a ceiling at 2.55 m. The north wall's stretch x 1-3 is seen only above 1.6 m when
+    `hidden_foot` (something unbuilt in front hid its foot), else not at all."""
+    pts = []
+    heights = np.arange(0.2, 2.21, 0.05)
+    for along, step in ((np.arange(0.0, 4.001, 0.05), None), (np.arange(0.0, 4.001, 0.1), "east")):
+        for z in heights:
+            if step == "east":
+                pts.append(np.c_[np.full(len(along), 4.0), along, np.full(len(along), z)])
+                continue
+            pts.append(np.c_[along, np.zeros(len(along)), np.full(len(along), z)])      # south
+            pts.append(np.c_[np.zeros(len(along)), along, np.full(len(along), z)])      # west
+            north = along[(along < 1.0) | (along > 3.0) | (hidden_foot and z >= 1.6)]
+            pts.append(np.c_[north, np.full(len(north), 4.0), np.full(len(north), z)])
+    gx, gy = np.meshgrid(np.arange(0.05, 1.99, 0.05), np.arange(0.05, 3.96, 0.05))
+    pts.append(np.c_[gx.ravel(), gy.ravel(), np.zeros(gx.size)])                       # floor
+    cx, cy = np.meshgrid(np.arange(0.05, 3.96, 0.1), np.arange(0.05, 3.96, 0.1))
+    pts.append(np.c_[cx.ravel(), cy.ravel(), np.full(cx.size, 2.55)])                  # ceiling
+    xyz = np.vstack(pts)
+    return xyz, np.full(len(xyz), -1)
+
+
+@pytest.mark.parametrize("hidden_foot", [False, True])
+def test_unseen_floor_that_walls_enclose_is_known_even_behind_a_wall_seen_only_high(hidden_foot):
+    from ingest.floors import FloorInterval
+    from ingest.fusion import FusedCloud
+    from ingest.navigation import navigable_area
+    from ingest.rooms import BevGrid, FloorLayout
+
+    xyz, owner = _room_cloud(hidden_foot)
+    grid = BevGrid((-0.5, -0.5), 0.05, (100, 100))
+    empty = np.zeros(grid.shape, bool)
+    layout = FloorLayout(0, grid, np.arange(len(xyz)), empty, empty, np.zeros(grid.shape),
+                         np.zeros(grid.shape, int))
+    cloud = FusedCloud(xyz=xyz, rgb=np.zeros((len(xyz), 3), np.uint8))
+    area = navigable_area(cloud, FloorInterval(0, 0.0, 2.6), layout, owner, NavigationConfig())
+
+    def at(x, y):
+        return area.occupancy[int((y + 0.5) / 0.05), int((x + 0.5) / 0.05)]
+    assert at(1.0, 2.0) == 0 and at(4.0, 2.0) == 1 and at(4.3, 2.0) == 255   # seen floor, wall, outside
+    if hidden_foot:
+        # the unseen half is enclosed (the high wall and the sparse east wall close it)...
+        assert at(3.0, 1.0) == 0 and at(3.0, 3.5) == 0 and area.navigable[int(2.5 / 0.05), int(3.5 / 0.05)]
+        # ...but the wall seen only high is no floor: it stays unknown, never free
+        assert at(2.0, 4.0) == 255
+    else:
+        # a 2 m gap in the north wall: the unseen half joins the outside and stays unknown
+        assert at(3.0, 1.0) == 255 and at(2.0, 4.0) == 255
