@@ -12,13 +12,16 @@ crosses is free)
 and it is at most `tolerance` (relative) + 0.05 m longer than the coarse path; otherwise, or
 when a waypoint itself is blocked, or the time runs out, the coarse result comes back with
 `refine_failed=True` and a message. The whole call is bounded by `time_limit` seconds.
+OMPL samples at random: pass `seed` for a repeatable result (`refine_path`).
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import threading
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 from scipy import ndimage
@@ -30,6 +33,8 @@ from .paths import PathResult
 from .raster import cells, segment_points
 
 ABS_TOLERANCE = 0.05    # metres a refined path may exceed the coarse one, on top of `tolerance`
+_OMPL_LOCK = threading.Lock()
+GRID_DETOUR = math.sqrt(2)   # a 4-connected grid geodesic is at most this times the straight line
 
 
 def _footprint_polygon(fp: Any) -> np.ndarray:
@@ -109,8 +114,13 @@ def _failed(result: PathResult, why: str) -> PathResult:
 def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
                 origin: tuple[float, float], *, robot_radius: float = 0.2,
                 free_footprints: Sequence[Any] = (), time_limit: float = 1.0,
-                corridor: float = 1.5, tolerance: float = 0.02) -> PathResult:
-    """Smooth collision-free version of `result` (module doc); never raises on planning failure."""
+                corridor: float = 1.5, tolerance: float = 0.02, seed: int | None = None) -> PathResult:
+    """Smooth collision-free version of `result` (module doc); never raises on planning failure.
+    With `seed` (an int >= 0) OMPL's random numbers restart from it for this call, so the same
+    inputs and seed give the same path (unless `time_limit` cuts RRTConnect or the simplifier
+    short); without one they differ from call to call."""
+    if seed is not None and not (isinstance(seed, (int, np.integer)) and seed >= 0):
+        raise PlannerInputError("seed", f"must be an int >= 0 or None, got {seed!r}")
     for name, value, least in (("resolution", resolution, 0.0), ("time_limit", time_limit, 0.0),
                                ("robot_radius", robot_radius, None), ("corridor", corridor, 0.0)):
         if not (np.isfinite(value) and (value > least if least is not None else value >= 0)):
@@ -129,42 +139,42 @@ def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
         return _failed(result, f"waypoint {int(bad[0])} lies in an occupied or inflated cell")
     ck.corridor = ndimage.distance_transform_edt(~_polyline_mask(xy, blocked.shape, resolution, origin)) \
         * resolution <= corridor
-    from ompl import base as ob, geometric as og, util as ou
-    ou.setLogLevel(ou.LOG_WARN)
-    space = ob.RealVectorStateSpace(2)
-    bounds = ob.RealVectorBounds(2)
-    lo, hi = xy.min(0) - corridor, xy.max(0) + corridor
-    for k in range(2):
-        bounds.setLow(k, float(lo[k]))
-        bounds.setHigh(k, float(hi[k]))
-    space.setBounds(bounds)
-    si = ob.SpaceInformation(space)
-    si.setStateValidityChecker(_fast_validity(~blocked & ck.corridor, resolution, origin))
-    si.setStateValidityCheckingResolution(max(0.1 * resolution / space.getMaximumExtent(), 1e-5))
-    si.setup()
+    from ompl import base as ob, geometric as og
+    with _ompl_random(seed):
+        space = ob.RealVectorStateSpace(2)
+        bounds = ob.RealVectorBounds(2)
+        lo, hi = xy.min(0) - corridor, xy.max(0) + corridor
+        for k in range(2):
+            bounds.setLow(k, float(lo[k]))
+            bounds.setHigh(k, float(hi[k]))
+        space.setBounds(bounds)
+        si = ob.SpaceInformation(space)
+        si.setStateValidityChecker(_fast_validity(~blocked & ck.corridor, resolution, origin))
+        si.setStateValidityCheckingResolution(max(0.1 * resolution / space.getMaximumExtent(), 1e-5))
+        si.setup()
 
-    def state(p: np.ndarray) -> Any:
-        s = space.allocState()
-        s[0], s[1] = float(p[0]), float(p[1])
-        return s
+        def state(p: np.ndarray) -> Any:
+            s = space.allocState()
+            s[0], s[1] = float(p[0]), float(p[1])
+            return s
 
-    pts: list[np.ndarray] = [xy[0]]
-    for a, b in zip(xy[:-1], xy[1:]):
-        if not ck.segment_free(a, b):
-            left = stop - time.monotonic()
-            if left <= 0:
-                return _failed(result, "time limit reached")
-            piece = _rrt(si, state(a), state(b), left / 2)
-            if piece is None:
-                return _failed(result, f"RRTConnect found no way from {a.tolist()} to {b.tolist()}")
-            pts.extend(piece[1:-1])
-        pts.append(b)
-    path = og.PathGeometric(si)
-    for p in pts:
-        path.append(state(p))
-    left = stop - time.monotonic()
-    if left > 0:
-        og.PathSimplifier(si).simplify(path, left)
+        pts: list[np.ndarray] = [xy[0]]
+        for a, b in zip(xy[:-1], xy[1:]):
+            if not ck.segment_free(a, b):
+                left = stop - time.monotonic()
+                if left <= 0:
+                    return _failed(result, "time limit reached")
+                piece = _rrt(si, state(a), state(b), left / 2)
+                if piece is None:
+                    return _failed(result, f"RRTConnect found no way from {a.tolist()} to {b.tolist()}")
+                pts.extend(piece[1:-1])
+            pts.append(b)
+        path = og.PathGeometric(si)
+        for p in pts:
+            path.append(state(p))
+        left = stop - time.monotonic()
+        if left > 0:
+            og.PathSimplifier(si).simplify(path, left)
     out = np.array([[path.getState(i)[0], path.getState(i)[1]] for i in range(path.getStateCount())])
     out[0], out[-1] = xy[0], xy[-1]
     coarse_len = _length(xy)
@@ -181,6 +191,21 @@ def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
     length = _length(waypoints)
     return dataclasses.replace(result, waypoints=waypoints, length=length,
                                cost=result.cost - result.length + length, refined=True, refine_failed=False)
+
+
+@contextlib.contextmanager
+def _ompl_random(seed: int | None) -> Iterator[None]:
+    """Hold OMPL's process-wide random state for one refinement. OMPL seeds every random
+    generator it creates (samplers, the simplifier's) from one global seed generator, so
+    restarting that generator right before the call makes the call's draws repeat; the lock
+    keeps another thread's refinement from drawing seeds in between."""
+    from ompl import util as ou
+    with _OMPL_LOCK:
+        if seed is not None:
+            ou.setLogLevel(ou.LOG_NONE)     # OMPL logs an error on reseeding after the first use
+            ou.RNG.setSeed(int(seed) % 0xFFFFFFFF + 1)      # 0 is not a seed to OMPL
+        ou.setLogLevel(ou.LOG_WARN)
+        yield
 
 
 def _fast_validity(free: np.ndarray, resolution: float, origin: tuple[float, float]) -> Any:
@@ -310,50 +335,87 @@ def start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution: float
 
 def raster_start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution: float,
                        origin: tuple[float, float], *, robot_radius: float = 0.2,
-                       reach: float = 3.0, snap: float = 0.5
+                       reach: float = 3.0, snap: float = 0.5,
+                       footprints: dict[int, Any] | None = None
                        ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], float]:
-    """(rows, lengths, legs, step) of the free nodes of `graph` on the start's floor that the robot
+    """(rows, lengths, legs, step) of the nodes of `graph` on the start's floor that the robot
     at `start` reaches along the free cells of `blocked_grid` within `reach` metres of path
     (not only in a straight line: a start between a bed and a nightstand must first go round
-    one). A start in blocked cells (against an obstacle, inside its robot-radius margin)
-    first steps straight to the nearest free cell centre within `snap` metres, crossing no
-    occupied cell; with none there it links nowhere. Each leg is the polyline from `start`
-    (its first point) to the node, string-pulled, every segment free but the step out;
-    `lengths` are the legs' lengths, `step` the length of the step out (0: none)."""
+    one). Free nodes are reached over free cells; an interactive node whose object is in
+    `footprints` (object id -> corner points) also over the box round that footprint grown by
+    the robot radius, as `start_links` allows, on the leg to that node only (an obstacle in a
+    door, reached from the room beside it). A start in blocked cells (against an obstacle,
+    inside its robot-radius margin) first steps straight to the nearest free cell centre
+    within `snap` metres, crossing no occupied cell; with none there it links nowhere. Each
+    leg is the polyline from `start` (its first point) to the node, string-pulled, every
+    segment free but the step out; `lengths` are the legs' lengths, `step` the length of the
+    step out (0: none)."""
     p = np.asarray(start, float).reshape(-1)
     occ = np.asarray(occupancy) != 0
     blocked = blocked_grid(occ, resolution, origin, robot_radius)
-    ck = _Checker(blocked, resolution, origin)
     exit_ = _free_exit(p[:2], occ, blocked, resolution, origin, snap)
     if exit_ is None:
         return np.zeros(0, np.int64), np.zeros(0), [], 0.0
     step = float(np.linalg.norm(exit_ - p[:2]))
+    rows, _ = _rows_near(graph, p, reach + snap)
+    groups = [(blocked, rows[graph.kind[rows] == "free"])]
+    for oid, corners in (footprints or {}).items():
+        mine = rows[(graph.kind[rows] == "interactive") & (graph.object_id[rows] == int(oid))]
+        if len(mine):
+            groups.append((blocked & ~_box_mask(corners, robot_radius, blocked.shape, resolution,
+                                                origin), mine))
+    keep, lengths, legs = [], [], []
+    for grid, group in groups:
+        for i, xy in _raster_legs(graph, group, exit_, grid, resolution, origin, reach):
+            leg = np.vstack([p[:2], xy]) if step > 0 else xy
+            keep.append(i)
+            lengths.append(_length(leg))
+            legs.append(leg)
+    return np.asarray(keep, np.int64), np.asarray(lengths, float), legs, step
+
+
+def _box_mask(corners: Any, margin: float, shape: tuple[int, int], resolution: float,
+              origin: tuple[float, float]) -> np.ndarray:
+    """Cells whose centre lies in the axis-aligned box round `corners` grown by `margin`."""
+    pts = np.asarray(corners, float).reshape(-1, 2)
+    lo, hi = pts.min(0) - margin, pts.max(0) + margin
+    xs = origin[0] + (np.arange(shape[1]) + 0.5) * resolution
+    ys = origin[1] + (np.arange(shape[0]) + 0.5) * resolution
+    return ((ys >= lo[1]) & (ys <= hi[1]))[:, None] & ((xs >= lo[0]) & (xs <= hi[0]))[None, :]
+
+
+def _raster_legs(graph: Any, rows: np.ndarray, exit_: np.ndarray, blocked: np.ndarray,
+                 resolution: float, origin: tuple[float, float], reach: float
+                 ) -> list[tuple[int, np.ndarray]]:
+    """(row, string-pulled polyline from `exit_`) for each node of `rows` that a path over the
+    free cells of `blocked` reaches within `reach` metres of `exit_` (the string-pulled
+    polyline's length, not the grid geodesic's, which is up to GRID_DETOUR times longer)."""
+    if not len(rows):
+        return []
+    ck = _Checker(blocked, resolution, origin)
     # the search window: every cell within `reach` of the exit
     h, w = blocked.shape
     [r], [c], _ = cells(exit_, resolution, origin, blocked.shape)
     span = int(np.ceil(reach / resolution)) + 1
     r0, c0, r1, c1 = max(r - span, 0), max(c - span, 0), min(r + span + 1, h), min(c + span + 1, w)
-    mcp = MCP_Geometric(np.where(blocked[r0:r1, c0:c1], np.inf, 1.0))
+    # 4-connected: consecutive cells share a side, so string pulling keeps every segment free
+    # (a diagonal step may cut the corner of a blocked cell)
+    mcp = MCP_Geometric(np.where(blocked[r0:r1, c0:c1], np.inf, 1.0), fully_connected=False)
     cost, _ = mcp.find_costs([(r - r0, c - c0)])
-    rows, _ = _rows_near(graph, p, reach + snap)
-    rows = rows[graph.kind[rows] == "free"]
     node_r, node_c, _ = cells(graph.xyz[rows, :2], resolution, origin, blocked.shape)
-    keep, lengths, legs = [], [], []
+    out = []
     for i, nr, nc in zip(rows.tolist(), node_r.tolist(), node_c.tolist()):
-        if not (r0 <= nr < r1 and c0 <= nc < c1) or cost[nr - r0, nc - c0] * resolution > reach:
+        if not (r0 <= nr < r1 and c0 <= nc < c1) or \
+                cost[nr - r0, nc - c0] * resolution > reach * GRID_DETOUR:
             continue
         trace = np.array(mcp.traceback((nr - r0, nc - c0)), float) + (r0, c0)
         xy = np.column_stack([origin[0] + (trace[:, 1] + 0.5) * resolution,
                               origin[1] + (trace[:, 0] + 0.5) * resolution])
         xy[0], xy[-1] = exit_, graph.xyz[i, :2]
         xy = _shortcut(xy, ck)
-        if not path_is_free(xy, blocked, resolution, origin):   # a diagonal step cut a corner
-            continue
-        leg = np.vstack([p[:2], xy]) if step > 0 else xy
-        keep.append(i)
-        lengths.append(_length(leg))
-        legs.append(leg)
-    return np.asarray(keep, np.int64), np.asarray(lengths, float), legs, step
+        if _length(xy) <= reach:        # the string-pulled leg counts, not the grid's
+            out.append((i, xy))
+    return out
 
 
 def _free_exit(p: np.ndarray, occ: np.ndarray, blocked: np.ndarray, resolution: float,

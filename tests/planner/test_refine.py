@@ -99,6 +99,31 @@ def test_refined_paths_are_valid(seed):
     check(refined, coarse, ~m, radius=0.15)
 
 
+def test_a_seed_makes_the_refinement_repeat():
+    # a room with boxes: OMPL's simplifier shortcuts the coarse path at random
+    rng = np.random.default_rng(1)
+    m = np.zeros((80, 80), bool)
+    m[2:78, 2:78] = True
+    for _ in range(rng.integers(1, 5)):
+        r, c = rng.integers(8, 60, 2)
+        h, w = rng.integers(4, 14, 2)
+        m[r:r + h, c:c + w] = False
+    g = voronoi_graph(m, RES, ORIGIN)
+    s, t = (int(x) for x in rng.choice(g.components()[0], 2, replace=False))
+    coarse = plan(g, s, t)
+    runs = []
+    for seed in (5, None, 5, None, 5, 6):
+        out = refine_path(coarse, ~m, RES, ORIGIN, robot_radius=0.15, time_limit=1.0, seed=seed)
+        check(out, coarse, ~m, radius=0.15)
+        runs.append(out.waypoints)
+    assert np.array_equal(runs[0], runs[2]) and np.array_equal(runs[0], runs[4])
+    assert not np.array_equal(runs[0], runs[5])       # the seed chooses the draws
+    from planner import PlannerInputError
+    for bad in (-1, 1.5):
+        with pytest.raises(PlannerInputError, match="seed"):
+            refine_path(coarse, ~m, RES, ORIGIN, seed=bad)
+
+
 def test_approach_goes_from_the_last_waypoint_up_to_the_object():
     """A 5 x 5 m room (0.05 m cells) with a desk at x, y in [4, 5]: a path ending at (1, 1) goes
     on along the diagonal towards the desk's centre until the robot (r = 0.2) touches it."""
@@ -178,6 +203,38 @@ def test_raster_start_links_go_round_an_obstacle_and_step_out_of_its_margin():
     assert path_is_free(legs[0][1:], blocked_grid(occ, RES, ORIGIN, 0.2), RES, ORIGIN)
     assert not len(raster_start_links(g, (1.85, 0.51, 0.0), occ, RES, ORIGIN, snap=0.01)[0])
     assert not len(raster_start_links(g, (2.05, 0.5, 0.0), occ, RES, ORIGIN)[0])
+
+
+def test_raster_start_links_reach_an_obstacle_in_a_door_across_its_own_box_only():
+    """A wall x 2.0-2.1 with a door y 2.0-2.8 that an obstacle (object 9, its box x 1.95-2.15)
+    fills; its interactive node 2 at (2.05, 2.4), the free node 0 at (3, 2.4) behind it. A post
+    x 1.6-1.8, y 2.9-3.1 stands on the straight line from the start (1.5, 3.5) to node 2, so
+    no straight link. Round the post's left (its margin ends at x 1.4, y 2.7) and across the
+    obstacle's box grown by 0.2 m (x 1.75-2.35, y 1.8-3.0) the leg is about
+    hypot(0.1, 0.8) + hypot(0.65, 0.3) = 1.5 m; without the footprint there is none, and
+    node 0 is not reached through the box: it is freed for the leg to its own node only."""
+    occ = np.zeros((100, 100), np.uint8)
+    occ[:, 40:42] = 1                                  # the wall and, in its door, the obstacle
+    occ[58:62, 32:36] = 1                              # the post
+    box = {9: np.array([[1.95, 2.0], [2.15, 2.8]])}
+    g = NavGraph.from_arrays([0, 2], [[3.0, 2.4, 0], [2.05, 2.4, 0]], [0] * 2, [[0, 2]],
+                             kind=["free", "interactive"], object_id=[-1, 9])
+    start = (1.5, 3.5, 0.0)
+    assert not len(start_links(g, start, occ, RES, ORIGIN, footprints=box)[0])
+    assert not len(raster_start_links(g, start, occ, RES, ORIGIN)[0])
+    rows, lengths, legs, step = raster_start_links(g, start, occ, RES, ORIGIN, footprints=box)
+    assert g.ids[rows].tolist() == [2] and step == 0.0
+    assert 1.4 <= lengths[0] <= 1.7
+    leg = legs[0]
+    assert leg[0] == pytest.approx([1.5, 3.5]) and leg[-1] == pytest.approx([2.05, 2.4])
+    assert leg[:, 0].min() < 1.45                      # round the post's left
+    blocked = blocked_grid(occ, RES, ORIGIN, 0.2)
+    assert not path_is_free(leg, blocked, RES, ORIGIN)  # it crosses the obstacle's margin...
+    grown = (np.arange(100)[None, :] * RES + RES / 2 >= 1.75) & (np.arange(100)[None, :] * RES + RES / 2 <= 2.35) \
+        & (np.arange(100)[:, None] * RES + RES / 2 >= 1.8) & (np.arange(100)[:, None] * RES + RES / 2 <= 3.0)
+    assert path_is_free(leg, blocked & ~grown, RES, ORIGIN)   # ...and nothing else
+    # a reach shorter than the string-pulled leg drops it
+    assert not len(raster_start_links(g, start, occ, RES, ORIGIN, footprints=box, reach=1.3)[0])
 
 
 def test_goal_links_are_the_nodes_whose_straight_leg_gets_near_the_goal():
