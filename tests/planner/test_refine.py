@@ -79,16 +79,22 @@ def test_unreachable_and_multi_floor_results_pass_through():
             refine_path(r, ~m, RES, ORIGIN, **bad)
 
 
+def _room_with_boxes(rng: np.random.Generator) -> np.ndarray:
+    """A free 80 x 80 room (walls at the border) with one to four random boxes in it."""
+    m = np.zeros((80, 80), bool)
+    m[2:78, 2:78] = True
+    for _ in range(rng.integers(1, 5)):
+        r, c = rng.integers(8, 60, 2)
+        h, w = rng.integers(4, 14, 2)
+        m[r:r + h, c:c + w] = False
+    return m
+
+
 @settings(max_examples=12, deadline=None)
 @given(st.integers(0, 10_000))
 def test_refined_paths_are_valid(seed):
     rng = np.random.default_rng(seed)
-    m = np.zeros((80, 80), bool)
-    m[2:78, 2:78] = True
-    for _ in range(rng.integers(1, 5)):                # random boxes
-        r, c = rng.integers(8, 60, 2)
-        h, w = rng.integers(4, 14, 2)
-        m[r:r + h, c:c + w] = False
+    m = _room_with_boxes(rng)
     g = voronoi_graph(m, RES, ORIGIN)
     if len(g) < 2:
         return
@@ -102,12 +108,7 @@ def test_refined_paths_are_valid(seed):
 def test_a_seed_makes_the_refinement_repeat():
     # a room with boxes: OMPL's simplifier shortcuts the coarse path at random
     rng = np.random.default_rng(1)
-    m = np.zeros((80, 80), bool)
-    m[2:78, 2:78] = True
-    for _ in range(rng.integers(1, 5)):
-        r, c = rng.integers(8, 60, 2)
-        h, w = rng.integers(4, 14, 2)
-        m[r:r + h, c:c + w] = False
+    m = _room_with_boxes(rng)
     g = voronoi_graph(m, RES, ORIGIN)
     s, t = (int(x) for x in rng.choice(g.components()[0], 2, replace=False))
     coarse = plan(g, s, t)
