@@ -259,17 +259,9 @@ def structural_superpoints(sps: Superpoints, cfg: ObjectConfig) -> np.ndarray:
     join them (wall pieces beside doors and at wall ends)."""
     xyz, lab = sps.voxel_xyz, sps.voxel_labels
     n = sps.count
-    cnt = np.bincount(lab, minlength=n).astype(np.float64)
-    mean = _mean_rows(xyz, lab, n)
-    d = xyz - mean[lab]
-    cov = np.zeros((n, 3, 3))
-    np.add.at(cov, lab, d[:, :, None] * d[:, None, :])
-    eigval, eigvec = np.linalg.eigh(cov / cnt[:, None, None])
-    normal = eigvec[:, :, 0]
-    planar = (np.sqrt(np.maximum(eigval[:, 0], 0)) < cfg.plane_thickness) & (cnt >= 20)
-    lo, hi = np.full((n, 3), np.inf), np.full((n, 3), -np.inf)
-    np.minimum.at(lo, lab, xyz)
-    np.maximum.at(hi, lab, xyz)
+    cnt = np.bincount(lab, minlength=n)
+    mean, normal, thickness, lo, hi = _superpoint_shape(sps)
+    planar = (thickness < cfg.plane_thickness) & (cnt >= 20)
     extent = hi - lo
 
     bev = np.floor(xyz[:, :2] / 0.2).astype(np.int64)     # coarse: flat areas are sampled sparsely
@@ -586,15 +578,17 @@ def absorb_small(region: np.ndarray, sps: Superpoints, min_points: int) -> np.nd
 def split_supported(sps: Superpoints, region: np.ndarray, score: np.ndarray, cfg: ObjectConfig
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Things standing on a support surface, split off the object that merged them with it (a
-    table with what lies on it, a bed with its pillows). The support: the object's largest
-    planar horizontal superpoint, of `support_min_area` or more. A thing: a connected group of
+    table with what lies on it, a bed with its pillows). A support: a level of the object's
+    planar horizontal superpoints (those at one height: a top comes in many pieces), of
+    `support_min_area` or more of top-down cells (levels tried from the most voxels down, up to
+    the first smaller one). A thing: a connected group of
     the object's superpoints lying wholly above the support plane, of `min_points` or more, with
     `support_inside` of its top-down cells over the support's, no longer across either of the
     support's axes than `support_max_share` of it, and not one vertical plane (a chair's back,
     a headboard). Returns (region per superpoint, score per region; a thing keeps its object's
     score)."""
     xyz, lab, v = sps.voxel_xyz, sps.voxel_labels, cfg.voxel_size
-    mean, normal, thickness, lo, hi = _superpoint_shape(sps)
+    mean, normal, thickness, lo, _ = _superpoint_shape(sps)
     cnt = np.bincount(lab, minlength=sps.count)
     points = np.bincount(sps.labels, minlength=sps.count)
     horizontal = (thickness < cfg.plane_thickness) & (np.abs(normal[:, 2]) > 0.9)
