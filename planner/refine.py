@@ -304,8 +304,7 @@ def _link_checker(graph: Any, occupancy: np.ndarray, resolution: float,
     def free(row: int, pts: np.ndarray) -> np.ndarray:
         ok = ck.free(pts)
         if graph.kind[row] == "interactive" and int(graph.object_id[row]) in boxes:
-            corners = boxes[int(graph.object_id[row])]
-            lo, hi = corners.min(0) - robot_radius, corners.max(0) + robot_radius
+            lo, hi = _grown_box(boxes[int(graph.object_id[row])], robot_radius)
             ok |= np.all((pts >= lo) & (pts <= hi), axis=1)
         return ok
     return free
@@ -377,11 +376,17 @@ def raster_start_links(graph: Any, start: Any, occupancy: np.ndarray, resolution
 def _box_mask(corners: Any, margin: float, shape: tuple[int, int], resolution: float,
               origin: tuple[float, float]) -> np.ndarray:
     """Cells whose centre lies in the axis-aligned box round `corners` grown by `margin`."""
-    pts = np.asarray(corners, float).reshape(-1, 2)
-    lo, hi = pts.min(0) - margin, pts.max(0) + margin
+    lo, hi = _grown_box(corners, margin)
     xs = origin[0] + (np.arange(shape[1]) + 0.5) * resolution
     ys = origin[1] + (np.arange(shape[0]) + 0.5) * resolution
     return ((ys >= lo[1]) & (ys <= hi[1]))[:, None] & ((xs >= lo[0]) & (xs <= hi[0]))[None, :]
+
+
+def _grown_box(corners: Any, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) corners of the axis-aligned box round `corners` (K x 2) grown by `margin`:
+    where a robot may stand once the object is moved."""
+    pts = np.asarray(corners, float).reshape(-1, 2)
+    return pts.min(0) - margin, pts.max(0) + margin
 
 
 def _raster_legs(graph: Any, rows: np.ndarray, exit_: np.ndarray, blocked: np.ndarray,
