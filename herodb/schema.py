@@ -71,17 +71,6 @@ CREATE TABLE IF NOT EXISTS store.version_rows (
     scene_id INTEGER NOT NULL, version INTEGER NOT NULL, table_name VARCHAR NOT NULL,
     rows BIGINT NOT NULL);"""
 
-# Vector rows that small updates closed, with the version that closed them (`to_version`), not
-# yet written into LanceDB's `to_version` (herodb.vectors: reads exclude them; the store folds
-# them in by batches). Added within schema 4 (bundles are unaffected), so stores written before
-# it get it on their first writable open (`ensure_vector_closes`). Updates now list their
-# closes in their version row's `changes` (docs/store.md): the table holds those of stores
-# written before, read and folded alike.
-VECTOR_CLOSES_DDL = """
-CREATE TABLE IF NOT EXISTS store.vector_closes (
-    model_id VARCHAR NOT NULL, scene_id INTEGER NOT NULL, layer VARCHAR NOT NULL,
-    node_id BIGINT NOT NULL, from_version INTEGER NOT NULL, to_version INTEGER NOT NULL);"""
-
 _META_DDL = f"""
 CREATE SCHEMA IF NOT EXISTS store;
 CREATE TABLE store.schema_info (key VARCHAR PRIMARY KEY, value VARCHAR NOT NULL);
@@ -96,7 +85,7 @@ INSERT INTO store.schema_info VALUES ('schema_version', '{SCHEMA_VERSION}');
 INSERT INTO store.schema_info VALUES ('vector_ranges', '1');
 """ + _VERSION_ROWS_DDL + """
 INSERT INTO store.schema_info VALUES ('version_rows', '1');
-""" + VECTOR_CLOSES_DDL
+"""
 
 # node id column and label expression per layer, for the `nodes` view.
 NODE_LAYERS = {
@@ -224,7 +213,6 @@ def ensure_schema(con: duckdb.DuckDBPyConnection, path: str, read_only: bool = F
         con.execute("COMMIT")
     if not read_only:
         ensure_version_rows(con)
-        con.execute(VECTOR_CLOSES_DDL)
         ensure_nodes_view(con)
 
 
@@ -241,8 +229,10 @@ def count_version_rows(current_only: bool) -> str:
 
 
 def has_vector_closes(con: duckdb.DuckDBPyConnection) -> bool:
-    """Whether this store has `store.vector_closes` (a read-only open of an older one has
-    not: it has no deferred closes either)."""
+    """Whether this store has `store.vector_closes` `(model_id, scene_id, layer, node_id,
+    from_version, to_version)`: the deferred vector closes of a store written while updates
+    kept them there (before they rode in their version rows), until a writable open folds
+    them into LanceDB and drops the table."""
     return bool(con.execute("SELECT count(*) FROM information_schema.tables WHERE "
                             "table_schema = 'store' AND table_name = 'vector_closes'"
                             ).fetchall()[0][0])

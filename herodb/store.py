@@ -124,9 +124,13 @@ class Database:
         self._open_rows: dict[int, Any] = {}
         self._key = str(self.path.resolve())
         self._vectors = None
-        if (self.path / "vectors").exists() and not read_only:
+        if not read_only:
             with self._write_lock:
-                self._repair_vectors()
+                if (self.path / "vectors").exists():
+                    self._repair_vectors()          # folds every deferred close
+                if self._deferred_closes:           # folded: the older stores' table goes
+                    self.cursor().execute("DROP TABLE store.vector_closes")
+                    self._deferred_closes = False
 
     # -- plumbing ---------------------------------------------------------------------------
     @property
@@ -167,29 +171,31 @@ class Database:
         `to_version` does not say yet: an update lists them in its version row's `changes`
         ("vector_closes"; those of versions above the scene's fold mark, "vectors_folded" in
         `store.scenes.meta`, are deferred), stores written before that in
-        `store.vector_closes`."""
-        terms = [(c, v) for c, v in (("scene_id = ?", scene_id), ("version <= ?", version))
-                 if v is not None]
-        where, params = "".join(" AND v." + c for c, _ in terms), [v for _, v in terms]
+        `store.vector_closes` (`has_vector_closes`)."""
+        def where(version_column: str) -> str:
+            return "".join(f" AND v.{c} ?" for c, given in (
+                ("scene_id =", scene_id), (f"{version_column} <=", version)) if given is not None)
+
+        params = [p for p in (scene_id, version) if p is not None]
         out = [(model_id, int(sid), layer, int(node), int(frm), int(v))
                for sid, v, closes in cur.execute(
                    "SELECT v.scene_id, v.version, json_extract_string(v.changes, "
                    "'$.vector_closes') AS closes FROM store.scene_versions v JOIN store.scenes "
                    "s ON s.scene_id = v.scene_id WHERE v.version > coalesce(TRY_CAST("
                    "json_extract_string(s.meta, '$.vectors_folded') AS INTEGER), 0) AND "
-                   "closes IS NOT NULL" + where, params).fetchall()
+                   "closes IS NOT NULL" + where("version"), params).fetchall()
                for model_id, layer, node, frm in json.loads(closes)]
         if self._deferred_closes:
-            where = where.replace("v.version", "v.to_version")
             out += [tuple(r) for r in cur.execute(
                 "SELECT model_id, scene_id, layer, node_id, from_version, to_version FROM "
-                "store.vector_closes v WHERE true" + where, params).fetchall()]
+                "store.vector_closes v WHERE true" + where("to_version"), params).fetchall()]
         return out
 
     def _fold_vector_closes(self, sid: int | None = None) -> None:
         """Write the deferred vector closes (of scene `sid`, or all) into LanceDB, then mark
         them folded (the caller holds the write lock): the scenes' fold marks move to their
-        last versions, the rows of `store.vector_closes` go. A crash between the two leaves
+        last versions (an older store's `store.vector_closes` goes after the writable open's
+        fold: `__init__`). A crash between the two leaves
         closes that are both deferred and written: reads exclude such rows twice, the next
         fold writes them again (the same value)."""
         if not (self.path / "vectors").exists():
@@ -208,9 +214,6 @@ class Database:
         cur.execute("UPDATE store.scenes SET meta = json_merge_patch(coalesce(meta, '{}'), "
                     "json_object('vectors_folded', last_version)) WHERE scene_id IN "
                     f"({', '.join('?' * len(scenes))})", scenes)
-        if self._deferred_closes:
-            cur.execute("DELETE FROM store.vector_closes WHERE scene_id IN "
-                        f"({', '.join('?' * len(scenes))})", scenes)
         cur.execute("COMMIT")
 
     @property
@@ -857,8 +860,6 @@ class Database:
                 cur.execute(f"DELETE FROM store.{table}_rows WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scene_versions WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.version_rows WHERE scene_id = ?", [sid])
-            if self._deferred_closes:
-                cur.execute("DELETE FROM store.vector_closes WHERE scene_id = ?", [sid])
             cur.execute("DELETE FROM store.scenes WHERE scene_id = ?", [sid])
             cur.execute("COMMIT")
             self._committed(sid)

@@ -1,5 +1,5 @@
-"""Deferred vector closes: a small update records the vector rows it closes in DuckDB
-(`store.vector_closes`) instead of rewriting them in LanceDB, every vector read excludes them,
+"""Deferred vector closes: a small update records the vector rows it closes in DuckDB (in
+its version row) instead of rewriting them in LanceDB, every vector read excludes them,
 and a fold writes them into LanceDB's `to_version`. Nothing a reader sees may depend on
 whether the closes were folded: every read path is compared before and after a fold, at every
 version, across scenes, after compaction, and after a writer killed between its LanceDB add
@@ -192,14 +192,21 @@ def test_a_killed_writer_leaves_every_version_as_it_was(tmp_path, where):
         assert {r["node_id"]: r["label"] for r in _reads(db, "house", v)["rows"]}[21] == "kept"
 
 
-def test_a_store_without_the_closes_table_opens_and_gains_it(tmp_path):
+def _has_closes_table(path: Path) -> bool:
+    con = duckdb.connect(str(path / "herodb.duckdb"), read_only=True)
+    try:
+        return bool(con.execute("SELECT count(*) FROM information_schema.tables WHERE "
+                                "table_name = 'vector_closes'").fetchall()[0][0])
+    finally:
+        con.close()
+
+
+def test_a_store_has_no_closes_table_and_defers_in_its_version_rows(tmp_path):
     path = tmp_path / "db"
     with herodb.open(path) as db:
         db.write_scene("house", small_house(10))
         before = _reads(db, "house", 1)
-    con = duckdb.connect(str(path / "herodb.duckdb"))
-    con.execute("DROP TABLE store.vector_closes")
-    con.close()
+    assert not _has_closes_table(path)
     with herodb.open(path, read_only=True) as db:     # read-only: nothing deferred to read
         assert _reads(db, "house", 1) == before
     with herodb.open(path) as db:
@@ -240,15 +247,17 @@ def test_closes_an_older_store_kept_in_its_table_are_read_and_folded(tmp_path):
     con = duckdb.connect(str(path / "herodb.duckdb"))      # as such a store holds them
     con.execute("UPDATE store.scene_versions SET changes = json_object('ops', "
                 "json_extract(changes, '$.ops'), 'nodes', json_extract(changes, '$.nodes'))")
+    con.execute("CREATE TABLE store.vector_closes (model_id VARCHAR NOT NULL, scene_id INTEGER "
+                "NOT NULL, layer VARCHAR NOT NULL, node_id BIGINT NOT NULL, from_version "
+                "INTEGER NOT NULL, to_version INTEGER NOT NULL)")
     con.executemany("INSERT INTO store.vector_closes VALUES (?, ?, ?, ?, ?, ?)", rows)
     con.close()
     with herodb.open(path, read_only=True) as db:
         assert _pending(db) == closes
         for v in versions:
             assert _reads(db, "house", v) == before[v]
-    with herodb.open(path) as db:                             # a writable open folds
+    with herodb.open(path) as db:                   # a writable open folds, drops the table
         assert _pending(db) == 0
-        assert db.cursor().execute("SELECT count(*) FROM store.vector_closes"
-                                   ).fetchall()[0][0] == 0
         for v in versions:
             assert _reads(db, "house", v) == before[v]
+    assert not _has_closes_table(path)
