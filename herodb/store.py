@@ -765,7 +765,7 @@ class Database:
                     s.model_id, sid, version, self.vectors.open_rows(s.model_id, sid), rows))
             elif known is not None:
                 self.vectors.close(s.model_id, sid, version, None)
-            self.vectors.add(s.model_id, int(vec.shape[1]), rows)
+            self.vectors.append(s.model_id, int(vec.shape[1]), rows)
             kept.add(s.model_id)
             spaces.append({"model_id": s.model_id, "dim": int(vec.shape[1]),
                            "rows": int(len(s.node_ids))})
@@ -804,7 +804,7 @@ class Database:
         """Add the rows of `_part_vector_writes`' plan (its closes are deferred:
         `_vector_closes`)."""
         for model_id, dim, _, fresh in writes:
-            self.vectors.add(model_id, dim, fresh)
+            self.vectors.append(model_id, dim, fresh)
 
     def _close_replaced(self, model_id: str, sid: int, version: int, old: pa.Table,
                         rows: pa.Table) -> list[int]:
@@ -1137,21 +1137,24 @@ def _same_nav_graph(old: dict[str, pa.Table], new: dict[str, pa.Table]) -> bool:
 
 def _vector_rows(sid: int, version: int, s, vec: np.ndarray, nodes: dict,
                  text_of: dict[int, tuple[str, str]]) -> pa.Table:
-    """The vector rows of one embedding set for scene `sid` at `version`."""
+    """The open vector rows of one validated embedding set for scene `sid` from `version` on,
+    in `herodb.vectors.row_schema` (what `VectorIndex.append` takes)."""
+    from herodb.vectors import row_schema
     ids = np.asarray(s.node_ids, dtype=np.int64).reshape(-1)
     info = [nodes[int(i)] for i in ids]
-    return pa.table({
-        "scene_id": pa.array(np.full(ids.size, sid), pa.int64()),
-        "version": pa.array(np.full(ids.size, version), pa.int64()),
-        "layer": pa.array([x[0] for x in info], pa.string()),
-        "node_id": pa.array(ids, pa.int64()),
-        "floor_id": pa.array([x[1] for x in info], pa.int64()),
-        "room_id": pa.array([x[2] for x in info], pa.int64()),
-        "label": pa.array([text_of.get(int(i), ("", ""))[0] for i in ids], pa.string()),
-        "text": pa.array([text_of.get(int(i), ("", ""))[1] for i in ids], pa.string()),
-        "vector": pa.FixedSizeListArray.from_arrays(
-            pa.array(vec.reshape(-1), pa.float32()), vec.shape[1]),
-    })
+    return pa.Table.from_arrays([
+        pa.array(np.full(ids.size, sid), pa.int64()),
+        pa.array(np.full(ids.size, version), pa.int64()),
+        pa.array([x[0] for x in info], pa.string()),
+        pa.array(ids, pa.int64()),
+        pa.array([x[1] for x in info], pa.int64()),
+        pa.array([x[2] for x in info], pa.int64()),
+        pa.array([text_of.get(int(i), ("", ""))[0] for i in ids], pa.string()),
+        pa.array([text_of.get(int(i), ("", ""))[1] for i in ids], pa.string()),
+        pa.FixedSizeListArray.from_arrays(pa.array(vec.reshape(-1), pa.float32()),
+                                          vec.shape[1]),
+        pa.array(np.full(ids.size, OPEN), pa.int64()),
+    ], schema=row_schema(vec.shape[1]))
 
 
 def _vector_changes(old: dict[str, pa.Table], new: dict[str, pa.Table], new_text: set[int]

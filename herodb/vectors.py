@@ -324,9 +324,22 @@ class VectorIndex:
         if known is not None and known != dim:
             raise InvalidArgument(f"embedding space {model_id!r} has dimension {known}, got "
                                   f"{dim}", field="vector")
-        data = self._validate(rows, dim)
-        if data.num_rows == 0:
+        return self.append(model_id, dim, self._validate(rows, dim))
+
+    def append(self, model_id: str, dim: int, rows: pa.Table) -> int:
+        """Append rows that are already exactly `row_schema(dim)` (the store's own, built from
+        embeddings `herodb.validate.validate_embeddings` checked: not checked again row by
+        row); returns rows added. The space's table is created on first use."""
+        if not rows.schema.equals(row_schema(dim)):
+            raise InvalidArgument(f"rows of {model_id!r} are not the vector row schema: "
+                                  f"{rows.schema}")
+        known = self._dim_of(model_id)
+        if known is not None and known != dim:
+            raise InvalidArgument(f"embedding space {model_id!r} has dimension {known}, got "
+                                  f"{dim}", field="vector")
+        if rows.num_rows == 0:
             return 0
+        data = rows
         name = table_name(model_id, dim)
         schema = row_schema(dim).with_metadata({_META_MODEL: model_id.encode(),
                                                 _META_DIM: str(dim).encode()})

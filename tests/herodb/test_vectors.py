@@ -9,7 +9,7 @@ import pytest
 
 from herodb.errors import InvalidArgument, NotFound
 from herodb.schema import OPEN
-from herodb.vectors import LAYERS, VectorIndex, table_name
+from herodb.vectors import LAYERS, VectorIndex, row_schema, table_name
 
 MODEL = "test:space"
 DIM = 16
@@ -307,6 +307,27 @@ def test_rows_returns_the_stored_vectors_bit_exact(index: VectorIndex) -> None:
     stored = np.asarray(got["vector"].to_pylist(), np.float32)
     np.testing.assert_array_equal(stored, vectors)
     assert got["text"].to_pylist() == rows["text"].to_pylist()
+
+
+def test_append_takes_only_the_row_schema_and_stores_what_add_stores(index: VectorIndex
+                                                                     ) -> None:
+    rows, vectors = make_rows(12)
+    with pytest.raises(InvalidArgument, match="vector row schema"):
+        index.append(MODEL, DIM, rows)      # nullable fields where the schema has none
+    exact = pa.Table.from_arrays(rows.columns, schema=row_schema(DIM))
+    with pytest.raises(InvalidArgument, match="vector row schema"):
+        index.append(MODEL, DIM, exact.drop_columns(["to_version"]))
+    assert index.append(MODEL, DIM, exact) == 12
+    index.add("test:other", DIM, rows)
+    for model in (MODEL, "test:other"):
+        got = index.rows(model, scene_id=1, version=1)
+        assert got.select(row_schema(DIM).names[:-2]).equals(
+            exact.select(row_schema(DIM).names[:-2]))
+        np.testing.assert_array_equal(np.asarray(got["vector"].to_pylist(), np.float32),
+                                      vectors)
+    with pytest.raises(InvalidArgument, match="dimension 16"):
+        index.append(MODEL, 8, pa.Table.from_arrays(make_rows(3, dim=8)[0].columns,
+                                                    schema=row_schema(8)))
 
 
 def test_a_model_keeps_one_dimension(index: VectorIndex) -> None:
