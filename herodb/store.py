@@ -1086,7 +1086,18 @@ def _diff(old: pa.Table, new: pa.Table) -> tuple[list[int], list[int]]:
 
 
 def _take(table: pa.Table, rows: list[int]) -> pa.Table:
+    """Rows `rows` of `table`, in that order. An update's parts are a few rows: all of them,
+    none, or one-row slices joined cost far less than `take`'s kernel run per column."""
+    if rows == list(range(table.num_rows)):
+        return table
+    if len(rows) <= 1:
+        return table.slice(rows[0] if rows else 0, len(rows))
+    if len(rows) <= _SLICES_MAX_ROWS:
+        return pa.concat_tables([table.slice(i, 1) for i in rows])
     return table.take(pa.array(rows, pa.int64()))
+
+
+_SLICES_MAX_ROWS = 8
 
 
 def _row_keys(table: pa.Table) -> list[tuple]:
