@@ -54,7 +54,7 @@ class OpenRows:
     commits. Valid only for `generation`, the scene's commit count
     (`Database.scene_commits`): the store's writer (the directory's only one) drops it at any
     commit to the scene that did not patch it. Patches append chunks and mark dropped rows dead
-    (`live`); the dead are swept out once chunks pile up."""
+    (`live`); once chunks pile up the appended ones are joined (`_sweep`)."""
 
     def __init__(self, cur, scene_id: int, generation: int) -> None:
         self.generation = generation
@@ -104,11 +104,22 @@ class OpenRows:
             t = pa.concat_tables([t, fresh.select(t.column_names).cast(t.schema)])
             live = np.concatenate([live, np.ones(fresh.num_rows, bool)])
         if t.column(0).num_chunks > _MAX_CHUNKS:
-            t, live = t.filter(pa.array(live)).combine_chunks(), np.ones(int(live.sum()), bool)
+            t, live = _sweep(t, live)
         self.tables[table], self.live[table] = t, live
 
 
 _MAX_CHUNKS = 32
+
+
+def _sweep(t: pa.Table, live: np.ndarray) -> tuple[pa.Table, np.ndarray]:
+    """Fold the chunks patches appended into one, keeping the first chunk (the rows as read)
+    as it is; only once a quarter of the rows are dead, drop them, copying the whole table
+    (for 5,000 objects' 512-d vectors, 10 MB: amortised over hundreds of updates instead of
+    32)."""
+    if np.count_nonzero(~live) * 4 >= len(live):
+        return t.filter(pa.array(live)).combine_chunks(), np.ones(int(live.sum()), bool)
+    first = len(t.column(0).chunk(0))
+    return pa.concat_tables([t.slice(0, first), t.slice(first).combine_chunks()]), live
 _SLICES_MAX_ROWS = 64
 
 

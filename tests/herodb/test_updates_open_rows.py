@@ -253,3 +253,26 @@ def test_moves_and_removals_follow_the_objects_stored_points(tmp_path):
         assert db._open_rows[1].point_objects == {101}
         assert [p.node_id for p in db.scene("house").graph().points] == [101]
         assert [p.node_id for p in db.scene("house", 1).graph().points] == [101, 103]
+
+
+def test_sweeps_join_appended_chunks_and_drop_the_dead_only_when_many(tmp_path, monkeypatch):
+    """Patches append chunks; a sweep joins them (dead rows stay masked) until a quarter of
+    the rows are dead, then drops those: the copy stays the store's either way."""
+    import herodb.neighbourhood as nb
+    monkeypatch.setattr(nb, "_MAX_CHUNKS", 3)
+    kinds = []
+    sweep = nb._sweep
+
+    def counted(t, live):
+        out = sweep(t, live)
+        kinds.append("drop" if len(out[1]) < len(live) else "join")
+        assert out[0].column(0).num_chunks <= 2 and out[0].num_rows == len(out[1])
+        return out
+    monkeypatch.setattr(nb, "_sweep", counted)
+    with herodb.open(tmp_path / "db") as db:
+        db.write_scene("house", small_house(n_extra_objects=25, seed=5))
+        for i in range(24):
+            db.update("house", [{"op": "set_label", "object_id": 100 + i % 25,
+                                 "label": f"thing {i}"}])
+            _assert_mirror_is_the_store(db, vectors=True)
+    assert "join" in kinds and "drop" in kinds
