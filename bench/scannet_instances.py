@@ -13,6 +13,11 @@ protocol (wall and floor excluded, instances under 100 points ignored):
 the mean and standard deviation (the metric moves by several points with the voxel grid).
 Writes DIR/scannet_instances.csv, DIR/scannet_instances.md and DIR/scannet_per_gt.csv (the best
 predicted box of every GT instance, first rotation).
+
+`--houses 1,4,7` adds held-out scenes: those generated houses of the navigation benchmark (seed
+0), fused at 160 x 120 from every 4th pose, with their views dropped so that the object stage
+sees geometry only as on ScanNet; box AP25 / AP50 of their objects (>= 100 points) against the
+houses' ground-truth objects, in DIR/houses_instances.csv and the same markdown file.
 """
 from __future__ import annotations
 
@@ -108,6 +113,33 @@ def evaluate(vert_path: Path, semantic: np.ndarray, instance: np.ndarray
     return row, per_gt
 
 
+def evaluate_house(number: int) -> dict:
+    """Box AP of the geometry-only objects of generated house `number` (1-based, seed 0)."""
+    from bench.navigation import house_for
+    from ingest.fusion import FusedCloud
+    from ingest.objects import build_objects
+    from ingest.sources.synthetic.source import SyntheticSource
+
+    category, house = house_for(number - 1, 0)
+    cloud = build(SyntheticSource(house, width=160, height=120, stride=4),
+                  config={"embed": {"embedder": "none"}}).cloud
+    res = build_objects(FusedCloud(xyz=cloud.xyz, rgb=cloud.rgb, normals=cloud.normals))
+    assert cloud.instance is not None
+    gt = []
+    for obj in house.objects:
+        p = cloud.xyz[cloud.instance == obj.instance_id]
+        if len(p) >= MIN_POINTS:
+            gt.append(np.concatenate([p.min(axis=0), p.max(axis=0)]))
+    scored = [o for o in res.objects if o.n_points >= MIN_POINTS]
+    pred = np.array([np.concatenate([o.bbox_min, o.bbox_max]) for o in scored]).reshape(-1, 6)
+    scores = np.array([o.score for o in scored])
+    boxes = np.array(gt).reshape(-1, 6)
+    return {"house": number, "category": category, "points": len(cloud.xyz),
+            "objects": len(res.objects), "gt_objects": len(boxes),
+            "box_ap25": round(box_ap(boxes, pred, scores, 0.25), 4),
+            "box_ap50": round(box_ap(boxes, pred, scores, 0.5), 4)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True)
@@ -116,6 +148,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated degrees about the vertical axis; each is one run "
                          "(the voxel grid meets the scene differently), reported with their "
                          "mean and standard deviation: the metric's noise")
+    ap.add_argument("--houses", default="",
+                    help="comma-separated generated house numbers (seed 0) also scored, "
+                         "geometry only (held-out scenes)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     vert_path = args.data / "scene0000_00_vert_all.npy"
@@ -149,6 +184,13 @@ def main(argv: list[str] | None = None) -> int:
              "turned scene; their spread is the metric's noise. Per-GT best boxes (first "
              "rotation): scannet_per_gt.csv.", ""]
     lines += markdown_table(table, tuple((k, k) for k in rows[0]), digits=3)
+    if args.houses:
+        houses = [evaluate_house(int(n)) for n in args.houses.split(",")]
+        write_csv(args.out / "houses_instances.csv", houses, tuple(houses[0]))
+        houses.append({"house": "mean", **{m: round(float(np.mean([h[m] for h in houses])), 4)
+                                           for m in ("box_ap25", "box_ap50")}})
+        lines += ["", "## Held-out: generated houses (seed 0, geometry only, views dropped)", ""]
+        lines += markdown_table(houses, tuple((k, k) for k in houses[0]), digits=3)
     text = "\n".join(lines) + "\n"
     (args.out / "scannet_instances.md").write_text(text)
     print(text)

@@ -116,9 +116,10 @@ class ObjectSegment:
     embedding: np.ndarray | None
     views: list[ObjectView]
     score: float = 1.0                # confidence: mean affinity of the merges that formed it
-                                      # x n / (n + min_points) x `_normal_spread`: small and
-                                      # flat segments are more often fragments (instance AP
-                                      # ranks by it)
+                                      # x n / (n + min_points) x `_normal_spread` x
+                                      # (1 - `_contact_share`): small, flat and touching
+                                      # segments are more often fragments (instance AP ranks
+                                      # by it)
 
 
 @dataclass
@@ -186,9 +187,12 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
                for k, r in enumerate(region_of)]
     normals = cloud.normals if cloud.normals is not None else \
         sps.voxel_normals[sps.voxel_of_point]
-    for ob in objects:    # confidence: merge affinity, discounted for small and flat segments
+    apart = np.maximum(1.0 - _contact_share(cloud.xyz, labels, len(objects), 2 * cfg.voxel_size),
+                       0.01)                          # > 0: wholly touching ones still rank
+    for k, ob in enumerate(objects):    # confidence: merge affinity, discounted for small,
+        # flat and touching segments (fragments)
         ob.score *= ob.n_points / (ob.n_points + cfg.min_points) * \
-            _normal_spread(normals[ob.points_idx])
+            _normal_spread(normals[ob.points_idx]) * float(apart[k])
     _attach_views(objects, labels, cloud, cfg)
     if embedder is not None and getattr(embedder, "has_image_tower", False):
         _embed(objects, cloud, embedder)
@@ -219,6 +223,22 @@ def _normal_spread(normals: np.ndarray) -> float:
     n = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
     top = np.linalg.eigvalsh(n.T @ n / max(len(n), 1))[-1]
     return float(np.sqrt(np.clip(1.5 * (1.0 - top), 1e-4, 1.0)))    # > 0: flat ones still rank
+
+
+def _contact_share(xyz: np.ndarray, labels: np.ndarray, n_objects: int, radius: float
+                   ) -> np.ndarray:
+    """Per object, the share of its points within `radius` of another object's point
+    (structure and unassigned points do not count): a fragment (a face of a box, a table top
+    cut from its legs) touches its sibling along a whole edge."""
+    owned = np.flatnonzero(labels >= 0)
+    if not len(owned):
+        return np.zeros(n_objects)
+    own = labels[owned]
+    dist, near = cKDTree(xyz[owned]).query(xyz[owned], k=8, distance_upper_bound=radius)
+    found = np.isfinite(dist)
+    touches = (found & (own[np.where(found, near, 0)] != own[:, None])).any(axis=1)
+    return np.bincount(own, weights=touches, minlength=n_objects) / \
+        np.maximum(np.bincount(own, minlength=n_objects), 1)
 
 
 def _seen_from(cloud: FusedCloud) -> np.ndarray | None:
