@@ -492,3 +492,18 @@ def test_a_chair_back_and_a_wide_cover_stay_with_their_support():
     mattress = _surface((0.05, 0.05, 0.32), (1.55, 1.95, 0.5))
     assert _split_on_support([seat, back]) == [{0}, {0}]
     assert _split_on_support([frame, mattress]) == [{0}, {0}]
+
+
+def test_contact_share_counts_points_next_to_another_object():
+    """By hand: three rows of 10 points, 10 cm apart; rows 0 and 1 meet end to end (their end
+    points 10 cm apart), row 2 lies alone beside structure (-1) and unassigned points."""
+    from ingest.objects import _contact_share
+
+    row = np.column_stack([np.arange(10) * 0.1, np.zeros(10), np.zeros(10)])
+    xyz = np.vstack([row, row + [1.0, 0, 0], row + [5.0, 0, 0], [[5.95, 0, 0], [4.9, 0, 0]]])
+    labels = np.r_[np.repeat([0, 1, 2], 10), -1, -1]
+    share = _contact_share(xyz, labels, 3, 0.15)
+    assert share == pytest.approx([0.1, 0.1, 0.0])       # one end point each; row 2 touches none
+    assert _contact_share(xyz, labels, 3, 0.05) == pytest.approx([0, 0, 0])
+    assert _contact_share(xyz, np.full(len(xyz), -1), 3, 0.15) == pytest.approx([0, 0, 0])
+
