@@ -228,6 +228,8 @@ def _is_in(rows: OpenRows, table: str, column: str, values) -> np.ndarray:
 
 def _in(column: pa.ChunkedArray, values) -> np.ndarray:
     """Mask: the column's value is one of `values` (null: no)."""
+    if pa.types.is_integer(column.type) and not column.null_count:    # ids: numpy is ~20x
+        return np.isin(column.to_numpy(), np.fromiter(values, np.int64))  # faster than Arrow
     mask = pc.is_in(column, value_set=pa.array(sorted(values), column.type))
     return pc.fill_null(mask, False).to_numpy(zero_copy_only=False)
 
