@@ -3,6 +3,7 @@ plan, and refine with OMPL on the stored floor map."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import TYPE_CHECKING, Any, Sequence
 
@@ -87,7 +88,7 @@ def resolve_endpoint(scene: "Scene", value: Any, field: str) -> int | np.ndarray
                            "position")
         return np.asarray(rows[0][0], np.float64)
     point = np.asarray(value, dtype=np.float64).reshape(-1)
-    if point.size != 3 or not np.isfinite(point).all():
+    if point.size != 3 or not all(map(math.isfinite, point.tolist())):
         raise InvalidArgument(f"must be a node id, a text, or a finite (x, y, z) point; got "
                               f"{value!r}", field=field)
     return point

@@ -80,6 +80,7 @@ class _Search:
     h_factor: float
     xyz: list
     interactive: list
+    snaps: dict = field(default_factory=dict)   # (floor, among) -> `_candidates`
 
 
 def _node_costs(g: NavGraph, cost_scale: float, overrides: dict[int, float]) -> np.ndarray:
@@ -184,27 +185,52 @@ def _dijkstra(sg: _Search, src: int, goal: int) -> tuple[int, Any, int]:
     return (int(best) if np.isfinite(dist[best]) else -1), pred, int(np.isfinite(dist).sum())
 
 
-def _resolve(g: NavGraph, value: Any, argument: str, among: np.ndarray | None) -> tuple[int, float]:
-    """Row index and snap distance of a node id or an (x, y, z) point."""
+def _resolve(g: NavGraph, sg: _Search, value: Any, argument: str,
+             among: str | int | None) -> tuple[int, float]:
+    """Row index and snap distance of a node id or an (x, y, z) point; a point snaps to the
+    nearest free waypoint with edges of its floor, among the search's `allowed` nodes ("allowed")
+    or those of one component (its label), any of them when none of those is on that floor."""
     if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
         return g.row(int(value), argument), 0.0
+    p = _point(value, argument)
+    floor = g.floor_of_point(p)
+    for key in (among, None) if among is not None else (None,):
+        rows, xs, ys = _candidates(g, sg, floor, key)
+        if len(rows):
+            d = np.hypot(xs - p[0], ys - p[1])
+            i = int(d.argmin())
+            return int(rows[i]), float(d[i])
+    try:            # nothing to snap to: the graph's own error
+        g.nearest_node(p, floor=floor, reachable_only=True)
+    except PlannerInputError as exc:
+        raise PlannerInputError(argument, str(exc)) from None
+    raise AssertionError("a snap candidate was missed")
+
+
+def _point(value: Any, argument: str) -> np.ndarray:
     try:
         p = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         raise PlannerInputError(argument, f"expected a node id or an (x, y, z) point, got {value!r}") from None
-    if p.shape != (3,) or not np.isfinite(p).all():
+    if p.shape != (3,) or not all(map(math.isfinite, p.tolist())):
         raise PlannerInputError(argument, f"expected a node id or a finite (x, y, z) point, got {value!r}")
-    try:
-        try:
-            nid, snap = g.nearest_node(p, reachable_only=True, among=among)
-        except PlannerInputError:
-            if among is None:
-                raise
-            # nothing reachable on that floor: snap anyway, the search then answers unreachable
-            nid, snap = g.nearest_node(p, reachable_only=True)
-    except PlannerInputError as exc:
-        raise PlannerInputError(argument, str(exc)) from None
-    return g.row(nid), snap
+    return p
+
+
+def _candidates(g: NavGraph, sg: _Search, floor: int, among: str | int | None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows, x and y of the snap candidates of `_resolve` on `floor` (those of
+    `NavGraph.nearest_node(reachable_only=True)`, ascending), kept per search graph: every
+    point planned on it asks again."""
+    key = (floor, among)
+    hit = sg.snaps.get(key)
+    if hit is None:
+        rows, xy = g._snap_candidates(floor, ("free",), True)
+        if among is not None:
+            keep = sg.allowed[rows] if among == "allowed" else sg.labels[rows] == among
+            rows, xy = rows[keep], xy[keep]
+        hit = sg.snaps[key] = (rows, xy[:, 0].copy(), xy[:, 1].copy())
+    return hit
 
 
 def _validate(cost_scale: float, max_interactions: int | None, forbidden: Iterable[str],
@@ -241,20 +267,19 @@ def plan(graph: NavGraph, start: Any, goal: Any, *, interactive: bool = True,
         interactive = False
     layers = 1 if max_interactions is None or not interactive else int(max_interactions) + 1
     sg = _search_graph(graph, bool(interactive), layers, forbidden, float(cost_scale), overrides)
-    s, start_snap = _resolve(graph, start, "start", sg.allowed)
+    s, start_snap = _resolve(graph, sg, start, "start", "allowed")
     first = s + sg.n if layers > 1 and graph.kind[s] == "interactive" else s
     point_goal = not isinstance(goal, (int, np.integer)) or isinstance(goal, bool)
-    reach = (sg.labels == sg.labels[s]) if point_goal and sg.allowed[s] else None
-    t, goal_snap = _resolve(graph, goal, "goal", reach)
+    # a point goal snaps to the start's component: the nearest waypoint the start can reach
+    reach = int(sg.labels[s]) if point_goal and sg.allowed[s] else None
+    t, goal_snap = _resolve(graph, sg, goal, "goal", reach)
     if point_goal and goal_radius and goal_snap < goal_radius and reach is not None and sg.allowed[t]:
         t, goal_snap = _cheapest_goal(graph, sg, first, t, np.asarray(goal, float).reshape(-1),
                                       float(goal_radius))
     if deadline is not None and time.monotonic() > deadline:
         raise PlanDeadline("path search passed its deadline before it started")
-    unreachable = PathResult(False, math.inf, math.inf, np.zeros((0, 3)), [], [], start_snap, goal_snap)
     if not (sg.allowed[s] and sg.allowed[t]) or sg.labels[s] != sg.labels[t]:
-        unreachable.message = "the goal is not connected to the start under these options"
-        return unreachable
+        return _unreachable(start_snap, goal_snap, "the goal is not connected to the start under these options")
     if heuristic:
         end, prev, expanded = _astar(sg, first, t, deadline)
         chain = [] if end < 0 else _walk(lambda u: prev[u], end)
@@ -264,10 +289,14 @@ def plan(graph: NavGraph, start: Any, goal: Any, *, interactive: bool = True,
             raise PlanDeadline("path search passed its deadline")
         chain = [] if end < 0 else _walk(lambda u: int(pred[u]) if pred[u] >= 0 else -1, end)
     if end < 0:
-        unreachable.message = f"no path moving at most {max_interactions} obstacles"
-        unreachable.expanded = expanded
-        return unreachable
+        return _unreachable(start_snap, goal_snap, f"no path moving at most {max_interactions} obstacles",
+                            expanded)
     return _result(graph, sg, chain, start_snap, goal_snap, expanded)
+
+
+def _unreachable(start_snap: float, goal_snap: float, message: str, expanded: int = 0) -> PathResult:
+    return PathResult(False, math.inf, math.inf, np.zeros((0, 3)), [], [], start_snap, goal_snap,
+                      message=message, expanded=expanded)
 
 
 def _cheapest_goal(g: NavGraph, sg: _Search, first: int, nearest: int, goal: np.ndarray,
@@ -296,8 +325,12 @@ def _result(g: NavGraph, sg: _Search, chain: list[int], start_snap: float, goal_
             expanded: int) -> PathResult:
     """PathResult of a chain of search states."""
     length = 0.0
+    adj = sg.adj
     for u, v in zip(chain[:-1], chain[1:]):
-        length += next(ln for x, _, ln in sg.adj[u] if x == v)
+        for x, _, ln in adj[u]:
+            if x == v:
+                length += ln
+                break
     n = sg.n
     rows = [u % n for u in chain]
     inter = [Interaction(int(g.object_id[i]), str(g.object_label[i]), float(sg.node_cost[i]),
