@@ -99,7 +99,7 @@ class Connection(ABC):
                   interactive: bool = True, refine: bool = False,
                   version: int | None = None, **options: Any) -> t.PathResult:
         """options: max_interactions, forbidden_categories, cost_scale, interaction_costs,
-        robot_radius, refine_time."""
+        robot_radius, refine_time, refine_seed."""
 
     # -- maps -------------------------------------------------------------------------------
     @abstractmethod

@@ -16,6 +16,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--static", action="store_true", help="never move obstacles")
     parser.add_argument("--refine", action="store_true",
                         help="refine the polyline with OMPL in the floor map")
+    parser.add_argument("--refine-seed", type=int, metavar="N", help="with --refine: the seed (>= 0) of "
+                        "OMPL's random numbers, for a repeatable refined path")
     parser.add_argument("--max-interactions", type=int, help="move at most this many")
     parser.add_argument("--forbid", action="append", default=[], metavar="LABEL",
                         help="never move objects of this category (repeatable)")
@@ -31,6 +33,8 @@ def run(args) -> int:
         options["forbidden_categories"] = args.forbid
     if args.cost_scale is not None:
         options["cost_scale"] = args.cost_scale
+    if args.refine_seed is not None:
+        options["refine_seed"] = args.refine_seed
     with open_connection(args) as conn:
         emit(conn.plan_path(args.scene, parse_point(args.start, "--from"),
                             parse_point(args.goal, "--to"), interactive=not args.static,

@@ -338,7 +338,8 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     def PlanPath(self, request, context):
         """An unrefined path is a function of the request and the committed version, which
         never changes: a repeated request gets the response built for it the first time.
-        A refined one is planned anew (OMPL samples at random within a time limit)."""
+        A refined one is planned anew (OMPL samples at random within a time limit; with a
+        `refine_seed` it repeats its path, unless the time limit cuts it short)."""
         scene = self.scene(request.scene)
         if request.refine:
             return self._plan_path(scene, request, context)
@@ -366,6 +367,11 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         if not 0 < refine_time <= MAX_REFINE_TIME:
             raise InvalidArgument(f"refine_time must be in (0, {MAX_REFINE_TIME:g}] seconds",
                                   field="refine_time")
+        if request.HasField("refine_seed"):
+            if request.refine_seed < 0:
+                raise InvalidArgument(f"must be >= 0, got {request.refine_seed}",
+                                      field="refine_seed")
+            options["refine_seed"] = int(request.refine_seed)
         deadline = deadline_of(context) or time.monotonic() + PATH_TIMEOUT
         result = scene.plan_path(
             convert.endpoint(request.start, "start"), convert.endpoint(request.goal, "goal"),

@@ -237,9 +237,12 @@ class Client:
                   refine: bool = False, max_interactions: int | None = None,
                   forbidden_categories: Sequence[str] = (), cost_scale: float | None = None,
                   interaction_costs: dict[int, float] | None = None, heuristic: bool = True,
-                  robot_radius: float = 0.2, refine_time: float = 1.0, version: int = 0,
+                  robot_radius: float = 0.2, refine_time: float = 1.0,
+                  refine_seed: int | None = None, version: int = 0,
                   timeout: float | None = None) -> t.PathResult:
-        """start/goal: a node id (int), an (x, y, z) point, or a text to ground."""
+        """start/goal: a node id (int), an (x, y, z) point, or a text to ground. With `refine`,
+        `refine_seed` (an int >= 0) makes the refinement repeatable: the same version,
+        request and seed give the same path."""
         req = pb.PlanPathRequest(
             scene=self._ref(scene, version), start=_endpoint(start), goal=_endpoint(goal),
             mode=pb.PATH_MODE_INTERACTIVE if interactive else pb.PATH_MODE_STATIC,
@@ -256,6 +259,8 @@ class Client:
             opts.max_interactions = int(max_interactions)
         if cost_scale is not None:
             opts.cost_scale = float(cost_scale)
+        if refine_seed is not None:
+            req.refine_seed = int(refine_seed)
         return convert.path(self._call("PlanPath", req, timeout))
 
     # -- maps -------------------------------------------------------------------------------

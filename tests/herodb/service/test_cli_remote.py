@@ -15,6 +15,7 @@ COMMANDS = [
     ["ground", "find the table in the kitchen", "--scene", "words"],
     ["path", "--scene", "house", "--from", "0.5,1.5,0", "--to", "7.5,1.5,0"],
     ["path", "--scene", "house", "--from", "30", "--to", "37", "--static"],
+    ["path", "--scene", "house", "--from", "30", "--to", "37", "--refine", "--refine-seed", "4"],
     ["query", "USE SCENE house MATCH (r:Room) RETURN r.label AS label ORDER BY label"],
     ["sql", "SELECT label, movable FROM objects WHERE scene_id = 1 ORDER BY object_id"],
 ]

@@ -2,12 +2,16 @@
 request is answered with it (equal to a fresh plan, planned once), a new version is planned
 anew while the old one still answers from its own, a deleted scene's responses go with it
 (a re-created scene of the same name is planned on its own graph), refined requests are
-planned every time, and a version keeps at most PATH_RESPONSES of them."""
+planned every time (a seeded one repeats its path), and a version keeps at most
+PATH_RESPONSES of them."""
 from __future__ import annotations
 
+import grpc
 import numpy as np
+import pytest
 
 from factories import small_house
+from herodb_client import HeroDBClientError
 from herodb.service import servicer as servicer_module
 from service_env import client_for
 
@@ -52,6 +56,22 @@ def test_a_repeated_request_is_planned_once_and_answered_alike(fresh_server):
         for _ in range(2):
             assert c.plan_path("house", 30, 37, refine=True).refined
         assert len(planned) == 4 and len(_kept(fresh_server, "house", 1)) == 2
+
+
+def test_a_seeded_refinement_is_planned_anew_and_repeats_its_path(fresh_server):
+    planned = _counting(fresh_server)
+    local = fresh_server.db.scene("house").plan_path(30, 37, refine=True, refine_seed=7)
+    assert local.refined
+    with client_for(fresh_server) as c:
+        served = [c.plan_path("house", 30, 37, refine=True, refine_seed=7) for _ in range(2)]
+        assert len(planned) == 2 and all(p.refined for p in served)
+        for p in served:              # the seed reached the planner: the embedded path, exactly
+            np.testing.assert_array_equal(np.asarray(p.waypoints), np.asarray(local.waypoints))
+        assert c.plan_path("house", 30, 37, refine=True, refine_seed=0).refined   # 0 is a seed
+        with pytest.raises(HeroDBClientError) as e:
+            c.plan_path("house", 30, 37, refine=True, refine_seed=-1)
+        assert e.value.code == grpc.StatusCode.INVALID_ARGUMENT
+        assert "refine_seed" in e.value.details
 
 
 def test_a_new_version_is_planned_anew_and_the_old_keeps_its_answer(fresh_server):

@@ -434,7 +434,7 @@ class PlanOptions(_message.Message):
     def __init__(self, max_interactions: _Optional[int] = ..., forbidden_categories: _Optional[_Iterable[str]] = ..., cost_scale: _Optional[float] = ..., interaction_costs: _Optional[_Mapping[int, float]] = ..., no_heuristic: _Optional[bool] = ...) -> None: ...
 
 class PlanPathRequest(_message.Message):
-    __slots__ = ("scene", "start", "goal", "mode", "options", "refine", "robot_radius", "refine_time", "packed_poses")
+    __slots__ = ("scene", "start", "goal", "mode", "options", "refine", "robot_radius", "refine_time", "packed_poses", "refine_seed")
     SCENE_FIELD_NUMBER: _ClassVar[int]
     START_FIELD_NUMBER: _ClassVar[int]
     GOAL_FIELD_NUMBER: _ClassVar[int]
@@ -444,6 +444,7 @@ class PlanPathRequest(_message.Message):
     ROBOT_RADIUS_FIELD_NUMBER: _ClassVar[int]
     REFINE_TIME_FIELD_NUMBER: _ClassVar[int]
     PACKED_POSES_FIELD_NUMBER: _ClassVar[int]
+    REFINE_SEED_FIELD_NUMBER: _ClassVar[int]
     scene: SceneRef
     start: Endpoint
     goal: Endpoint
@@ -453,7 +454,8 @@ class PlanPathRequest(_message.Message):
     robot_radius: float
     refine_time: float
     packed_poses: bool
-    def __init__(self, scene: _Optional[_Union[SceneRef, _Mapping]] = ..., start: _Optional[_Union[Endpoint, _Mapping]] = ..., goal: _Optional[_Union[Endpoint, _Mapping]] = ..., mode: _Optional[_Union[PathMode, str]] = ..., options: _Optional[_Union[PlanOptions, _Mapping]] = ..., refine: _Optional[bool] = ..., robot_radius: _Optional[float] = ..., refine_time: _Optional[float] = ..., packed_poses: _Optional[bool] = ...) -> None: ...
+    refine_seed: int
+    def __init__(self, scene: _Optional[_Union[SceneRef, _Mapping]] = ..., start: _Optional[_Union[Endpoint, _Mapping]] = ..., goal: _Optional[_Union[Endpoint, _Mapping]] = ..., mode: _Optional[_Union[PathMode, str]] = ..., options: _Optional[_Union[PlanOptions, _Mapping]] = ..., refine: _Optional[bool] = ..., robot_radius: _Optional[float] = ..., refine_time: _Optional[float] = ..., packed_poses: _Optional[bool] = ..., refine_seed: _Optional[int] = ...) -> None: ...
 
 class Interaction(_message.Message):
     __slots__ = ("object_id", "label", "cost", "node_id", "position")
