@@ -69,8 +69,10 @@ class PathResult:
 @dataclass
 class _Search:
     """Directed search graph of one option set: weight(u->v) = length + cost(v). `adj[u]` lists
-    (v, weight, length) for A*; `csr` holds the same weights for scipy."""
+    (v, weight) for A* (pairs: what the search touches, no more), `lengths[u]` the lengths of
+    those edges in the same order; `csr` holds the same weights for scipy."""
     adj: list
+    lengths: list
     csr: sparse.csr_matrix
     n: int
     layers: int
@@ -78,7 +80,7 @@ class _Search:
     allowed: np.ndarray
     labels: np.ndarray
     h_factor: float
-    xyz: list
+    xyz: list               # [x, y, z] of each search state (node + n * layer)
     interactive: list
     snaps: dict = field(default_factory=dict)   # (floor, among) -> `_candidates`
 
@@ -132,14 +134,16 @@ def _search_graph(g: NavGraph, interactive: bool, layers: int, forbidden: frozen
     indptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=m))])
     # scipy drops explicit zeros from sparse graphs: keep zero-length edges as tiny weights
     csr = sparse.csr_matrix((np.maximum(w, 1e-12), dst, indptr), shape=(m, m))
-    triples = list(zip(dst.tolist(), w.tolist(), length.tolist()))
-    bounds = indptr.tolist()
-    adj = [triples[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+    pairs = list(zip(dst.tolist(), w.tolist()))
+    flat = length.tolist()
+    bounds = list(zip(indptr[:-1].tolist(), indptr[1:].tolist()))
+    adj = [pairs[a:b] for a, b in bounds]
+    lengths = [flat[a:b] for a, b in bounds]
     sub = g.adjacency()[allowed][:, allowed]
     labels = np.full(n, -1, np.int64)
     if allowed.any():
         labels[allowed] = csgraph.connected_components(sub, directed=False)[1]
-    out = _Search(adj, csr, n, layers, node_cost, allowed, labels, _h_factor(g), g.xyz.tolist(),
+    out = _Search(adj, lengths, csr, n, layers, node_cost, allowed, labels, _h_factor(g), g.xyz.tolist() * layers,
                   inter.tolist())
     if len([k for k in g._cache if isinstance(k, tuple)]) > 16:   # bound the per-graph cache
         for k in [k for k in g._cache if isinstance(k, tuple)]:
@@ -152,29 +156,29 @@ def _astar(sg: _Search, src: int, goal: int, deadline: float | None) -> tuple[in
     """(reached goal state or -1, predecessor map, popped count)."""
     adj, n, f, xyz = sg.adj, sg.n, sg.h_factor, sg.xyz
     gx = xyz[goal]
-    dist_, push, pop = math.dist, heapq.heappush, heapq.heappop
-    layered = sg.layers > 1
+    dist_, push, pop, inf = math.dist, heapq.heappush, heapq.heappop, math.inf
     best = {src: 0.0}
     prev = {src: -1}
     closed = set()
-    heap = [(f * dist_(xyz[src % n], gx), 0.0, src)]
+    best_of, close = best.get, closed.add
+    heap = [(f * dist_(xyz[src], gx), 0.0, src)]
     popped = 0
     while heap:
         _, gu, u = pop(heap)
         if u in closed:
             continue
-        if (u % n if layered else u) == goal:
+        if u % n == goal:
             return u, prev, popped
-        closed.add(u)
+        close(u)
         popped += 1
         if deadline is not None and popped % _DEADLINE_EVERY == 0 and time.monotonic() > deadline:
             raise PlanDeadline(f"path search passed its deadline after {popped} expansions")
-        for v, w, _ in adj[u]:
+        for v, w in adj[u]:
             nv = gu + w
-            if nv < best.get(v, math.inf):
+            if nv < best_of(v, inf):
                 best[v] = nv
                 prev[v] = u
-                push(heap, (nv + f * dist_(xyz[v % n] if layered else xyz[v], gx), nv, v))
+                push(heap, (nv + f * dist_(xyz[v], gx), nv, v))
     return -1, prev, popped
 
 
@@ -282,7 +286,7 @@ def plan(graph: NavGraph, start: Any, goal: Any, *, interactive: bool = True,
         return _unreachable(start_snap, goal_snap, "the goal is not connected to the start under these options")
     if heuristic:
         end, prev, expanded = _astar(sg, first, t, deadline)
-        chain = [] if end < 0 else _walk(lambda u: prev[u], end)
+        chain = [] if end < 0 else _walk(prev.__getitem__, end)
     else:
         end, pred, expanded = _dijkstra(sg, first, t)
         if deadline is not None and time.monotonic() > deadline:
@@ -325,9 +329,9 @@ def _result(g: NavGraph, sg: _Search, chain: list[int], start_snap: float, goal_
             expanded: int) -> PathResult:
     """PathResult of a chain of search states."""
     length = 0.0
-    adj = sg.adj
+    adj, lengths = sg.adj, sg.lengths
     for u, v in zip(chain[:-1], chain[1:]):
-        for x, _, ln in adj[u]:
+        for (x, _), ln in zip(adj[u], lengths[u]):
             if x == v:
                 length += ln
                 break
