@@ -18,6 +18,7 @@ from herodb.model import SEARCH_LAYERS
 from herodb.schema import NODE_LAYERS
 from herodb.service.jobs import JobStatus, Stage
 from herodb_client.pb import herodb_pb2 as pb
+from planner.poses import pose_rows
 
 LAYER_ENUM = {name: getattr(pb, f"LAYER_{name.upper()}") for name in SEARCH_LAYERS}
 _JOB_STATE = {"queued": pb.JOB_STATE_QUEUED, "running": pb.JOB_STATE_RUNNING,
@@ -318,8 +319,6 @@ def path_response(r, packed: bool = False) -> pb.PlanPathResponse:
     asks for). Otherwise repeated fields filled in place from plain floats (one message built
     per element, none copied: building nested messages and copying them in cost more than the
     path search)."""
-    from planner.poses import pose_rows
-
     resp = pb.PlanPathResponse(
         reachable=bool(r.reachable), length=float(r.length), cost=float(r.cost),
         node_ids=r.node_ids, start_snap=float(r.start_snap), goal_snap=float(r.goal_snap),
