@@ -60,17 +60,20 @@ def ingest_many(n: int, skip_ray: bool, house: str = HOUSE) -> dict:
         with tempfile.TemporaryDirectory(prefix="fleet") as tmp, herodb.open(tmp) as db:
             with TreeCpu() as before:        # this process so far
                 pass
-            t0, epoch = time.perf_counter(), time.time()
+            t0, epoch, load = time.perf_counter(), time.time(), round(os.getloadavg()[0], 1)
             with TreeCpu() as tree:
                 outcomes = run_manifest(db, captures, ray_address=address,
                                         workers=2 if address else None)
             wall, cpu = time.perf_counter() - t0, tree.seconds() - before.seconds()
         ok = [o for o in outcomes if o.status == "committed"]
         out[f"{mode}_timeline"] = timeline(ok, epoch)
-        out[mode] = {"wall_s": round(wall, 1), "committed": len(ok),
+        out[mode] = {"wall_s": round(wall, 1), "committed": len(ok), "load_average_1m": load,
                      "build_s_mean": round(statistics.mean(o.build_s for o in ok), 2),
                      "build_cpu_s_total": round(sum(o.build_cpu_s for o in ok), 1),
+                     "stage_cpu_s_total": {k: round(sum(o.stage_cpu_s.get(k, 0.0) for o in ok), 2)
+                                           for k in ok[0].stage_cpu_s} if ok else {},
                      "cpu_s_all_processes": round(cpu, 1),
+                     "cpu_s_by_process": tree.by_kind(before),
                      "commit_s_p50": round(statistics.median(o.commit_s for o in ok), 3),
                      "commit_s_max": round(max(o.commit_s for o in ok), 3)}
     if "ray_local_2_workers" in out:
@@ -99,12 +102,15 @@ def timeline(outcomes: list, epoch: float) -> dict:
 
 class TreeCpu:
     """CPU seconds (user + system) of this process and all its descendants (Ray's daemons and
-    workers), polled on a thread: a process that ends counts up to its last poll."""
+    workers), polled on a thread: a process that ends counts up to its last poll. `by_kind`
+    splits them by what each process is (the driver, a build worker, the text relay, each of
+    Ray's daemons), named from its command line."""
 
     def __init__(self, every: float = 0.25) -> None:
         import psutil
 
         self._psutil, self.every, self._seen = psutil, every, {}
+        self._kinds: dict[tuple[int, float], str] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._poll, daemon=True)
 
@@ -114,7 +120,11 @@ class TreeCpu:
             for proc in [me, *me.children(recursive=True)]:
                 try:
                     t = proc.cpu_times()
-                    self._seen[(proc.pid, proc.create_time())] = t.user + t.system
+                    key = (proc.pid, proc.create_time())
+                    self._seen[key] = t.user + t.system
+                    if self._kinds.get(key) in (None, "?", "worker boot", "build worker"):
+                        # a worker takes its title once it runs a task or an actor
+                        self._kinds[key] = "driver" if proc == me else _kind(proc.cmdline())
                 except self._psutil.Error:
                     pass
             if self._stop.wait(self.every):
@@ -130,6 +140,31 @@ class TreeCpu:
 
     def seconds(self) -> float:
         return sum(self._seen.values())
+
+    def by_kind(self, before: TreeCpu) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for key, cpu in self._seen.items():
+            kind = self._kinds.get(key, "?")
+            out[kind] = out.get(kind, 0.0) + cpu - before._seen.get(key, 0.0)
+        return {k: round(v, 2) for k, v in sorted(out.items(), key=lambda kv: -kv[1])}
+
+
+_TITLES = {"DashboardAgent": "dashboard agent", "RuntimeEnvAgent": "runtime env agent",
+           "TextRelay": "text relay"}
+
+
+def _kind(cmdline: list[str]) -> str:
+    """A Ray process's role from its command line: a worker's title (`ray::IDLE`,
+    `ray::build_or_error`, `ray::TextRelay.asks`), a daemon's binary or Python script."""
+    if not cmdline:
+        return "?"
+    if cmdline[0].startswith("ray::"):
+        title = cmdline[0][5:].split(".")[0]
+        return _TITLES.get(title, "build worker")
+    script = next((Path(a).stem for a in cmdline[1:] if a.endswith(".py")), None)
+    if script is None:
+        return Path(cmdline[0]).name             # gcs_server, raylet
+    return "worker boot" if script == "default_worker" else script
 
 
 def _p50(fn, reps: int) -> float:

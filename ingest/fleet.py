@@ -66,6 +66,7 @@ class Outcome:
     finished_at: float = 0.0
     import_s: float = 0.0           # of the build: importing the ingest stack (a fresh process)
     text_wait_s: float = 0.0        # of the build: waiting for the run's text embedder
+    stage_cpu_s: dict[str, float] = field(default_factory=dict)   # of the build, per stage
 
 
 # -- the manifest ---------------------------------------------------------------------------------
@@ -208,6 +209,7 @@ def build_payload(capture: Capture, digest: str, text_embedder=None) -> dict[str
     waited = text_embedder.wait_s if text_embedder is not None else 0.0
     cfg = capture.config()
     source = open_source(capture.path, format=capture.source_format)
+    stage_cpu: dict[str, float] = {}
     if is_graph_source(source):
         graph = scene_from_nav_graph(source)
     else:
@@ -217,7 +219,8 @@ def build_payload(capture: Capture, digest: str, text_embedder=None) -> dict[str
         embedder = _EMBEDDERS[spec]
         verifier = make_verifier(cfg.navigation, text_embedder) \
             if embedder is None and text_embedder is not None else None
-        graph = run_pipeline(source, cfg, embedder=embedder, verifier=verifier).graph
+        result = run_pipeline(source, cfg, embedder=embedder, verifier=verifier)
+        graph, stage_cpu = result.graph, result.cpu
     graph.stats["fleet"] = {"fingerprint": digest, "source": capture.path,
                             "source_format": capture.source_format,
                             "overrides": capture.overrides}
@@ -231,6 +234,7 @@ def build_payload(capture: Capture, digest: str, text_embedder=None) -> dict[str
                            for e in graph.embeddings],
             "build_s": time.perf_counter() - t0, "build_cpu_s": time.process_time() - c0,
             "started_at": started, "finished_at": time.time(), "import_s": import_s,
+            "stage_cpu_s": stage_cpu,
             "text_wait_s": (text_embedder.wait_s - waited) if text_embedder is not None else 0.0}
 
 
@@ -292,7 +296,8 @@ def _commit(db, capture: Capture, payload: dict, attempts: int) -> Outcome:
                    payload["build_cpu_s"], time.perf_counter() - t0,
                    worker=f"{payload['host']}:{payload['pid']}",
                    started_at=payload["started_at"], finished_at=payload["finished_at"],
-                   import_s=payload["import_s"], text_wait_s=payload["text_wait_s"])
+                   import_s=payload["import_s"], text_wait_s=payload["text_wait_s"],
+                   stage_cpu_s=payload["stage_cpu_s"])
 
 
 def build_or_error(capture: Capture, digest: str, text_embedder=None) -> dict[str, Any]:

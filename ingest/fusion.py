@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections import deque
 from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field
+import os
 import queue
 import threading
 from typing import Callable, Iterable, Iterator
@@ -27,6 +28,15 @@ from ingest.sources.base import Frame, PointCloud
 
 _CPU = o3c.Device("CPU:0")
 _THREADS = 2     # frames' parts and views computed side by side (numpy releases the GIL)
+
+
+def fusion_threads() -> int:
+    """Threads for frames' parts and views: `_THREADS`, or fewer where the process has a smaller
+    CPU share. Ray sets OMP_NUM_THREADS to a task's CPUs (1 for a fleet build), which the
+    OpenMP, BLAS, torch and Arrow pools follow; two builds on two cores then run no extra
+    fusion thread each. The result is the same for any count."""
+    share = os.environ.get("OMP_NUM_THREADS", "").strip()
+    return max(1, min(_THREADS, int(share))) if share.isdigit() else _THREADS
 
 
 @dataclass
@@ -78,13 +88,14 @@ def fuse(frames: Iterable[Frame], config: FusionConfig | None = None,
     fuser = fusers[cfg.method](cfg)
     kept: list[Frame] = []
     keep_stride, cameras, n = 1, [], 0
-    with ThreadPoolExecutor(_THREADS, thread_name_prefix="fusion") as pool:
+    threads = fusion_threads()
+    with ThreadPoolExecutor(threads, thread_name_prefix="fusion") as pool:
         parts: deque = deque()        # frames' parts in frame order, a few computed ahead
         for n, frame in enumerate(prefetch(frames), start=1):
             cameras.append(np.asarray(frame.pose, dtype=np.float64)[:3, 3])
             if (n - 1) % cfg.frame_stride == 0:
                 parts.append(pool.submit(fuser.part, frame))
-                if len(parts) > 2 * _THREADS:
+                if len(parts) > 2 * threads:
                     fuser.add(parts.popleft().result())
                 if (n - 1) % (keep_stride * cfg.frame_stride) == 0:
                     kept.append(frame)

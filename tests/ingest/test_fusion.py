@@ -108,3 +108,17 @@ def test_points_fusion_on_threads_is_the_one_thread_fusion(spec, shared_data, mo
     for a, b in zip(one.views, two.views):
         assert a.index == b.index
         assert np.array_equal(a.point_idx, b.point_idx) and np.array_equal(a.pixel, b.pixel)
+
+
+@pytest.mark.parametrize("value, threads", [(None, 2), ("1", 1), ("2", 2), ("16", 2), ("", 2),
+                                            ("four", 2)])
+def test_fusion_threads_follow_the_process_cpu_share(value, threads, monkeypatch):
+    """A Ray task's OMP_NUM_THREADS (its CPUs) caps the fusion's threads; unset or unreadable,
+    the fusion uses its two."""
+    from ingest.fusion import fusion_threads
+
+    if value is None:
+        monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    else:
+        monkeypatch.setenv("OMP_NUM_THREADS", value)
+    assert fusion_threads() == threads
