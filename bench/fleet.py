@@ -161,10 +161,14 @@ def _kind(cmdline: list[str]) -> str:
     if cmdline[0].startswith("ray::"):
         title = cmdline[0][5:].split(".")[0]
         return _TITLES.get(title, "build worker")
-    script = next((Path(a).stem for a in cmdline[1:] if a.endswith(".py")), None)
+    script = next((Path(a) for a in cmdline[1:] if a.endswith(".py")), None)
     if script is None:
         return Path(cmdline[0]).name             # gcs_server, raylet
-    return "worker boot" if script == "default_worker" else script
+    if script.stem == "default_worker":
+        return "worker boot"
+    if script.stem in ("agent", "main"):         # before the agents set their titles
+        return "runtime env agent" if "runtime_env" in script.parts else "dashboard agent"
+    return script.stem
 
 
 def _p50(fn, reps: int) -> float:

@@ -346,7 +346,8 @@ def _verifies_without_embedder(cfg: IngestConfig) -> bool:
 # The local instance's autoscaler monitor is Ray's v2 one: v1's catches the SIGTERM of
 # `ray.shutdown`, which stops the GCS first, and reports its own end to the stopped GCS until
 # Ray kills it a second later, a second of every run (v2 simply exits). A local instance has
-# nothing to autoscale either way.
+# nothing to autoscale either way. `ray.init` writes its session's spill directory into the dict
+# it is given, so each run passes a copy (a second run would get the first one's).
 LOCAL_RAY_CONFIG = {"enable_autoscaler_v2": True}
 
 
@@ -359,7 +360,7 @@ def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]
         if started:
             if ray_address == "local":
                 ray.init(num_cpus=workers or 2, include_dashboard=False, log_to_driver=False,
-                         _system_config=LOCAL_RAY_CONFIG)
+                         _system_config=dict(LOCAL_RAY_CONFIG))
             else:
                 ray.init(address=ray_address, log_to_driver=False)
         cap = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))

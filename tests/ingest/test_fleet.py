@@ -140,8 +140,9 @@ def test_ray_workers_verify_through_the_runs_text_model_and_build_the_same_scene
     relay actor: every scene comes out as the in-process run builds it (the same movability
     verdicts and scores, nav graphs)."""
     pytest.importorskip("ray")
-    from ingest.fleet import Capture
+    from ingest.fleet import LOCAL_RAY_CONFIG, Capture
 
+    config = dict(LOCAL_RAY_CONFIG)
     house = "synthetic:seed={seed},rooms=3,width=128,height=96,stride=20"   # with candidates
     captures = [Capture(house.format(seed=s), f"h{s}", overrides=[f"embed.embedder={NO_EMBED}"])
                 for s in (1, 2)]
@@ -152,11 +153,14 @@ def test_ray_workers_verify_through_the_runs_text_model_and_build_the_same_scene
                                     workers=2 if address else None)
             assert [o.status for o in outcomes] == ["committed"] * 2, outcomes
             assert all(o.worker and 0 < o.started_at <= o.finished_at for o in outcomes)
+            assert all({"fusion", "objects", "navigation"} <= set(o.stage_cpu_s)
+                       and all(v >= 0 for v in o.stage_cpu_s.values()) for o in outcomes)
             built[mode] = {c.scene: (db.scene(c.scene).stats["verifier_calls"],
                                      db.scene(c.scene).table("objects").select(
                                          ["movable", "movability_score"]).to_pylist(),
                                      len(db.scene(c.scene).table("navnodes")))
                            for c in captures}
+    assert LOCAL_RAY_CONFIG == config       # Ray wrote its session's settings into a copy
     assert sum(calls for calls, _, _ in built["process"].values()) > 0
     for scene, (calls, objects, navnodes) in built["process"].items():
         r_calls, r_objects, r_navnodes = built["ray"][scene]
