@@ -73,6 +73,9 @@ def ingest_many(n: int, skip_ray: bool, house: str = HOUSE) -> dict:
                      "stage_cpu_s_total": {k: round(sum(o.stage_cpu_s.get(k, 0.0) for o in ok), 2)
                                            for k in ok[0].stage_cpu_s} if ok else {},
                      "cpu_s_all_processes": round(cpu, 1),
+                     # cores the mode kept busy on average: the wall ratio is the CPU ratio
+                     # times the sequential run's over Ray's, so it moves with the free cores
+                     "cores_busy": round(cpu / wall, 2),
                      "cpu_s_by_process": tree.by_kind(before),
                      "commit_s_p50": round(statistics.median(o.commit_s for o in ok), 3),
                      "commit_s_max": round(max(o.commit_s for o in ok), 3)}
