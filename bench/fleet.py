@@ -125,9 +125,11 @@ class TreeCpu:
                     t = proc.cpu_times()
                     key = (proc.pid, proc.create_time())
                     self._seen[key] = t.user + t.system
-                    if self._kinds.get(key) in (None, "?", "worker boot", "build worker"):
-                        # a worker takes its title once it runs a task or an actor
-                        self._kinds[key] = "driver" if proc == me else _kind(proc.cmdline())
+                    # the latest name: a fork shows its parent's command line until it
+                    # execs, a worker takes its title once it runs a task or an actor
+                    kind = "driver" if proc == me else _kind(proc.cmdline())
+                    if kind != "?":
+                        self._kinds[key] = kind
                 except self._psutil.Error:
                     pass
             if self._stop.wait(self.every):
