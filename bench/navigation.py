@@ -17,12 +17,16 @@ variant within 1.5 m of its footprint. With `--lifelong` the tasks of a house ru
 one database (each push outcome reported to it, `Scene.report_interaction`); otherwise every
 task starts from the scene as ingested.
 Writes DIR/results.csv (one row per task and method), DIR/summary.md (per house, per category
-beside the paper's numbers, per task kind) and DIR/navigation.png.
+beside the paper's numbers, per task kind), DIR/navigation.png and DIR/run.json (the settings and
+per-house facts). Runs split by --house-ids merge into one set of these files:
+
+    python bench/navigation.py --merge runs/nav-a runs/nav-b --out runs/nav
 """
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import sys
 import time
@@ -296,13 +300,53 @@ def read_results(path: Path) -> list[dict]:
         return [{**r, **{k: int(r[k]) for k in INT_FIELDS}} for r in csv.DictReader(f)]
 
 
+# what a summary depends on besides the rows: runs merge only where these agree
+RUN_SETTINGS = ("seed", "tasks_per_house", "width", "height", "stride", "lifelong")
+
+
 def write_results(rows: list[dict], infos: list[dict], args) -> str:
     with (args.out / "results.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=FIELDS)
         w.writeheader()
         w.writerows(rows)
+    houses = [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in i.items()}
+              for i in infos]
+    (args.out / "run.json").write_text(json.dumps(
+        {"settings": {k: getattr(args, k) for k in RUN_SETTINGS}, "houses": houses}, indent=1))
     plot(rows, args.out)
     return write_summary(rows, infos, args.out, args)
+
+
+def merge_runs(dirs: list[Path], out: Path) -> str:
+    """Merge runs of one seed split by --house-ids (each DIR with results.csv and run.json, in
+    the order given) into OUT's results.csv, summary.md, navigation.png and run.json."""
+    rows: list[dict] = []
+    infos: list[dict] = []
+    settings: dict | None = None
+    for d in dirs:
+        try:
+            run = json.loads((d / "run.json").read_text())
+            here = read_results(d / "results.csv")
+        except FileNotFoundError as exc:
+            raise SystemExit(f"--merge: {exc.filename} is missing (not a bench/navigation.py "
+                             "output folder, or one written before run.json existed)") from None
+        if settings is None:
+            settings = run["settings"]
+        for key in RUN_SETTINGS:
+            if run["settings"].get(key) != settings.get(key):
+                raise SystemExit(f"--merge: {d / 'run.json'} has {key} = "
+                                 f"{run['settings'].get(key)!r}, {dirs[0] / 'run.json'} has "
+                                 f"{settings.get(key)!r}; only runs with the same settings merge")
+        seen = {i["house"] for i in infos}
+        for info in run["houses"]:
+            if info["house"] in seen:
+                raise SystemExit(f"--merge: house {info['house']} is in {d} and in an earlier "
+                                 "folder; each house may come from one run only")
+            infos.append({**info, "ingest_s": math.nan if info["ingest_s"] is None
+                          else info["ingest_s"]})
+        rows += here
+    out.mkdir(parents=True, exist_ok=True)
+    return write_results(rows, infos, argparse.Namespace(out=out, **(settings or {})))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -311,6 +355,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tasks-per-house", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--merge", type=Path, nargs="+", default=None, metavar="DIR",
+                    help="run nothing: merge these output folders (one seed, split by "
+                         "--house-ids) into OUT")
     ap.add_argument("--width", type=int, default=RenderOptions.width)
     ap.add_argument("--height", type=int, default=RenderOptions.height)
     ap.add_argument("--stride", type=int, default=RenderOptions.stride)
@@ -326,6 +373,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--db", type=Path, default=None,
                     help="database folder (default OUT/db); with --reuse, another run's houses")
     args = ap.parse_args(argv)
+    if args.merge:
+        print(merge_runs(args.merge, args.out))
+        return 0
     args.out.mkdir(parents=True, exist_ok=True)
     render = RenderOptions(args.width, args.height, args.stride)
     rows, infos = [], []

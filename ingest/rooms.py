@@ -275,10 +275,23 @@ def describe_rooms(rooms: list[RoomRegion], layouts: list[FloorLayout],
     if not any(contents):
         return "none"
     for room, inside in zip(rooms, contents):
-        width = 2 * float(layouts[room.floor].edf[room.mask].max(initial=0.0))
-        room.label = room_type(inside, width)
+        room.label = room_type(inside, room_width(room, layouts[room.floor]))
         room.caption = caption(inside, room.label)
     return "contents"
+
+
+def room_width(room: RoomRegion, layout: FloorLayout) -> float:
+    """Twice the radius of the widest disc inside the room's own free cells (metres; the
+    radius ends at the first cell outside, half a cell before its centre). The floor's EDF is
+    not used: where doorways face each other across a corridor, the nearest walls from the
+    corridor's centre are the door jambs, so its EDF peaks above half the corridor's width
+    there, while the room's own region ends at its doorways."""
+    free = room.mask & layout.footprint & ~layout.wall
+    if not free.any():
+        return 0.0
+    rows, cols = np.nonzero(free)
+    crop = np.pad(free[rows.min():rows.max() + 1, cols.min():cols.max() + 1], 1)
+    return (2 * float(ndimage.distance_transform_edt(crop).max()) - 1) * layout.grid.resolution
 
 
 def room_type(labels: list[str], width: float) -> str | None:

@@ -167,3 +167,47 @@ def test_planned_push_is_matched_to_the_obstacle_hit(blocking_house):
     far = np.array([ob.centroid[0] + 3.0, ob.centroid[1], 0.0])
     assert _planned_for(ob, {11: far, 12: near}) == 12
     assert _planned_for(ob, {11: far}) is None and _planned_for("structure", {12: near}) is None
+
+
+def _run_dir(path, houses, **settings):
+    """A hand-made output folder: two tasks per house, both methods."""
+    import argparse
+    rows = [{**_row(h, t, m, True, 5.0 + t, 0.5, 4.0), "task_kind": "open", "failed_pushes": 0,
+             "success_footprint": 1, "lookalike": 0, "instruction": "Find the bed in the bedroom",
+             "static_length": 4.0, "grounded_label": "bed", "pushes": 0, "replans": 0,
+             "version": 1, "note": ""} for h in houses for t in (0, 1) for m in navigation.METHODS]
+    infos = [{"house": h, "category": "blocking", "seed": h, "movable": 1, "lookalikes": 1,
+              "tasks": 2, "ingest_s": math.nan if h == 2 else 10.0 * h, "interactive_nodes": 1,
+              "verifier": "text", "live_updates": True, "efficiency": "kshell"} for h in houses]
+    args = argparse.Namespace(out=path, **{"seed": 3, "tasks_per_house": 2, "width": 160,
+                                           "height": 120, "stride": 4, "lifelong": False,
+                                           **settings})
+    path.mkdir()
+    navigation.write_results(rows, infos, args)
+    return rows
+
+
+def test_runs_split_by_house_merge_into_one(tmp_path):
+    import subprocess
+    import sys
+    a, b = _run_dir(tmp_path / "a", [4, 6]), _run_dir(tmp_path / "b", [2])
+    out = tmp_path / "all"
+    proc = subprocess.run([sys.executable, "bench/navigation.py", "--merge", str(tmp_path / "a"),
+                           str(tmp_path / "b"), "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    merged = navigation.read_results(out / "results.csv")
+    assert [(r["house"], r["task"], r["method"]) for r in merged] == \
+        [(r["house"], r["task"], r["method"]) for r in a + b]
+    summary = (out / "summary.md").read_text()
+    assert "Houses: 3 procedural houses (seed 3), up to 2 tasks per house" in summary
+    assert "Ingest time per house (s): 4: 40.0, 6: 60.0, 2: nan" in summary
+    assert "| blocking | 6 |" in summary        # 3 houses x 2 tasks in one category row
+    # the same house twice, or other settings, do not merge
+    _run_dir(tmp_path / "c", [6])
+    _run_dir(tmp_path / "d", [1], stride=8)
+    for other, message in (("c", "house 6 is in"), ("d", "has stride = 8")):
+        with pytest.raises(SystemExit, match=message):
+            navigation.main(["--merge", str(tmp_path / "a"), str(tmp_path / other), "--out",
+                             str(tmp_path / "x")])
+    with pytest.raises(SystemExit, match="run.json is missing"):
+        navigation.main(["--merge", str(tmp_path), "--out", str(tmp_path / "x")])

@@ -1,8 +1,10 @@
 import numpy as np
+import pytest
 
 from ingest.floors import detect_floors
 from ingest.fusion import from_point_cloud
-from ingest.rooms import caption, match_rooms, room_type, segment_rooms
+from ingest.rooms import (BevGrid, FloorLayout, RoomRegion, caption, describe_rooms, match_rooms,
+                          room_type, room_width, segment_rooms)
 
 
 def _ious(layouts, house):
@@ -80,6 +82,35 @@ def test_room_type_and_caption_from_contents():
     assert caption(["armchair"], None) == "a room with an armchair"
     assert caption(["shelves", "bathtub"], None) == "a room with shelves and a bathtub"
     assert caption([], None) is None
+
+
+def test_a_corridor_with_facing_doorways_is_as_wide_as_its_walls_are_apart():
+    """8 x 6 m at 5 cm: a corridor with free space y 2.5..3.9 m (1.4 m) between walls 0.1 m
+    thick, with 0.9 m doorways facing each other at x 3.0..3.9 into rooms north and south. From
+    the corridor's centre between the doorways the nearest walls are the jambs, sqrt(0.45^2 +
+    0.7^2) = 0.83 m away: the floor's EDF says 1.66 m wide, over the 1.6 m hallway limit. The
+    corridor's own region (cut at the walls' centre lines, through the doorways too, as the
+    watershed and `_absorb_walls` cut it) fits a disc of 1.5 m, 1.45 m on the 5 cm grid (30
+    free cells where it reaches half into the doorways)."""
+    res = 0.05
+    grid = BevGrid((0.0, 0.0), res, (120, 160))
+    y, x = (np.indices(grid.shape) + 0.5) * res
+    wall = ((y > 2.4) & (y < 2.5)) | ((y > 3.9) & (y < 4.0))
+    wall &= ~((x > 3.0) & (x < 3.9))
+    footprint = np.ones(grid.shape, bool)
+    from scipy import ndimage
+    edf = ndimage.distance_transform_edt(footprint & ~wall) * res
+    corridor = (y > 2.45) & (y < 3.95)
+    south, north = y < 2.45, y > 3.95
+    rooms = [RoomRegion(0, m, [], np.zeros(0, np.int64), float(m.sum()) * res * res, [0, 0, 0])
+             for m in (corridor, south, north)]
+    layout = FloorLayout(0, grid, np.zeros(0, np.int64), footprint, wall, edf,
+                         corridor * 1 + south * 2 + north * 3, rooms)
+    assert 2 * edf[corridor].max() > 1.6                   # the old measure: not a hallway
+    assert room_width(rooms[0], layout) == pytest.approx(1.45, abs=1e-6)
+    assert room_width(rooms[1], layout) == pytest.approx(2.4, abs=0.06)    # 2.4 m deep
+    describe_rooms(rooms, [layout], [["plant"], ["bed"], ["plant", "shelf"]], ("hallway",))
+    assert [r.label for r in rooms] == ["hallway", "bedroom", "study"]
 
 
 class _OneHotEmbedder:
