@@ -7,15 +7,11 @@ the raster; Voronoi waypoints with clearance >= robot_radius are therefore free)
 is replanned with RRTConnect between its end waypoints, inside a corridor of `corridor` metres
 around the coarse path. The joined path is then shortcut and smoothed by OMPL's PathSimplifier
 (if that result fails our check below, a greedy shortcut under our check replaces it).
-A waypoint that is itself blocked (a start in unseen floor, a node in an obstacle's margin)
-stays where it is with the coarse segments to it, and the stretches of free waypoints between
-such waypoints are refined on their own; so is a segment RRTConnect cannot replace, with the
-stretches on either side refined on their own. A refined stretch is accepted only if every
-segment passes our own exact check (every raster cell it crosses is free) and it is at most
-`tolerance` (relative) + its share of 0.05 m longer than the coarse stretch; otherwise, or when
-the time runs out, the stretch stays coarse. When nothing was refined the coarse result comes
-back with `refine_failed=True` and a message; otherwise the message names what was kept. The
-whole call is bounded by `time_limit` seconds.
+The result is accepted only if every segment passes our own exact check (every raster cell it
+crosses is free)
+and it is at most `tolerance` (relative) + 0.05 m longer than the coarse path; otherwise, or
+when a waypoint itself is blocked, or the time runs out, the coarse result comes back with
+`refine_failed=True` and a message. The whole call is bounded by `time_limit` seconds.
 OMPL samples at random: pass `seed` for a repeatable result (`refine_path`).
 """
 from __future__ import annotations
@@ -131,78 +127,30 @@ def refine_path(result: PathResult, occupancy: np.ndarray, resolution: float,
             raise PlannerInputError(name, f"must be {'> 0' if least is not None else '>= 0'}, got {value!r}")
     if not result.reachable or len(result.waypoints) < 2:
         return result
+    stop = time.monotonic() + time_limit
     wp = np.asarray(result.waypoints, float)
     if np.ptp(wp[:, 2]) > 0.5:
         return _failed(result, "the path changes floor; refine each floor's part on its own raster")
     blocked = blocked_grid(occupancy, resolution, origin, robot_radius, free_footprints)
+    ck = _Checker(blocked, resolution, origin)
     xy = wp[:, :2]
-    free = _Checker(blocked, resolution, origin).free(xy)
-    why = [f"waypoint {int(k)} lies in an occupied or inflated cell" for k in np.flatnonzero(~free)]
-    runs = _free_runs(free)
-    run = _Run(blocked, resolution, origin, corridor, tolerance, _length(xy),
-               time.monotonic() + time_limit, why)
-    out: list[np.ndarray] = []
+    bad = np.flatnonzero(~ck.free(xy))
+    if len(bad):
+        return _failed(result, f"waypoint {int(bad[0])} lies in an occupied or inflated cell")
+    ck.corridor = ndimage.distance_transform_edt(~_polyline_mask(xy, blocked.shape, resolution, origin)) \
+        * resolution <= corridor
+    from ompl import base as ob, geometric as og
     with _ompl_random(seed):
-        i = 0
-        for n, (a, b) in enumerate(runs):
-            out.extend(xy[i:a])                 # blocked waypoints stay as the coarse path has them
-            run.share = 1 / (len(runs) - n)
-            out.extend(run.refine(xy[a:b + 1]))
-            i = b + 1
-        out.extend(xy[i:])
-    pts = np.array(out)
-    if why and len(pts) == len(xy) and np.array_equal(pts, xy):
-        return _failed(result, "; ".join(why))
-    waypoints = np.column_stack([pts, np.full(len(pts), wp[0, 2])])
-    length = _length(waypoints)
-    kept = f"refinement kept parts of the coarse path: {'; '.join(why)}" if why else ""
-    return dataclasses.replace(result, waypoints=waypoints, length=length,
-                               cost=result.cost - result.length + length, refined=True,
-                               refine_failed=False,
-                               message="; ".join(m for m in (result.message, kept) if m))
-
-
-def _free_runs(free: np.ndarray) -> list[tuple[int, int]]:
-    """(first, last) index of each stretch of two or more consecutive free waypoints."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], free.astype(np.int8), [0]])))
-    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2]) if b - a >= 2]
-
-
-@dataclasses.dataclass
-class _Run:
-    """Refines stretches of a coarse path whose waypoints are all free (`refine_path`): each
-    comes back refined, or as it was with the reason added to `why`. A segment RRTConnect
-    cannot replace stays as it is, and the stretches on either side are refined on their own."""
-    blocked: np.ndarray
-    resolution: float
-    origin: tuple[float, float]
-    corridor: float
-    tolerance: float
-    coarse_total: float          # the whole coarse path's length: the 5 cm slack is shared
-    stop: float                  # time.monotonic() deadline of the whole call
-    why: list[str]
-    share: float = 1.0           # the part of the time left that this stretch may use
-
-    def refine(self, xy: np.ndarray) -> list[np.ndarray]:
-        if len(xy) < 2:
-            return list(xy)
-        from ompl import base as ob, geometric as og
-        ck = _Checker(self.blocked, self.resolution, self.origin)
-        ck.corridor = ndimage.distance_transform_edt(
-            ~_polyline_mask(xy, self.blocked.shape, self.resolution, self.origin)) \
-            * self.resolution <= self.corridor
         space = ob.RealVectorStateSpace(2)
         bounds = ob.RealVectorBounds(2)
-        lo, hi = xy.min(0) - self.corridor, xy.max(0) + self.corridor
+        lo, hi = xy.min(0) - corridor, xy.max(0) + corridor
         for k in range(2):
             bounds.setLow(k, float(lo[k]))
             bounds.setHigh(k, float(hi[k]))
         space.setBounds(bounds)
         si = ob.SpaceInformation(space)
-        si.setStateValidityChecker(_fast_validity(~self.blocked & ck.corridor, self.resolution,
-                                                  self.origin))
-        si.setStateValidityCheckingResolution(max(0.1 * self.resolution / space.getMaximumExtent(),
-                                                  1e-5))
+        si.setStateValidityChecker(_fast_validity(~blocked & ck.corridor, resolution, origin))
+        si.setStateValidityCheckingResolution(max(0.1 * resolution / space.getMaximumExtent(), 1e-5))
         si.setup()
 
         def state(p: np.ndarray) -> Any:
@@ -211,42 +159,38 @@ class _Run:
             return s
 
         pts: list[np.ndarray] = [xy[0]]
-        for k, (a, b) in enumerate(zip(xy[:-1], xy[1:])):
+        for a, b in zip(xy[:-1], xy[1:]):
             if not ck.segment_free(a, b):
-                left = (self.stop - time.monotonic()) * self.share
+                left = stop - time.monotonic()
                 if left <= 0:
-                    self.why.append("time limit reached")
-                    return list(xy)
+                    return _failed(result, "time limit reached")
                 piece = _rrt(si, state(a), state(b), left / 2)
                 if piece is None:
-                    self.why.append(f"RRTConnect found no way from {a.tolist()} to {b.tolist()}")
-                    share, self.share = self.share, self.share / 2
-                    before = self.refine(xy[:k + 1])
-                    self.share = share
-                    return before + self.refine(xy[k + 1:])
+                    return _failed(result, f"RRTConnect found no way from {a.tolist()} to {b.tolist()}")
                 pts.extend(piece[1:-1])
             pts.append(b)
         path = og.PathGeometric(si)
         for p in pts:
             path.append(state(p))
-        left = (self.stop - time.monotonic()) * self.share
+        left = stop - time.monotonic()
         if left > 0:
             og.PathSimplifier(si).simplify(path, left)
-        out = np.array([[path.getState(i)[0], path.getState(i)[1]] for i in range(path.getStateCount())])
-        out[0], out[-1] = xy[0], xy[-1]
-        if not path_is_free(out, self.blocked, self.resolution, self.origin):
-            # OMPL's sampled motion checks can cut a cell corner our denser check sees: shortcut
-            # the unsimplified path with our own check instead
-            joined = np.array(pts)
-            if not path_is_free(joined, self.blocked, self.resolution, self.origin):
-                self.why.append("the replanned pieces touch a blocked cell")
-                return list(xy)
-            out = _shortcut(joined, ck)
-        coarse = _length(xy)
-        if _length(out) > coarse * (1 + self.tolerance) + ABS_TOLERANCE * coarse / self.coarse_total:
-            self.why.append(f"refined path {_length(out):.2f} m is longer than the coarse {coarse:.2f} m")
-            return list(xy)
-        return list(out)
+    out = np.array([[path.getState(i)[0], path.getState(i)[1]] for i in range(path.getStateCount())])
+    out[0], out[-1] = xy[0], xy[-1]
+    coarse_len = _length(xy)
+    if not path_is_free(out, blocked, resolution, origin):
+        # OMPL's sampled motion checks can cut a cell corner our denser check sees: shortcut
+        # the unsimplified path with our own check instead
+        joined = np.array(pts)
+        if not path_is_free(joined, blocked, resolution, origin):
+            return _failed(result, "the replanned pieces touch a blocked cell")
+        out = _shortcut(joined, ck)
+    if _length(out) > coarse_len * (1 + tolerance) + ABS_TOLERANCE:
+        return _failed(result, f"refined path {_length(out):.2f} m is longer than the coarse {coarse_len:.2f} m")
+    waypoints = np.column_stack([out, np.full(len(out), wp[0, 2])])
+    length = _length(waypoints)
+    return dataclasses.replace(result, waypoints=waypoints, length=length,
+                               cost=result.cost - result.length + length, refined=True, refine_failed=False)
 
 
 @contextlib.contextmanager

@@ -53,52 +53,13 @@ def test_path_through_a_moved_obstacle():
     upd = traversability_update(g, [door], m, RES, ORIGIN, efficiency=None)
     coarse = plan(upd.graph, (1.0, 1.0, 0.0), (7.5, 1.0, 0.0))
     assert [i.object_id for i in coarse.interactions] == [7]
-    # without freeing the carton's footprint its node lies in a blocked cell: that waypoint
-    # stays, with the coarse segments to it, and only the stretches on either side are refined
-    blocked = blocked_grid(~m, RES, ORIGIN, 0.2)
-    stuck = [k for k, p in enumerate(coarse.waypoints) if not path_is_free(p[None, :2], blocked, RES, ORIGIN)]
-    assert stuck
-    part = refine_path(coarse, ~m, RES, ORIGIN, time_limit=0.3)
-    assert part.refined and "kept parts of the coarse path: waypoint" in part.message
-    assert part.length <= coarse.length * 1.02 + 0.05
-    w, c = part.waypoints, coarse.waypoints
-    at = [int(np.flatnonzero((w == c[k]).all(1))[0]) for k in stuck]       # kept, in order
-    for k, j in zip(stuck, at):
-        for dk, dj in ((-1, -1), (1, 1)):        # with the coarse segments to its neighbours
-            if 0 <= k + dk < len(c) and not np.isin(k + dk, stuck):
-                assert np.allclose(w[j + dj], c[k + dk])
-    for j in range(len(w) - 1):                  # everything else is free
-        if j not in at and j + 1 not in at:
-            assert path_is_free(w[j:j + 2, :2], blocked, RES, ORIGIN)
+    # without freeing the carton's footprint the path must fail (it goes through the wall cells)
+    failed = refine_path(coarse, ~m, RES, ORIGIN, time_limit=0.3)
+    assert failed.refine_failed and "refinement failed" in failed.message
+    assert np.array_equal(failed.waypoints, coarse.waypoints)
     ok = refine_path(coarse, ~m, RES, ORIGIN, free_footprints=[door], time_limit=1.0)
     check(ok, coarse, ~m, free=[door])
     assert ok.refined
-
-
-def test_a_segment_no_planner_can_replace_stays_and_both_sides_are_refined():
-    """Two rooms without a door; a hand-made coarse path zig-zags through room A, jumps
-    through the wall (no way round within the corridor: RRTConnect finds none) and zig-zags
-    through room B. The jump stays as it is, each zig-zag is straightened on its own: room A's
-    part from 3 x 1.27 + 0.98 = 4.8 m to the straight 3.1 m line, room B's alike."""
-    from planner import PathResult
-    m = two_rooms(blocked_door=True)
-    pts = np.array([[0.6, 2.2], [1.5, 1.3], [2.4, 2.2], [3.3, 1.3], [3.7, 2.2],   # room A
-                    [4.9, 2.2], [5.8, 3.1], [6.7, 2.2], [7.6, 3.1], [8.0, 2.2]])  # room B
-    wp = np.column_stack([pts, np.zeros(len(pts))])
-    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-    coarse = PathResult(True, length, length, wp, list(range(len(pts))), [], 0.0, 0.0)
-    out = refine_path(coarse, ~m, RES, ORIGIN, time_limit=2.0, seed=3)
-    assert out.refined and not out.refine_failed
-    assert "RRTConnect found no way from [3.7, 2.2] to [4.9, 2.2]" in out.message
-    w = out.waypoints[:, :2]
-    j = int(np.flatnonzero(np.abs(w - [3.7, 2.2]).max(1) < 1e-9)[0])
-    assert np.allclose(w[j + 1], [4.9, 2.2])                        # the jump, as it was
-    blocked = blocked_grid(~m, RES, ORIGIN, 0.2)
-    assert path_is_free(w[:j + 1], blocked, RES, ORIGIN) and path_is_free(w[j + 1:], blocked, RES, ORIGIN)
-    side = lambda q: float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum())  # noqa: E731
-    assert side(w[:j + 1]) == pytest.approx(3.1, abs=0.1)
-    assert side(w[j + 1:]) == pytest.approx(3.1, abs=0.1)
-    assert out.length == pytest.approx(side(w[:j + 1]) + 1.2 + side(w[j + 1:]))
 
 
 def test_unreachable_and_multi_floor_results_pass_through():
