@@ -120,6 +120,8 @@ def _sweep(t: pa.Table, live: np.ndarray) -> tuple[pa.Table, np.ndarray]:
         return t.filter(pa.array(live)).combine_chunks(), np.ones(int(live.sum()), bool)
     first = len(t.column(0).chunk(0))
     return pa.concat_tables([t.slice(0, first), t.slice(first).combine_chunks()]), live
+
+
 _SLICES_MAX_ROWS = 64
 
 

@@ -320,10 +320,7 @@ class VectorIndex:
         dim = _as_int(dim, "dim")
         if dim < 1:
             raise InvalidArgument(f"dim must be positive, got {dim}", field="dim")
-        known = self._dim_of(model_id)
-        if known is not None and known != dim:
-            raise InvalidArgument(f"embedding space {model_id!r} has dimension {known}, got "
-                                  f"{dim}", field="vector")
+        self._check_dim(model_id, dim)
         return self.append(model_id, dim, self._validate(rows, dim))
 
     def append(self, model_id: str, dim: int, rows: pa.Table) -> int:
@@ -333,13 +330,9 @@ class VectorIndex:
         if not rows.schema.equals(row_schema(dim)):
             raise InvalidArgument(f"rows of {model_id!r} are not the vector row schema: "
                                   f"{rows.schema}")
-        known = self._dim_of(model_id)
-        if known is not None and known != dim:
-            raise InvalidArgument(f"embedding space {model_id!r} has dimension {known}, got "
-                                  f"{dim}", field="vector")
+        self._check_dim(model_id, dim)
         if rows.num_rows == 0:
             return 0
-        data = rows
         name = table_name(model_id, dim)
         schema = row_schema(dim).with_metadata({_META_MODEL: model_id.encode(),
                                                 _META_DIM: str(dim).encode()})
@@ -348,8 +341,14 @@ class VectorIndex:
                 self._tables[name] = self._db.create_table(name, schema=schema, exist_ok=True)
                 self._models[model_id] = (dim, name)
             table = self._tables[name]
-        table.add(data)
-        return data.num_rows
+        table.add(rows)
+        return rows.num_rows
+
+    def _check_dim(self, model_id: str, dim: int) -> None:
+        known = self._dim_of(model_id)
+        if known is not None and known != dim:
+            raise InvalidArgument(f"embedding space {model_id!r} has dimension {known}, got "
+                                  f"{dim}", field="vector")
 
     def _validate(self, rows: pa.Table, dim: int) -> pa.Table:
         if not isinstance(rows, pa.Table):
