@@ -28,6 +28,7 @@ import pyarrow.compute as pc
 from herodb.model import Building, Floor, Room, SceneGraph
 from herodb.schema import OPEN, TABLES
 from herodb.scene import graph_from_tables
+from herodb.store import take_rows
 from herodb.updates import Op, blocked_regions, disc_floor, robot_and_join_radius
 
 Box = tuple[int, np.ndarray, np.ndarray]           # floor, x-y min, x-y max
@@ -89,12 +90,8 @@ class OpenRows:
     def select(self, table: str, mask) -> pa.Table:
         """The live rows where `mask` holds, with `_rid`: their positions here."""
         rid = np.flatnonzero(np.asarray(mask, bool) & self.live[table])
-        t = self.tables[table]
-        if len(rid) <= _SLICES_MAX_ROWS:    # `take` would first copy every chunk into one
-            t = pa.concat_tables([t.slice(int(i), 1) for i in rid]) if len(rid) else t.slice(0, 0)
-        else:
-            t = t.take(pa.array(rid, pa.int64()))
-        return t.add_column(0, "_rid", pa.array(rid, pa.int64()))
+        return take_rows(self.tables[table], rid.tolist()).add_column(
+            0, "_rid", pa.array(rid, pa.int64()))
 
     def patch(self, table: str, gone: list[int], fresh: pa.Table) -> None:
         """Drop rows `gone` (`_rid`s), append `fresh` (an update's committed rows)."""
@@ -120,9 +117,6 @@ def _sweep(t: pa.Table, live: np.ndarray) -> tuple[pa.Table, np.ndarray]:
         return t.filter(pa.array(live)).combine_chunks(), np.ones(int(live.sum()), bool)
     first = len(t.column(0).chunk(0))
     return pa.concat_tables([t.slice(0, first), t.slice(first).combine_chunks()]), live
-
-
-_SLICES_MAX_ROWS = 64
 
 
 def vector_key(model_id: str) -> str:

@@ -745,7 +745,7 @@ class Database:
                 cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE rowid IN "
                             f"({rids})", [version])
         if fresh:
-            rows = _take(data, fresh)
+            rows = take_rows(data, fresh)
             changed |= _named_nodes(rows, table)
             _insert_open(cur, table, sid, version, rows)
         return changed
@@ -761,7 +761,7 @@ class Database:
             rows = _vector_rows(sid, version, s, vec, nodes, text_of)
             known = self._dim_of(s.model_id)
             if known is not None and base is not None:
-                rows = _take(rows, self._close_replaced(
+                rows = take_rows(rows, self._close_replaced(
                     s.model_id, sid, version, self.vectors.open_rows(s.model_id, sid), rows))
             elif known is not None:
                 self.vectors.close(s.model_id, sid, version, None)
@@ -793,7 +793,7 @@ class Database:
             rows = _vector_rows(sid, version, s, vec, nodes, text_of)
             before = old[s.model_id]
             gone, fresh = _diff(before.select(_VECTOR_SAME), rows.select(_VECTOR_SAME))
-            closed, added = _take(before, gone), _take(rows, fresh)
+            closed, added = take_rows(before, gone), take_rows(rows, fresh)
             writes.append((s.model_id, int(vec.shape[1]), closed, added))
             if "_rid" in before.column_names:
                 patches.append((vector_key(s.model_id), closed.column("_rid").to_pylist(), added))
@@ -977,7 +977,7 @@ def _write_part_rows(cur, table: str, sid: int, version: int, data: pa.Table, ol
     cols = data.column_names
     gone, fresh = _diff(old.select(cols), data)
     deltas[table] = len(fresh) - len(gone)
-    changed = _named_nodes(_take(old, gone), table) | _named_nodes(_take(data, fresh), table)
+    changed = _named_nodes(take_rows(old, gone), table) | _named_nodes(take_rows(data, fresh), table)
     key = ROW_KEYS[table]
     again: list[int] = []
     if gone:
@@ -988,13 +988,13 @@ def _write_part_rows(cur, table: str, sid: int, version: int, data: pa.Table, ol
         cur.execute(f"UPDATE store.{table}_rows SET to_version = ? WHERE scene_id = ? AND "
                     f"to_version = ? AND ({', '.join(key)}) IN ({marks})",
                     [version, sid, OPEN, *(v for k in sorted(closed) for v in k)])
-    added = _take(data, fresh)
+    added = take_rows(data, fresh)
     if again:
-        added = pa.concat_tables([added, _take(old.select(cols), again).cast(data.schema)])
+        added = pa.concat_tables([added, take_rows(old.select(cols), again).cast(data.schema)])
     if added.num_rows:
         _insert_open(cur, table, sid, version, added)
     if "_rid" in old.column_names and (gone or added.num_rows):
-        patches.append((table, _take(old, gone + again).column("_rid").to_pylist(), added))
+        patches.append((table, take_rows(old, gone + again).column("_rid").to_pylist(), added))
     return changed
 
 
@@ -1085,19 +1085,22 @@ def _diff(old: pa.Table, new: pa.Table) -> tuple[list[int], list[int]]:
     return gone, fresh
 
 
-def _take(table: pa.Table, rows: list[int]) -> pa.Table:
-    """Rows `rows` of `table`, in that order. An update's parts are a few rows: all of them,
-    none, or one-row slices joined cost far less than `take`'s kernel run per column."""
-    if rows == list(range(table.num_rows)):
+def take_rows(table: pa.Table, rows: list[int]) -> pa.Table:
+    """Rows `rows` of `table`, in that order. An update reads and writes a few rows: all of
+    them, none, or one-row slices joined cost far less than `take`, which runs its kernel per
+    column and first copies a chunked table (the open-row copy after patches) into one."""
+    if len(rows) == table.num_rows and rows == list(range(table.num_rows)):
         return table
     if len(rows) <= 1:
         return table.slice(rows[0] if rows else 0, len(rows))
-    if len(rows) <= _SLICES_MAX_ROWS:
+    chunked = table.column(0).num_chunks > 1
+    if len(rows) <= (_SLICES_MAX_ROWS if chunked else _SLICES_MAX_ROWS_ONE_CHUNK):
         return pa.concat_tables([table.slice(i, 1) for i in rows])
     return table.take(pa.array(rows, pa.int64()))
 
 
-_SLICES_MAX_ROWS = 8
+_SLICES_MAX_ROWS = 64             # a chunked table: slices spare `take`'s copy of the chunks
+_SLICES_MAX_ROWS_ONE_CHUNK = 8    # one chunk: slices beat `take`'s kernels up to here
 
 
 def _row_keys(table: pa.Table) -> list[tuple]:
