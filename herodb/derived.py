@@ -15,6 +15,7 @@ class DerivedCache:
     def __init__(self, capacity: int = 64) -> None:
         self.capacity = capacity
         self._values: OrderedDict[tuple, Any] = OrderedDict()
+        self._by_kind: dict[Hashable, OrderedDict[tuple, None]] = {}  # each kind's keys, LRU
         self._lock = threading.Lock()
         self._building: dict[tuple, threading.Lock] = {}
 
@@ -25,6 +26,7 @@ class DerivedCache:
         with self._lock:
             if key in self._values:
                 self._values.move_to_end(key)
+                self._by_kind[_kind(what)].move_to_end(key)
                 return self._values[key]
             gate = self._building.setdefault(key, threading.Lock())
         with gate:
@@ -44,9 +46,11 @@ class DerivedCache:
         """Keep `value` (the caller holds the lock), evicting the oldest of its kind."""
         self._values[key] = value
         self._values.move_to_end(key)
-        same = [k for k in self._values if _kind(k[2]) == _kind(key[2])]
-        for old in same[:max(0, len(same) - self.capacity)]:   # oldest first
-            del self._values[old]
+        same = self._by_kind.setdefault(_kind(key[2]), OrderedDict())
+        same[key] = None
+        same.move_to_end(key)
+        while len(same) > self.capacity:                        # oldest first
+            del self._values[same.popitem(last=False)[0]]
 
     def peek(self, scene_id: int, version: int, what: Hashable) -> Any:
         """The value if it has been built, else None (builds nothing)."""
@@ -64,6 +68,7 @@ class DerivedCache:
             for key in [k for k in self._values if k[0] == scene_id
                         and (version is None or k[1] == version)]:
                 del self._values[key]
+                del self._by_kind[_kind(key[2])][key]
 
 
 def _kind(what: Hashable) -> Hashable:

@@ -25,6 +25,7 @@ layer...) are applied exactly whichever way the candidates are found.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import operator
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 from contextlib import contextmanager
 from datetime import timedelta
 from pathlib import Path
@@ -248,6 +250,68 @@ class VersionMatrix:
                          "score": pa.array(scores, pa.float32())})
 
 
+class _Appender:
+    """The handles appends go through, one per table, shared by every index on a vector
+    directory in this process. Unlike the read handles they do not look for a newer table
+    version before each write (that look is ~0.6 ms of a one-row add's ~3): this process is the
+    directory's only writer while it holds the store (DuckDB's file lock), and every other
+    write in the process (`stale`: each LanceDB write of `VectorIndex` but `append`) makes each
+    handle check out the latest version before its next append. A new index drops the handles
+    (`reset`): another process may have written, or the directory been made anew, since."""
+
+    def __init__(self, root: Path) -> None:
+        self._root = root
+        self._db: lancedb.DBConnection | None = None
+        self._tables: dict[str, tuple[lancedb.table.Table, int]] = {}  # name -> (handle, gen)
+        self._generation = 0
+        self._lock = threading.Lock()
+
+    def stale(self) -> None:
+        with self._lock:
+            self._generation += 1
+
+    def reset(self) -> None:
+        with self._lock:
+            self._db, self._tables = None, {}
+
+    def add(self, name: str, rows: pa.Table) -> None:
+        with self._lock:
+            if self._db is None:
+                self._db = lancedb.connect(self._root)      # no read consistency checks
+            table, seen = self._tables.get(name) or (self._db.open_table(name),
+                                                     self._generation)
+            if seen != self._generation:
+                table.checkout_latest()
+            try:
+                table.add(rows)
+            except BaseException:
+                self._tables.pop(name, None)    # a failed add may leave the handle anywhere
+                raise
+            self._tables[name] = (table, self._generation)
+
+
+def _stales_appends(write: Callable) -> Callable:
+    """`write` changes tables other than by `append`: the appenders check out afresh."""
+    @functools.wraps(write)
+    def wrapped(self: "VectorIndex", *args: Any, **kwargs: Any) -> Any:
+        try:
+            return write(self, *args, **kwargs)
+        finally:
+            self._appender.stale()
+    return wrapped
+
+
+_APPENDERS: dict[str, _Appender] = {}
+
+
+_APPENDERS_GUARD = threading.Lock()
+
+
+def _appender(root: Path) -> _Appender:
+    with _APPENDERS_GUARD:
+        return _APPENDERS.setdefault(str(root.resolve()), _Appender(root))
+
+
 class VectorIndex:
     """The vector/text index of one HeroDB database, stored under `root` (`<db>/vectors/`)."""
 
@@ -263,6 +327,8 @@ class VectorIndex:
         self._large_seen: dict[str, bool | float] = {}  # table -> True, or when found small
         self._lock = threading.Lock()
         self._prune_lock = _prune_lock(self.root)
+        self._appender = _appender(self.root)
+        self._appender.reset()      # another process may have written since this one did
         # the store's deferred closes (none for a bare index)
         self.closed_rows: ClosedRows = lambda model_id, scene_id, version: ()
 
@@ -340,8 +406,7 @@ class VectorIndex:
             if name not in self._tables:
                 self._tables[name] = self._db.create_table(name, schema=schema, exist_ok=True)
                 self._models[model_id] = (dim, name)
-            table = self._tables[name]
-        table.add(rows)
+        self._appender.add(name, rows)
         return rows.num_rows
 
     def _check_dim(self, model_id: str, dim: int) -> None:
@@ -444,6 +509,7 @@ class VectorIndex:
         return self.closed_rows(model_id, _as_int(scene_id, "scene_id"),
                                 _as_int(version, "version"))
 
+    @_stales_appends
     def fold_closes(self, model_id: str, closed: Sequence[ClosedRow]) -> None:
         """Write deferred closes into `to_version` (idempotent: each names one row and the
         version it closes at), a batch of them per LanceDB update."""
@@ -468,12 +534,14 @@ class VectorIndex:
         self._reopen((col("scene_id") == lit(sid)) & (col("to_version") >= lit(version))
                      & (col("to_version") < lit(OPEN)))
 
+    @_stales_appends
     def _reopen(self, expr: Expr) -> None:
         for space in self.spaces():
             table = self._open(space["table"])
             if table.count_rows(expr.to_sql()):
                 table.update(where=expr.to_sql(), values={"to_version": OPEN})
 
+    @_stales_appends
     def retain(self, last_versions: dict[int, int]) -> int:
         """Purge what writes that never committed left (`last_versions`: scene_id -> its
         newest committed version): rows of unknown scenes or newer versions are deleted, rows
@@ -515,6 +583,7 @@ class VectorIndex:
                      for lo, hi in _runs(sorted(_as_int(v, "version") for v in committed))])
         return self._delete_where((col("scene_id") == lit(sid)) & ~read)
 
+    @_stales_appends
     def upgrade(self, last_versions: dict[int, int]) -> None:
         """Schema 1 -> 2: tables without `to_version` held one full copy per version; each
         copy becomes valid for its own version, each scene's newest copy stays open."""
@@ -532,6 +601,7 @@ class VectorIndex:
             table.update(where=(~newest).to_sql(), values_sql={"to_version": "version + 1"})
         self._tables.clear()
 
+    @_stales_appends
     def _delete_where(self, expr: Expr) -> int:
         deleted = 0
         for space in self.spaces():
@@ -554,6 +624,7 @@ class VectorIndex:
                     max_fragments:
                 self._optimize_table(table)
 
+    @_stales_appends
     def _optimize_table(self, table) -> None:
         self._ensure_indexes(table)
         # Old versions are pruned at once (no grace period) so deletes free disk space now.
