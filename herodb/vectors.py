@@ -257,7 +257,9 @@ class _Appender:
     directory's only writer while it holds the store (DuckDB's file lock), and every other
     write in the process (`stale`: each LanceDB write of `VectorIndex` but `append`) makes each
     handle check out the latest version before its next append. A new index drops the handles
-    (`reset`): another process may have written, or the directory been made anew, since."""
+    (`reset`): another process may have written, or the directory been made anew, since.
+    (An append from a stale handle would still land right, as Lance rebases an append onto
+    the versions committed since, after a failed first try; checking out spares that.)"""
 
     def __init__(self, root: Path) -> None:
         self._root = root

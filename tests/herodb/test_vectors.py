@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -296,6 +298,47 @@ def test_second_instance_sees_writes_of_the_first(tmp_path: Path) -> None:
     assert reader.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=50).num_rows == 20
     writer.delete(1)
     assert reader.search(MODEL, np.ones(DIM), scene_id=1, version=1, k=50).num_rows == 0
+
+
+def test_appends_stay_current_after_other_writes_and_other_processes(tmp_path: Path) -> None:
+    """Appends skip LanceDB's look for a newer table version (`herodb.vectors._Appender`), so
+    every other kind of write in the process, by any index on the directory, and a write by
+    another process before an index is made, must leave the next append on the latest
+    version: no row lost or doubled, no deleted row back."""
+    root = tmp_path / "vectors"
+    a, b = VectorIndex(root), VectorIndex(root)
+    expected: list[int] = []
+
+    def append(index: VectorIndex, start: int) -> None:
+        index.add(MODEL, DIM, make_rows(5, seed=start, node_start=start)[0])
+        expected.extend(range(start, start + 5))
+
+    def check() -> None:
+        got = sorted(a.rows(MODEL, scene_id=1, version=1)["node_id"].to_pylist())
+        assert got == sorted(expected)
+
+    for i in range(8):
+        append((a, b)[i % 2], 10 * i)
+        if i % 3 == 1:
+            (b, a)[i % 2].optimize()        # compacts, then prunes every older table version
+        if i % 3 == 2:
+            (b, a)[i % 2].fold_closes(MODEL, [(1, LAYERS[10 * i % len(LAYERS)], 10 * i, 1, 1)])
+            expected.remove(10 * i)         # that row is now closed at version 1 (empty)
+        if i % 4 == 3:                      # a scene's rows deleted under the other's handle
+            (a, b)[i % 2].add(MODEL, DIM, make_rows(3, scene_id=2)[0])
+            (b, a)[i % 2].delete(2)
+        check()
+    assert a.rows(MODEL, scene_id=2, version=1).num_rows == 0
+    script = ("import sys; from herodb.vectors import VectorIndex; "
+              "sys.path.insert(0, sys.argv[2]); from test_vectors import make_rows, MODEL, DIM; "
+              "i = VectorIndex(sys.argv[1]); i.add(MODEL, DIM, make_rows(5, node_start=500)[0]); "
+              "i.optimize()")
+    subprocess.run([sys.executable, "-c", script, str(root), str(Path(__file__).parent)],
+                   check=True, timeout=120)
+    expected.extend(range(500, 505))
+    c = VectorIndex(root)                   # a reopen: the process's handles are dropped
+    append(c, 600)
+    check()
 
 
 def test_rows_returns_the_stored_vectors_bit_exact(index: VectorIndex) -> None:
