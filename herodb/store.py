@@ -585,7 +585,7 @@ class Database:
                     rows.add_vectors(s["model_id"], self.vectors.open_rows(s["model_id"], sid))
                 t = old[s["model_id"]] = rows.select_vectors(s["model_id"], ids)
             keep = [i for i, n in enumerate(t.column("node_id").to_pylist()) if n in nodes]
-            t = t.take(pa.array(keep, pa.int64()))
+            t = take_rows(t, keep)
             vec = t.column("vector").combine_chunks().flatten().to_numpy(zero_copy_only=False)
             out.append(EmbeddingSet(s["model_id"], np.asarray(t.column("node_id").to_pylist(),
                                                               np.int64),
