@@ -33,6 +33,7 @@ import re
 import threading
 import time
 import warnings
+import weakref
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 from contextlib import contextmanager
@@ -303,15 +304,20 @@ def _stales_appends(write: Callable) -> Callable:
     return wrapped
 
 
-_APPENDERS: dict[str, _Appender] = {}
+# held by the indexes on each directory: gone (with its handles) when the last one is
+_APPENDERS: weakref.WeakValueDictionary[str, _Appender] = weakref.WeakValueDictionary()
 
 
 _APPENDERS_GUARD = threading.Lock()
 
 
 def _appender(root: Path) -> _Appender:
+    key = str(root.resolve())
     with _APPENDERS_GUARD:
-        return _APPENDERS.setdefault(str(root.resolve()), _Appender(root))
+        appender = _APPENDERS.get(key)
+        if appender is None:
+            appender = _APPENDERS[key] = _Appender(root)
+        return appender
 
 
 class VectorIndex:
