@@ -16,13 +16,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 from skimage.filters import apply_hysteresis_threshold, threshold_otsu
-from skimage.measure import approximate_polygon, find_contours
+from skimage.measure import find_contours
 from skimage.morphology import disk
 from skimage.segmentation import watershed
 
 from ingest.config import RoomsConfig
 from ingest.floors import FloorInterval, assign_floors
 from ingest.fusion import FusedCloud
+from ingest.polygon import approximate_polygon
 
 
 @dataclass
