@@ -11,8 +11,10 @@ protocol (wall and floor excluded, instances under 100 points ignored):
   GT instances, matched by 3-D IoU with the same precision/recall integration.
 `--rotations 0,13,27,...` reruns it on the scene turned about the vertical axis and reports
 the mean and standard deviation (the metric moves by several points with the voxel grid).
-Writes DIR/scannet_instances.csv, DIR/scannet_instances.md and DIR/scannet_per_gt.csv (the best
-predicted box of every GT instance, first rotation).
+Writes DIR/scannet_instances.csv, DIR/scannet_instances.md, DIR/scannet_per_gt.csv (the best
+predicted box of every GT instance, first rotation) and DIR/scannet_per_pred.csv (every scored
+prediction by rank, with the GT instances its points come from: a sideways merge shows as two
+large shares; first rotation).
 
 `--houses 1,4,7` adds held-out scenes: those generated houses of the navigation benchmark (seed
 0), fused at 160 x 120 from every 4th pose, with their views dropped so that the object stage
@@ -77,10 +79,37 @@ def rotated(vert: np.ndarray, degrees: float) -> np.ndarray:
     return out
 
 
+def per_prediction(labels: np.ndarray, instance: np.ndarray, semantic: np.ndarray,
+                   kept: list[int], scores: np.ndarray, iou: np.ndarray, ids: np.ndarray
+                   ) -> list[dict]:
+    """One row per scored prediction (`kept`: object indices, `labels` per point, `iou` GT x
+    prediction), best score first: its box IoU with its best GT box, and the two GT instances
+    with the largest shares of its points (wall, floor and unlabelled points count as
+    `structure_share`)."""
+    rows = []
+    structure = np.isin(semantic, SCANNET_EXCLUDE) | (instance <= 0)
+    for rank, j in enumerate(np.argsort(-scores, kind="stable")):
+        mine = labels == kept[j]
+        counts = np.bincount(instance[mine & ~structure], minlength=1)
+        top = np.argsort(-counts, kind="stable")[:2]
+        share = counts[top] / max(int(mine.sum()), 1)
+        best = int(iou[:, j].argmax()) if len(iou) else -1
+        rows.append({"rank": rank + 1, "score": round(float(scores[j]), 3),
+                     "points": int(mine.sum()),
+                     "best_box_iou": round(float(iou[best, j]), 3) if best >= 0 else 0.0,
+                     "best_gt": int(ids[best]) if best >= 0 else 0,
+                     "top_gt": int(top[0]), "top_share": round(float(share[0]), 3),
+                     "second_gt": int(top[1]) if len(top) > 1 and counts[top[1]] else 0,
+                     "second_share": round(float(share[1]), 3) if len(top) > 1 else 0.0,
+                     "structure_share": round(float((mine & structure).sum()
+                                                    / max(int(mine.sum()), 1)), 3)})
+    return rows
+
+
 def evaluate(vert_path: Path, semantic: np.ndarray, instance: np.ndarray
-             ) -> tuple[dict, list[dict]]:
+             ) -> tuple[dict, list[dict], list[dict]]:
     """Ingest `vert_path` as a `pointcloud` source and score it: (the metrics row, one row
-    per GT instance with its best-matching predicted box)."""
+    per GT instance with its best-matching predicted box, one row per scored prediction)."""
     t0 = time.perf_counter()
     res = build(vert_path, format="pointcloud", config={"embed": {"embedder": "none"}})
     seconds = time.perf_counter() - t0
@@ -90,7 +119,8 @@ def evaluate(vert_path: Path, semantic: np.ndarray, instance: np.ndarray
         labels = transfer_labels(res.cloud.xyz, labels + 1, xyz, k=5) - 1
     mask = instance_ap(instance, semantic, labels + 1,
                        {k + 1: o.score for k, o in enumerate(res.objects.objects)})
-    scored = [o for o in res.objects.objects if o.n_points >= MIN_POINTS]
+    kept = [k for k, o in enumerate(res.objects.objects) if o.n_points >= MIN_POINTS]
+    scored = [res.objects.objects[k] for k in kept]
     pred = np.array([np.concatenate([o.bbox_min, o.bbox_max]) for o in scored]).reshape(-1, 6)
     scores = np.array([o.score for o in scored])
     gt, ids = gt_boxes(xyz, instance, semantic, with_ids=True)
@@ -110,7 +140,7 @@ def evaluate(vert_path: Path, semantic: np.ndarray, instance: np.ndarray
                        "gt_extent": " ".join(f"{v:.2f}" for v in gt[g, 3:] - gt[g, :3]),
                        "pred_extent": " ".join(f"{v:.2f}" for v in pred[j, 3:] - pred[j, :3])
                        if near else ""})
-    return row, per_gt
+    return row, per_gt, per_prediction(labels, instance, semantic, kept, scores, iou, ids)
 
 
 def evaluate_house(number: int) -> dict:
@@ -164,11 +194,13 @@ def main(argv: list[str] | None = None) -> int:
             path = vert_path if angle == 0 else Path(tmp) / f"rotated_{angle:g}.npy"
             if angle != 0:
                 np.save(path, rotated(vert, angle))
-            row, per_gt = evaluate(path, semantic, instance)
+            row, per_gt, per_pred = evaluate(path, semantic, instance)
             rows.append({"scene": "scene0000_00", "source_format": "pointcloud",
                          "rotation_deg": angle, **row})
             if angle == angles[0]:
                 write_csv(args.out / "scannet_per_gt.csv", per_gt, tuple(per_gt[0]))
+                if per_pred:
+                    write_csv(args.out / "scannet_per_pred.csv", per_pred, tuple(per_pred[0]))
     metrics = ("mask_ap", "mask_ap50", "mask_ap25", "box_ap25", "box_ap50")
     table = list(rows)
     if len(rows) > 1:
@@ -182,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
              "(ScanNet protocol). Box AP: axis-aligned 3-D boxes, 3-D IoU. Goal: box AP25 >= "
              "0.5, AP50 >= 0.3. Rotations about the vertical axis rerun the whole ingest on the "
              "turned scene; their spread is the metric's noise. Per-GT best boxes (first "
-             "rotation): scannet_per_gt.csv.", ""]
+             "rotation): scannet_per_gt.csv; per prediction: scannet_per_pred.csv.", ""]
     lines += markdown_table(table, tuple((k, k) for k in rows[0]), digits=3)
     if args.houses:
         houses = [evaluate_house(int(n)) for n in args.houses.split(",")]

@@ -45,3 +45,25 @@ def test_gt_boxes_with_ids_name_the_instances_kept():
     semantic = np.repeat([5, 5, 5, 1], [150, 150, 50, 50])       # 3 too small, 7 a wall
     boxes, ids = gt_boxes(xyz, instance, semantic, with_ids=True)
     assert ids.tolist() == [1, 2] and boxes.shape == (2, 6)
+
+
+def test_per_prediction_ranks_and_names_the_instances_a_prediction_merges():
+    """By hand: 10 points; GT instances 1 (points 0-3), 2 (4-6) and a wall (7-9, NYU40 1).
+    Prediction object 0 takes points 0-5 (4 of GT 1, 2 of GT 2), object 2 takes 6-9 (1 of GT 2,
+    3 wall); object 1 was too small to score."""
+    from bench.scannet_instances import per_prediction
+
+    instance = np.array([1, 1, 1, 1, 2, 2, 2, 3, 3, 3])
+    semantic = np.array([5, 5, 5, 5, 5, 5, 5, 1, 1, 1])
+    labels = np.array([0, 0, 0, 0, 0, 0, 2, 2, 2, 2])
+    iou = np.array([[0.6, 0.0], [0.2, 0.1]])          # GT ids 1, 2 x predictions 0, 2
+    rows = per_prediction(labels, instance, semantic, [0, 2], np.array([0.3, 0.8]), iou,
+                          np.array([1, 2]))
+    assert [r["rank"] for r in rows] == [1, 2] and [r["points"] for r in rows] == [4, 6]
+    second, first = rows[1], rows[0]
+    assert (second["best_gt"], second["best_box_iou"]) == (1, 0.6)
+    assert (second["top_gt"], second["top_share"], second["second_gt"],
+            second["second_share"]) == (1, 0.667, 2, 0.333)      # rounded to 3 places
+    assert second["structure_share"] == 0.0
+    assert (first["top_gt"], first["top_share"], first["second_gt"]) == (2, 0.25, 0)
+    assert first["structure_share"] == 0.75 and first["best_gt"] == 2
