@@ -83,9 +83,10 @@ def per_prediction(labels: np.ndarray, instance: np.ndarray, semantic: np.ndarra
                    kept: list[int], scores: np.ndarray, iou: np.ndarray, ids: np.ndarray
                    ) -> list[dict]:
     """One row per scored prediction (`kept`: object indices, `labels` per point, `iou` GT x
-    prediction), best score first: its box IoU with its best GT box, and the two GT instances
+    prediction), best score first: its box IoU with its best GT box, the two GT instances
     with the largest shares of its points (wall, floor and unlabelled points count as
-    `structure_share`)."""
+    `structure_share`) and `top_cover`, the share of the first one's points it holds (under 1:
+    that instance is split)."""
     rows = []
     structure = np.isin(semantic, SCANNET_EXCLUDE) | (instance <= 0)
     for rank, j in enumerate(np.argsort(-scores, kind="stable")):
@@ -99,6 +100,8 @@ def per_prediction(labels: np.ndarray, instance: np.ndarray, semantic: np.ndarra
                      "best_box_iou": round(float(iou[best, j]), 3) if best >= 0 else 0.0,
                      "best_gt": int(ids[best]) if best >= 0 else 0,
                      "top_gt": int(top[0]), "top_share": round(float(share[0]), 3),
+                     "top_cover": round(float(counts[top[0]] / max(int((instance == top[0]).sum()),
+                                                                   1)), 3),
                      "second_gt": int(top[1]) if len(top) > 1 and counts[top[1]] else 0,
                      "second_share": round(float(share[1]), 3) if len(top) > 1 else 0.0,
                      "structure_share": round(float((mine & structure).sum()

@@ -64,6 +64,7 @@ def test_per_prediction_ranks_and_names_the_instances_a_prediction_merges():
     assert (second["best_gt"], second["best_box_iou"]) == (1, 0.6)
     assert (second["top_gt"], second["top_share"], second["second_gt"],
             second["second_share"]) == (1, 0.667, 2, 0.333)      # rounded to 3 places
-    assert second["structure_share"] == 0.0
+    assert second["structure_share"] == 0.0 and second["top_cover"] == 1.0   # all of GT 1
     assert (first["top_gt"], first["top_share"], first["second_gt"]) == (2, 0.25, 0)
     assert first["structure_share"] == 0.75 and first["best_gt"] == 2
+    assert first["top_cover"] == 0.333                # 1 of GT 2's 3 points
