@@ -306,8 +306,6 @@ def _stales_appends(write: Callable) -> Callable:
 
 # held by the indexes on each directory: gone (with its handles) when the last one is
 _APPENDERS: weakref.WeakValueDictionary[str, _Appender] = weakref.WeakValueDictionary()
-
-
 _APPENDERS_GUARD = threading.Lock()
 
 
@@ -484,6 +482,7 @@ class VectorIndex:
         # Stored as given (cosine ignores the norm), so exported vectors round-trip bit-exact.
         return pa.chunked_array([pa.FixedSizeListArray.from_arrays(pa.array(flat), dim)])
 
+    @_stales_appends
     def close(self, model_id: str, scene_id: int, version: int, node_ids: Iterable[int] | None
               ) -> None:
         """End the open rows of a scene in one space (of `node_ids`, or all) at `version`."""
