@@ -244,11 +244,14 @@ class Client:
         `refine_seed` (an int >= 0) makes the refinement repeatable: the same version,
         request and seed give the same path."""
         req = pb.PlanPathRequest(
-            scene=self._ref(scene, version), start=_endpoint(start), goal=_endpoint(goal),
             mode=pb.PATH_MODE_INTERACTIVE if interactive else pb.PATH_MODE_STATIC,
             refine=refine, robot_radius=robot_radius, refine_time=refine_time,
             packed_poses=True)
-        opts = req.options          # filled in place: only what differs from the defaults
+        # sub-messages filled in place (a message passed to a constructor is copied)
+        req.scene.name, req.scene.version = scene or "", int(version or 0)
+        _set_endpoint(req.start, start)
+        _set_endpoint(req.goal, goal)
+        opts = req.options          # only what differs from the defaults
         opts.no_heuristic = not heuristic
         if forbidden_categories:
             opts.forbidden_categories.extend(forbidden_categories)
@@ -411,12 +414,13 @@ def _layer(name: str | None) -> pb.Layer:
     return _LAYERS[name]
 
 
-def _endpoint(value: Any) -> pb.Endpoint:
+def _set_endpoint(msg: pb.Endpoint, value: Any) -> None:
     if isinstance(value, str):
-        return pb.Endpoint(text=value)
-    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
-        return pb.Endpoint(node_id=int(value))
-    return pb.Endpoint(point=convert.point(value))
+        msg.text = value
+    elif isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        msg.node_id = int(value)
+    else:
+        convert.set_point(msg.point, value)
 
 
 def _table(r: pb.ArrowResult) -> pa.Table:

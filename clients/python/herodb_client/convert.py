@@ -76,7 +76,9 @@ def path(m: pb.PlanPathResponse) -> t.PathResult:
         waypoints = np.array([(w.x, w.y, w.z) for w in m.waypoints],
                              np.float64).reshape(-1, 3)
     else:
-        poses = np.fromiter(m.pose_values, np.float64, len(m.pose_values)).reshape(-1, 7)
+        # np.array reads the repeated field through the sequence protocol in one C loop
+        # (about 3x faster than np.fromiter's element-by-element iteration)
+        poses = np.array(m.pose_values, np.float64).reshape(-1, 7)
         waypoints = poses[:, :3].copy()
     return t.PathResult(
         m.reachable, m.length, m.cost, waypoints, list(m.node_ids),
@@ -108,7 +110,12 @@ def job(m: pb.Job) -> t.Job:
                  _time(m.started_at), _time(m.finished_at))
 
 
-def point(value: Any) -> pb.Point3:
-    """(the server checks the values: the same error embedded and remote)"""
-    x, y, z = (float(v) for v in np.asarray(value, np.float64).reshape(3))
-    return pb.Point3(x=x, y=y, z=z)
+def set_point(msg: pb.Point3, value: Any) -> None:
+    """Fill `msg` from an (x, y, z) (the server checks the values: the same error embedded
+    and remote). A tuple or list of three is read as is (a robot's pose, every call: an
+    array round trip costs more than the message); anything else goes through numpy."""
+    if isinstance(value, (tuple, list)) and len(value) == 3:
+        x, y, z = value
+    else:
+        x, y, z = np.asarray(value, np.float64).reshape(3).tolist()
+    msg.x, msg.y, msg.z = float(x), float(y), float(z)

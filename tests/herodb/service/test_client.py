@@ -78,6 +78,41 @@ def test_retries_give_up(monkeypatch):
     assert e.value.code == grpc.StatusCode.UNAVAILABLE and len(stub.timeouts) == 3
 
 
+class _PathStub:
+    """Records PlanPath requests; answers an unreachable path."""
+
+    def __init__(self):
+        self.requests = []
+
+    def PlanPath(self, request, timeout, metadata):
+        self.requests.append(request)
+        return pb.PlanPathResponse(reachable=False)
+
+
+def test_plan_path_request_from_any_point_form():
+    """A point as a tuple, a list, an array (any float dtype, any shape of three) or numpy
+    scalars gives the same request, built in place; node ids and texts stay themselves;
+    anything but three values is refused before a call."""
+    stub = _PathStub()
+    c = _client(stub)
+    forms = [(0.5, 1.5, 0.0), [0.5, 1.5, 0], np.array([0.5, 1.5, 0.0]),
+             np.array([[0.5], [1.5], [0.0]], np.float32), (np.float32(0.5), np.float64(1.5), 0)]
+    for form in forms:
+        c.plan_path("house", form, np.int64(37), version=2)
+    for req in stub.requests:
+        assert (req.scene.name, req.scene.version) == ("house", 2)
+        assert req.start.WhichOneof("where") == "point"
+        assert (req.start.point.x, req.start.point.y, req.start.point.z) == (0.5, 1.5, 0.0)
+        assert req.goal.WhichOneof("where") == "node_id" and req.goal.node_id == 37
+        assert req.packed_poses and not req.options.no_heuristic
+    c.plan_path(None, "the bed", 30)
+    assert stub.requests[-1].start.text == "the bed" and stub.requests[-1].scene.name == ""
+    for bad in [(1.0, 2.0), [1, 2, 3, 4], np.zeros(4), (1.0, "two", 3.0)]:
+        with pytest.raises(ValueError):
+            c.plan_path("house", bad, 37)
+    assert len(stub.requests) == len(forms) + 1
+
+
 def test_reaches_a_server_that_starts_late(tmp_path):
     fill(tmp_path / "db")
     with socket.socket() as s:

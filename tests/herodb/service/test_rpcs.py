@@ -145,12 +145,17 @@ def test_plan_path_packs_its_poses_only_when_asked(client):
     and `poses`; with it, `pose_values` alone; both read back to the same path, as the
     unpacked form from a server that predates the field does."""
     from herodb_client import convert as client_convert
-    from herodb_client.client import _endpoint as client_endpoint
+    from herodb_client.client import _set_endpoint
     from herodb_client.pb import herodb_pb2 as pb
 
+    def request(start, goal, **fields) -> pb.PlanPathRequest:
+        req = pb.PlanPathRequest(scene=pb.SceneRef(name="house"), **fields)
+        _set_endpoint(req.start, start)
+        _set_endpoint(req.goal, goal)
+        return req
+
     for start, goal in [((0.5, 1.5, 0.0), (7.5, 1.5, 0.0)), (30, 33), (30, 37)]:
-        req = pb.PlanPathRequest(scene=pb.SceneRef(name="house"),
-                                 start=client_endpoint(start), goal=client_endpoint(goal))
+        req = request(start, goal)
         plain = client._call("PlanPath", req)
         req.packed_poses = True
         packed = client._call("PlanPath", req)
@@ -169,9 +174,7 @@ def test_plan_path_packs_its_poses_only_when_asked(client):
         np.testing.assert_array_equal(by_client.poses, a.poses)
         np.testing.assert_array_equal(by_client.waypoints, [[w.x, w.y, w.z]
                                                             for w in plain.waypoints])
-    unreachable = pb.PlanPathRequest(scene=pb.SceneRef(name="house"), packed_poses=True,
-                                     start=client_endpoint(30), goal=client_endpoint(37),
-                                     mode=pb.PATH_MODE_STATIC)
+    unreachable = request(30, 37, packed_poses=True, mode=pb.PATH_MODE_STATIC)
     none = client_convert.path(client._call("PlanPath", unreachable))
     assert not none.reachable and none.waypoints.shape == (0, 3) and none.poses.shape == (0, 7)
 
