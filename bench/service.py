@@ -17,8 +17,8 @@ points near nodes, each asked once per cycle: never answered from a kept respons
 baseline) and served, the served/embedded ratios, the latency overhead (served p50 minus
 embedded p50: at 1 client what one robot feels per call), the server's and the clients' CPU
 time per call, with the cheapest served call (a health check) as the floor; with
---baseline-tree also served by other code (an earlier commit) in the same run, rounds
-alternating. Any error fails the run.
+--baseline-tree also served by other code (an earlier commit: its server, and its Python
+client in the client processes) in the same run, rounds alternating. Any error fails the run.
 
 Method: each served client is its own process with its own channel (robots are separate
 processes); embedded clients are threads on one `herodb.Database` (embedded means in the
@@ -287,7 +287,7 @@ def served_phase(db_path: Path, tree: Path, work: dict, args) -> dict:
     from herodb_client import Client
     proc, port = serve(db_path, tree)
     out = {}
-    pool = ClientPool(f"127.0.0.1:{port}", max(args.clients))
+    pool = ClientPool(f"127.0.0.1:{port}", max(args.clients), tree)
     try:
         with Client(f"127.0.0.1:{port}", timeout=120) as warm:   # graphs, embeddings: each
             for scene, calls in work.items():                     # argument once (steady
@@ -310,19 +310,23 @@ def served_phase(db_path: Path, tree: Path, work: dict, args) -> dict:
 
 
 class ClientPool:
-    """`size` client processes, each with its own channel to `target`, that call on demand."""
+    """`size` client processes, each with its own channel to `target`, that call on demand,
+    with the client package of the source tree `tree` (the code compared is a tree's server
+    and its client: a robot runs both)."""
 
-    def __init__(self, target: str, size: int) -> None:
+    def __init__(self, target: str, size: int, tree: Path = ROOT) -> None:
         ctx = multiprocessing.get_context("spawn")   # no fork of a process holding gRPC state
         self.pipes, self.procs = [], []
         for _ in range(size):
             mine, theirs = ctx.Pipe()
-            p = ctx.Process(target=_client_process, args=(target, theirs), daemon=True)
+            p = ctx.Process(target=_client_process, args=(target, theirs, tree), daemon=True)
             p.start()
             self.pipes.append(mine)
             self.procs.append(p)
         for pipe in self.pipes:
-            pipe.recv()                                # connected
+            loaded = Path(pipe.recv())                 # connected, with that tree's client
+            if not loaded.is_relative_to(tree / "clients" / "python"):
+                raise SystemExit(f"a client process loaded {loaded}, not {tree}'s client")
 
     def hammer(self, scene: str, call: str, args: list, clients: int, seconds: float
                ) -> Stats:
@@ -348,11 +352,12 @@ class ClientPool:
             p.join(30)
 
 
-def _client_process(target: str, pipe) -> None:
+def _client_process(target: str, pipe, tree: Path) -> None:
     """One client: runs the calls the pool sends until it sends None."""
-    from herodb_client import Client
-    with Client(target, timeout=30) as client:
-        pipe.send("ready")
+    sys.path.insert(0, str(tree / "clients" / "python"))   # before the first import of it
+    import herodb_client
+    with herodb_client.Client(target, timeout=30) as client:
+        pipe.send(herodb_client.__file__)
         while (job := pipe.recv()) is not None:
             scene, call, args, k, step, start, seconds = job
             fn = health_call(client) if call == "Health" else remote_call(client, scene)[call]
