@@ -57,7 +57,12 @@ class ObjectConfig(SuperpointConfig):
     min_view_contacts: int = 10       # view affinity: scaled by voxel contacts / this (capped
                                       # at 1): regions that barely touch are not joined by masks
     normal_sigma_deg: float = 25.0    # geometric affinity: concave-angle falloff
-    color_sigma: float = 0.3          # geometric affinity: RGB distance falloff (RGB in [0, 1])
+    color_sigma: float = 0.3          # geometric affinity: RGB distance falloff (RGB in [0, 1]),
+    color_waive_contact: float = 0.5  # ... waived where the contact is this share or more of the
+    color_waive_shape: float = 0.7    # smaller region's contacts, at this shape score (0: never)
+    weak_contact_share: float = 0.1   # two regions of min_points or more touching along less than
+                                      # this share of the smaller one's contacts: affinity scaled
+                                      # by share / this (0: never)
     plane_thickness: float = 0.03     # metres (PCA std) under which a superpoint is planar
     level_coverage: float = 0.25      # horizontal planes at one height covering this share of
                                       # the footprint are floor or ceiling
@@ -399,7 +404,17 @@ class GeometricAffinity:
     scores 1 when the junction is convex or flat (normals within 10 degrees) and falls off with
     the normal angle when concave (LCCP's criterion: objects meet their support at concave
     edges); the pair score is multiplied by a colour term on the superpoints' mean colours.
-    Merged regions average their members' touching pairs (average linkage)."""
+    Merged regions average their members' touching pairs (average linkage).
+
+    Contact share: c_ij / T_s, the pair's voxel contacts over all contacts of the smaller
+    region s (fewer voxels) with any other region, structure included. The colour term is
+    waived where the share is `color_waive_contact` or more at a shape score of
+    `color_waive_shape` or more: pieces of one object touch along most of their boundary with
+    a good shape score, and shading or a throw changes their colour (a sofa in eleven pieces on
+    ScanNet). Two regions of `min_points` or more whose share is under `weak_contact_share` are
+    scaled by share / that: things standing side by side touch along a small part of their
+    boundary (a table and a sofa), and a good local score there is not enough to join them.
+    Both rules were registered before being measured (docs/evaluation.md, section 2b)."""
 
     def __init__(self, sps: Superpoints, cfg: ObjectConfig) -> None:
         n = sps.count
@@ -417,7 +432,10 @@ class GeometricAffinity:
         self._count = sp.coo_matrix((np.ones(len(pair)), (li, lj)), shape=(n, n)).tocsr()
         self._rgb = _mean_rows(sps.voxel_rgb, lab, n)
         self._size = np.bincount(lab, minlength=n).astype(np.float64)
+        self._points = np.bincount(sps.labels, minlength=n).astype(np.float64)
         self._sigma = cfg.color_sigma
+        self._waive, self._waive_shape = cfg.color_waive_contact, cfg.color_waive_shape
+        self._weak, self._min_points = cfg.weak_contact_share, cfg.min_points
 
     def __call__(self, edges: np.ndarray, member: sp.csr_matrix) -> np.ndarray:
         """Affinity of region pairs `edges` (E x 2); `member` is regions x superpoints."""
@@ -428,7 +446,19 @@ class GeometricAffinity:
         weight = member @ self._size
         rgb = (member @ (self._rgb * self._size[:, None])) / np.maximum(weight, 1)[:, None]
         dc = np.linalg.norm(rgb[edges[:, 0]] - rgb[edges[:, 1]], axis=1)
-        return np.where(c > 0, s / np.maximum(c, 1), 0.0) * np.exp(-(dc / self._sigma) ** 2)
+        shape = np.where(c > 0, s / np.maximum(c, 1), 0.0)
+        colour = np.exp(-(dc / self._sigma) ** 2)
+        i, j = edges[:, 0], edges[:, 1]
+        total = np.asarray(count.sum(axis=1)).ravel() - count.diagonal()
+        share = c / np.maximum(total[np.where(weight[i] <= weight[j], i, j)], 1)
+        if self._waive > 0:
+            colour = np.where((share >= self._waive) & (shape >= self._waive_shape), 1.0, colour)
+        out = shape * colour
+        if self._weak > 0:
+            pts = member @ self._points
+            big = (pts[i] >= self._min_points) & (pts[j] >= self._min_points)
+            out = np.where(big, out * np.minimum(share / self._weak, 1.0), out)
+        return out
 
 
 class ViewAffinity:
