@@ -2,6 +2,8 @@
 scene0000_00 point cloud (geometric affinities) scored with the paper's instance-AP protocol."""
 import numpy as np
 import pytest
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
 
 from ingest.config import FusionConfig
 from ingest.fusion import FusedCloud, fuse
@@ -507,3 +509,80 @@ def test_contact_share_counts_points_next_to_another_object():
     assert _contact_share(xyz, labels, 3, 0.05) == pytest.approx([0, 0, 0])
     assert _contact_share(xyz, np.full(len(xyz), -1), 3, 0.15) == pytest.approx([0, 0, 0])
 
+
+
+def _flat_regions(parts, colours):
+    """Hand-made superpoints: each part (x0, x1, y0, y1) a flat grid of 3 cm voxels at z = 0,
+    normals up, in its colour; voxels within 4.5 cm touch. Returns the superpoints and the
+    one-region-per-part membership."""
+    from ingest.superpoints import Superpoints
+
+    grids = [_grid((x0, y0, 0), (x1 - 1e-6, y1 - 1e-6, 0)) for x0, x1, y0, y1 in parts]
+    xyz = np.concatenate(grids)
+    lab = np.repeat(np.arange(len(parts)), [len(g) for g in grids])
+    rgb = np.concatenate([np.tile(np.asarray(c) / 255.0, (len(g), 1))
+                          for c, g in zip(colours, grids)])
+    pairs = cKDTree(xyz).query_pairs(0.045, output_type="ndarray")
+    adj = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                        shape=(len(xyz), len(xyz)))
+    adj = ((adj + adj.T) > 0).astype(np.float64).tocsr()
+    one = sp.coo_matrix((np.ones(len(xyz)), (lab, np.arange(len(xyz))))).tocsr()
+    sps = Superpoints(labels=lab, count=len(parts), voxel_of_point=np.arange(len(xyz)),
+                      voxel_xyz=xyz, voxel_rgb=rgb, voxel_normals=np.tile([0.0, 0, 1], (len(xyz), 1)),
+                      voxel_labels=lab, adjacency=adj, contacts=(one @ adj @ one.T).tocsr())
+    return sps, sp.identity(len(parts), format="csr")
+
+
+OFF = ObjectConfig(color_waive_contact=0, weak_contact_share=0)   # the affinity before both
+
+
+def test_colour_waived_only_along_a_dominant_contact():
+    """By hand: the two halves of one flat top, 0.6 x 0.6 m each, shaded differently (colour
+    distance 0.37: colour term exp(-(0.37 / 0.3)^2) = 0.22) touch along their whole shared
+    edge, the only contact either has: the colour term is waived and they score 1 (shape 1, a
+    flat junction). A strip of the second colour (1.0 x 0.09 m) touching the first half only
+    at its 9 cm end, and lying along a third region over its whole length, has under a tenth of
+    its contacts with the first half (8 of 108): it keeps the colour term (and, both regions
+    being over `min_points`, the weak-contact scaling)."""
+    from ingest.objects import GeometricAffinity
+
+    a, b, c = (180, 80, 60), (100, 40, 30), (40, 60, 200)
+    colour = np.exp(-(np.linalg.norm(np.subtract(a, b) / 255.0) / 0.3) ** 2)
+    assert colour == pytest.approx(0.22, abs=0.01)
+    sps, member = _flat_regions([(0, 0.6, 0, 0.6), (0.6, 1.2, 0, 0.6)], [a, b])
+    edge = np.array([[0, 1]])
+    assert GeometricAffinity(sps, OFF)(edge, member) == pytest.approx([colour], abs=1e-3)
+    assert GeometricAffinity(sps, ObjectConfig())(edge, member) == pytest.approx([1.0])
+    sps, member = _flat_regions([(0, 0.6, 0, 0.6), (0.6, 1.6, 0, 0.09),
+                                 (0.6, 1.6, 0.09, 0.6)], [a, b, c])
+    strip = GeometricAffinity(sps, ObjectConfig())(edge, member)
+    kept = GeometricAffinity(sps, ObjectConfig(color_waive_contact=0))(edge, member)
+    assert strip == pytest.approx(kept) and strip < colour
+    assert strip < 0.5                               # below the last merge threshold
+
+
+def test_large_regions_touching_along_a_small_share_are_damped():
+    """By hand, one colour throughout, every junction flat (shape 1): a 0.66 x 0.6 m region and
+    a 1.2 x 0.3 m one (fewer voxels) beside it meet along 9 cm only (three voxel rows), while the second lies
+    along two other regions over its whole 1.2 m: their contact is 3.7 % of the second's
+    contacts (9 of 245), so their affinity is scaled to 0.37, under the last merge threshold.
+    The halves of one top (the whole edge shared) keep 1, and so does a piece under
+    `min_points` (a 0.9 x 0.09 m strip, 90 points) touching as little (8 of 96: fragments
+    still join)."""
+    from ingest.objects import GeometricAffinity
+
+    grey = (128, 128, 128)
+    edge = np.array([[0, 1]])
+    sps, member = _flat_regions([(-0.06, 0.6, 0, 0.6), (0.6, 1.8, 0.51, 0.81),
+                                 (0.6, 1.8, 0.81, 1.11), (0.6, 1.8, 0.21, 0.51)], [grey] * 4)
+    assert GeometricAffinity(sps, OFF)(edge, member) == pytest.approx([1.0])
+    damped = GeometricAffinity(sps, ObjectConfig())(edge, member)[0]
+    c = sps.contacts.toarray()
+    share = c[0, 1] / (c[1].sum() - c[1, 1])
+    assert share == pytest.approx(9 / 245) and damped == pytest.approx(share / 0.1)
+    sps, member = _flat_regions([(0, 0.6, 0, 0.6), (0.6, 1.2, 0, 0.6)], [grey] * 2)
+    assert GeometricAffinity(sps, ObjectConfig())(edge, member) == pytest.approx([1.0])
+    sps, member = _flat_regions([(0, 0.6, 0, 0.6), (0.6, 1.5, 0.51, 0.6),
+                                 (0.6, 1.5, 0.6, 1.11)], [grey] * 3)
+    assert np.bincount(sps.labels)[1] == 90 < ObjectConfig().min_points
+    assert GeometricAffinity(sps, ObjectConfig())(edge, member) == pytest.approx([1.0])
