@@ -62,7 +62,8 @@ class ObjectConfig(SuperpointConfig):
     color_waive_shape: float = 0.7    # smaller region's contacts, at this shape score (0: never)
     weak_contact_share: float = 0.1   # two regions of min_points or more touching along less than
                                       # this share of the smaller one's contacts: affinity scaled
-                                      # by share / this (0: never)
+                                      # by share / this (0: never); a built object
+    neck_split: bool = True           # is also cut where its parts meet along less (`split_necks`)
     plane_thickness: float = 0.03     # metres (PCA std) under which a superpoint is planar
     level_coverage: float = 0.25      # horizontal planes at one height covering this share of
                                       # the footprint are floor or ceiling
@@ -174,6 +175,7 @@ def build_objects(cloud: FusedCloud, config: ObjectConfig | None = None, *,
     region[structure] = -1
     region = absorb_small(region, sps, cfg.min_points)
     region, score = split_supported(sps, region, score, cfg)
+    region, score = split_necks(sps, region, score, geo, cfg)
     timings["merging"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -437,8 +439,10 @@ class GeometricAffinity:
         self._waive, self._waive_shape = cfg.color_waive_contact, cfg.color_waive_shape
         self._weak, self._min_points = cfg.weak_contact_share, cfg.min_points
 
-    def __call__(self, edges: np.ndarray, member: sp.csr_matrix) -> np.ndarray:
-        """Affinity of region pairs `edges` (E x 2); `member` is regions x superpoints."""
+    def __call__(self, edges: np.ndarray, member: sp.csr_matrix, plain: bool = False
+                 ) -> np.ndarray:
+        """Affinity of region pairs `edges` (E x 2); `member` is regions x superpoints.
+        `plain`: shape score times colour factor only (no waiver, no damping)."""
         score = member @ (self._score + self._score.T) @ member.T
         count = member @ (self._count + self._count.T) @ member.T
         s = np.asarray(score[edges[:, 0], edges[:, 1]]).ravel()
@@ -448,6 +452,8 @@ class GeometricAffinity:
         dc = np.linalg.norm(rgb[edges[:, 0]] - rgb[edges[:, 1]], axis=1)
         shape = np.where(c > 0, s / np.maximum(c, 1), 0.0)
         colour = np.exp(-(dc / self._sigma) ** 2)
+        if plain:
+            return shape * colour
         i, j = edges[:, 0], edges[:, 1]
         total = np.asarray(count.sum(axis=1)).ravel() - count.diagonal()
         share = c / np.maximum(total[np.where(weight[i] <= weight[j], i, j)], 1)
@@ -678,6 +684,96 @@ def split_supported(sps: Superpoints, region: np.ndarray, score: np.ndarray, cfg
                     region[part] = len(score)
                     score.append(score[r])
     return region, np.asarray(score)
+
+
+def split_necks(sps: Superpoints, region: np.ndarray, score: np.ndarray,
+                geo: GeometricAffinity, cfg: ObjectConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Objects cut where two parts of `min_points` or more meet through a narrow neck: K's
+    share (`weak_contact_share`) at object level, for what joined while it was small (a piece
+    of a neighbour, a strip of wall) and so grew past K's gate. A region's superpoint graph,
+    weighted by voxel contacts, is split into its connected components (those under
+    `min_points` stay with the largest part at the end), and each is bisected by a sweep
+    over the Fiedler vector of its normalized Laplacian; where the cut's contacts are under that share of the smaller
+    side's (fewer voxels) contacts with all other superpoints, structure included, and the
+    sides do not look alike there (`_unlike`: an armrest meets its sofa flat and in one
+    colour), it is cut there and both sides are tried again. Parts keep their object's score. Registered before
+    being measured (docs/evaluation.md, section 2b)."""
+    if not cfg.neck_split or cfg.weak_contact_share <= 0:
+        return region, score
+    contacts = sps.contacts.tocsr()
+    total = np.asarray(contacts.sum(axis=1)).ravel() - contacts.diagonal()
+    points = np.bincount(sps.labels, minlength=sps.count)
+    voxels = np.bincount(sps.voxel_labels, minlength=sps.count)
+    region, score = region.copy(), list(score)
+    for r in np.unique(region[region >= 0]):
+        members = np.flatnonzero(region == r)
+        w = contacts[members][:, members].toarray().astype(np.float64)
+        np.fill_diagonal(w, 0)
+        stack, done, loose = [np.arange(len(members))], [], []
+        while stack:
+            part = stack.pop()
+            comp = connected_components(sp.csr_matrix(w[np.ix_(part, part)]), directed=False)[1]
+            size = np.bincount(comp, weights=points[members[part]])
+            if len(size) > 1:            # unconnected: its pieces of min_points or more apart
+                loose += [part[comp == c] for c in np.flatnonzero(size < cfg.min_points)]
+                stack += [part[comp == c] for c in np.flatnonzero(size >= cfg.min_points)]
+                continue
+            cut = _neck(w[np.ix_(part, part)], points[members[part]], voxels[members[part]],
+                        total[members[part]], cfg)
+            if cut is None or not _unlike(geo, members[part[cut]], members[part[~cut]],
+                                                sps.count, cfg):
+                done.append(part)
+            else:
+                stack += [part[cut], part[~cut]]
+        if not done:
+            continue
+        done.sort(key=lambda part: -points[members[part]].sum())
+        done[0] = np.concatenate([done[0], *loose])   # small pieces stay with the largest
+        for part in done[1:]:
+            region[members[part]] = len(score)
+            score.append(score[r])
+    return region, np.asarray(score)
+
+
+def _unlike(geo: GeometricAffinity, a: np.ndarray, b: np.ndarray, n: int, cfg: ObjectConfig
+            ) -> bool:
+    """Whether superpoints `a` and `b` (of `n`) would not join on their look alone: their
+    plain geometric affinity (no waiver, no damping) is under `merge_end`."""
+    member = sp.csr_matrix((np.ones(len(a) + len(b)), (np.r_[np.zeros(len(a), int),
+                            np.ones(len(b), int)], np.r_[a, b])), shape=(2, n))
+    return bool(geo(np.array([[0, 1]]), member, plain=True)[0] < cfg.merge_end)
+
+
+def _neck(w: np.ndarray, points: np.ndarray, voxels: np.ndarray, total: np.ndarray,
+          cfg: ObjectConfig) -> np.ndarray | None:
+    """The side (bool mask) of the lowest-share Fiedler sweep cut of a connected part whose
+    share is under `weak_contact_share`, or None."""
+    if len(w) < 2 or points.sum() < 2 * cfg.min_points:
+        return None
+    deg = w.sum(axis=1)
+    inv = 1 / np.sqrt(np.maximum(deg, 1e-12))
+    lap = np.eye(len(w)) - inv[:, None] * w * inv[None, :]
+    order = np.argsort(np.linalg.eigh(lap)[1][:, 1] * inv)
+    wo = w[np.ix_(order, order)]
+    # after each prefix: contacts inside it, across the cut and inside the rest
+    inside = np.cumsum(np.tril(wo, -1).sum(axis=1))[:-1]
+    across = np.cumsum(deg[order])[:-1] - 2 * inside
+    rest = w.sum() / 2 - inside - across
+    t = np.cumsum(total[order])[:-1]
+    left_total, right_total = t - 2 * inside, total.sum() - t - 2 * rest
+    vox = np.cumsum(voxels[order])[:-1]
+    pts = np.cumsum(points[order])[:-1]
+    small_total = np.where(vox <= voxels.sum() - vox, left_total, right_total)
+    share = across / np.maximum(small_total, 1)
+    ok = (pts >= cfg.min_points) & (points.sum() - pts >= cfg.min_points)
+    if not ok.any():
+        return None
+    k = np.flatnonzero(ok)[np.argmin(share[ok])]
+    if share[k] >= cfg.weak_contact_share:
+        return None
+    side = np.zeros(len(w), dtype=bool)
+    side[order[:k + 1]] = True
+    return side
 
 
 def _superpoint_shape(sps: Superpoints) -> tuple[np.ndarray, ...]:

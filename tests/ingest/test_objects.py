@@ -586,3 +586,31 @@ def test_large_regions_touching_along_a_small_share_are_damped():
                                  (0.6, 1.5, 0.6, 1.11)], [grey] * 3)
     assert np.bincount(sps.labels)[1] == 90 < ObjectConfig().min_points
     assert GeometricAffinity(sps, ObjectConfig())(edge, member) == pytest.approx([1.0])
+
+
+def test_parts_meeting_at_a_narrow_neck_and_unlike_there_are_cut():
+    """By hand (the weak-contact layout above): a 0.66 x 0.6 m top and a 1.2 x 0.3 m piece in
+    one object meet along 9 cm, 3.7 % of the piece's contacts (9 of 245; the piece lies along
+    two other objects' regions over its whole length). In another colour (plain affinity 0.02,
+    under `merge_end`) it is cut off and keeps the object's score; in the top's colour (plain
+    affinity 1: an armrest) it stays. Two parts of one region that do not touch at all are two
+    objects; with the rule switched off nothing is cut."""
+    from ingest.objects import GeometricAffinity, split_necks
+
+    grey, red = (128, 128, 128), (200, 40, 30)
+    parts = [(-0.06, 0.6, 0, 0.6), (0.6, 1.8, 0.51, 0.81), (0.6, 1.8, 0.81, 1.11),
+             (0.6, 1.8, 0.21, 0.51)]
+    region, score = np.array([0, 0, 1, 2]), np.array([0.8, 0.6, 0.6])
+    for colour, cut in [(red, True), (grey, False)]:
+        sps, _ = _flat_regions(parts, [grey, colour, grey, grey])
+        cfg = ObjectConfig()
+        out, out_score = split_necks(sps, region, score, GeometricAffinity(sps, cfg), cfg)
+        assert (out[0] != out[1]) == cut and list(out[2:]) == [1, 2]
+        assert out_score[out[1]] == 0.8
+        off = ObjectConfig(neck_split=False)
+        assert list(split_necks(sps, region, score, GeometricAffinity(sps, off), off)[0]) == \
+            list(region)
+    sps, _ = _flat_regions([(0, 0.6, 0, 0.6), (0.9, 1.5, 0, 0.6)], [grey] * 2)
+    cfg = ObjectConfig()
+    out, _ = split_necks(sps, np.array([0, 0]), np.array([0.5]), GeometricAffinity(sps, cfg), cfg)
+    assert out[0] != out[1]
