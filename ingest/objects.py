@@ -688,16 +688,17 @@ def split_supported(sps: Superpoints, region: np.ndarray, score: np.ndarray, cfg
 
 def split_necks(sps: Superpoints, region: np.ndarray, score: np.ndarray,
                 geo: GeometricAffinity, cfg: ObjectConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Objects cut where two parts of `min_points` or more meet through a narrow neck: K's
-    share (`weak_contact_share`) at object level, for what joined while it was small (a piece
-    of a neighbour, a strip of wall) and so grew past K's gate. A region's superpoint graph,
-    weighted by voxel contacts, is split into its connected components (those under
-    `min_points` stay with the largest part at the end), and each is bisected by a sweep
-    over the Fiedler vector of its normalized Laplacian; where the cut's contacts are under that share of the smaller
-    side's (fewer voxels) contacts with all other superpoints, structure included, and the
-    sides do not look alike there (`_unlike`: an armrest meets its sofa flat and in one
-    colour), it is cut there and both sides are tried again. Parts keep their object's score. Registered before
-    being measured (docs/evaluation.md, section 2b)."""
+    """Objects cut where two parts of `min_points` or more meet through a narrow neck and
+    do not look alike there: K's share (`weak_contact_share`) at object level, for what joined
+    while it was small (a piece of a neighbour, a strip of wall) and so grew past K's gate.
+    A region's superpoint graph, weighted by voxel contacts, is split into its connected
+    components (those under `min_points` stay with the largest part at the end); each part
+    is bisected at the lowest-share cut of a sweep over the Fiedler vector of its normalized
+    Laplacian (share: the cut's contacts over the smaller side's, by voxels, with all other
+    superpoints, structure included). Where that share is under `weak_contact_share` and the
+    sides' plain affinity is under `merge_end` (`_unlike`: an armrest meets its sofa flat
+    and in one colour, and stays), it is cut and both sides are tried again. Parts keep
+    their object's score. Registered before being measured (docs/evaluation.md, 2b)."""
     if not cfg.neck_split or cfg.weak_contact_share <= 0:
         return region, score
     contacts = sps.contacts.tocsr()
