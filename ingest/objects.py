@@ -57,13 +57,14 @@ class ObjectConfig(SuperpointConfig):
     min_view_contacts: int = 10       # view affinity: scaled by voxel contacts / this (capped
                                       # at 1): regions that barely touch are not joined by masks
     normal_sigma_deg: float = 25.0    # geometric affinity: concave-angle falloff
-    color_sigma: float = 0.3          # geometric affinity: RGB distance falloff (RGB in [0, 1]),
-    color_waive_contact: float = 0.5  # ... waived where the contact is this share or more of the
-    color_waive_shape: float = 0.7    # smaller region's contacts, at this shape score (0: never)
-    weak_contact_share: float = 0.1   # two regions of min_points or more touching along less than
-                                      # this share of the smaller one's contacts: affinity scaled
-                                      # by share / this (0: never); a built object
-    neck_split: bool = True           # is also cut where its parts meet along less (`split_necks`)
+    color_sigma: float = 0.3          # geometric affinity: RGB distance falloff (RGB in [0, 1])
+    color_waive_contact: float = 0.5  # colour term waived at this contact share or more (of the
+                                      # smaller region's contacts; 0: never) ...
+    color_waive_shape: float = 0.7    # ... and this shape score or more
+    weak_contact_share: float = 0.1   # regions of min_points or more touching along less than
+                                      # this contact share: affinity x share / this (0: never)
+    neck_split: bool = True           # built objects cut where parts meet along less than that
+                                      # share (`split_necks`)
     plane_thickness: float = 0.03     # metres (PCA std) under which a superpoint is planar
     level_coverage: float = 0.25      # horizontal planes at one height covering this share of
                                       # the footprint are floor or ceiling

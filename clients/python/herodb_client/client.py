@@ -244,11 +244,11 @@ class Client:
         `refine_seed` (an int >= 0) makes the refinement repeatable: the same version,
         request and seed give the same path."""
         req = pb.PlanPathRequest(
+            scene=self._ref(scene, version),
             mode=pb.PATH_MODE_INTERACTIVE if interactive else pb.PATH_MODE_STATIC,
             refine=refine, robot_radius=robot_radius, refine_time=refine_time,
             packed_poses=True)
-        # sub-messages filled in place (a message passed to a constructor is copied)
-        req.scene.name, req.scene.version = scene or "", int(version or 0)
+        # endpoints filled in place (a message passed to a constructor is copied)
         _set_endpoint(req.start, start)
         _set_endpoint(req.goal, goal)
         opts = req.options          # only what differs from the defaults
