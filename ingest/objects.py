@@ -33,6 +33,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import eigsh
 from scipy.spatial import ConvexHull, Delaunay, cKDTree
 
 from ingest.masks import GraphMaskProvider, MaskProvider
@@ -709,18 +710,19 @@ def split_necks(sps: Superpoints, region: np.ndarray, score: np.ndarray,
     region, score = region.copy(), list(score)
     for r in np.unique(region[region >= 0]):
         members = np.flatnonzero(region == r)
-        w = contacts[members][:, members].toarray().astype(np.float64)
-        np.fill_diagonal(w, 0)
+        w = sp.csr_matrix(contacts[members][:, members], dtype=np.float64)
+        w = (w - sp.diags(w.diagonal())).tocsr()
+        w.eliminate_zeros()
         stack, done, loose = [np.arange(len(members))], [], []
         while stack:
             part = stack.pop()
-            comp = connected_components(sp.csr_matrix(w[np.ix_(part, part)]), directed=False)[1]
+            comp = connected_components(w[part][:, part], directed=False)[1]
             size = np.bincount(comp, weights=points[members[part]])
             if len(size) > 1:            # unconnected: its pieces of min_points or more apart
                 loose += [part[comp == c] for c in np.flatnonzero(size < cfg.min_points)]
                 stack += [part[comp == c] for c in np.flatnonzero(size >= cfg.min_points)]
                 continue
-            cut = _neck(w[np.ix_(part, part)], points[members[part]], voxels[members[part]],
+            cut = _neck(w[part][:, part], points[members[part]], voxels[members[part]],
                         total[members[part]], cfg)
             if cut is None or not _unlike(geo, members[part[cut]], members[part[~cut]],
                                                 sps.count, cfg):
@@ -746,21 +748,21 @@ def _unlike(geo: GeometricAffinity, a: np.ndarray, b: np.ndarray, n: int, cfg: O
     return bool(geo(np.array([[0, 1]]), member, plain=True)[0] < cfg.merge_end)
 
 
-def _neck(w: np.ndarray, points: np.ndarray, voxels: np.ndarray, total: np.ndarray,
+def _neck(w: sp.csr_matrix, points: np.ndarray, voxels: np.ndarray, total: np.ndarray,
           cfg: ObjectConfig) -> np.ndarray | None:
-    """The side (bool mask) of the lowest-share Fiedler sweep cut of a connected part whose
-    share is under `weak_contact_share`, or None."""
-    if len(w) < 2 or points.sum() < 2 * cfg.min_points:
+    """The side (bool mask) of the lowest-share Fiedler sweep cut of a connected part (`w`:
+    its superpoints' contacts, zero diagonal) whose share is under `weak_contact_share`, or
+    None."""
+    n = w.shape[0]
+    if n < 2 or points.sum() < 2 * cfg.min_points:
         return None
-    deg = w.sum(axis=1)
-    inv = 1 / np.sqrt(np.maximum(deg, 1e-12))
-    lap = np.eye(len(w)) - inv[:, None] * w * inv[None, :]
-    order = np.argsort(np.linalg.eigh(lap)[1][:, 1] * inv)
-    wo = w[np.ix_(order, order)]
+    deg = np.asarray(w.sum(axis=1)).ravel()
+    order = np.argsort(_fiedler(w, deg))
+    wo = w[order][:, order]
     # after each prefix: contacts inside it, across the cut and inside the rest
-    inside = np.cumsum(np.tril(wo, -1).sum(axis=1))[:-1]
+    inside = np.cumsum(np.asarray(sp.tril(wo, -1).sum(axis=1)).ravel())[:-1]
     across = np.cumsum(deg[order])[:-1] - 2 * inside
-    rest = w.sum() / 2 - inside - across
+    rest = deg.sum() / 2 - inside - across
     t = np.cumsum(total[order])[:-1]
     left_total, right_total = t - 2 * inside, total.sum() - t - 2 * rest
     vox = np.cumsum(voxels[order])[:-1]
@@ -773,9 +775,26 @@ def _neck(w: np.ndarray, points: np.ndarray, voxels: np.ndarray, total: np.ndarr
     k = np.flatnonzero(ok)[np.argmin(share[ok])]
     if share[k] >= cfg.weak_contact_share:
         return None
-    side = np.zeros(len(w), dtype=bool)
+    side = np.zeros(n, dtype=bool)
     side[order[:k + 1]] = True
     return side
+
+
+DENSE_FIEDLER_MAX = 500     # superpoints; larger parts get a sparse eigensolver (eigh is cubic)
+
+
+def _fiedler(w: sp.csr_matrix, deg: np.ndarray) -> np.ndarray:
+    """The Fiedler vector of a connected graph's normalized Laplacian, scaled by D^-1/2 (its
+    order is the sweep's): dense `eigh` up to `DENSE_FIEDLER_MAX` nodes, above it `eigsh` on
+    D^-1/2 W D^-1/2, whose second largest eigenvector it is (a fixed start: deterministic)."""
+    inv = 1 / np.sqrt(np.maximum(deg, 1e-12))
+    if w.shape[0] <= DENSE_FIEDLER_MAX:
+        lap = np.eye(w.shape[0]) - inv[:, None] * w.toarray() * inv[None, :]
+        return np.linalg.eigh(lap)[1][:, 1] * inv
+    a = sp.diags(inv) @ w @ sp.diags(inv)
+    start = np.random.default_rng(0).uniform(0.5, 1.5, w.shape[0])
+    _, vec = eigsh(a, k=2, which="LA", v0=start)
+    return vec[:, 0] * inv
 
 
 def _superpoint_shape(sps: Superpoints) -> tuple[np.ndarray, ...]:

@@ -614,3 +614,32 @@ def test_parts_meeting_at_a_narrow_neck_and_unlike_there_are_cut():
     cfg = ObjectConfig()
     out, _ = split_necks(sps, np.array([0, 0]), np.array([0.5]), GeometricAffinity(sps, cfg), cfg)
     assert out[0] != out[1]
+
+
+def test_neck_is_found_by_the_sparse_eigensolver_as_by_the_dense_one(monkeypatch):
+    """By hand: two 16 x 16 grids of superpoints (480 contacts inside each, one point and one
+    voxel per superpoint, each also touching structure once) joined by a single contact: 512
+    superpoints, over `DENSE_FIEDLER_MAX`, so the sparse eigensolver orders the sweep. The
+    lowest-share cut is that contact: share 1 / (256 + 1) under `weak_contact_share`, and each
+    side is one whole grid. The dense solver (bound raised) cuts the same."""
+    import ingest.objects as objects
+
+    k = 16
+    idx = np.arange(k * k).reshape(k, k)
+    grid = np.r_[np.c_[idx[:, :-1].ravel(), idx[:, 1:].ravel()],
+                 np.c_[idx[:-1].ravel(), idx[1:].ravel()]]
+    n = k * k
+    e = np.r_[grid, grid + n, [[n - 1, n]]]
+    w = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(2 * n, 2 * n))
+    w = (w + w.T).tocsr()
+    assert len(grid) == 480 and w.shape[0] > objects.DENSE_FIEDLER_MAX
+    ones = np.ones(2 * n)
+    total = np.asarray(w.sum(axis=1)).ravel() + 1
+    sides = []
+    for bound in (objects.DENSE_FIEDLER_MAX, 10 ** 6):
+        monkeypatch.setattr(objects, "DENSE_FIEDLER_MAX", bound)
+        side = objects._neck(w, ones, ones, total, ObjectConfig())
+        assert side is not None
+        assert len(set(side[:n])) == 1 and len(set(side[n:])) == 1 and side[0] != side[n]
+        sides.append(side[0] == side)
+    assert (sides[0] == sides[1]).all()
