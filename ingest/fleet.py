@@ -369,11 +369,15 @@ def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]
         text = texts.handle() if texts else None
         queue, inflight = list(todo), {}
         attempts: dict[str, int] = {}
-        while queue or inflight:
+
+        def fill() -> None:
             while queue and len(inflight) < cap:
                 capture, digest = queue.pop(0)
                 attempts[capture.scene] = attempts.get(capture.scene, 0) + 1
                 inflight[remote.remote(capture, digest, text)] = (capture, digest)
+
+        while queue or inflight:
+            fill()
             if texts and texts.pending is None:
                 texts.start(ray)
             [ref], _ = ray.wait([*inflight, *([texts.pending] if texts else [])], num_returns=1)
@@ -381,6 +385,8 @@ def _ray_loop(ray, db, todo, ray_address, workers, retries) -> Iterator[Outcome]
                 texts.serve(ray)
                 continue
             capture, digest = inflight.pop(ref)
+            # the freed worker starts its next capture while this one is fetched and committed
+            fill()
             n = attempts[capture.scene]
             try:
                 payload = ray.get(ref)
