@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -198,3 +199,30 @@ def test_a_workers_text_handle_asks_the_relay_once_per_text(monkeypatch):
     assert Handle(None, "other").embed_text(["a bed"]).shape == (1, 2)   # per model
     assert asked[-1] == ["a bed"]
     assert first.embed_text([]).shape == (0, 2) and asked[-1] == []
+
+
+def test_a_freed_ray_worker_builds_the_next_capture_while_the_driver_commits(
+        tmp_path, shared_data, monkeypatch):
+    """The driver submits the next capture before it commits the finished one: with one worker
+    and a commit held for a while, the second build starts during the first commit."""
+    pytest.importorskip("ray")
+    from ingest import fleet
+    from ingest.fleet import Capture
+
+    committed_at: dict[str, float] = {}
+    plain = fleet.commit_payload
+
+    def held_commit(db, scene, payload):
+        if not committed_at:
+            time.sleep(3.0)         # far longer than handing a task to an idle worker
+        version = plain(db, scene, payload)
+        committed_at[scene] = time.time()
+        return version
+
+    monkeypatch.setattr(fleet, "commit_payload", held_commit)
+    captures = [Capture(_mp3d(shared_data, scan), scan) for scan in ("17DRP5sb8fy", "1LXtFkjw3qL")]
+    with herodb.open(tmp_path / "db") as db:
+        first, second = run_manifest(db, captures, ray_address="local", workers=1)
+    assert first.status == second.status == "committed"
+    assert first.worker == second.worker
+    assert second.started_at < committed_at[first.scene]   # main: started after it
