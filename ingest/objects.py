@@ -710,6 +710,8 @@ def split_necks(sps: Superpoints, region: np.ndarray, score: np.ndarray,
     region, score = region.copy(), list(score)
     for r in np.unique(region[region >= 0]):
         members = np.flatnonzero(region == r)
+        if points[members].sum() < 2 * cfg.min_points:   # no two parts of min_points: as is
+            continue
         w = sp.csr_matrix(contacts[members][:, members], dtype=np.float64)
         w = (w - sp.diags(w.diagonal())).tocsr()
         w.eliminate_zeros()
