@@ -117,3 +117,18 @@ def test_rooms_sharing_a_label_match_alike(tmp_path):
         # a phrase no label spells out falls back to the rooms' vectors
         r = scene.ground("find the shelf in the sleeping room")
         assert r.rooms[0].score < 1.0
+
+
+def test_grounding_a_warm_version_reads_no_table(scene, monkeypatch):
+    """Once a version has been grounded in, what grounding needs of it (its objects, how many
+    rooms it has) is kept: a further call reads no store table (a query per call cost more
+    than the vector search)."""
+    text = "find the table in the bedroom"
+    expected = scene.ground(text)
+
+    def no_reads(self, name):
+        raise AssertionError(f"read table {name!r} again")
+    monkeypatch.setattr(type(scene), "table", no_reads)
+    again = scene.ground(text)
+    assert [r.room_id for r in again.rooms] == [r.room_id for r in expected.rooms]
+    assert [o.object_id for o in again.objects] == [o.object_id for o in expected.objects]
