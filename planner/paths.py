@@ -39,6 +39,7 @@ from .errors import PlanDeadline, PlannerInputError
 from .navgraph import NavGraph
 
 _DEADLINE_EVERY = 64    # A* pops between deadline checks
+_CHAINS = 4096           # A* chains kept per search graph (`_chain`)
 
 
 @dataclass
@@ -83,6 +84,7 @@ class _Search:
     xyz: list               # [x, y, z] of each search state (node + n * layer)
     interactive: list
     snaps: dict = field(default_factory=dict)   # (floor, among) -> `_candidates`
+    chains: dict = field(default_factory=dict)  # (first state, goal row) -> `_chain`
 
 
 def _node_costs(g: NavGraph, cost_scale: float, overrides: dict[int, float]) -> np.ndarray:
@@ -180,6 +182,21 @@ def _astar(sg: _Search, src: int, goal: int, deadline: float | None) -> tuple[in
                 prev[v] = u
                 push(heap, (nv + f * dist_(xyz[v], gx), nv, v))
     return -1, prev, popped
+
+
+def _chain(sg: _Search, first: int, goal: int, deadline: float | None
+           ) -> tuple[int, tuple[int, ...], int]:
+    """`_astar`'s end state, the chain of states to it and the states popped, kept per search
+    graph (bounded): a graph never changes, and a robot plans between the same places again
+    and again (poses centimetres apart snap to the same nodes)."""
+    hit = sg.chains.get((first, goal))
+    if hit is None:
+        end, prev, expanded = _astar(sg, first, goal, deadline)
+        hit = (end, () if end < 0 else tuple(_walk(prev.__getitem__, end)), expanded)
+        if len(sg.chains) >= _CHAINS:
+            sg.chains.clear()
+        sg.chains[first, goal] = hit
+    return hit
 
 
 def _dijkstra(sg: _Search, src: int, goal: int) -> tuple[int, Any, int]:
@@ -285,13 +302,13 @@ def plan(graph: NavGraph, start: Any, goal: Any, *, interactive: bool = True,
     if not (sg.allowed[s] and sg.allowed[t]) or sg.labels[s] != sg.labels[t]:
         return _unreachable(start_snap, goal_snap, "the goal is not connected to the start under these options")
     if heuristic:
-        end, prev, expanded = _astar(sg, first, t, deadline)
-        chain = [] if end < 0 else _walk(prev.__getitem__, end)
+        end, chain, expanded = _chain(sg, first, t, deadline)
     else:
         end, pred, expanded = _dijkstra(sg, first, t)
         if deadline is not None and time.monotonic() > deadline:
             raise PlanDeadline("path search passed its deadline")
-        chain = [] if end < 0 else _walk(lambda u: int(pred[u]) if pred[u] >= 0 else -1, end)
+        chain = () if end < 0 else tuple(_walk(lambda u: int(pred[u]) if pred[u] >= 0 else -1,
+                                               end))
     if end < 0:
         return _unreachable(start_snap, goal_snap, f"no path moving at most {max_interactions} obstacles",
                             expanded)
@@ -325,7 +342,7 @@ def _walk(prev: Any, end: int) -> list[int]:
     return chain[::-1]
 
 
-def _result(g: NavGraph, sg: _Search, chain: list[int], start_snap: float, goal_snap: float,
+def _result(g: NavGraph, sg: _Search, chain: tuple[int, ...], start_snap: float, goal_snap: float,
             expanded: int) -> PathResult:
     """PathResult of a chain of search states."""
     length = 0.0

@@ -143,11 +143,34 @@ def test_deadline(monkeypatch):
     with pytest.raises(PlanDeadline, match="before"):
         plan(g, 0, len(g) - 1, deadline=time.monotonic() - 1.0)
     assert plan(g, 0, len(g) - 1, deadline=time.monotonic() + 60).reachable
-    # a clock that jumps 1 s per reading: the check before the search passes, the one inside fails
+    # a clock that jumps 1 s per reading: the check before the search passes, the one inside
+    # fails (a fresh graph: the path just found is kept, and would be answered without a search)
+    g = grid_graph(30, 0)
     clock = iter(range(10**6))
     monkeypatch.setattr(time, "monotonic", lambda: float(next(clock)))
     with pytest.raises(TimeoutError, match="expansions"):
         plan(g, 0, len(g) - 1, deadline=1.5)
+
+
+def test_a_path_between_the_same_nodes_is_searched_once(monkeypatch):
+    """Points that snap to the same nodes (a robot replanning from where it stands) get the
+    path found the first time, with their own snap distances; other options search anew."""
+    import planner.paths as paths
+    g = grid_graph(12, 3)
+    first = plan(g, (0.1, 0.2, 0.0), (10.9, 11.1, 0.0))
+    searched = []
+    real = paths._astar
+    monkeypatch.setattr(paths, "_astar", lambda *a: searched.append(a[1:3]) or real(*a))
+    again = plan(g, (-0.1, 0.1, 0.0), (11.0, 10.8, 0.0))
+    assert searched == [] and again.node_ids == first.node_ids
+    assert again.cost == first.cost and again.waypoints.tolist() == first.waypoints.tolist()
+    assert again.start_snap != first.start_snap and again.goal_snap != first.goal_snap
+    static = plan(g, (0.1, 0.2, 0.0), (10.9, 11.1, 0.0), interactive=False)
+    assert len(searched) == 1 and static.reachable
+    monkeypatch.setattr(paths, "_CHAINS", 2)      # bounded: a full store starts over
+    for goal in (5, 6, 7):
+        plan(g, 0, goal)
+    assert len(paths._search_graph(g, True, 1, frozenset(), 1.0, {}).chains) <= 2
 
 
 def grid_graph(side: int, seed: int, interactive_share: float = 0.0) -> NavGraph:
