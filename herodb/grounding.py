@@ -100,9 +100,7 @@ def _rank_rooms(scene: "Scene", phrase: str, space: str | None) -> list[tuple[in
     whose label is the phrase itself, else its vector's cosine to the phrase; rooms sharing a
     label then share the best score among them (two bedrooms are both "the bedroom", however
     their views differ)."""
-    # rooms counted once per committed version (a query per call cost more than the search)
-    n_rooms = scene.db.derived.get(scene.scene_id, scene.version, "counts", scene.counts)["rooms"]
-    hits = scene.search(phrase, layer="room", k=max(n_rooms, 1), space=space)
+    hits = scene.search(phrase, layer="room", k=max(scene.counts()["rooms"], 1), space=space)
     key = _words(phrase)
     rooms = [(rid, label, 1.0 if label and _words(label) == key else float(s))
              for rid, label, s in zip(hits.column("node_id").to_pylist(),

@@ -38,6 +38,10 @@ class Scene:
             params=[self.scene_id, self.version, self.version]).to_arrow_table()
 
     def counts(self) -> dict[str, int]:
+        """Rows per store table in this version, counted once (a version never changes)."""
+        return self.db.derived.get(self.scene_id, self.version, "counts", self._count_rows)
+
+    def _count_rows(self) -> dict[str, int]:
         cur = self.db.cursor()
         return {t: cur.execute(f"SELECT count(*) FROM store.{t}_rows WHERE scene_id = ? AND "
                                "from_version <= ? AND to_version > ?",

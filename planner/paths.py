@@ -192,7 +192,7 @@ def _chain(sg: _Search, first: int, goal: int, deadline: float | None
     hit = sg.chains.get((first, goal))
     if hit is None:
         end, prev, expanded = _astar(sg, first, goal, deadline)
-        hit = (end, () if end < 0 else tuple(_walk(prev.__getitem__, end)), expanded)
+        hit = (end, () if end < 0 else _walk(prev.__getitem__, end), expanded)
         if len(sg.chains) >= _CHAINS:
             sg.chains.clear()
         sg.chains[first, goal] = hit
@@ -307,8 +307,7 @@ def plan(graph: NavGraph, start: Any, goal: Any, *, interactive: bool = True,
         end, pred, expanded = _dijkstra(sg, first, t)
         if deadline is not None and time.monotonic() > deadline:
             raise PlanDeadline("path search passed its deadline")
-        chain = () if end < 0 else tuple(_walk(lambda u: int(pred[u]) if pred[u] >= 0 else -1,
-                                               end))
+        chain = () if end < 0 else _walk(lambda u: int(pred[u]) if pred[u] >= 0 else -1, end)
     if end < 0:
         return _unreachable(start_snap, goal_snap, f"no path moving at most {max_interactions} obstacles",
                             expanded)
@@ -335,11 +334,11 @@ def _cheapest_goal(g: NavGraph, sg: _Search, first: int, nearest: int, goal: np.
     return i, float(d[i])
 
 
-def _walk(prev: Any, end: int) -> list[int]:
+def _walk(prev: Any, end: int) -> tuple[int, ...]:
     chain = [end]
     while (u := prev(chain[-1])) >= 0:
         chain.append(u)
-    return chain[::-1]
+    return tuple(chain[::-1])
 
 
 def _result(g: NavGraph, sg: _Search, chain: tuple[int, ...], start_snap: float, goal_snap: float,

@@ -233,7 +233,7 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
         info = next((i for i in infos if i.name == scene.name), None)
         if info is None:    # deleted since `scene` was resolved
             raise NotFound(f"no scene named {scene.name!r}")
-        counts = self.db.derived.get(scene.scene_id, scene.version, "counts", scene.counts)
+        counts = scene.counts()
         return convert.scene_info(info, versions.get(scene.scene_id, []), scene.version, counts)
 
     @rpc
