@@ -12,7 +12,8 @@ Search (text embedded in the scene's space), Ground ("find the X in the Y"), Pla
 (interaction-aware, 64 random node pairs, replayed: after the first round the server answers
 them from the responses it keeps per version), PlanPoints (the same between 2,048 random
 points near nodes, each asked once per cycle: never answered from a kept response), Query
-(HQL). Each call runs at each client count
+(HQL, 64 parameter values, replayed: after the first round the server answers them from the
+responses it keeps per version, as PlanPath). Each call runs at each client count
 (`--clients`, default 1 and 4). Prints QPS and p50/p99 latency per call, embedded (the
 baseline) and served, the served/embedded ratios, the latency overhead (served p50 minus
 embedded p50: at 1 client what one robot feels per call), the server's and the clients' CPU

@@ -87,6 +87,23 @@ _SCENE_KEYS_LOCK = threading.Lock()
 ENGINES = ("auto", "sql", "memory")
 
 
+def result_key(db: "Database", text: str, params: dict[str, Any] | None = None
+               ) -> tuple[int, int] | None:
+    """(scene_id, version) of the one committed version a read query's rows are a function
+    of, so that they can be kept with it; None where they depend on more (every scene's
+    current version, procedures, similarity scores), the text writes or only explains. Raises
+    what running the query would for a text that does not parse or a scene that does not
+    exist."""
+    from herodb.query.writes import is_write
+    if is_write(text):
+        return None
+    params = _check_params(params or {})
+    tree, compiled = _COMPILES.get(text, params)
+    if tree.all_scenes or compiled.explain or compiled.calls or compiled.sims:
+        return None
+    return _resolved(db, *_scene_ref(tree, params))
+
+
 def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
             max_rows: int = sqlguard.DEFAULT_MAX_ROWS,
             timeout: float = sqlguard.DEFAULT_TIMEOUT, engine: str = "auto") -> pa.Table:
@@ -107,11 +124,10 @@ def execute(db: "Database", text: str, params: dict[str, Any] | None = None, *,
                               "CALL, similarity() or an expression the matcher lacks); use "
                               "engine='sql' or 'auto'", field="engine")
     name, version = _scene_ref(tree, params)
+    # USE SCENES *: the statement reads every scene's current version itself
+    scene_id, version = (None, None) if tree.all_scenes else _resolved(db, name, version)
     cur = db.cursor()
     try:
-        # USE SCENES *: the statement reads every scene's current version itself
-        scene_id, version = (None, None) if tree.all_scenes else \
-            _resolved(db, cur, name, version)
         result = None
         if engine != "sql" and compiled.memory is not None and \
                 compiled.memory.schema is not None:
@@ -221,8 +237,7 @@ def _scene_ref(tree: ast.Query, params: dict[str, Any]) -> tuple[str | None, int
             _value(tree.version, params, int, "VERSION takes an integer"))
 
 
-def _resolved(db: "Database", cur, name: str | None, version: int | None
-              ) -> tuple[int, int]:
+def _resolved(db: "Database", name: str | None, version: int | None) -> tuple[int, int]:
     """(scene_id, version) of the query's scene, looked up again only after a commit through
     this database's handles (the current version can only change then)."""
     generation = db.generation           # read before the lookup: a commit in between leaves
@@ -234,7 +249,11 @@ def _resolved(db: "Database", cur, name: str | None, version: int | None
         hit = known.get((name, version))
     if hit is not None:
         return hit
-    key = _scene_key(cur, name, version) or _full(db, name, version)
+    cur = db.cursor()
+    try:
+        key = _scene_key(cur, name, version) or _full(db, name, version)
+    finally:
+        cur.close()
     with _SCENE_KEYS_LOCK:
         if len(known) < 4096:
             known[(name, version)] = key

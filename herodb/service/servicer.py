@@ -34,6 +34,8 @@ MAX_DEPTH = 16
 MAX_REFINE_TIME = 10.0           # seconds of OMPL refinement a PlanPath may ask for
 PATH_TIMEOUT = 30.0              # seconds a PlanPath may take without a client deadline
 PATH_RESPONSES = 256             # unrefined PlanPath responses kept per scene version
+QUERY_RESPONSES = 256            # HQL responses kept per scene version, each of at most
+QUERY_RESPONSE_BYTES = 16 << 10  # these bytes (4 MB a version)
 # tables read tokens may not query: version sources (server paths), ingest params, jobs
 READER_HIDDEN = frozenset({"scene_versions", "jobs"})
 _LAYER_NAMES = {enum: name for name, enum in convert.LAYER_ENUM.items()}
@@ -412,16 +414,37 @@ class HeroDBServicer(pb_grpc.HeroDBServicer):
     # -- query languages --------------------------------------------------------------------
     @rpc
     def Query(self, request, context):
-        rows, timeout = self._limits(request.max_rows, context)
+        """The rows of a read of one committed version are a function of the request and the
+        version, which never changes: a repeated request gets the response built for it the
+        first time (one of at most QUERY_RESPONSES per version, each under
+        QUERY_RESPONSE_BYTES). A response is kept only if nothing committed while it was
+        built, so the version it was resolved at is the one it was read from."""
+        limits = self._limits(request.max_rows, context)
         params = _plain(request.params) if request.HasField("params") else {}
         try:
-            table = self.db.query(request.text, params, max_rows=rows, timeout=timeout)
+            from herodb.query import result_key
+            generation = self.db.generation
+            version = result_key(self.db, request.text, params)
         except ModuleNotFoundError as exc:
             if exc.name and exc.name.startswith("herodb.query"):
                 raise Unimplemented("HQL is not available in this build (herodb.query is "
                                     "missing)") from None
             raise
-        return self._arrow(table)
+        if version is None:
+            return self._query(request.text, params, *limits)
+        kept = self.db.derived.get(*version, "query_responses",
+                                   lambda: KeptResponses(QUERY_RESPONSES))
+        key = request.SerializeToString(deterministic=True)
+        response = kept.get(key)
+        if response is None:
+            response = self._query(request.text, params, *limits)
+            if (self.db.generation == generation
+                    and response.ByteSize() <= QUERY_RESPONSE_BYTES):
+                kept.put(key, response)
+        return response
+
+    def _query(self, text: str, params: dict, rows: int, timeout: float) -> pb.ArrowResult:
+        return self._arrow(self.db.query(text, params, max_rows=rows, timeout=timeout))
 
     @rpc
     def Sql(self, request, context):
