@@ -67,6 +67,9 @@ class Server:
         self.db = herodb.open(config.db)
         self.jobs = JobQueue(JobStore(self.db))
         size = int(config.max_message_bytes)
+        # grpc.aio (handlers on its event loop, no hand-off to a pool thread) was measured
+        # against this on a unary echo (2026-12-17, 2 cores): no faster at 1 client (p50
+        # 0.68-0.76 vs 0.65-0.71 ms, 7-15% more server CPU a call), so the pool stays
         self._grpc = grpc.server(
             futures.ThreadPoolExecutor(max_workers=config.workers,
                                        thread_name_prefix="herodb-rpc"),
