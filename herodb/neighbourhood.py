@@ -98,7 +98,10 @@ class OpenRows:
         t, live = self.tables[table], self.live[table]
         live[np.asarray(gone, np.int64)] = False
         if fresh.num_rows:
-            t = pa.concat_tables([t, fresh.select(t.column_names).cast(t.schema)])
+            fresh = fresh.select(t.column_names)
+            if fresh.schema != t.schema:        # the cast costs more than the concat
+                fresh = fresh.cast(t.schema)
+            t = pa.concat_tables([t, fresh])
             live = np.concatenate([live, np.ones(fresh.num_rows, bool)])
         if t.column(0).num_chunks > _MAX_CHUNKS:
             t, live = _sweep(t, live)
@@ -224,10 +227,24 @@ def _is_in(rows: OpenRows, table: str, column: str, values) -> np.ndarray:
 
 def _in(column: pa.ChunkedArray, values) -> np.ndarray:
     """Mask: the column's value is one of `values` (null: no)."""
-    if pa.types.is_integer(column.type) and not column.null_count:    # ids: numpy is ~20x
-        return np.isin(column.to_numpy(), np.fromiter(values, np.int64))  # faster than Arrow
+    if pa.types.is_integer(column.type):        # ids: numpy is ~20x faster than Arrow
+        wanted = np.fromiter(values, np.int64)
+        if not wanted.size:
+            return np.zeros(len(column), bool)
+        if column.null_count:                   # a null matches no id: fill it with a non-id
+            column = column.fill_null(int(wanted.min()) - 1)
+        ids = column.to_numpy()
+        if wanted.size > _FEW_IDS:
+            return np.isin(ids, wanted)
+        mask = ids == wanted[0]                 # an update names one or a few ids: np.isin's
+        for v in wanted[1:]:                    # set-up costs ~4x these comparisons
+            mask |= ids == v
+        return mask
     mask = pc.is_in(column, value_set=pa.array(sorted(values), column.type))
     return pc.fill_null(mask, False).to_numpy(zero_copy_only=False)
+
+
+_FEW_IDS = 8
 
 
 def _version_rows(cur, table: str, sid: int, version: int) -> pa.Table:

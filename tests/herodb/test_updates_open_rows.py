@@ -276,3 +276,23 @@ def test_sweeps_join_appended_chunks_and_drop_the_dead_only_when_many(tmp_path, 
                                  "label": f"thing {i}"}])
             _assert_mirror_is_the_store(db, vectors=True)
     assert "join" in kinds and "drop" in kinds
+
+
+@pytest.mark.parametrize("n_values", [0, 1, 3, 8, 9, 40])
+def test_selection_masks_match_arrows_is_in_with_nulls_and_chunks(n_values):
+    """The id masks parts are selected by (`neighbourhood._in`: numpy, comparisons for a few
+    ids) are Arrow's `is_in` over chunked columns with nulls: a null never matches, not even
+    an id next to the ones asked for (what a null is filled with)."""
+    from herodb.neighbourhood import _in
+    rng = np.random.default_rng(n_values)
+    chunks = [pa.array([None if rng.random() < 0.2 else int(v)
+                        for v in rng.integers(-5, 60, size=int(rng.integers(0, 40)))],
+                       pa.int64()) for _ in range(4)]
+    column = pa.chunked_array(chunks, pa.int64())
+    values = sorted({int(v) for v in rng.integers(-5, 60, size=n_values)})
+    if values:          # the value below the smallest asked for is in the column, as is null
+        column = pa.chunked_array([*chunks, pa.array([values[0] - 1, None], pa.int64())])
+    want = pa.compute.fill_null(pa.compute.is_in(column, value_set=pa.array(values, pa.int64())),
+                                False).to_numpy(zero_copy_only=False)
+    got = _in(column, iter(values))
+    assert got.dtype == bool and got.tolist() == want.tolist()
