@@ -148,7 +148,11 @@ def serve(config: ServerConfig, grace: float = 10.0) -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
     try:
-        stop.wait()
+        # a timed wait: an untimed one missed a SIGTERM for good while a thread imported
+        # torch; a signal taken by another thread only flags the handler, which the main
+        # thread runs when it next wakes
+        while not stop.wait(0.25):
+            pass
         server.stop(grace)
     finally:
         remove_server_file(config.db)
