@@ -225,6 +225,9 @@ def _is_in(rows: OpenRows, table: str, column: str, values) -> np.ndarray:
     return _in(rows.tables[table].column(column), values)
 
 
+_FEW_IDS = 8        # up to this many ids, comparisons beat np.isin's set-up
+
+
 def _in(column: pa.ChunkedArray, values) -> np.ndarray:
     """Mask: the column's value is one of `values` (null: no)."""
     if pa.types.is_integer(column.type):        # ids: numpy is ~20x faster than Arrow
@@ -242,9 +245,6 @@ def _in(column: pa.ChunkedArray, values) -> np.ndarray:
         return mask
     mask = pc.is_in(column, value_set=pa.array(sorted(values), column.type))
     return pc.fill_null(mask, False).to_numpy(zero_copy_only=False)
-
-
-_FEW_IDS = 8
 
 
 def _version_rows(cur, table: str, sid: int, version: int) -> pa.Table:
